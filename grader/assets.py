@@ -1,0 +1,179 @@
+"""Texture images: find the course's assets or build deterministic procedural stand-ins.
+
+Course images are read with Pillow from an assets folder named by ``--assets DIR`` or the
+environment variable ``GRADER_ASSETS``; they are never copied into the project. Without a
+folder the built-in procedural textures are used, so the grader runs anywhere. Pure numpy: no GL.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from .assignment import Assignment, Texture, TextureOverride
+
+ENV_VAR = "GRADER_ASSETS"
+BUILTIN_SIZE = (1024, 512)  # width, height: the course textures' size
+
+
+class AssetError(RuntimeError):
+    """An assets folder was configured but cannot serve a texture."""
+
+
+@dataclass(frozen=True)
+class AssetSet:
+    """Where textures come from: ``kind`` is ``"course"`` (a folder) or ``"builtin"``."""
+
+    kind: str
+    folder: Path | None = None
+
+    def describe(self) -> str:
+        return f"course ({self.folder})" if self.folder else "builtin (procedural)"
+
+
+def resolve(folder: str | os.PathLike | None = None) -> AssetSet:
+    """Pick the asset set: an explicit folder, else ``$GRADER_ASSETS``, else built-in."""
+    chosen = folder if folder not in (None, "") else os.environ.get(ENV_VAR) or None
+    if chosen is None:
+        return AssetSet("builtin")
+    path = Path(chosen).expanduser().resolve()
+    if not path.is_dir():
+        raise AssetError(f"assets folder {path} does not exist")
+    return AssetSet("course", path)
+
+
+def load_image(asset_set: AssetSet, tex: Texture) -> np.ndarray:
+    """The texture's source image as uint8 (rows in file order, as the course uploads them).
+
+    Colour textures come back as HxWx4 RGBA, height textures as HxW gray.
+    """
+    if asset_set.folder is not None and tex.file:
+        path = asset_set.folder / tex.file
+        if not path.is_file():
+            raise AssetError(f"assets folder {asset_set.folder} has no {tex.file}")
+        return _decode(str(path), tex.kind)
+    return builtin(tex.builtin)
+
+
+@lru_cache(maxsize=8)
+def _decode(path: str, kind: str) -> np.ndarray:
+    with Image.open(path) as im:
+        # Pillow applies the TGA origin bit; the course files are top-left, so Pillow's row order
+        # is the file's row order, which is what the course's loader uploads.
+        if kind == "color":
+            return np.ascontiguousarray(np.asarray(im.convert("RGBA"), dtype=np.uint8))
+        bands = im.getbands()
+        gray = im.getchannel(0) if bands[0] in ("L", "R") else im.convert("L")
+        return np.ascontiguousarray(np.asarray(gray, dtype=np.uint8))
+
+
+def normal_map(height: np.ndarray, nz: float) -> np.ndarray:
+    """RGBA8 normal map from an 8-bit height map, as the course's loader builds it.
+
+    n = normalize(h[x-1] - h[x+1], h[y-1] - h[y+1], nz) with wrap-around neighbours, stored as
+    n * 0.5 + 0.5 in RGB and h / 255 in alpha, each quantised to 8 bits (round to nearest).
+    """
+    h = height.astype(np.float32)
+    nx = np.roll(h, 1, axis=1) - np.roll(h, -1, axis=1)
+    ny = np.roll(h, 1, axis=0) - np.roll(h, -1, axis=0)
+    nzs = np.full_like(h, np.float32(nz))
+    n = np.stack([nx, ny, nzs], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    rgba = np.concatenate([n * 0.5 + 0.5, (h / 255.0)[..., None]], axis=-1)
+    return np.rint(np.clip(rgba, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride | None = None) -> np.ndarray:
+    """The RGBA8 pixels the grader uploads for ``tex``, with a case's override applied
+    (``nz``: a normal map's strength; ``alpha``: a constant alpha channel)."""
+    image = load_image(asset_set, tex)
+    nz = override.nz if override and override.nz is not None else tex.nz
+    if tex.kind == "normal_from_height":
+        pixels = normal_map(image, nz)
+    elif tex.kind == "height":
+        pixels = np.repeat(image[..., None], 4, axis=-1)
+    else:
+        pixels = image
+    if override and override.alpha is not None:
+        pixels = pixels.copy()
+        pixels[..., 3] = np.uint8(round(override.alpha * 255))
+    return pixels
+
+
+def fingerprint(asset_set: AssetSet, assignment: Assignment) -> str:
+    """Hash of the texture bytes an assignment uses from this asset set."""
+    digest = hashlib.sha256(asset_set.kind.encode())
+    for tex in assignment.spec.textures:
+        digest.update(load_image(asset_set, tex).tobytes())
+    return digest.hexdigest()
+
+
+# --- built-in procedural textures -------------------------------------------------------------
+
+
+def _value_noise(width: int, height: int, cells: int, seed: int) -> np.ndarray:
+    """Smooth periodic-in-x value noise in [0, 1] (legacy RandomState: a frozen bit stream)."""
+    rng = np.random.RandomState(seed)
+    gw, gh = cells * 2, cells
+    grid = rng.random_sample((gh + 1, gw))
+    x = np.arange(width) * gw / width
+    y = np.arange(height) * gh / height
+    x0 = np.floor(x).astype(int)
+    y0 = np.floor(y).astype(int)
+    fx = x - x0
+    fy = y - y0
+    sx = fx * fx * (3 - 2 * fx)
+    sy = fy * fy * (3 - 2 * fy)
+    x1 = (x0 + 1) % gw
+    y1 = np.minimum(y0 + 1, gh)
+    top = grid[y0][:, x0] * (1 - sx) + grid[y0][:, x1] * sx
+    bottom = grid[y1][:, x0] * (1 - sx) + grid[y1][:, x1] * sx
+    return top * (1 - sy)[:, None] + bottom * sy[:, None]
+
+
+def _fbm(width: int, height: int, base_cells: int, octaves: int, seed: int) -> np.ndarray:
+    total = np.zeros((height, width))
+    amp, norm = 1.0, 0.0
+    for o in range(octaves):
+        total += amp * _value_noise(width, height, base_cells << o, seed + 97 * o)
+        norm += amp
+        amp *= 0.5
+    return total / norm
+
+
+@lru_cache(maxsize=1)
+def _terrain() -> tuple[np.ndarray, np.ndarray]:
+    width, height = BUILTIN_SIZE
+    continents = _fbm(width, height, 3, 3, seed=9)
+    detail = _fbm(width, height, 16, 4, seed=21)
+    land = continents > 0.40
+    # heights: rolling relief with fine bumps on land, exactly 0 on the flat sea
+    relief = np.clip((continents - 0.40) * 4.0, 0, 1) * 0.45 + detail * 0.55
+    h = np.where(land, np.clip(np.rint(relief * 255.0), 1, 255), 0).astype(np.uint8)
+    # colour: sandy-brown land shaded by relief, deep blue sea
+    shade = 0.55 + 0.45 * detail
+    land_rgb = np.stack([200 * shade, 130 * shade, 60 * shade], axis=-1)
+    sea_rgb = np.broadcast_to(np.array([20.0, 40.0, 170.0]) * (0.8 + 0.2 * continents[..., None] / 0.40), land_rgb.shape)
+    rgb = np.where(land[..., None], land_rgb, sea_rgb)
+    rgba = np.concatenate([rgb, np.full((height, width, 1), 255.0)], axis=-1)
+    return np.rint(np.clip(rgba, 0, 255)).astype(np.uint8), h
+
+
+_BUILTINS = {
+    "terrain_color": lambda: _terrain()[0],
+    "terrain_height": lambda: _terrain()[1],
+}
+
+
+def builtin(name: str) -> np.ndarray:
+    """A named built-in procedural texture (deterministic across runs and machines)."""
+    try:
+        return _BUILTINS[name]()
+    except KeyError:
+        raise AssetError(f"unknown built-in texture {name!r} (known: {', '.join(sorted(_BUILTINS))})") from None

@@ -1,0 +1,215 @@
+"""The assignment spec: a model of ``reference_shaders/<name>/assignment.toml`` and its loader.
+
+An assignment is data. Everything the engine needs to know about a homework (scene, textures,
+cases, scoring thresholds, calibration bands) is read from its folder; nothing here is specific
+to one homework.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+Vec3 = tuple[float, float, float]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Info(_Model):
+    name: str
+    title: str = ""
+    student_file: str
+    max_score: float = 100.0
+    glsl_version: int = 410
+
+
+class Shaders(_Model):
+    vertex: str
+    starter: str
+    reference: str
+
+
+class RenderState(_Model):
+    size: tuple[int, int] = (640, 480)
+    clear_color: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    depth_test: bool = True
+    cull_face: Literal["back", "front", "none"] = "back"
+    fragment_output: str = "fc"
+
+
+class Camera(_Model):
+    eye: Vec3
+    center: Vec3 = (0.0, 0.0, 0.0)
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fovy: float = Field(gt=0, lt=3.14159, description="radians")
+    near: float = Field(gt=0)
+    far: float = Field(gt=0)
+
+
+class Animation(_Model):
+    axis: Vec3 = (0.0, 1.0, 0.0)
+    radians_per_cycle: float = 0.0
+
+
+class Mesh(_Model):
+    kind: Literal["sphere"] = "sphere"
+    radius: float = 1.0
+    slices: int = Field(64, ge=3, le=4096)
+    stacks: int = Field(32, ge=2, le=4096)
+    pi: float = 3.141592653589793
+    attributes: dict[str, Literal["position", "normal", "texcoord"]]
+
+
+class Texture(_Model):
+    sampler: str
+    unit: int = Field(ge=0, le=15)
+    kind: Literal["color", "normal_from_height", "height"]
+    file: str | None = None
+    builtin: str
+    nz: float = 10.0
+    filter: Literal["linear", "nearest"] = "linear"
+    wrap: Literal["repeat", "clamp_to_edge", "mirrored_repeat"] = "repeat"
+
+
+class TextureOverride(_Model):
+    nz: float | None = Field(None, description="normal-map z factor (bump strength) for this case")
+    alpha: float | None = Field(None, ge=0, le=1, description="constant alpha instead of the height")
+
+
+class Case(_Model):
+    name: str
+    t: float
+    visible: bool = True
+    vertex: str | None = None
+    textures: dict[str, TextureOverride] = {}
+
+
+class Scoring(_Model):
+    ssim_sigma: float = 1.5
+    ssim_percentile: float = 5.0
+    highpass_sigma: float = 2.0
+    relief_credit: float = Field(0.6, ge=0, le=1)
+    flip: bool = True  # FLIP mean for visible cases when a report asks for it (it is slow)
+
+
+class Grading(_Model):
+    zero_at: float = 0.05
+    full_at: float = 0.97
+
+    @field_validator("full_at")
+    @classmethod
+    def _ordered(cls, v: float, info) -> float:
+        if v <= info.data.get("zero_at", 0.0):
+            raise ValueError("full_at must be above zero_at")
+        return v
+
+
+class Band(_Model):
+    """Expected grade band of one calibration shader, in points."""
+
+    file: str
+    low: float
+    high: float
+    why: str = ""
+
+
+class Calibration(_Model):
+    margin: float = 10.0  # points between the worst known-good and the best known-bad
+    shaders: list[Band] = []
+
+
+class Spec(_Model):
+    assignment: Info
+    shaders: Shaders
+    render: RenderState = RenderState()
+    camera: Camera
+    animation: Animation = Animation()
+    mesh: Mesh
+    uniforms: dict[str, Literal["modelview", "normal_matrix", "modelview_projection", "projection"]]
+    textures: list[Texture] = []
+    cases: list[Case]
+    scoring: Scoring = Scoring()
+    grading: Grading = Grading()
+
+    @field_validator("cases")
+    @classmethod
+    def _unique_names(cls, cases: list[Case]) -> list[Case]:
+        names = [c.name for c in cases]
+        if len(set(names)) != len(names):
+            raise ValueError("case names must be unique")
+        if not cases:
+            raise ValueError("an assignment needs at least one case")
+        return cases
+
+
+class Assignment:
+    """A loaded assignment: its spec plus the folder it came from."""
+
+    def __init__(self, folder: Path, spec: Spec, calibration: Calibration):
+        self.folder = folder
+        self.spec = spec
+        self.calibration = calibration
+
+    @property
+    def name(self) -> str:
+        return self.spec.assignment.name
+
+    def read(self, relative: str) -> str:
+        return (self.folder / relative).read_text(encoding="utf-8")
+
+    def vertex_source(self, case: Case | None = None) -> str:
+        return self.read(case.vertex if case and case.vertex else self.spec.shaders.vertex)
+
+    def texture(self, sampler: str) -> Texture:
+        for tex in self.spec.textures:
+            if tex.sampler == sampler:
+                return tex
+        raise KeyError(sampler)
+
+    def fingerprint(self) -> str:
+        """Hash of every file of the assignment folder that shapes a reference render or a grade."""
+        digest = hashlib.sha256()
+        for path in sorted(self.folder.rglob("*")):
+            if path.is_file() and "goldens" not in path.parts and path.suffix in {".toml", ".vert", ".frag", ".glsl"}:
+                digest.update(str(path.relative_to(self.folder)).encode())
+                digest.update(path.read_bytes())
+        return digest.hexdigest()
+
+
+def shaders_root() -> Path:
+    """Folder holding one sub-folder per assignment (env ``GRADER_ASSIGNMENTS`` overrides)."""
+    env = os.environ.get("GRADER_ASSIGNMENTS")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parent.parent / "reference_shaders"
+
+
+def available() -> list[str]:
+    root = shaders_root()
+    return sorted(p.name for p in root.iterdir() if (p / "assignment.toml").is_file()) if root.is_dir() else []
+
+
+def load(name_or_folder: str | Path) -> Assignment:
+    """Load an assignment by name (under :func:`shaders_root`) or from a folder path."""
+    folder = Path(name_or_folder)
+    if not (folder / "assignment.toml").is_file():
+        folder = shaders_root() / str(name_or_folder)
+    spec_file = folder / "assignment.toml"
+    if not spec_file.is_file():
+        known = ", ".join(available()) or "none"
+        raise FileNotFoundError(f"no assignment {str(name_or_folder)!r} (installed: {known})")
+    with spec_file.open("rb") as fh:
+        spec = Spec.model_validate(tomllib.load(fh))
+    cal_file = folder / "calibration" / "calibration.toml"
+    calibration = Calibration()
+    if cal_file.is_file():
+        with cal_file.open("rb") as fh:
+            calibration = Calibration.model_validate(tomllib.load(fh))
+    return Assignment(folder.resolve(), spec, calibration)

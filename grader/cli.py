@@ -1,0 +1,144 @@
+"""``grader``: the command line. Each command is a few lines over the engine's public API."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from . import assignment as assignment_mod
+from . import calibrate as calibrate_mod
+from .assets import AssetError, resolve
+from .result import Result, Status
+from .sandbox import PoolConfig, WorkerPool
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Autograder for GLSL shader homework.")
+console = Console()
+err = Console(stderr=True)
+
+AssignmentOpt = Annotated[str, typer.Option("--assignment", "-a", help="assignment name or folder")]
+AssetsOpt = Annotated[Optional[str], typer.Option("--assets", help="course assets folder (default: $GRADER_ASSETS, else built-in)")]
+TimeoutOpt = Annotated[float, typer.Option("--timeout", help="wall-clock limit per submission, seconds")]
+
+
+def _pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = 10.0) -> WorkerPool:
+    try:
+        assignment_mod.load(assignment)
+        resolve(assets)
+    except (FileNotFoundError, AssetError) as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    return WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=workers, timeout_s=timeout))
+
+
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        err.print(f"[red]error:[/red] cannot read {path}: {exc.strerror}")
+        raise typer.Exit(2)
+
+
+@app.command()
+def grade(file: Path, assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+          as_json: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
+          images: Annotated[Optional[Path], typer.Option("--images", help="write student/reference/diff PNGs of visible cases here")] = None,
+          flip: Annotated[bool, typer.Option("--flip", help="also compute NVIDIA FLIP (slower)")] = False,
+          timeout: TimeoutOpt = 10.0) -> None:
+    """Grade one fragment shader."""
+    data = _read(file)
+    with _pool(assignment, assets, timeout=timeout) as pool:
+        outcome = pool.grade(data, images=images is not None, flip=flip or images is not None)
+    result = outcome.result
+    if images is not None:
+        images.mkdir(parents=True, exist_ok=True)
+        for case, pngs in outcome.images.items():
+            for kind, png in pngs.items():
+                (images / f"{case}-{kind}.png").write_bytes(png)
+    if as_json:
+        sys.stdout.write(result.model_dump_json() + "\n")
+    else:
+        _print_result(file, result)
+
+
+def _print_result(file: Path, r: Result) -> None:
+    colour = {"graded": "green" if r.score >= 0.95 * r.max_score else "yellow"}.get(r.status.value, "red")
+    console.print(f"[bold]{file.name}[/bold]  [{colour}]{r.status.value}[/{colour}]  "
+                  f"score [bold]{r.score:g}[/bold] / {r.max_score:g}   ({r.assets} assets, {r.elapsed_s:.2f} s)")
+    if r.message and r.status != Status.graded:
+        console.print(f"  {r.message}")
+    for d in r.diagnostics:
+        where = f"line {d.line}: " if d.line else ""
+        console.print(f"  [red]{d.severity}[/red] {where}{d.message}")
+    if r.cases:
+        table = Table("case", "shown", "score", "SSIM", "SSIM p5", "relief", "FLIP", "NaN px")
+        for c in r.cases:
+            table.add_row(c.name, "yes" if c.visible else "hidden", f"{c.score:.2f}", f"{c.ssim:.4f}",
+                          f"{c.ssim_low:.4f}", "-" if c.relief is None else f"{c.relief:.2f}",
+                          "-" if c.flip is None else f"{c.flip:.4f}", str(c.nonfinite_pixels))
+        console.print(table)
+    for flag in r.flags:
+        console.print(f"  [yellow]flag[/yellow] {flag}")
+    for note in r.notes:
+        console.print(f"  note: {note}")
+
+
+@app.command()
+def render(file: Path, t: Annotated[float, typer.Option("--t", help="animation phase in [0, 1)")] = 0.0,
+           out: Annotated[Path, typer.Option("--out", help="PNG to write")] = Path("frame.png"),
+           assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None, timeout: TimeoutOpt = 10.0) -> None:
+    """Render one frame exactly as the course's program shows it at phase t."""
+    data = _read(file)
+    with _pool(assignment, assets, timeout=timeout) as pool:
+        outcome = pool.render(data, t)
+    if outcome.png is None:
+        _print_result(file, outcome.result)
+        raise typer.Exit(1)
+    out.write_bytes(outcome.png)
+    flags = f" (flags: {', '.join(outcome.result.flags)})" if outcome.result.flags else ""
+    console.print(f"wrote {out} at t = {t:g} with {outcome.result.assets} assets{flags}")
+
+
+@app.command()
+def calibrate(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+              check: Annotated[bool, typer.Option("--check", help="exit 1 when a band or the margin fails")] = False,
+              workers: Annotated[int, typer.Option("--workers", "-j")] = 0) -> None:
+    """Grade the calibration set and compare every shader with its expected band."""
+    spec = assignment_mod.load(assignment)
+    with _pool(assignment, assets, workers=workers) as pool:
+        report = calibrate_mod.run(spec, pool)
+    table = Table("shader", "status", "score", "band", "min case", "mean SSIM", "", title=f"{spec.name} calibration ({resolve(assets).kind} assets)")
+    for row in report.rows:
+        r = row.result
+        mark = "[green]ok[/green]" if row.inside else "[red]OUT[/red]"
+        min_case = min((c.score for c in r.cases), default=0.0)
+        mean_ssim = sum(c.ssim or 0 for c in r.cases) / len(r.cases) if r.cases else 0.0
+        table.add_row(row.file, r.status.value, f"{r.score:.1f}", f"{row.low:g}-{row.high:g}", f"{min_case:.2f}", f"{mean_ssim:.4f}", mark)
+    console.print(table)
+    gap = report.gap
+    console.print(f"gap between worst known-good and best known-bad: {gap:.1f} points (margin {report.margin:g})"
+                  if gap is not None else "no gap: the set needs both good and bad shaders")
+    if check and not report.ok:
+        err.print("[red]calibration check failed[/red]")
+        raise typer.Exit(1)
+
+
+@app.command("assignments")
+def list_assignments() -> None:
+    """List installed assignments."""
+    for name in assignment_mod.available():
+        a = assignment_mod.load(name)
+        console.print(f"{name}\t{a.spec.assignment.title}")
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

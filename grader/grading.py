@@ -1,0 +1,254 @@
+"""One submission through render and score, with a warm renderer and cached references.
+
+Runs inside a worker process (it drives :mod:`grader.render`). The parent process only sees
+:class:`~grader.result.Result` objects and PNG bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from . import assets as assets_mod
+from . import intake, score
+from .assignment import Assignment, Case
+from .render import BuildError, Frame, Renderer
+from .result import CaseResult, Diagnostic, Result, Status
+
+_ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py")
+
+
+@dataclass
+class Options:
+    """Per-submission choices that do not change the grade."""
+
+    images: bool = False  # PNGs (student, reference, difference) for visible cases
+    flip: bool = False  # FLIP mean for visible cases (about 0.2 s a case on a CPU)
+
+
+@dataclass
+class Reference:
+    case: Case
+    rgb: np.ndarray  # float32 (H, W, 3), 8-bit quantised
+    coverage: np.ndarray
+    nonfinite: np.ndarray
+    starter_rgb: np.ndarray
+    starter_coverage: np.ndarray
+    starter_metrics: score.CaseMetrics | None = None
+
+
+@dataclass
+class Graded:
+    result: Result
+    images: dict[str, dict[str, bytes]] = field(default_factory=dict)
+    png: bytes | None = None
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("GRADER_CACHE") or Path.home() / ".cache" / "glsl-grader")
+
+
+def _to_float(rgb8: np.ndarray) -> np.ndarray:
+    return rgb8.astype(np.float32) / np.float32(255.0)
+
+
+def png_bytes(rgb8: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(rgb8).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+class Grader:
+    """Warm grading state for one assignment, asset set and render configuration."""
+
+    def __init__(self, assignment: Assignment, asset_set: assets_mod.AssetSet, *,
+                 size: tuple[int, int] | None = None, samples: int = 0, use_cache: bool = True):
+        self.assignment = assignment
+        self.spec = assignment.spec
+        self.asset_set = asset_set
+        self.renderer = Renderer(assignment, asset_set, size=size, samples=samples)
+        self.vertex = {c.name: assignment.vertex_source(c) for c in self.spec.cases}
+        self.references = self._references(use_cache)
+
+    # --- references ----------------------------------------------------------------------------
+
+    def cache_key(self) -> str:
+        digest = hashlib.sha256()
+        for part in (self.assignment.fingerprint(), assets_mod.fingerprint(self.asset_set, self.assignment),
+                     self.renderer.renderer_string, repr(self.renderer.size), repr(self.renderer.samples)):
+            digest.update(part.encode())
+        here = Path(__file__).parent
+        for name in _ENGINE_FILES:
+            digest.update((here / name).read_bytes())
+        return digest.hexdigest()[:32]
+
+    def _references(self, use_cache: bool) -> list[Reference]:
+        path = cache_dir() / f"{self.assignment.name}-{self.cache_key()}.npz"
+        arrays: dict[str, np.ndarray] = {}
+        if use_cache and path.is_file():
+            try:
+                with np.load(path) as data:
+                    arrays = {k: data[k] for k in data.files}
+            except (OSError, ValueError):
+                arrays = {}
+        if not arrays:
+            for case in self.spec.cases:
+                for role, frag in (("ref", self.spec.shaders.reference), ("starter", self.spec.shaders.starter)):
+                    frame = self.render_source(self.assignment.read(frag), case)
+                    arrays[f"{case.name}/{role}/rgb"] = frame.to_8bit()
+                    arrays[f"{case.name}/{role}/cov"] = frame.coverage
+                    arrays[f"{case.name}/{role}/nonfinite"] = frame.nonfinite
+            if use_cache:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+                np.savez_compressed(tmp, **arrays)
+                os.replace(tmp, path)
+        refs = []
+        sc = self.spec.scoring
+        for case in self.spec.cases:
+            ref = Reference(case, _to_float(arrays[f"{case.name}/ref/rgb"]), arrays[f"{case.name}/ref/cov"],
+                            arrays[f"{case.name}/ref/nonfinite"], _to_float(arrays[f"{case.name}/starter/rgb"]),
+                            arrays[f"{case.name}/starter/cov"])
+            ref.starter_metrics = score.case_metrics(
+                ref.starter_rgb, ref.rgb, ref.starter_rgb, ref.starter_coverage, ref.coverage,
+                excluded=ref.nonfinite, sigma=sc.ssim_sigma, percentile=sc.ssim_percentile,
+                highpass_sigma=sc.highpass_sigma)
+            refs.append(ref)
+        return refs
+
+    def render_source(self, fragment: str, case: Case, jitter_rad: float = 0.0) -> Frame:
+        """Render trusted source (references, instructors' ``grader render``)."""
+        program = self.renderer.build(fragment, self.assignment.vertex_source(case))
+        try:
+            return self.renderer.draw(program, case, jitter_rad)
+        finally:
+            program.release()
+
+    # --- grading -----------------------------------------------------------------------------
+
+    def _begin(self, src: intake.Source, sha256: str):
+        start = time.perf_counter()
+        base = dict(assignment=self.assignment.name, max_score=self.spec.assignment.max_score,
+                    assets=self.asset_set.kind, renderer=self.renderer.renderer_string,
+                    source_sha256=sha256, notes=list(src.notes))
+
+        def finish(**kw) -> Graded:
+            return Graded(Result(**base, **kw, elapsed_s=round(time.perf_counter() - start, 4)))
+        return finish
+
+    def _build(self, src: intake.Source, vertex_sources, finish):
+        """Programs keyed by vertex source, or a finished :class:`Graded` with the build errors."""
+        problems = intake.check_interface(src, self.assignment.vertex_source())
+        if problems:
+            return None, finish(status=Status.link_error, diagnostics=[_diag(p) for p in problems],
+                                message=f"{problems[0]} (this links on some drivers but not on NVIDIA or AMD)")
+        programs = {}
+        for vs in dict.fromkeys(vertex_sources):
+            try:
+                programs[vs] = self.renderer.build(src.compile_text, vs)
+            except BuildError as err:
+                for prog in programs.values():
+                    prog.release()
+                diags = intake.parse_log(err.log, src.line_offset if err.stage in (None, "fragment") else 0)
+                status = Status.link_error if err.kind == "link" else Status.compile_error
+                return None, finish(status=status, diagnostics=[_diag(d) for d in diags],
+                                    message=str(diags[0]) if diags else "the shader did not build")
+        return programs, None
+
+    def grade(self, src: intake.Source, options: Options | None = None, sha256: str = "") -> Graded:
+        """Build, render every case and score one submission."""
+        finish = self._begin(src, sha256)
+        programs, failed = self._build(src, self.vertex.values(), finish)
+        if failed:
+            return failed
+        try:
+            return self._score(programs, options or Options(), finish)
+        finally:
+            for prog in programs.values():
+                prog.release()
+
+    def render_student(self, src: intake.Source, t: float, sha256: str = "") -> Graded:
+        """One frame at phase ``t`` with the assignment's own vertex shader and textures."""
+        finish = self._begin(src, sha256)
+        vertex = self.assignment.vertex_source()
+        programs, failed = self._build(src, [vertex], finish)
+        if failed:
+            return failed
+        case = Case(name=f"t={t:g}", t=t)
+        try:
+            frame = self.renderer.draw(programs[vertex], case)
+        finally:
+            programs[vertex].release()
+        flags = ["nonfinite"] if (frame.nonfinite & frame.coverage).any() else []
+        graded = finish(status=Status.graded, flags=flags, message=f"rendered at t = {t:g}")
+        graded.png = png_bytes(frame.to_8bit())
+        return graded
+
+    def _score(self, programs, options: Options, finish) -> Graded:
+        sc = self.spec.scoring
+        cases, scores, flags, images = [], [], set(), {}
+        for ref in self.references:
+            frame = self.renderer.draw(programs[self.vertex[ref.case.name]], ref.case)
+            nonfinite = frame.nonfinite & frame.coverage
+            rgb8 = frame.to_8bit()
+            m = score.case_metrics(_to_float(rgb8), ref.rgb, ref.starter_rgb, frame.coverage, ref.coverage,
+                                   excluded=ref.nonfinite, sigma=sc.ssim_sigma, percentile=sc.ssim_percentile,
+                                   highpass_sigma=sc.highpass_sigma, with_flip=options.flip and sc.flip and ref.case.visible)
+            s = score.case_score(m, ref.starter_metrics, sc.relief_credit)
+            if int(nonfinite.sum()):
+                flags.add("nonfinite")
+            if m.footprint_px == 0 or not frame.coverage.any():
+                flags.add("empty_render")
+            elif m.coverage < 0.5:
+                flags.add("missing_object")
+            if m.excluded_px:
+                flags.add("reference_nonfinite")
+            scores.append(s)
+            cases.append(CaseResult(name=ref.case.name, visible=ref.case.visible, score=round(s, 4),
+                                    ssim=round(m.ssim, 5), ssim_low=round(m.ssim_low, 5),
+                                    relief=_r(m.relief), progress=_r(m.progress), flip=_r(m.flip),
+                                    nonfinite_pixels=int(nonfinite.sum()), coverage=round(m.coverage, 4),
+                                    footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
+            if options.images and ref.case.visible:
+                images[ref.case.name] = self._images(rgb8, ref)
+        g = self.spec.grading
+        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
+        graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
+                        message=_summary(pts, self.spec.assignment.max_score, flags))
+        graded.images = images
+        return graded
+
+    def _images(self, rgb8: np.ndarray, ref: Reference) -> dict[str, bytes]:
+        import flip_evaluator
+
+        ref8 = np.rint(ref.rgb * 255).astype(np.uint8)
+        heat, _, _ = flip_evaluator.evaluate(ref.rgb, _to_float(rgb8), "LDR", applyMagma=True, computeMeanError=False)
+        heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(*rgb8.shape[:2], 3)
+        return {"student": png_bytes(rgb8), "reference": png_bytes(ref8), "diff": png_bytes(heat8)}
+
+    def close(self) -> None:
+        self.renderer.release()
+
+
+def _r(v: float | None) -> float | None:
+    return None if v is None else round(v, 4)
+
+
+def _diag(d: intake.Diagnostic) -> Diagnostic:
+    return Diagnostic(line=d.line, severity=d.severity, message=d.message)
+
+
+def _summary(pts: float, max_score: float, flags: set[str]) -> str:
+    text = f"{pts:.1f} / {max_score:g}"
+    if "nonfinite" in flags:
+        text += "; some pixels are NaN or infinite (check normalize() of zero vectors and divisions)"
+    if "empty_render" in flags:
+        text += "; nothing was drawn"
+    return text

@@ -1,0 +1,182 @@
+"""GL side of the engine: headless EGL context, program build, drawing a case, read-back.
+
+Only worker processes import this module (the parent of a pool never touches GL). A
+:class:`Renderer` owns one context and creates only what the assignment and the linked program
+use: vertex buffers for active attributes, textures for active samplers, uniforms that exist.
+Frames are drawn into an RGBA32F target so NaN and Inf survive to the read-back.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from . import assets as assets_mod
+from . import scene
+from .assignment import Assignment, Case
+
+_STAGE_RE = re.compile(r"^(vertex_shader|fragment_shader|geometry_shader|tess_control_shader|tess_evaluation_shader)\s*$", re.M)
+
+
+class BuildError(Exception):
+    """A program failed to compile or link. ``stage`` is the shader stage named by the driver."""
+
+    def __init__(self, kind: str, log: str, stage: str | None):
+        super().__init__(log)
+        self.kind = kind  # "compile" or "link"
+        self.log = log
+        self.stage = stage
+
+
+@dataclass
+class Frame:
+    """One rendered case: float RGBA (top row first) and the object's coverage."""
+
+    rgba: np.ndarray  # (H, W, 4) float32, may hold NaN/Inf
+    coverage: np.ndarray  # (H, W) bool: a fragment was written (depth < 1)
+
+    @property
+    def nonfinite(self) -> np.ndarray:
+        return ~np.isfinite(self.rgba[..., :3]).all(axis=-1)
+
+    def to_8bit(self) -> np.ndarray:
+        """RGB uint8 as the course's window shows it: clamp to [0, 1], round; NaN shows black."""
+        rgb = np.nan_to_num(self.rgba[..., :3], nan=0.0, posinf=1.0, neginf=0.0)
+        return np.rint(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def create_context() -> moderngl.Context:
+    """A headless EGL context (Mesa llvmpipe on CPU hosts, the vendor's EGL on GPU hosts)."""
+    return moderngl.create_context(standalone=True, backend="egl", require=410)
+
+
+class Renderer:
+    """Draws an assignment's cases with one warm context."""
+
+    def __init__(self, assignment: Assignment, asset_set: assets_mod.AssetSet,
+                 size: tuple[int, int] | None = None, samples: int = 0,
+                 ctx: moderngl.Context | None = None):
+        self.assignment = assignment
+        self.spec = assignment.spec
+        self.asset_set = asset_set
+        self.size = tuple(size or self.spec.render.size)
+        self.samples = samples
+        self.ctx = ctx or create_context()
+        self.mesh = scene.build_mesh(self.spec.mesh)
+        self._buffers: dict[str, moderngl.Buffer] = {}
+        self._textures: dict[tuple[str, str | None], moderngl.Texture] = {}
+        self._index = self.ctx.buffer(self.mesh.indices.tobytes())
+        self._fbo, self._resolve = self._framebuffers()
+
+    @property
+    def renderer_string(self) -> str:
+        info = self.ctx.info
+        return f"{info['GL_RENDERER']} | {info['GL_VERSION']}"
+
+    # --- resources, created on first use -------------------------------------------------------
+
+    def _framebuffers(self):
+        color = self.ctx.renderbuffer(self.size, 4, dtype="f4", samples=self.samples)
+        depth = self.ctx.depth_renderbuffer(self.size, samples=self.samples)
+        fbo = self.ctx.framebuffer([color], depth)
+        self._attachments = [color, depth]
+        resolve = None
+        if self.samples:
+            rcolor = self.ctx.renderbuffer(self.size, 4, dtype="f4")
+            rdepth = self.ctx.depth_renderbuffer(self.size)
+            resolve = self.ctx.framebuffer([rcolor], rdepth)
+            self._attachments += [rcolor, rdepth]
+        return fbo, resolve
+
+    def _buffer(self, semantic: str) -> moderngl.Buffer:
+        if semantic not in self._buffers:
+            self._buffers[semantic] = self.ctx.buffer(self.mesh.attribute(semantic).tobytes())
+        return self._buffers[semantic]
+
+    def _texture(self, sampler: str, case: Case) -> moderngl.Texture:
+        tex = self.assignment.texture(sampler)
+        override = case.textures.get(sampler)
+        key = (sampler, override.model_dump_json() if override else None)
+        if key not in self._textures:
+            pixels = assets_mod.texture_pixels(self.asset_set, tex, override)
+            h, w = pixels.shape[:2]
+            gl_tex = self.ctx.texture((w, h), 4, np.ascontiguousarray(pixels).tobytes())
+            filt = moderngl.LINEAR if tex.filter == "linear" else moderngl.NEAREST
+            gl_tex.filter = (filt, filt)
+            gl_tex.repeat_x = gl_tex.repeat_y = tex.wrap != "clamp_to_edge"
+            self._textures[key] = gl_tex
+        return self._textures[key]
+
+    # --- programs ----------------------------------------------------------------------------
+
+    def build(self, fragment_source: str, vertex_source: str) -> moderngl.Program:
+        """Compile and link; raise :class:`BuildError` with the driver's log on failure."""
+        try:
+            return self.ctx.program(vertex_shader=vertex_source, fragment_shader=fragment_source,
+                                    fragment_outputs={self.spec.render.fragment_output: 0})
+        except moderngl.Error as exc:
+            log = str(exc)
+            kind = "link" if "Linker" in log or "link" in log.split("\n", 1)[0].lower() else "compile"
+            stage = _STAGE_RE.search(log)
+            return_stage = stage.group(1).replace("_shader", "") if stage else None
+            raise BuildError(kind, log, return_stage) from None
+
+    def draw(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0) -> Frame:
+        """Draw one case with ``program`` and read it back."""
+        ctx = self.ctx
+        members = set(program)
+        mats = scene.matrices(self.spec, case.t, self.size, jitter_rad)
+        for name, semantic in self.spec.uniforms.items():
+            if name in members:
+                program[name].write(scene.gl_bytes(mats[semantic]))
+        bound = []
+        for tex in self.spec.textures:
+            if tex.sampler in members:
+                program[tex.sampler].value = tex.unit
+                self._texture(tex.sampler, case).use(location=tex.unit)
+                bound.append(tex.sampler)
+        content = [(self._buffer(sem), "3f" if sem != "texcoord" else "2f", name)
+                   for name, sem in self.spec.mesh.attributes.items() if name in members]
+        vao = ctx.vertex_array(program, content, self._index, index_element_size=4)
+        try:
+            self._fbo.use()
+            rs = self.spec.render
+            ctx.viewport = (0, 0, *self.size)
+            ctx.clear(*rs.clear_color, depth=1.0)
+            flags = moderngl.DEPTH_TEST if rs.depth_test else 0
+            if rs.cull_face != "none":
+                flags |= moderngl.CULL_FACE
+                ctx.cull_face = rs.cull_face
+            ctx.front_face = "ccw"
+            ctx.enable_only(flags)
+            vao.render(moderngl.TRIANGLES)
+            source = self._fbo
+            if self._resolve is not None:
+                ctx.copy_framebuffer(self._resolve, self._fbo)
+                source = self._resolve
+            w, h = self.size
+            rgba = np.frombuffer(source.read(components=4, dtype="f4"), dtype=np.float32).reshape(h, w, 4)
+            depth = np.frombuffer(source.read(attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
+        finally:
+            vao.release()
+        return Frame(np.ascontiguousarray(rgba[::-1]), np.ascontiguousarray(depth[::-1] < 1.0))
+
+    def release(self) -> None:
+        for obj in (*self._buffers.values(), *self._textures.values(), self._index):
+            obj.release()
+        self._fbo.release()
+        if self._resolve is not None:
+            self._resolve.release()
+        for obj in self._attachments:
+            obj.release()
+        self._buffers.clear()
+        self._textures.clear()
+
+
+def mesa_env_defaults() -> None:
+    """Pin llvmpipe settings that are not already chosen by the caller."""
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")

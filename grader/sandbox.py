@@ -1,0 +1,265 @@
+"""Untrusted work in spawned worker processes: limits, timeouts, crash recovery, warm state.
+
+Each worker is a ``spawn``-started process that creates its EGL context once, renders the
+assignment's references once, and then grades submissions sent over a pipe. The parent never
+imports moderngl. A submission that exceeds the wall-clock limit gets ``timeout`` and its worker
+is killed and replaced; a worker that dies gets ``crashed`` and is replaced; workers retire after
+``max_tasks`` submissions so nothing a driver leaks can accumulate.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import multiprocessing as mp
+import os
+import queue
+import threading
+import time
+import traceback
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator
+
+from . import intake
+from .result import Result, Status
+
+_CTX = mp.get_context("spawn")
+
+
+@dataclass(frozen=True)
+class PoolConfig:
+    assignment: str = "ggsample09"
+    assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
+    workers: int = 0  # 0: one per core
+    timeout_s: float = 10.0  # wall clock per submission, from when the worker receives it
+    startup_timeout_s: float = 120.0
+    memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
+    max_tasks: int = 500  # recycle a worker after this many submissions
+    max_bytes: int = intake.DEFAULT_MAX_BYTES
+    size: tuple[int, int] | None = None
+    samples: int = 0
+    lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: Mesa's default
+
+    def worker_count(self) -> int:
+        return self.workers or os.cpu_count() or 1
+
+
+@dataclass
+class Task:
+    kind: str  # "grade" or "render"
+    source: intake.Source
+    sha256: str
+    images: bool = False
+    flip: bool = False
+    t: float = 0.0  # for "render"
+
+
+@dataclass
+class Outcome:
+    """What came back for one task: a result and, when asked for, PNG bytes."""
+
+    result: Result
+    images: dict[str, dict[str, bytes]] = field(default_factory=dict)
+    png: bytes | None = None
+
+
+# --- the worker process --------------------------------------------------------------------
+
+
+def _limit_memory(mb: int) -> None:
+    try:
+        import resource
+
+        limit = mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    except (ImportError, ValueError, OSError):
+        pass
+
+
+def _worker_main(conn, config: PoolConfig) -> None:
+    if config.lp_threads is not None:
+        os.environ["LP_NUM_THREADS"] = str(config.lp_threads)
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    _limit_memory(config.memory_mb)
+    try:
+        from . import assets, assignment, grading
+
+        spec = assignment.load(config.assignment)
+        grader = grading.Grader(spec, assets.resolve(config.assets), size=config.size, samples=config.samples)
+        conn.send(("ready", grader.renderer.renderer_string))
+    except Exception as exc:  # report start-up failure to the parent instead of dying silently
+        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        return
+    done = 0
+    while done < config.max_tasks:
+        try:
+            task: Task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            break
+        try:
+            if task.kind == "render":
+                graded = grader.render_student(task.source, task.t, task.sha256)
+                conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
+            else:
+                graded = grader.grade(task.source, grading.Options(images=task.images, flip=task.flip), task.sha256)
+                conn.send(("ok", graded.result.model_dump(mode="json"), graded.images))
+        except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
+            conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
+        done += 1
+    grader.close()
+    conn.send(("retired", done))
+
+
+class _Worker:
+    def __init__(self, config: PoolConfig):
+        self.config = config
+        self.conn, child = _CTX.Pipe()
+        self.proc = _CTX.Process(target=_worker_main, args=(child, config), daemon=True)
+        self.proc.start()
+        child.close()
+        self.tasks = 0
+        self.renderer = ""
+        if not self.conn.poll(config.startup_timeout_s):
+            self.kill()
+            raise RuntimeError("grading worker did not start in time")
+        try:
+            msg = self.conn.recv()
+        except EOFError:
+            raise RuntimeError(f"grading worker died while starting (exit code {self.proc.exitcode})") from None
+        if msg[0] != "ready":
+            self.kill()
+            raise RuntimeError(f"grading worker failed to start: {msg[1]}")
+        self.renderer = msg[1]
+
+    def alive(self) -> bool:
+        return self.proc.is_alive() and self.tasks < self.config.max_tasks
+
+    def kill(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(5)
+        self.conn.close()
+
+    def run(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
+        """("ok", result, extra) or ("timeout"|"crashed"|"error", message, None)."""
+        self.tasks += 1
+        try:
+            self.conn.send(task)
+            if not self.conn.poll(timeout_s):
+                self.kill()
+                return "timeout", f"grading took longer than {timeout_s:g} s (an endless or very long loop?)", None
+            msg = self.conn.recv()
+        except (EOFError, OSError, BrokenPipeError):
+            self.proc.join(2)
+            code = self.proc.exitcode
+            why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+            self.kill()
+            return "crashed", f"the shader compiler or driver crashed ({why})", None
+        if msg[0] == "retired":  # should not happen: we count tasks, but stay safe
+            return "crashed", "worker retired unexpectedly", None
+        return msg  # type: ignore[return-value]
+
+
+class WorkerPool:
+    """A fixed number of warm workers; thread-safe :meth:`grade` and streaming :meth:`grade_many`."""
+
+    def __init__(self, config: PoolConfig | None = None):
+        self.config = config or PoolConfig()
+        self._idle: queue.Queue[_Worker | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._closed = False
+        n = self.config.worker_count()
+        with ThreadPoolExecutor(n) as ex:
+            for w in ex.map(lambda _: _Worker(self.config), range(n)):
+                self._idle.put(w)
+        self.size = n
+        self.renderer = ""
+
+    # --- public API ----------------------------------------------------------------------------
+
+    def grade(self, data: bytes, *, images: bool = False, flip: bool = False) -> Outcome:
+        """Grade one submission's bytes. Always returns a verdict; never raises for bad input."""
+        start = time.perf_counter()
+        sha = hashlib.sha256(data).hexdigest()
+        try:
+            src = intake.decode(data, self.config.max_bytes)
+        except intake.Rejected as why:
+            return Outcome(self._verdict(Status.rejected, str(why), sha, start))
+        return self._run(Task("grade", src, sha, images=images, flip=flip), start)
+
+    def render(self, data: bytes, t: float) -> Outcome:
+        """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""
+        start = time.perf_counter()
+        sha = hashlib.sha256(data).hexdigest()
+        try:
+            src = intake.decode(data, self.config.max_bytes)
+        except intake.Rejected as why:
+            return Outcome(self._verdict(Status.rejected, str(why), sha, start))
+        return self._run(Task("render", src, sha, t=t), start)
+
+    def grade_many(self, items: Iterable[tuple[object, bytes]], *, images: bool = False) -> Iterator[tuple[object, Outcome]]:
+        """Grade ``(key, bytes)`` pairs on all workers, yielding ``(key, outcome)`` as each finishes."""
+        with ThreadPoolExecutor(self.size) as ex:
+            futures = {ex.submit(self.grade, data, images=images): key for key, data in items}
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result()
+
+    def close(self) -> None:
+        self._closed = True
+        while True:
+            try:
+                w = self._idle.get_nowait()
+            except queue.Empty:
+                break
+            if w is not None:
+                try:
+                    w.conn.send(None)
+                    w.proc.join(2)
+                except (OSError, BrokenPipeError):
+                    pass
+                w.kill()
+
+    def __enter__(self) -> "WorkerPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- internals ---------------------------------------------------------------------------
+
+    def _verdict(self, status: Status, message: str, sha: str, start: float) -> Result:
+        from .assignment import load
+
+        spec = load(self.config.assignment).spec
+        return Result(assignment=spec.assignment.name, status=status, max_score=spec.assignment.max_score,
+                      message=message, assets=self._asset_kind(), source_sha256=sha, renderer=self.renderer,
+                      elapsed_s=round(time.perf_counter() - start, 4))
+
+    def _asset_kind(self) -> str:
+        from .assets import resolve
+
+        return resolve(self.config.assets).kind
+
+    def _run(self, task: Task, start: float) -> Outcome:
+        worker = self._idle.get()
+        try:
+            if worker is None:  # a slot whose worker died earlier: start its replacement now
+                worker = _Worker(self.config)
+            kind, payload, extra = worker.run(task, self.config.timeout_s)
+        finally:
+            if worker is not None and not worker.alive():
+                worker.kill()
+                worker = None
+            self._idle.put(worker)
+        if kind == "ok":
+            result = Result.model_validate(payload)
+            result.elapsed_s = round(time.perf_counter() - start, 4)
+            if task.kind == "render":
+                return Outcome(result, png=extra)  # type: ignore[arg-type]
+            return Outcome(result, images=extra or {})  # type: ignore[arg-type]
+        if kind == "error":  # a bug in the grader, not the student's fault: say so plainly
+            return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start))
+        status = Status.timeout if kind == "timeout" else Status.crashed
+        return Outcome(self._verdict(status, str(payload), task.sha256, start))
