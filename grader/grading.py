@@ -156,7 +156,9 @@ class Grader:
             except BuildError as err:
                 for prog in programs.values():
                     prog.release()
-                diags = intake.parse_log(err.log, src.line_offset if err.stage in (None, "fragment") else 0)
+                student_stage = err.stage in (None, "fragment")
+                diags = intake.parse_log(err.log, src.line_offset if student_stage else 0,
+                                         src.text if student_stage else None)
                 status = Status.link_error if err.kind == "link" else Status.compile_error
                 return None, finish(status=status, diagnostics=[_diag(d) for d in diags],
                                     message=str(diags[0]) if diags else "the shader did not build")

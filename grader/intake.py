@@ -160,8 +160,12 @@ _LINELESS = re.compile(r"^\s*(?P<sev>error|warning)\s*:\s*(?P<msg>.*)$", re.I)
 _NOISE = re.compile(r"^\s*(GLSL (Compiler|Linker) failed|=+|(vertex|fragment|geometry|tess_\w+)_shader)\s*$", re.I)
 
 
-def parse_log(log: str, line_offset: int = 0) -> list[Diagnostic]:
-    """Diagnostics from a Mesa, NVIDIA or AMD info log, on the student's line numbers."""
+def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[Diagnostic]:
+    """Diagnostics from a Mesa, NVIDIA or AMD info log, on the student's line numbers.
+
+    With the student's ``text``, a syntax error that a missing ``;`` causes is moved from the
+    next token (where compilers report it) to the line that lacks the semicolon.
+    """
     out: list[Diagnostic] = []
     seen = set()
     for raw in log.splitlines():
@@ -179,6 +183,8 @@ def parse_log(log: str, line_offset: int = 0) -> list[Diagnostic]:
                 diag = Diagnostic(None, m.group("sev").lower(), _tidy(m.group("msg")))
         if diag is None:
             continue
+        if text is not None:
+            diag = _missing_semicolon(diag, text)
         key = (diag.line, diag.message)
         if key not in seen:
             seen.add(key)
@@ -187,6 +193,18 @@ def parse_log(log: str, line_offset: int = 0) -> list[Diagnostic]:
         lines = [ln for ln in log.splitlines() if ln.strip() and not _NOISE.match(ln)]
         out.append(Diagnostic(None, "error", _tidy(" ".join(lines)[:500] or "the driver rejected the shader")))
     return out
+
+
+def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
+    if diag.line is None or "syntax error" not in diag.message or "';'" not in diag.message:
+        return diag
+    lines = strip_comments(text).split("\n")
+    k = diag.line - 2  # index of the previous line
+    while k >= 0 and not lines[k].strip():
+        k -= 1
+    if k < 0 or lines[k].rstrip().endswith((";", "{", "}")) or lines[k].lstrip().startswith("#"):
+        return diag
+    return Diagnostic(k + 1, diag.severity, f"missing ';' at the end of this line? (compiler: {diag.message})")
 
 
 def _tidy(msg: str) -> str:

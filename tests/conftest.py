@@ -1,0 +1,61 @@
+"""Shared fixtures. Everything renders for real through EGL (llvmpipe on CPU machines)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from grader import assignment
+from grader.sandbox import PoolConfig, WorkerPool
+
+ROOT = Path(__file__).resolve().parent.parent
+SHADERS = ROOT / "reference_shaders" / "ggsample09"
+
+
+def course_assets() -> Path | None:
+    """The course textures: $GRADER_TEST_ASSETS, else ../shared/ggsample09 beside the checkout."""
+    for cand in (os.environ.get("GRADER_TEST_ASSETS"), ROOT.parent / "shared" / "ggsample09"):
+        if cand and (Path(cand) / "color.tga").is_file():
+            return Path(cand).resolve()
+    return None
+
+
+requires_course = pytest.mark.skipif(course_assets() is None, reason="course assets not available")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _isolated_cache(tmp_path_factory):
+    os.environ["GRADER_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    os.environ.pop("GRADER_ASSETS", None)
+
+
+@pytest.fixture(scope="session")
+def spec():
+    return assignment.load("ggsample09")
+
+
+@pytest.fixture(scope="session")
+def pool():
+    with WorkerPool(PoolConfig(workers=2, timeout_s=5.0)) as p:
+        yield p
+
+
+@pytest.fixture(scope="session")
+def course_pool():
+    folder = course_assets()
+    if folder is None:
+        pytest.skip("course assets not available")
+    with WorkerPool(PoolConfig(assets=str(folder), workers=2, timeout_s=5.0)) as p:
+        yield p
+
+
+def shader(name: str) -> bytes:
+    return (SHADERS / name).read_bytes()
+
+
+def variant(old: str, new: str, base: str = "reference.frag") -> bytes:
+    text = (SHADERS / base).read_text()
+    assert old in text, old
+    return text.replace(old, new, 1).encode()

@@ -1,0 +1,129 @@
+"""End-to-end grading through real worker processes and real EGL renders."""
+
+import pytest
+
+from grader import assignment, calibrate
+from grader.result import Status
+
+from .conftest import requires_course, shader, variant
+
+
+def test_reference_scores_max_and_starter_at_most_5_percent(pool):
+    ref = pool.grade(shader("reference.frag")).result
+    assert ref.status == Status.graded and ref.score == ref.max_score
+    assert all(c.identical for c in ref.cases)
+    starter = pool.grade(shader("starter.frag")).result
+    assert starter.status == Status.graded
+    assert starter.score <= 0.05 * starter.max_score
+    assert ref.assets == "builtin"
+    assert len([c for c in ref.cases if not c.visible]) >= 2
+
+
+def _check_calibration(p):
+    report = calibrate.run(assignment.load("ggsample09"), p)
+    outside = [(r.file, r.result.status.value, r.result.score, (r.low, r.high)) for r in report.rows if not r.inside]
+    assert not outside, outside
+    assert report.gap is not None and report.gap >= report.margin, report.gap
+    assert len([r for r in report.rows if r.good]) >= 5 and len([r for r in report.rows if not r.good]) >= 5
+
+
+def test_calibration_bands_builtin(pool):
+    _check_calibration(pool)
+
+
+@requires_course
+def test_calibration_bands_course(course_pool):
+    _check_calibration(course_pool)
+    assert course_pool.grade(shader("reference.frag")).result.assets == "course"
+
+
+def test_nan_shader_is_flagged(pool):
+    # sqrt of a negative number is NaN: the left half of the texture turns into NaN pixels
+    r = pool.grade(variant("  fc = texture(color, tc)", "  fc = sqrt(tc.x - 0.5) * texture(color, tc)")).result
+    assert r.status == Status.graded
+    assert "nonfinite" in r.flags
+    assert sum(c.nonfinite_pixels for c in r.cases) > 1000
+    assert r.score < 50  # half the sphere is black where the course window shows NaN
+
+
+def test_infinite_loop_times_out_and_pool_recovers(pool):
+    # the loop's result feeds the output, so no compiler may remove it
+    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+    r = pool.grade(loop).result
+    assert r.status == Status.timeout
+    assert r.elapsed_s < pool.config.timeout_s + 3
+    assert pool.grade(shader("reference.frag")).result.score == 100
+
+
+def test_compiler_crash_gives_crashed_and_pool_recovers(pool):
+    bomb = "#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" for i in range(1, 40)).replace("A0 A0", "x x")
+    bomb += "out vec4 fc;\nvoid main(){ float x = 1.0; fc = vec4(A39); }\n"
+    r = pool.grade(bomb.encode()).result
+    assert r.status in (Status.crashed, Status.timeout)
+    assert pool.grade(shader("reference.frag")).result.score == 100
+
+
+def test_missing_semicolon_reports_the_students_line(pool):
+    src = b"\n\n" + variant("vec3 nl = normalize(l);", "vec3 nl = normalize(l)")
+    line = src.decode().split("\n").index("  vec3 nl = normalize(l)") + 1
+    r = pool.grade(src).result
+    assert r.status == Status.compile_error
+    assert r.diagnostics[0].line == line
+    assert r.score == 0
+
+
+def test_undeclared_identifier_line_with_bom_and_crlf(pool):
+    text = variant("vec3 nh = normalize(h);", "vec3 nh = normalize(nm);").decode()
+    line = text.split("\n").index("  vec3 nh = normalize(nm);") + 1
+    r = pool.grade(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode()).result
+    assert r.status == Status.compile_error
+    assert r.diagnostics[0].line == line and "'nm' undeclared" in r.diagnostics[0].message
+
+
+def test_renamed_input_is_a_link_error(pool):
+    r = pool.grade(variant("in vec3 l;", "in vec3 light;").replace(b"normalize(l)", b"normalize(light)")).result
+    assert r.status == Status.link_error
+    assert "'light'" in r.diagnostics[0].message and r.diagnostics[0].line is not None
+
+
+def test_discard_everything_scores_zero(pool):
+    r = pool.grade(variant("void main(void)\n{", "void main(void)\n{\n  discard;")).result
+    assert r.status == Status.graded and r.score == 0 and "empty_render" in r.flags
+
+
+def test_background_only_scores_zero(pool):
+    r = pool.grade(variant("  fc = texture(color, tc) * (iamb + idiff) + step(texture(normal, tc).w, 0.0) * ispec;",
+                           "  fc = vec4(1.0, 1.0, 1.0, 0.0);")).result
+    assert r.status == Status.graded and r.score == 0
+
+
+def test_shader_ignoring_inputs_still_renders(pool):
+    """`l` and `h` unused: nv becomes inactive in the linked program; binding must skip it."""
+    flat = b"#version 410 core\nin vec2 tc;\nuniform sampler2D color;\nout vec4 fc;\nvoid main(){ fc = texture(color, tc); }\n"
+    r = pool.grade(flat).result
+    assert r.status == Status.graded and r.cases and all(c.coverage > 0.99 for c in r.cases)
+    const = b"#version 410 core\nout vec4 fc;\nvoid main(){ fc = vec4(0.5); }\n"
+    assert pool.grade(const).result.status == Status.graded
+
+
+@pytest.mark.parametrize("data,why", [(bytes(range(256)) * 8, "binary"), (b"", "empty"), (b"// x\n" * 20000, "limit")])
+def test_bad_files_are_rejected(pool, data, why):
+    r = pool.grade(data).result
+    assert r.status == Status.rejected and why in r.message
+
+
+def test_hidden_cases_are_reduced_for_students(pool):
+    r = pool.grade(shader("calibration/bad/b03_no_spec_gating.frag")).result.for_student()
+    hidden = [c for c in r.cases if not c.visible]
+    assert hidden and all(c.ssim is None and c.relief is None for c in hidden)
+    assert all(c.ssim is not None for c in r.cases if c.visible)
+
+
+def test_images_for_visible_cases_only(pool):
+    out = pool.grade(shader("calibration/bad/b05_flipped_y.frag"), images=True, flip=True)
+    visible = {c.name for c in out.result.cases if c.visible}
+    assert set(out.images) == visible
+    for pngs in out.images.values():
+        assert set(pngs) == {"student", "reference", "diff"}
+        assert all(p.startswith(b"\x89PNG") for p in pngs.values())
+    assert all(c.flip is not None and c.flip > 0 for c in out.result.cases if c.visible)

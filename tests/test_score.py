@@ -1,0 +1,54 @@
+"""Metrics: the fast SSIM equals scikit-image's; edge cases stay finite."""
+
+import numpy as np
+import pytest
+from skimage.metrics import structural_similarity
+
+from grader import score
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_ssim_equals_skimage(seed):
+    rng = np.random.RandomState(seed)
+    a = rng.random_sample((97, 131, 3)).astype(np.float32)
+    b = np.clip(a + rng.normal(0, 0.1, a.shape), 0, 1).astype(np.float32)
+    ref_mean, ref_map = structural_similarity(a, b, channel_axis=-1, gaussian_weights=True, sigma=1.5,
+                                              use_sample_covariance=False, data_range=1.0, full=True)
+    ours = score.ssim_rgb_map(a, b, sigma=1.5)
+    assert np.abs(ours - ref_map.mean(axis=-1)).max() < 1e-6
+    assert abs(float(ours[5:-5, 5:-5].mean(dtype=np.float64)) - ref_mean) < 1e-6
+
+
+def test_identical_images_score_one():
+    a = np.random.RandomState(3).random_sample((40, 40, 3)).astype(np.float32)
+    m = score.ssim_rgb_map(a, a)
+    assert np.allclose(m, 1.0, atol=1e-6)
+
+
+def _metrics(student, ref, starter, s_cov, r_cov):
+    return score.case_metrics(student, ref, starter, s_cov, r_cov)
+
+
+def test_empty_footprint_scores_zero_and_finite():
+    z = np.zeros((32, 32, 3), np.float32)
+    none = np.zeros((32, 32), bool)
+    m = _metrics(z, z, z, none, none)
+    assert m.footprint_px == 0 and m.ssim == 0.0
+    starter = m
+    assert score.case_score(m, starter, 0.6) == 0.0
+
+
+def test_constant_images_are_finite():
+    one = np.ones((32, 32, 3), np.float32)
+    half = one * 0.5
+    cov = np.ones((32, 32), bool)
+    m = _metrics(half, one, one, cov, cov)
+    assert np.isfinite(m.ssim) and np.isfinite(m.ssim_low)
+    assert m.relief is None  # the reference does not differ from the starter: no progress measure
+    assert 0.0 <= score.case_score(m, m, 0.6) <= 1.0
+
+
+def test_points_mapping():
+    assert score.points([1.0, 1.0], zero_at=0.05, full_at=0.97, max_score=100) == 100
+    assert score.points([0.0], zero_at=0.05, full_at=0.97, max_score=100) == 0
+    assert 40 < score.points([0.5], zero_at=0.05, full_at=0.97, max_score=100) < 60
