@@ -23,6 +23,7 @@ from .render import BuildError, Frame, Renderer
 from .result import CaseResult, Diagnostic, Result, Status
 
 _ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py")
+_COVER_ALL = "#version 410 core\nout vec4 fc;\nvoid main() { fc = vec4(1.0); }\n"
 
 
 @dataclass
@@ -35,13 +36,12 @@ class Options:
 
 @dataclass
 class Reference:
+    """One case's reference side: where the object can be, and the prepared statistics."""
+
     case: Case
-    rgb: np.ndarray  # float32 (H, W, 3), 8-bit quantised
-    coverage: np.ndarray
-    nonfinite: np.ndarray
-    starter_rgb: np.ndarray
-    starter_coverage: np.ndarray
-    starter_metrics: score.CaseMetrics | None = None
+    region: tuple[slice, slice]  # the geometry's bounding box plus the filter margin
+    prepared: score.Prepared
+    full_reference8: np.ndarray  # full frame, for pictures
 
 
 @dataclass
@@ -99,29 +99,37 @@ class Grader:
             except (OSError, ValueError):
                 arrays = {}
         if not arrays:
-            for case in self.spec.cases:
-                for role, frag in (("ref", self.spec.shaders.reference), ("starter", self.spec.shaders.starter)):
-                    frame = self.render_source(self.assignment.read(frag), case)
-                    arrays[f"{case.name}/{role}/rgb"] = frame.to_8bit()
-                    arrays[f"{case.name}/{role}/cov"] = frame.coverage
-                    arrays[f"{case.name}/{role}/nonfinite"] = frame.nonfinite
+            arrays = self._render_references()
             if use_cache:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
                 np.savez_compressed(tmp, **arrays)
                 os.replace(tmp, path)
-        refs = []
         sc = self.spec.scoring
+        pad = int(3.5 * max(sc.ssim_sigma, sc.highpass_sigma) + 0.5) + 1
+        refs = []
         for case in self.spec.cases:
-            ref = Reference(case, _to_float(arrays[f"{case.name}/ref/rgb"]), arrays[f"{case.name}/ref/cov"],
-                            arrays[f"{case.name}/ref/nonfinite"], _to_float(arrays[f"{case.name}/starter/rgb"]),
-                            arrays[f"{case.name}/starter/cov"])
-            ref.starter_metrics = score.case_metrics(
-                ref.starter_rgb, ref.rgb, ref.starter_rgb, ref.starter_coverage, ref.coverage,
-                excluded=ref.nonfinite, sigma=sc.ssim_sigma, percentile=sc.ssim_percentile,
-                highpass_sigma=sc.highpass_sigma)
-            refs.append(ref)
+            a = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith(case.name + "/")}
+            shape = a["geometry"].shape
+            region = score.bbox(a["geometry"], pad, shape) or (slice(0, shape[0]), slice(0, shape[1]))
+            prep = score.prepare(a["ref/rgb"][region], a["starter/rgb"][region], a["ref/cov"][region],
+                                 a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
+                                 sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma)
+            refs.append(Reference(case, region, prep, a["ref/rgb"]))
         return refs
+
+    def _render_references(self) -> dict[str, np.ndarray]:
+        arrays = {}
+        for case in self.spec.cases:
+            # Every fragment a student can write lies inside the geometry the vertex shader
+            # rasterises; a fragment shader that writes everything marks it.
+            arrays[f"{case.name}/geometry"] = self.render_source(_COVER_ALL, case).coverage
+            for role, frag in (("ref", self.spec.shaders.reference), ("starter", self.spec.shaders.starter)):
+                frame = self.render_source(self.assignment.read(frag), case)
+                arrays[f"{case.name}/{role}/rgb"] = frame.to_8bit()
+                arrays[f"{case.name}/{role}/cov"] = frame.coverage
+                arrays[f"{case.name}/{role}/nonfinite"] = frame.nonfinite
+        return arrays
 
     def render_source(self, fragment: str, case: Case, jitter_rad: float = 0.0) -> Frame:
         """Render trusted source (references, instructors' ``grader render``)."""
@@ -197,14 +205,12 @@ class Grader:
         sc = self.spec.scoring
         cases, scores, flags, images = [], [], set(), {}
         for ref in self.references:
-            frame = self.renderer.draw(programs[self.vertex[ref.case.name]], ref.case)
-            nonfinite = frame.nonfinite & frame.coverage
+            frame = self.renderer.draw(programs[self.vertex[ref.case.name]], ref.case, region=ref.region)
+            n_nonfinite = int((frame.nonfinite & frame.coverage).sum())
             rgb8 = frame.to_8bit()
-            m = score.case_metrics(_to_float(rgb8), ref.rgb, ref.starter_rgb, frame.coverage, ref.coverage,
-                                   excluded=ref.nonfinite, sigma=sc.ssim_sigma, percentile=sc.ssim_percentile,
-                                   highpass_sigma=sc.highpass_sigma, with_flip=options.flip and sc.flip and ref.case.visible)
-            s = score.case_score(m, ref.starter_metrics, sc.relief_credit)
-            if int(nonfinite.sum()):
+            m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=options.flip and sc.flip and ref.case.visible)
+            s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit)
+            if n_nonfinite:
                 flags.add("nonfinite")
             if m.footprint_px == 0 or not frame.coverage.any():
                 flags.add("empty_render")
@@ -216,7 +222,7 @@ class Grader:
             cases.append(CaseResult(name=ref.case.name, visible=ref.case.visible, score=round(s, 4),
                                     ssim=round(m.ssim, 5), ssim_low=round(m.ssim_low, 5),
                                     relief=_r(m.relief), progress=_r(m.progress), flip=_r(m.flip),
-                                    nonfinite_pixels=int(nonfinite.sum()), coverage=round(m.coverage, 4),
+                                    nonfinite_pixels=n_nonfinite, coverage=round(m.coverage, 4),
                                     footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
             if options.images and ref.case.visible:
                 images[ref.case.name] = self._images(rgb8, ref)
@@ -227,13 +233,18 @@ class Grader:
         graded.images = images
         return graded
 
-    def _images(self, rgb8: np.ndarray, ref: Reference) -> dict[str, bytes]:
+    def _images(self, crop8: np.ndarray, ref: Reference) -> dict[str, bytes]:
+        """Full-frame student, reference and FLIP-difference PNGs (outside the geometry's box the
+        frame is the clear colour, whatever the shader does)."""
         import flip_evaluator
 
-        ref8 = np.rint(ref.rgb * 255).astype(np.uint8)
-        heat, _, _ = flip_evaluator.evaluate(ref.rgb, _to_float(rgb8), "LDR", applyMagma=True, computeMeanError=False)
-        heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(*rgb8.shape[:2], 3)
-        return {"student": png_bytes(rgb8), "reference": png_bytes(ref8), "diff": png_bytes(heat8)}
+        clear = np.rint(np.clip(self.spec.render.clear_color[:3], 0, 1) * 255).astype(np.uint8)
+        student = np.broadcast_to(clear, ref.full_reference8.shape).copy()
+        student[ref.region] = crop8
+        heat, _, _ = flip_evaluator.evaluate(_to_float(ref.full_reference8), _to_float(student), "LDR",
+                                             applyMagma=True, computeMeanError=False)
+        heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(student.shape)
+        return {"student": png_bytes(student), "reference": png_bytes(ref.full_reference8), "diff": png_bytes(heat8)}
 
     def close(self) -> None:
         self.renderer.release()

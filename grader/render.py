@@ -34,19 +34,23 @@ class BuildError(Exception):
 
 @dataclass
 class Frame:
-    """One rendered case: float RGBA (top row first) and the object's coverage."""
+    """One rendered case: float RGB (top row first) and the object's coverage."""
 
-    rgba: np.ndarray  # (H, W, 4) float32, may hold NaN/Inf
+    rgb: np.ndarray  # (H, W, 3) float32, may hold NaN/Inf
     coverage: np.ndarray  # (H, W) bool: a fragment was written (depth < 1)
 
     @property
     def nonfinite(self) -> np.ndarray:
-        return ~np.isfinite(self.rgba[..., :3]).all(axis=-1)
+        # a NaN or Inf in any channel makes the channel sum non-finite (Inf - Inf is NaN)
+        rgb = self.rgb
+        return ~np.isfinite(rgb[..., 0] + rgb[..., 1] + rgb[..., 2])
 
     def to_8bit(self) -> np.ndarray:
         """RGB uint8 as the course's window shows it: clamp to [0, 1], round; NaN shows black."""
-        rgb = np.nan_to_num(self.rgba[..., :3], nan=0.0, posinf=1.0, neginf=0.0)
-        return np.rint(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
+        rgb = np.clip(self.rgb, 0.0, 1.0)  # +Inf -> 1, -Inf -> 0; NaN stays NaN
+        if not np.isfinite(rgb.sum()):
+            rgb = np.where(np.isnan(rgb), np.float32(0.0), rgb)
+        return np.rint(rgb * np.float32(255.0)).astype(np.uint8)
 
 
 def create_context() -> moderngl.Context:
@@ -125,8 +129,10 @@ class Renderer:
             return_stage = stage.group(1).replace("_shader", "") if stage else None
             raise BuildError(kind, log, return_stage) from None
 
-    def draw(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0) -> Frame:
-        """Draw one case with ``program`` and read it back."""
+    def draw(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
+             region: tuple[slice, slice] | None = None) -> Frame:
+        """Draw one case with ``program`` and read it back (only ``region``, rows and columns
+        counted from the top-left, when given)."""
         ctx = self.ctx
         members = set(program)
         mats = scene.matrices(self.spec, case.t, self.size, jitter_rad)
@@ -158,12 +164,15 @@ class Renderer:
             if self._resolve is not None:
                 ctx.copy_framebuffer(self._resolve, self._fbo)
                 source = self._resolve
-            w, h = self.size
-            rgba = np.frombuffer(source.read(components=4, dtype="f4"), dtype=np.float32).reshape(h, w, 4)
-            depth = np.frombuffer(source.read(attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
+            width, height = self.size
+            rows, cols = region or (slice(0, height), slice(0, width))
+            h, w = rows.stop - rows.start, cols.stop - cols.start
+            viewport = (cols.start, height - rows.stop, w, h)
+            rgb = np.frombuffer(source.read(viewport, components=3, dtype="f4"), dtype=np.float32).reshape(h, w, 3)
+            depth = np.frombuffer(source.read(viewport, attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
         finally:
             vao.release()
-        return Frame(np.ascontiguousarray(rgba[::-1]), np.ascontiguousarray(depth[::-1] < 1.0))
+        return Frame(np.ascontiguousarray(rgb[::-1]), np.ascontiguousarray(depth[::-1] < 1.0))
 
     def release(self) -> None:
         for obj in (*self._buffers.values(), *self._textures.values(), self._index):

@@ -49,11 +49,6 @@ def ssim_map(im1: np.ndarray, im2: np.ndarray, *, sigma: float = 1.5, data_range
     return ((2 * ux * uy + c1) * (2 * vxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
 
 
-def ssim_rgb_map(im1: np.ndarray, im2: np.ndarray, *, sigma: float = 1.5) -> np.ndarray:
-    """Mean over the RGB channels of :func:`ssim_map` (skimage's ``channel_axis`` convention)."""
-    return np.mean([ssim_map(im1[..., c], im2[..., c], sigma=sigma) for c in range(im1.shape[-1])], axis=0)
-
-
 def bbox(mask: np.ndarray, pad: int, shape: tuple[int, int]) -> tuple[slice, slice] | None:
     """Bounding box of ``mask`` grown by ``pad`` pixels and clipped to ``shape``; None if empty."""
     rows = np.flatnonzero(mask.any(axis=1))
@@ -65,7 +60,8 @@ def bbox(mask: np.ndarray, pad: int, shape: tuple[int, int]) -> tuple[slice, sli
 
 
 def luminance(img: np.ndarray) -> np.ndarray:
-    return img @ _LUMA
+    """Rec. 709 luma of (gamma-encoded) RGB, float32."""
+    return img[..., 0] * _LUMA[0] + img[..., 1] * _LUMA[1] + img[..., 2] * _LUMA[2]
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float | None:
@@ -75,23 +71,6 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float | None:
     if den < 1e-12:
         return None
     return float((a * b).sum() / den)
-
-
-def relief_progress(student: np.ndarray, starter: np.ndarray, reference: np.ndarray, mask: np.ndarray,
-                    *, sigma: float = 2.0) -> tuple[float | None, float | None]:
-    """How far a render moved from the starter towards the reference, as two correlations.
-
-    ``signed``: Pearson correlation of (student - starter) with (reference - starter), luminance.
-    ``relief``: correlation of the magnitudes of the high-pass-filtered changes (change minus its
-    Gaussian blur with ``sigma`` pixels): is the reference's relief pattern there at all, even
-    lit wrongly? Both are None where the reference does not differ from the starter.
-    """
-    ds = luminance(student) - luminance(starter)
-    dr = luminance(reference) - luminance(starter)
-    k = gaussian_kernel(sigma)
-    hs = np.abs(ds - _blur(ds, k))
-    hr = np.abs(dr - _blur(dr, k))
-    return _corr(ds[mask], dr[mask]), _corr(hs[mask], hr[mask])
 
 
 def flip_map(reference: np.ndarray, test: np.ndarray) -> np.ndarray:
@@ -118,29 +97,104 @@ class CaseMetrics:
     excluded_px: int  # footprint pixels left out because the reference is non-finite there
 
 
+@dataclass
+class Prepared:
+    """Reference-side statistics of one case, computed once per worker and reused for every
+    submission: crops, Gaussian moments of the reference, the reference's relief change."""
+
+    reference: np.ndarray  # (h, w, 3) float32 crop, 8-bit quantised values
+    reference8: np.ndarray  # (h, w, 3) uint8 crop, for the exact-match short cut
+    reference_lum: np.ndarray  # (h, w) float32 luma
+    reference_cov: np.ndarray  # (h, w) bool
+    excluded: np.ndarray  # (h, w) bool: reference non-finite
+    starter: np.ndarray
+    starter_lum: np.ndarray
+    mu_r: np.ndarray
+    var_r: np.ndarray
+    relief_r: np.ndarray  # |high-pass(luminance(reference - starter))|
+    signed_r: np.ndarray  # luminance(reference - starter)
+    kernel: np.ndarray
+    hp_kernel: np.ndarray
+    data_range: float
+    percentile: float
+    starter_metrics: CaseMetrics | None = None
+
+
+def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndarray, starter_cov: np.ndarray,
+            excluded: np.ndarray | None = None, *, sigma: float = 1.5, percentile: float = 5.0,
+            highpass_sigma: float = 2.0, data_range: float = 1.0) -> Prepared:
+    """Precompute the reference side of :func:`measure` for one case (crops already taken)."""
+    ref = reference8.astype(np.float32) / np.float32(255.0)
+    st = starter8.astype(np.float32) / np.float32(255.0)
+    k, hk = gaussian_kernel(sigma), gaussian_kernel(highpass_sigma)
+    ref_lum = luminance(ref)
+    mu_r = _blur(ref_lum, k)
+    var_r = _blur(ref_lum * ref_lum, k) - mu_r * mu_r
+    st_lum = luminance(st)
+    dr = ref_lum - st_lum
+    prep = Prepared(ref, np.ascontiguousarray(reference8), ref_lum, reference_cov,
+                    excluded if excluded is not None else np.zeros_like(reference_cov),
+                    st, st_lum, mu_r, var_r, np.abs(dr - _blur(dr, hk)), dr, k, hk, data_range, percentile)
+    prep.starter_metrics = measure(starter8, starter_cov, prep)
+    return prep
+
+
+def _ssim_against(prep: Prepared, s: np.ndarray) -> np.ndarray:
+    """SSIM map of luma ``s`` against the prepared reference (the maths of :func:`ssim_map`)."""
+    k = prep.kernel
+    r = prep.reference_lum
+    mu_s = _blur(s, k)
+    var_s = _blur(s * s, k) - mu_s * mu_s
+    cov = _blur(s * r, k) - mu_s * prep.mu_r
+    c1 = (K1 * prep.data_range) ** 2
+    c2 = (K2 * prep.data_range) ** 2
+    smap = ((2 * mu_s * prep.mu_r + c1) * (2 * cov + c2)) / ((mu_s * mu_s + prep.mu_r * prep.mu_r + c1) * (var_s + prep.var_r + c2))
+    return smap
+
+
+def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, with_flip: bool = False) -> CaseMetrics:
+    """All metrics of one case for an 8-bit student crop aligned with the prepared reference.
+
+    SSIM (mean and low percentile of the map, on Rec. 709 luma as Wang et al. grade grey-level
+    images) is taken over the footprint, the union
+    of both coverages less pixels where the reference is non-finite. Two progress measures say
+    how far the render moved from the starter towards the reference: ``progress`` is the Pearson
+    correlation of the luminance changes (student - starter vs reference - starter); ``relief``
+    correlates the magnitudes of their high-pass parts (change minus its Gaussian blur), which
+    asks whether the reference's relief pattern is there at all, even when it is lit wrongly.
+    Both are None where the reference does not differ from the starter.
+    """
+    footprint = (student_cov | prep.reference_cov) & ~prep.excluded
+    n_excluded = int((prep.excluded & (student_cov | prep.reference_cov)).sum())
+    n_ref = int(prep.reference_cov.sum())
+    coverage = float((student_cov & prep.reference_cov).sum() / n_ref) if n_ref else 0.0
+    n = int(footprint.sum())
+    if n == 0:
+        return CaseMetrics(0.0, 0.0, None, None, None, False, coverage, 0, n_excluded)
+    if np.array_equal(student8, prep.reference8) and np.array_equal(student_cov, prep.reference_cov):
+        return CaseMetrics(1.0, 1.0, 1.0, 1.0, 0.0 if with_flip else None, True, coverage, n, n_excluded)
+    s = student8.astype(np.float32) / np.float32(255.0)
+    s_lum = luminance(s)
+    smap = _ssim_against(prep, s_lum)[footprint]
+    ds = s_lum - prep.starter_lum
+    hs = np.abs(ds - _blur(ds, prep.hp_kernel))
+    relief = _corr(hs[footprint], prep.relief_r[footprint])
+    signed = _corr(ds[footprint], prep.signed_r[footprint])
+    flip = float(flip_map(prep.reference, s)[footprint].mean()) if with_flip else None
+    return CaseMetrics(float(smap.mean(dtype=np.float64)), float(np.percentile(smap, prep.percentile)),
+                       relief, signed, flip, False, coverage, n, n_excluded)
+
+
 def case_metrics(student: np.ndarray, reference: np.ndarray, starter: np.ndarray,
                  student_cov: np.ndarray, reference_cov: np.ndarray, *, excluded: np.ndarray | None = None,
                  sigma: float = 1.5, percentile: float = 5.0, highpass_sigma: float = 2.0,
                  with_flip: bool = False) -> CaseMetrics:
-    """All metrics of one case. Images are 8-bit-quantised renders converted to float [0, 1]."""
-    footprint = student_cov | reference_cov
-    if excluded is not None:
-        excluded = excluded & footprint
-        footprint = footprint & ~excluded
-    n_ref = int(reference_cov.sum())
-    coverage = float((student_cov & reference_cov).sum() / n_ref) if n_ref else 0.0
-    pad = int(3.5 * max(sigma, highpass_sigma) + 0.5)
-    box = bbox(footprint, pad, footprint.shape)
-    n_excluded = int(excluded.sum()) if excluded is not None else 0
-    if box is None:
-        return CaseMetrics(0.0, 0.0, None, None, None, False, coverage, 0, n_excluded)
-    s, r, st, m = student[box], reference[box], starter[box], footprint[box]
-    identical = bool(np.array_equal(s, r))
-    smap = ssim_rgb_map(s, r, sigma=sigma)[m]
-    signed, relief = relief_progress(s, st, r, m, sigma=highpass_sigma)
-    flip = float(flip_map(r, s)[m].mean()) if with_flip else None
-    return CaseMetrics(float(smap.mean(dtype=np.float64)), float(np.percentile(smap, percentile)),
-                       relief, signed, flip, identical, coverage, int(m.sum()), n_excluded)
+    """One-shot metrics on float [0, 1] images (prepares the reference, then :func:`measure`)."""
+    def q(img):
+        return np.rint(np.clip(img, 0, 1) * 255).astype(np.uint8)
+    prep = prepare(q(reference), q(starter), reference_cov, reference_cov, excluded, sigma=sigma,
+                   percentile=percentile, highpass_sigma=highpass_sigma)
+    return measure(q(student), student_cov, prep, with_flip=with_flip)
 
 
 def similarity(metrics: CaseMetrics, starter: CaseMetrics) -> float:

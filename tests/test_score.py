@@ -10,18 +10,36 @@ from grader import score
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_fast_ssim_equals_skimage(seed):
     rng = np.random.RandomState(seed)
-    a = rng.random_sample((97, 131, 3)).astype(np.float32)
+    a = rng.random_sample((97, 131)).astype(np.float32)
     b = np.clip(a + rng.normal(0, 0.1, a.shape), 0, 1).astype(np.float32)
-    ref_mean, ref_map = structural_similarity(a, b, channel_axis=-1, gaussian_weights=True, sigma=1.5,
+    ref_mean, ref_map = structural_similarity(a, b, gaussian_weights=True, sigma=1.5,
                                               use_sample_covariance=False, data_range=1.0, full=True)
-    ours = score.ssim_rgb_map(a, b, sigma=1.5)
-    assert np.abs(ours - ref_map.mean(axis=-1)).max() < 1e-6
+    ours = score.ssim_map(a, b, sigma=1.5)
+    # the mean SSIM (what structural_similarity returns) agrees to 1e-6; single pixels of this
+    # pure-noise input differ by float32 rounding of the variances (a few 1e-6)
     assert abs(float(ours[5:-5, 5:-5].mean(dtype=np.float64)) - ref_mean) < 1e-6
+    assert np.abs(ours - ref_map).max() < 1e-5
+
+
+def test_prepared_ssim_equals_skimage_on_a_render_crop():
+    """The grading path (reference statistics reused) gives skimage's map on the same crop."""
+    rng = np.random.RandomState(7)
+    ref8 = (rng.random_sample((60, 80, 3)) * 255).astype(np.uint8)
+    stu8 = np.clip(ref8.astype(int) + rng.randint(-20, 21, ref8.shape), 0, 255).astype(np.uint8)
+    cov = np.ones((60, 80), bool)
+    prep = score.prepare(ref8, ref8, cov, cov)
+    s = score.luminance(stu8.astype(np.float32) / 255)
+    r = score.luminance(ref8.astype(np.float32) / 255)
+    _, ref_map = structural_similarity(r, s, gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
+                                       data_range=1.0, full=True)
+    ours = score._ssim_against(prep, s)
+    assert abs(float(ours[5:-5, 5:-5].mean(dtype=np.float64)) - float(ref_map[5:-5, 5:-5].mean(dtype=np.float64))) < 1e-6
+    assert np.abs(ours - ref_map).max() < 1e-5
 
 
 def test_identical_images_score_one():
     a = np.random.RandomState(3).random_sample((40, 40, 3)).astype(np.float32)
-    m = score.ssim_rgb_map(a, a)
+    m = score.ssim_map(a[..., 0], a[..., 0])
     assert np.allclose(m, 1.0, atol=1e-6)
 
 
