@@ -20,6 +20,9 @@ run: $(BIN)/grader
 test: $(BIN)/grader
 	GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 
+bench: $(BIN)/grader
+	$(BIN)/grader bench
+
 calibrate: $(BIN)/grader
 	$(BIN)/grader calibrate --check
 	$(if $(ASSETS),$(BIN)/grader calibrate --check --assets $(ASSETS))

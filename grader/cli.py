@@ -128,6 +128,18 @@ def calibrate(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None
         raise typer.Exit(1)
 
 
+@app.command()
+def bench(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+          quick: Annotated[bool, typer.Option("--quick", help="fewer repetitions")] = False) -> None:
+    """Measure cold vs warm latency, throughput, fast SSIM, and a hostile mix (prints a table)."""
+    from . import bench as bench_mod
+
+    n = dict(n_latency=20, n_throughput=40, n_cold=2) if quick else {}
+    out = bench_mod.run(assignment, assets, echo=console.print, **n)
+    if out["mix_wrong"]:
+        raise typer.Exit(1)
+
+
 @app.command("assignments")
 def list_assignments() -> None:
     """List installed assignments."""

@@ -204,8 +204,13 @@ class Grader:
     def _score(self, programs, options: Options, finish) -> Graded:
         sc = self.spec.scoring
         cases, scores, flags, images = [], [], set(), {}
-        for ref in self.references:
-            frame = self.renderer.draw(programs[self.vertex[ref.case.name]], ref.case, region=ref.region)
+        refs = self.references
+        submit = lambda ref: self.renderer.submit(programs[self.vertex[ref.case.name]], ref.case, region=ref.region)  # noqa: E731
+        pending = submit(refs[0])
+        for i, ref in enumerate(refs):
+            frame = self.renderer.collect(pending)
+            if i + 1 < len(refs):  # the driver renders the next case while this one is scored
+                pending = submit(refs[i + 1])
             n_nonfinite = int((frame.nonfinite & frame.coverage).sum())
             rgb8 = frame.to_8bit()
             m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=options.flip and sc.flip and ref.case.visible)

@@ -11,6 +11,7 @@ DEFAULT_MAX_BYTES = 64 * 1024
 MAX_NESTING = 200  # parenthesis depth; Mesa's recursive-descent compiler overflows its stack far above
 MAX_STATEMENT = 16 * 1024  # characters in one statement; chained expressions of ~40 KB crash Mesa
 MAX_MACROS = 2000
+MAX_MACRO_TOKENS = 100_000  # estimated tokens one macro expands to; nested doubling crashes Mesa's preprocessor
 
 
 class Rejected(Exception):
@@ -43,8 +44,12 @@ class Source:
 _CONTROL = set(range(0, 32)) - {9, 10, 12, 13}
 
 
-def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES) -> Source:
-    """Turn uploaded bytes into a :class:`Source`, or raise :class:`Rejected` with a reason."""
+def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = True) -> Source:
+    """Turn uploaded bytes into a :class:`Source`, or raise :class:`Rejected` with a reason.
+
+    ``precheck`` runs the cheap complexity checks that keep compiler-crashing input (deep
+    nesting, huge statements, exponential macros) away from the driver.
+    """
     if len(data) > max_bytes:
         raise Rejected(f"file is {len(data):,} bytes; the limit is {max_bytes:,} bytes")
     notes: list[str] = []
@@ -68,7 +73,8 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES) -> Source:
     stripped = ascii_text.lstrip()
     offset = ascii_text[: len(ascii_text) - len(stripped)].count("\n")
     src = Source(text, stripped.rstrip() + "\n", offset, encoding, notes)
-    _complexity(src)
+    if precheck:
+        _complexity(src)
     return src
 
 
@@ -96,9 +102,15 @@ def _complexity(src: Source) -> None:
     longest = max((len(s) for s in code.split(";")), default=0)
     if longest > MAX_STATEMENT:
         raise Rejected(f"one statement is {longest:,} characters long; the grader accepts at most {MAX_STATEMENT:,}")
-    macros = len(re.findall(r"^\s*#\s*define\b", code, re.M))
-    if macros > MAX_MACROS:
-        raise Rejected(f"{macros} macro definitions; the grader accepts at most {MAX_MACROS}")
+    defines = re.findall(r"^[ \t]*#[ \t]*define[ \t]+(\w+)(?:\([^)]*\))?(.*)$", code, re.M)
+    if len(defines) > MAX_MACROS:
+        raise Rejected(f"{len(defines)} macro definitions; the grader accepts at most {MAX_MACROS}")
+    size: dict[str, int] = {}
+    for name, body in defines:
+        tokens = re.findall(r"\w+|\S", body)
+        size[name] = sum(size.get(t, 1) for t in tokens) or 1
+        if size[name] > MAX_MACRO_TOKENS:
+            raise Rejected(f"macro '{name}' expands to more than {MAX_MACRO_TOKENS:,} tokens")
 
 
 def strip_comments(text: str) -> str:

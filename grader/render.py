@@ -8,7 +8,7 @@ Frames are drawn into an RGBA32F target so NaN and Inf survive to the read-back.
 
 from __future__ import annotations
 
-import os
+import ctypes
 import re
 from dataclasses import dataclass
 
@@ -133,6 +133,12 @@ class Renderer:
              region: tuple[slice, slice] | None = None) -> Frame:
         """Draw one case with ``program`` and read it back (only ``region``, rows and columns
         counted from the top-left, when given)."""
+        return self.collect(self.submit(program, case, jitter_rad, region))
+
+    def submit(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
+               region: tuple[slice, slice] | None = None) -> "_Pending":
+        """Queue one case's draw and flush, so the driver renders while the caller works;
+        :meth:`collect` reads it back. One pending draw at a time."""
         ctx = self.ctx
         members = set(program)
         mats = scene.matrices(self.spec, case.t, self.size, jitter_rad)
@@ -148,10 +154,14 @@ class Renderer:
         content = [(self._buffer(sem), "3f" if sem != "texcoord" else "2f", name)
                    for name, sem in self.spec.mesh.attributes.items() if name in members]
         vao = ctx.vertex_array(program, content, self._index, index_element_size=4)
+        width, height = self.size
+        rows, cols = region or (slice(0, height), slice(0, width))
+        viewport = (int(cols.start), int(height - rows.stop), int(cols.stop - cols.start), int(rows.stop - rows.start))
         try:
             self._fbo.use()
             rs = self.spec.render
             ctx.viewport = (0, 0, *self.size)
+            ctx.scissor = viewport  # nothing outside the region is read: neither clear nor shade it
             ctx.clear(*rs.clear_color, depth=1.0)
             flags = moderngl.DEPTH_TEST if rs.depth_test else 0
             if rs.cull_face != "none":
@@ -160,18 +170,19 @@ class Renderer:
             ctx.front_face = "ccw"
             ctx.enable_only(flags)
             vao.render(moderngl.TRIANGLES)
-            source = self._fbo
+            ctx.scissor = None
             if self._resolve is not None:
                 ctx.copy_framebuffer(self._resolve, self._fbo)
-                source = self._resolve
-            width, height = self.size
-            rows, cols = region or (slice(0, height), slice(0, width))
-            h, w = rows.stop - rows.start, cols.stop - cols.start
-            viewport = (cols.start, height - rows.stop, w, h)
-            rgb = np.frombuffer(source.read(viewport, components=3, dtype="f4"), dtype=np.float32).reshape(h, w, 3)
-            depth = np.frombuffer(source.read(viewport, attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
+            _gl_flush()
         finally:
             vao.release()
+        return _Pending(viewport)
+
+    def collect(self, pending: "_Pending") -> Frame:
+        source = self._resolve if self._resolve is not None else self._fbo
+        x, y, w, h = pending.viewport
+        rgb = np.frombuffer(source.read(pending.viewport, components=3, dtype="f4"), dtype=np.float32).reshape(h, w, 3)
+        depth = np.frombuffer(source.read(pending.viewport, attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
         return Frame(np.ascontiguousarray(rgb[::-1]), np.ascontiguousarray(depth[::-1] < 1.0))
 
     def release(self) -> None:
@@ -186,6 +197,24 @@ class Renderer:
         self._textures.clear()
 
 
-def mesa_env_defaults() -> None:
-    """Pin llvmpipe settings that are not already chosen by the caller."""
-    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+@dataclass(frozen=True)
+class _Pending:
+    viewport: tuple[int, int, int, int]
+
+
+_FLUSH = None
+
+
+def _gl_flush() -> None:
+    """glFlush (moderngl has no binding): hands queued work to the driver's threads now."""
+    global _FLUSH
+    if _FLUSH is None:
+        try:
+            egl = ctypes.CDLL("libEGL.so.1")
+            egl.eglGetProcAddress.restype = ctypes.c_void_p
+            egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+            addr = egl.eglGetProcAddress(b"glFlush")
+            _FLUSH = ctypes.CFUNCTYPE(None)(addr) if addr else (lambda: None)
+        except OSError:
+            _FLUSH = lambda: None  # noqa: E731 - no EGL library: reads still synchronise
+    _FLUSH()

@@ -36,9 +36,10 @@ class PoolConfig:
     memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
     max_tasks: int = 500  # recycle a worker after this many submissions
     max_bytes: int = intake.DEFAULT_MAX_BYTES
+    precheck: bool = True  # complexity pre-check before the driver sees the text
     size: tuple[int, int] | None = None
     samples: int = 0
-    lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: Mesa's default
+    lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: 1 when several workers share the cores
 
     def worker_count(self) -> int:
         return self.workers or os.cpu_count() or 1
@@ -77,8 +78,9 @@ def _limit_memory(mb: int) -> None:
 
 
 def _worker_main(conn, config: PoolConfig) -> None:
-    if config.lp_threads is not None:
-        os.environ["LP_NUM_THREADS"] = str(config.lp_threads)
+    threads = config.lp_threads if config.lp_threads is not None else (1 if config.worker_count() > 1 else None)
+    if threads is not None and "LP_NUM_THREADS" not in os.environ:
+        os.environ["LP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("EGL_PLATFORM", "surfaceless")
     _limit_memory(config.memory_mb)
     try:
@@ -184,7 +186,7 @@ class WorkerPool:
         start = time.perf_counter()
         sha = hashlib.sha256(data).hexdigest()
         try:
-            src = intake.decode(data, self.config.max_bytes)
+            src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
         except intake.Rejected as why:
             return Outcome(self._verdict(Status.rejected, str(why), sha, start))
         return self._run(Task("grade", src, sha, images=images, flip=flip), start)
@@ -194,7 +196,7 @@ class WorkerPool:
         start = time.perf_counter()
         sha = hashlib.sha256(data).hexdigest()
         try:
-            src = intake.decode(data, self.config.max_bytes)
+            src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
         except intake.Rejected as why:
             return Outcome(self._verdict(Status.rejected, str(why), sha, start))
         return self._run(Task("render", src, sha, t=t), start)

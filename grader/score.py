@@ -37,15 +37,22 @@ def ssim_map(im1: np.ndarray, im2: np.ndarray, *, sigma: float = 1.5, data_range
     Numerically the map of ``skimage.metrics.structural_similarity(..., gaussian_weights=True,
     use_sample_covariance=False, full=True)``, computed with OpenCV separable filters in float32.
     """
-    x = np.ascontiguousarray(im1, dtype=np.float32)
-    y = np.ascontiguousarray(im2, dtype=np.float32)
+    # Moments are taken about the middle of the range: variances do not change, and float32
+    # loses far less to cancellation in E[x^2] - E[x]^2.
+    mid = np.float32(data_range / 2)
+    x = np.ascontiguousarray(im1, dtype=np.float32) - mid
+    y = np.ascontiguousarray(im2, dtype=np.float32) - mid
     k = gaussian_kernel(sigma)
     ux, uy = _blur(x, k), _blur(y, k)
     vx = _blur(x * x, k) - ux * ux
     vy = _blur(y * y, k) - uy * uy
     vxy = _blur(x * y, k) - ux * uy
-    c1 = (K1 * data_range) ** 2
-    c2 = (K2 * data_range) ** 2
+    return _ssim_formula(ux + mid, uy + mid, vx, vy, vxy, data_range)
+
+
+def _ssim_formula(ux, uy, vx, vy, vxy, data_range: float) -> np.ndarray:
+    c1 = np.float32((K1 * data_range) ** 2)
+    c2 = np.float32((K2 * data_range) ** 2)
     return ((2 * ux * uy + c1) * (2 * vxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
 
 
@@ -104,12 +111,12 @@ class Prepared:
 
     reference: np.ndarray  # (h, w, 3) float32 crop, 8-bit quantised values
     reference8: np.ndarray  # (h, w, 3) uint8 crop, for the exact-match short cut
-    reference_lum: np.ndarray  # (h, w) float32 luma
+    reference_lum: np.ndarray  # (h, w) float32 luma minus data_range / 2
     reference_cov: np.ndarray  # (h, w) bool
     excluded: np.ndarray  # (h, w) bool: reference non-finite
     starter: np.ndarray
     starter_lum: np.ndarray
-    mu_r: np.ndarray
+    mu_r: np.ndarray  # Gaussian mean of the centred luma
     var_r: np.ndarray
     relief_r: np.ndarray  # |high-pass(luminance(reference - starter))|
     signed_r: np.ndarray  # luminance(reference - starter)
@@ -128,13 +135,15 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
     st = starter8.astype(np.float32) / np.float32(255.0)
     k, hk = gaussian_kernel(sigma), gaussian_kernel(highpass_sigma)
     ref_lum = luminance(ref)
-    mu_r = _blur(ref_lum, k)
-    var_r = _blur(ref_lum * ref_lum, k) - mu_r * mu_r
+    mid = np.float32(data_range / 2)
+    r0 = ref_lum - mid  # centred moments, as in :func:`ssim_map`
+    mu_r0 = _blur(r0, k)
+    var_r = _blur(r0 * r0, k) - mu_r0 * mu_r0
     st_lum = luminance(st)
     dr = ref_lum - st_lum
-    prep = Prepared(ref, np.ascontiguousarray(reference8), ref_lum, reference_cov,
+    prep = Prepared(ref, np.ascontiguousarray(reference8), r0, reference_cov,
                     excluded if excluded is not None else np.zeros_like(reference_cov),
-                    st, st_lum, mu_r, var_r, np.abs(dr - _blur(dr, hk)), dr, k, hk, data_range, percentile)
+                    st, st_lum, mu_r0, var_r, np.abs(dr - _blur(dr, hk)), dr, k, hk, data_range, percentile)
     prep.starter_metrics = measure(starter8, starter_cov, prep)
     return prep
 
@@ -142,14 +151,12 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
 def _ssim_against(prep: Prepared, s: np.ndarray) -> np.ndarray:
     """SSIM map of luma ``s`` against the prepared reference (the maths of :func:`ssim_map`)."""
     k = prep.kernel
-    r = prep.reference_lum
-    mu_s = _blur(s, k)
-    var_s = _blur(s * s, k) - mu_s * mu_s
-    cov = _blur(s * r, k) - mu_s * prep.mu_r
-    c1 = (K1 * prep.data_range) ** 2
-    c2 = (K2 * prep.data_range) ** 2
-    smap = ((2 * mu_s * prep.mu_r + c1) * (2 * cov + c2)) / ((mu_s * mu_s + prep.mu_r * prep.mu_r + c1) * (var_s + prep.var_r + c2))
-    return smap
+    mid = np.float32(prep.data_range / 2)
+    s0 = s - mid
+    mu_s0 = _blur(s0, k)
+    var_s = _blur(s0 * s0, k) - mu_s0 * mu_s0
+    cov = _blur(s0 * prep.reference_lum, k) - mu_s0 * prep.mu_r
+    return _ssim_formula(mu_s0 + mid, prep.mu_r + mid, var_s, prep.var_r, cov, prep.data_range)
 
 
 def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, with_flip: bool = False) -> CaseMetrics:
@@ -181,8 +188,17 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     relief = _corr(hs[footprint], prep.relief_r[footprint])
     signed = _corr(ds[footprint], prep.signed_r[footprint])
     flip = float(flip_map(prep.reference, s)[footprint].mean()) if with_flip else None
-    return CaseMetrics(float(smap.mean(dtype=np.float64)), float(np.percentile(smap, prep.percentile)),
+    return CaseMetrics(float(smap.mean(dtype=np.float64)), low_percentile(smap, prep.percentile),
                        relief, signed, flip, False, coverage, n, n_excluded)
+
+
+def low_percentile(values: np.ndarray, q: float) -> float:
+    """``np.percentile(values, q)`` (linear interpolation) with one partial sort."""
+    pos = (values.size - 1) * q / 100.0
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, values.size - 1)
+    part = np.partition(values, [lo, hi])
+    return float(part[lo] + (part[hi] - part[lo]) * (pos - lo))
 
 
 def case_metrics(student: np.ndarray, reference: np.ndarray, starter: np.ndarray,

@@ -4,6 +4,7 @@ import pytest
 
 from grader import assignment, calibrate
 from grader.result import Status
+from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import requires_course, shader, variant
 
@@ -55,12 +56,41 @@ def test_infinite_loop_times_out_and_pool_recovers(pool):
     assert pool.grade(shader("reference.frag")).result.score == 100
 
 
-def test_compiler_crash_gives_crashed_and_pool_recovers(pool):
-    bomb = "#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" for i in range(1, 40)).replace("A0 A0", "x x")
-    bomb += "out vec4 fc;\nvoid main(){ float x = 1.0; fc = vec4(A39); }\n"
-    r = pool.grade(bomb.encode()).result
-    assert r.status in (Status.crashed, Status.timeout)
-    assert pool.grade(shader("reference.frag")).result.score == 100
+MACRO_BOMB = ("#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" for i in range(1, 40)).replace("A0 A0", "x x")
+              + "out vec4 fc;\nvoid main(){ float x = 1.0; fc = vec4(A39); }\n").encode()
+
+
+def test_macro_bomb_is_rejected_before_the_driver(pool):
+    r = pool.grade(MACRO_BOMB).result
+    assert r.status == Status.rejected and "expands to more than" in r.message
+
+
+def test_real_compiler_crash_gives_crashed_and_pool_recovers():
+    """With the pre-check off, the macro bomb reaches Mesa's preprocessor and segfaults it."""
+    with WorkerPool(PoolConfig(workers=1, precheck=False, timeout_s=30)) as p:
+        r = p.grade(MACRO_BOMB).result
+        assert r.status == Status.crashed, r.message
+        assert "crashed" in r.message
+        after = p.grade(shader("reference.frag")).result
+        assert after.status == Status.graded and after.score == 100
+
+
+def test_hostile_neighbours_do_not_change_good_grades(pool):
+    from grader import bench
+
+    a = assignment.load("ggsample09")
+    good = bench.calibration_samples(a)[:8]
+    solo = {s.name: pool.grade(s.data).result.score for s in good}
+    hostile = [h for h in bench.hostile_samples(a) if h.name in ("endless-loop", "nan-factory", "binary-junk", "2MB-file")]
+    items = [(("good", s.name), s.data) for s in good] + [(("bad", h.name), h.data) for h in hostile]
+    items = items[::2] + items[1::2]
+    results = {k: o.result for k, o in pool.grade_many(items)}
+    assert len(results) == len(items)
+    for (kind, name), r in results.items():
+        if kind == "good":
+            assert r.status == Status.graded and r.score == solo[name], name
+        else:
+            assert r.status == next(h.expect for h in hostile if h.name == name), (name, r.status)
 
 
 def test_missing_semicolon_reports_the_students_line(pool):

@@ -65,3 +65,11 @@ def test_interface_check_names_and_types():
     assert len(problems) == 1 and problems[0].line == 3 and "'light'" in problems[0].message
     retyped = intake.decode(b"#version 410 core\nsmooth in vec4 l;\nvoid main(){}\n")
     assert "vec4" in intake.check_interface(retyped, VERTEX)[0].message
+
+
+def test_exponential_macros_rejected_but_normal_macros_fine():
+    bomb = "#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" for i in range(1, 30))
+    with pytest.raises(intake.Rejected, match="expands"):
+        intake.decode(bomb.encode())
+    ok = "#version 410 core\n#define KSHI 40.0\n#define SQ(x) ((x) * (x))\nvoid main(){ float a = SQ(KSHI); }\n"
+    intake.decode(ok.encode())

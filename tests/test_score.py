@@ -70,3 +70,9 @@ def test_points_mapping():
     assert score.points([1.0, 1.0], zero_at=0.05, full_at=0.97, max_score=100) == 100
     assert score.points([0.0], zero_at=0.05, full_at=0.97, max_score=100) == 0
     assert 40 < score.points([0.5], zero_at=0.05, full_at=0.97, max_score=100) < 60
+
+
+@pytest.mark.parametrize("n,q", [(1, 5.0), (2, 5.0), (1000, 5.0), (12345, 1.0), (7, 50.0)])
+def test_low_percentile_equals_numpy(n, q):
+    v = np.random.RandomState(n).random_sample(n).astype(np.float32)
+    assert score.low_percentile(v, q) == pytest.approx(float(np.percentile(v, q)), abs=1e-7)
