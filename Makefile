@@ -12,10 +12,10 @@ $(BIN)/grader: pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@
 
-# Grade the reference and the starter of the embedded default assignment (built-in assets).
+# The grading service on the embedded default: SQLite in submissions/, local warm pool,
+# built-in textures unless GRADER_ASSETS names the course's, and a demo roster (tokens printed).
 run: $(BIN)/grader
-	$(BIN)/grader grade reference_shaders/ggsample09/reference.frag
-	$(BIN)/grader grade reference_shaders/ggsample09/starter.frag
+	$(BIN)/grader serve --demo
 
 test: $(BIN)/grader
 	GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q

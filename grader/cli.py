@@ -140,6 +140,95 @@ def bench(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
         raise typer.Exit(1)
 
 
+DataOpt = Annotated[Optional[Path], typer.Option("--data", help="data directory (default: $GRADER_DATA_DIR, else submissions/)")]
+
+roster_app = typer.Typer(help="Student accounts.", no_args_is_help=True)
+token_app = typer.Typer(help="Access tokens.", no_args_is_help=True)
+app.add_typer(roster_app, name="roster")
+app.add_typer(token_app, name="token")
+
+
+def _store(data: Path | None):
+    from .store import Store
+
+    return Store(data)
+
+
+@roster_app.command("import")
+def roster_import(csv_file: Path, data: DataOpt = None) -> None:
+    """Create or update students from a CSV (student_id, name, email); print student_id<TAB>token."""
+    import csv as csv_mod
+
+    store = _store(data)
+    with csv_file.open(newline="", encoding="utf-8-sig") as fh:
+        rows = list(csv_mod.DictReader(fh))
+    if not rows or "student_id" not in rows[0]:
+        err.print("[red]error:[/red] the roster needs a header row with student_id, name, email")
+        raise typer.Exit(2)
+    for row in rows:
+        sid = (row.get("student_id") or "").strip()
+        if not sid:
+            continue
+        user = store.upsert_user(sid, (row.get("name") or "").strip(), (row.get("email") or "").strip())
+        print(f"{sid}\t{store.issue_token(user)}")
+
+
+@token_app.command("create")
+def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="an instructor token")] = False,
+                 student: Annotated[Optional[str], typer.Option("--student", help="a new token for this student id")] = None,
+                 name: Annotated[str, typer.Option("--name")] = "", data: DataOpt = None) -> None:
+    """Issue a token; the token alone is printed on the last line."""
+    import secrets
+
+    store = _store(data)
+    if instructor:
+        user = store.upsert_user(student or f"instructor-{secrets.token_hex(3)}", name or "Instructor", role="instructor")
+    elif student:
+        user = store.upsert_user(student, name)
+    else:
+        err.print("[red]error:[/red] say --instructor or --student ID")
+        raise typer.Exit(2)
+    print(f"token for {user.student_id} ({user.role}):", file=sys.stderr)
+    print(store.issue_token(user))
+
+
+@app.command()
+def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Annotated[int, typer.Option("--port")] = 8000,
+          data: DataOpt = None, assets: AssetsOpt = None,
+          workers: Annotated[int, typer.Option("--workers", "-j", help="grading workers (0: one per core)")] = 0,
+          demo: Annotated[bool, typer.Option("--demo", help="create a demo roster and print its tokens")] = False) -> None:
+    """Run the grading service (FastAPI + uvicorn over the warm worker pool)."""
+    import os
+
+    import uvicorn
+
+    from .api.app import create_app
+    from .api.settings import Settings
+
+    if data is not None:
+        os.environ["GRADER_DATA_DIR"] = str(data)
+    if assets is not None:
+        os.environ["GRADER_ASSETS"] = assets
+    if workers:
+        os.environ["GRADER_WORKERS"] = str(workers)
+    settings = Settings()
+    try:
+        resolve(settings.assets)
+    except AssetError as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    if demo:
+        store = _store(settings.data_dir)
+        student = store.upsert_user("demo-student", "Demo Student", "demo@example.org")
+        teacher = store.upsert_user("demo-instructor", "Demo Instructor", role="instructor")
+        console.print(f"demo student token:    [bold]{store.issue_token(student)}[/bold]")
+        console.print(f"demo instructor token: [bold]{store.issue_token(teacher)}[/bold]")
+        store.close()
+    console.print(f"grading service on [bold]http://{host}:{port}/[/bold] (API docs at /docs; data in {settings.data_dir}; "
+                  f"{resolve(settings.assets).kind} assets)")
+    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
+
+
 @app.command("assignments")
 def list_assignments() -> None:
     """List installed assignments."""

@@ -41,7 +41,7 @@ class Reference:
     case: Case
     region: tuple[slice, slice]  # the geometry's bounding box plus the filter margin
     prepared: score.Prepared
-    full_reference8: np.ndarray  # full frame, for pictures
+    reference_png: bytes | None = None  # encoded once, on first use
 
 
 @dataclass
@@ -59,6 +59,17 @@ def _to_float(rgb8: np.ndarray) -> np.ndarray:
     return rgb8.astype(np.float32) / np.float32(255.0)
 
 
+def _magma_lut() -> np.ndarray:
+    """256-entry approximation of matplotlib's magma colour map (black -> purple -> orange -> pale yellow)."""
+    stops = np.array([[0, 0, 4], [59, 15, 112], [140, 41, 129], [222, 73, 104], [254, 159, 109], [252, 253, 191]], float)
+    x = np.linspace(0, 1, len(stops))
+    t = np.linspace(0, 1, 256)
+    return np.stack([np.interp(t, x, stops[:, c]) for c in range(3)], axis=-1).round().astype(np.uint8)
+
+
+_MAGMA = _magma_lut()
+
+
 def png_bytes(rgb8: np.ndarray) -> bytes:
     buf = io.BytesIO()
     Image.fromarray(rgb8).save(buf, format="PNG", compress_level=1)
@@ -69,11 +80,11 @@ class Grader:
     """Warm grading state for one assignment, asset set and render configuration."""
 
     def __init__(self, assignment: Assignment, asset_set: assets_mod.AssetSet, *,
-                 size: tuple[int, int] | None = None, samples: int = 0, use_cache: bool = True):
+                 size: tuple[int, int] | None = None, samples: int = 0, use_cache: bool = True, ctx=None):
         self.assignment = assignment
         self.spec = assignment.spec
         self.asset_set = asset_set
-        self.renderer = Renderer(assignment, asset_set, size=size, samples=samples)
+        self.renderer = Renderer(assignment, asset_set, size=size, samples=samples, ctx=ctx)
         self.vertex = {c.name: assignment.vertex_source(c) for c in self.spec.cases}
         self.references = self._references(use_cache)
 
@@ -115,7 +126,7 @@ class Grader:
             prep = score.prepare(a["ref/rgb"][region], a["starter/rgb"][region], a["ref/cov"][region],
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
                                  sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma)
-            refs.append(Reference(case, region, prep, a["ref/rgb"]))
+            refs.append(Reference(case, region, prep))
         return refs
 
     def _render_references(self) -> dict[str, np.ndarray]:
@@ -230,7 +241,7 @@ class Grader:
                                     nonfinite_pixels=n_nonfinite, coverage=round(m.coverage, 4),
                                     footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
             if options.images and ref.case.visible:
-                images[ref.case.name] = self._images(rgb8, ref)
+                images[ref.case.name] = self._images(rgb8, ref, options.flip)
         g = self.spec.grading
         pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
@@ -238,18 +249,22 @@ class Grader:
         graded.images = images
         return graded
 
-    def _images(self, crop8: np.ndarray, ref: Reference) -> dict[str, bytes]:
-        """Full-frame student, reference and FLIP-difference PNGs (outside the geometry's box the
-        frame is the clear colour, whatever the shader does)."""
-        import flip_evaluator
+    def _images(self, crop8: np.ndarray, ref: Reference, flip: bool) -> dict[str, bytes]:
+        """Student, reference and difference PNGs of the object's box (outside it the frame is
+        the clear colour whatever the shader does). The difference is NVIDIA FLIP's magma map
+        with ``flip``, else the luma difference magnified 4x on the same colour map."""
+        if ref.reference_png is None:
+            ref.reference_png = png_bytes(ref.prepared.reference8)
+        if flip:
+            import flip_evaluator
 
-        clear = np.rint(np.clip(self.spec.render.clear_color[:3], 0, 1) * 255).astype(np.uint8)
-        student = np.broadcast_to(clear, ref.full_reference8.shape).copy()
-        student[ref.region] = crop8
-        heat, _, _ = flip_evaluator.evaluate(_to_float(ref.full_reference8), _to_float(student), "LDR",
-                                             applyMagma=True, computeMeanError=False)
-        heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(student.shape)
-        return {"student": png_bytes(student), "reference": png_bytes(ref.full_reference8), "diff": png_bytes(heat8)}
+            heat, _, _ = flip_evaluator.evaluate(ref.prepared.reference, _to_float(crop8), "LDR",
+                                                 applyMagma=True, computeMeanError=False)
+            heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(crop8.shape)
+        else:
+            diff = np.abs(score.luminance(_to_float(crop8)) - score.luminance(ref.prepared.reference))
+            heat8 = _MAGMA[np.clip(diff * 4.0 * 255.0, 0, 255).astype(np.uint8)]
+        return {"student": png_bytes(crop8), "reference": ref.reference_png, "diff": png_bytes(heat8)}
 
     def close(self) -> None:
         self.renderer.release()

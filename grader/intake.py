@@ -78,13 +78,35 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     return src
 
 
+TEXT_ENCODINGS = ("utf-8", "cp932", "euc_jp")  # UTF-8, and the Japanese encodings the course's files use
+
+
 def _decode_text(data: bytes) -> tuple[str, str]:
-    for enc in ("utf-8", "cp932", "euc_jp"):
+    for enc in TEXT_ENCODINGS:
         try:
             return data.decode(enc), enc
         except UnicodeDecodeError:
             continue
     return data.decode("latin-1"), "latin-1"
+
+
+def check_text(data: bytes) -> None:
+    """Raise :class:`Rejected` unless ``data`` is non-empty text in UTF-8 or a course encoding,
+    without NUL or control bytes: the service's test at the door (it answers 422)."""
+    body = data[3:] if data.startswith(b"\xef\xbb\xbf") else data
+    if not body.strip():
+        raise Rejected("file is empty")
+    if b"\x00" in body:
+        raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
+    if any(b in _CONTROL for b in body):
+        raise Rejected("file contains control bytes: this looks like a binary file, not GLSL source")
+    for enc in TEXT_ENCODINGS:
+        try:
+            body.decode(enc)
+            return
+        except UnicodeDecodeError:
+            continue
+    raise Rejected("file is not UTF-8 (or Shift_JIS / EUC-JP) text")
 
 
 def _complexity(src: Source) -> None:

@@ -50,6 +50,7 @@ class Task:
     kind: str  # "grade" or "render"
     source: intake.Source
     sha256: str
+    assignment: str
     images: bool = False
     flip: bool = False
     t: float = 0.0  # for "render"
@@ -86,9 +87,20 @@ def _worker_main(conn, config: PoolConfig) -> None:
     try:
         from . import assets, assignment, grading
 
-        spec = assignment.load(config.assignment)
-        grader = grading.Grader(spec, assets.resolve(config.assets), size=config.size, samples=config.samples)
-        conn.send(("ready", grader.renderer.renderer_string))
+        asset_set = assets.resolve(config.assets)
+        ctx = None
+        graders: dict[str, grading.Grader] = {}
+
+        def grader_for(name: str) -> grading.Grader:
+            nonlocal ctx
+            if name not in graders:  # one context per worker; each assignment's state built once
+                g = grading.Grader(assignment.load(name), asset_set, size=config.size, samples=config.samples, ctx=ctx)
+                ctx = g.renderer.ctx
+                graders[name] = g
+            return graders[name]
+
+        first = grader_for(config.assignment)
+        conn.send(("ready", first.renderer.renderer_string))
     except Exception as exc:  # report start-up failure to the parent instead of dying silently
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
@@ -101,6 +113,7 @@ def _worker_main(conn, config: PoolConfig) -> None:
         if task is None:
             break
         try:
+            grader = grader_for(task.assignment)
             if task.kind == "render":
                 graded = grader.render_student(task.source, task.t, task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
@@ -110,7 +123,8 @@ def _worker_main(conn, config: PoolConfig) -> None:
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
         done += 1
-    grader.close()
+    for g in graders.values():
+        g.close()
     conn.send(("retired", done))
 
 
@@ -181,30 +195,29 @@ class WorkerPool:
 
     # --- public API ----------------------------------------------------------------------------
 
-    def grade(self, data: bytes, *, images: bool = False, flip: bool = False) -> Outcome:
+    def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, flip: bool = False) -> Outcome:
         """Grade one submission's bytes. Always returns a verdict; never raises for bad input."""
-        start = time.perf_counter()
-        sha = hashlib.sha256(data).hexdigest()
-        try:
-            src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
-        except intake.Rejected as why:
-            return Outcome(self._verdict(Status.rejected, str(why), sha, start))
-        return self._run(Task("grade", src, sha, images=images, flip=flip), start)
+        return self._submit("grade", data, assignment, images=images, flip=flip)
 
-    def render(self, data: bytes, t: float) -> Outcome:
+    def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""
+        return self._submit("render", data, assignment, t=t)
+
+    def _submit(self, kind: str, data: bytes, assignment: str | None, **options) -> Outcome:
         start = time.perf_counter()
+        name = assignment or self.config.assignment
         sha = hashlib.sha256(data).hexdigest()
         try:
             src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
         except intake.Rejected as why:
-            return Outcome(self._verdict(Status.rejected, str(why), sha, start))
-        return self._run(Task("render", src, sha, t=t), start)
+            return Outcome(self._verdict(Status.rejected, str(why), sha, start, name))
+        return self._run(Task(kind, src, sha, name, **options), start)
 
-    def grade_many(self, items: Iterable[tuple[object, bytes]], *, images: bool = False) -> Iterator[tuple[object, Outcome]]:
+    def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
+                   images: bool = False) -> Iterator[tuple[object, Outcome]]:
         """Grade ``(key, bytes)`` pairs on all workers, yielding ``(key, outcome)`` as each finishes."""
         with ThreadPoolExecutor(self.size) as ex:
-            futures = {ex.submit(self.grade, data, images=images): key for key, data in items}
+            futures = {ex.submit(self.grade, data, assignment=assignment, images=images): key for key, data in items}
             for fut in as_completed(futures):
                 yield futures[fut], fut.result()
 
@@ -231,10 +244,10 @@ class WorkerPool:
 
     # --- internals ---------------------------------------------------------------------------
 
-    def _verdict(self, status: Status, message: str, sha: str, start: float) -> Result:
+    def _verdict(self, status: Status, message: str, sha: str, start: float, assignment: str | None = None) -> Result:
         from .assignment import load
 
-        spec = load(self.config.assignment).spec
+        spec = load(assignment or self.config.assignment).spec
         return Result(assignment=spec.assignment.name, status=status, max_score=spec.assignment.max_score,
                       message=message, assets=self._asset_kind(), source_sha256=sha, renderer=self.renderer,
                       elapsed_s=round(time.perf_counter() - start, 4))
@@ -262,6 +275,6 @@ class WorkerPool:
                 return Outcome(result, png=extra)  # type: ignore[arg-type]
             return Outcome(result, images=extra or {})  # type: ignore[arg-type]
         if kind == "error":  # a bug in the grader, not the student's fault: say so plainly
-            return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start))
+            return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start, task.assignment))
         status = Status.timeout if kind == "timeout" else Status.crashed
-        return Outcome(self._verdict(status, str(payload), task.sha256, start))
+        return Outcome(self._verdict(status, str(payload), task.sha256, start, task.assignment))

@@ -1,0 +1,36 @@
+"""The FastAPI application: ``create_app(settings)``."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from ..store import Store
+from . import routes, web
+from .service import GradingService
+from .settings import Settings
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        store = Store(settings.data_dir)
+        service = GradingService(settings, store)
+        app.state.settings, app.state.store, app.state.service = settings, store, service
+        service.start()
+        try:
+            yield
+        finally:
+            service.stop()
+            store.close()
+
+    app = FastAPI(title="Shader grader", version="1", lifespan=lifespan,
+                  description="Grades GLSL fragment shaders against reference renders. Authenticate with "
+                              "`Authorization: Bearer TOKEN`.")
+    app.include_router(routes.probes)
+    app.include_router(routes.router)
+    app.include_router(web.router)
+    return app

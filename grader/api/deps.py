@@ -1,0 +1,49 @@
+"""FastAPI dependencies: settings, store, service, and who is asking."""
+
+from __future__ import annotations
+
+from fastapi import Depends, HTTPException, Request, status
+
+from ..store import Store, User
+from .service import GradingService
+from .settings import Settings
+
+COOKIE = "grader_token"
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_store(request: Request) -> Store:
+    return request.app.state.store
+
+
+def get_service(request: Request) -> GradingService:
+    return request.app.state.service
+
+
+def _token(request: Request) -> str | None:
+    auth = request.headers.get("authorization", "")
+    if auth.lower().startswith("bearer "):
+        return auth[7:].strip() or None
+    return request.cookies.get(COOKIE)
+
+
+def optional_user(request: Request, store: Store = Depends(get_store)) -> User | None:
+    token = _token(request)
+    return store.user_for_token(token) if token else None
+
+
+def current_user(user: User | None = Depends(optional_user)) -> User:
+    if user is None:
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid token is required (Authorization: Bearer TOKEN)",
+                            headers={"WWW-Authenticate": "Bearer"})
+    return user
+
+
+def instructor(user: User = Depends(current_user)) -> User:
+    if not user.is_instructor:
+        # students are not told which instructor endpoints exist
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "not found")
+    return user

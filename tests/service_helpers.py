@@ -1,0 +1,70 @@
+"""A real `grader serve` on loopback, for the service tests."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from .conftest import ROOT
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def cli(*args: str, data: Path) -> str:
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", *args, "--data", str(data)], cwd=ROOT,
+                          capture_output=True, text=True, check=True)
+    return proc.stdout
+
+
+class Server:
+    def __init__(self, data: Path, **env: str):
+        self.data = data
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.env = {**os.environ, "GRADER_WORKERS": "2", "GRADER_TIMEOUT": "3", **env}
+        self.env.pop("GRADER_ASSETS", None)
+        self.proc: subprocess.Popen | None = None
+
+    def start(self, ready_timeout: float = 90.0) -> "Server":
+        self.proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "serve", "--port", str(self.port),
+                                      "--data", str(self.data)], cwd=ROOT, env=self.env,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        deadline = time.time() + ready_timeout
+        while time.time() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited: {self.proc.stderr.read().decode()[-2000:]}")
+            try:
+                if httpx.get(self.url + "/readyz", timeout=1).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        raise RuntimeError("server did not become ready")
+
+    def kill9(self) -> None:
+        assert self.proc is not None
+        os.killpg(self.proc.pid, signal.SIGKILL)  # the server and every worker it spawned
+        self.proc.wait(10)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(20)
+            except subprocess.TimeoutExpired:
+                self.kill9()
+
+    def client(self, token: str | None = None) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=60)

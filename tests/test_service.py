@@ -1,0 +1,164 @@
+"""The grading service over HTTP: a real uvicorn server on loopback, real workers, real SQLite."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from .conftest import shader, variant
+from .service_helpers import Server, cli
+
+SUBMIT = "/api/v1/assignments/ggsample09/submissions"
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    data = tmp_path_factory.mktemp("data")
+    roster = data.parent / "roster.csv"
+    roster.write_text("student_id,name,email\n" + "".join(f"s{i},Student {i},s{i}@example.org\n" for i in range(6)))
+    lines = cli("roster", "import", str(roster), data=data).strip().splitlines()
+    tokens = dict(line.split("\t") for line in lines)
+    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    server = Server(data, GRADER_RATE_LIMIT="4").start()
+    yield server, tokens, teacher
+    server.stop()
+
+
+def wait_done(c, sid: str, timeout: float = 60) -> dict:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        body = c.get(f"/api/v1/submissions/{sid}").json()
+        if body["state"] == "done":
+            return body
+        time.sleep(0.1)
+    raise AssertionError(f"{sid} not graded in {timeout} s")
+
+
+def test_roster_tokens_are_one_per_student_and_hashed(env):
+    server, tokens, teacher = env
+    assert len(tokens) == 6 and len(set(tokens.values())) == 6
+    db = (server.data / "grader.db").read_bytes()
+    for t in [*tokens.values(), teacher]:
+        assert t.encode() not in db
+
+
+def test_upload_multipart_wait_returns_the_result(env):
+    server, tokens, _ = env
+    with server.client(tokens["s0"]) as c:
+        r = c.post(SUBMIT + "?wait=true", files={"file": ("ggsample09.frag", shader("reference.frag"))})
+        assert r.status_code == 200, r.text
+        body = r.json()
+        assert body["id"] and body["state"] == "done" and body["score"] == 100
+        res = body["result"]
+        assert res["status"] == "graded" and res["assets"] == "builtin" and res["score"] == res["max_score"]
+        hidden = [c_ for c_ in res["cases"] if not c_["visible"]]
+        assert hidden and all(h["ssim"] is None for h in hidden)
+        assert r.headers["location"].endswith(body["id"])
+        # images of a visible case are PNGs; a hidden case has none
+        case = next(c_["name"] for c_ in res["cases"] if c_["visible"])
+        for kind in ("student", "reference", "diff"):
+            img = c.get(body["images"][case][kind])
+            assert img.status_code == 200 and img.content.startswith(b"\x89PNG")
+        assert c.get(f"/api/v1/submissions/{body['id']}/images/{hidden[0]['name']}/student").status_code == 404
+
+
+def test_raw_body_answers_202_then_grades(env):
+    server, tokens, _ = env
+    with server.client(tokens["s1"]) as c:
+        r = c.post(SUBMIT, content=variant("vec3 nl = normalize(l);", "vec3 nl = normalize(l)"))
+        assert r.status_code == 202 and r.json()["id"]
+        body = wait_done(c, r.json()["id"])
+        assert body["status"] == "compile_error"
+        assert body["result"]["diagnostics"][0]["line"] == 30
+        assert "missing ';'" in body["result"]["diagnostics"][0]["message"]
+
+
+def test_hostile_shader_gets_timeout_and_service_keeps_going(env):
+    server, tokens, _ = env
+    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; }\n  fc = x * texture(color, tc)")
+    with server.client(tokens["s2"]) as c:
+        r = c.post(SUBMIT + "?wait=true", content=loop)
+        assert r.status_code == 200 and r.json()["status"] == "timeout"
+        r = c.post(SUBMIT + "?wait=true", content=shader("starter.frag"))
+        assert r.json()["status"] == "graded" and r.json()["score"] <= 5
+
+
+@pytest.mark.parametrize("data,code", [
+    (b"// x\n" * 14000, 413), (b"#version 410 core\x00", 422), (b"\xff\xfe\x80\x81 not text \xfd", 422), (b"", 422),
+])
+def test_limits_answer_4xx_and_store_nothing(env, data, code):
+    server, tokens, _ = env
+    with server.client(tokens["s3"]) as c:
+        before = len(c.get("/api/v1/submissions").json()["submissions"])
+        r = c.post(SUBMIT, content=data)
+        assert r.status_code == code, r.text
+        assert r.json()["detail"]
+        assert len(c.get("/api/v1/submissions").json()["submissions"]) == before
+
+
+def test_rate_limit_429_with_retry_after(env):
+    server, tokens, _ = env
+    with server.client(tokens["s4"]) as c:
+        for i in range(4):
+            assert c.post(SUBMIT, content=shader("starter.frag")).status_code == 202
+        assert c.get("/api/v1/assignments/ggsample09/rate").json()["remaining"] == 0
+        r = c.post(SUBMIT, content=shader("starter.frag"))
+        assert r.status_code == 429
+        assert int(r.headers["retry-after"]) > 3000
+
+
+def test_students_are_isolated_and_instructor_sees_all(env):
+    server, tokens, teacher = env
+    with server.client(tokens["s5"]) as a, server.client(tokens["s0"]) as b, server.client(teacher) as t, server.client() as anon:
+        sid = a.post(SUBMIT + "?wait=true", content=shader("calibration/bad/b02_no_remap.frag")).json()["id"]
+        assert b.get(f"/api/v1/submissions/{sid}").status_code == 404
+        assert b.get(f"/api/v1/submissions/{sid}/images/front/student").status_code == 404
+        assert sid not in [s["id"] for s in b.get("/api/v1/submissions").json()["submissions"]]
+        assert b.get("/api/v1/assignments/ggsample09/submissions").status_code == 404
+        assert b.get("/api/v1/assignments/ggsample09/grades.csv").status_code == 404
+        assert b.post(f"/api/v1/submissions/{sid}/regrade").status_code == 404
+        assert anon.get(f"/api/v1/submissions/{sid}").status_code == 401
+        assert b.get("/api/v1/submissions/not-a-real-id").status_code == 404
+        # the instructor sees everything, with hidden cases in full
+        full = t.get(f"/api/v1/submissions/{sid}").json()
+        assert all(c_["ssim"] is not None for c_ in full["result"]["cases"])
+        csv_text = t.get("/api/v1/assignments/ggsample09/grades.csv").text
+        assert "s5,Student 5,ggsample09," in csv_text and sid in csv_text
+        assert sid in [s["id"] for s in t.get("/api/v1/assignments/ggsample09/submissions").json()["submissions"]]
+        r = t.post(f"/api/v1/submissions/{sid}/regrade")
+        assert r.status_code == 202
+        assert wait_done(t, sid)["score"] == full["score"]
+
+
+def test_probes_and_openapi(env):
+    server, _, _ = env
+    with server.client() as c:
+        assert c.get("/healthz").json() == {"status": "ok"}
+        ready = c.get("/readyz").json()
+        assert ready["ready"] and ready["workers"] == 2
+        paths = c.get("/openapi.json").json()["paths"]
+        assert "/api/v1/assignments/{assignment}/submissions" in paths and "/api/v1/submissions/{sid}" in paths
+
+
+def test_kill_9_mid_grading_loses_nothing(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    token = cli("token", "create", "--student", "k1", data=data).strip().splitlines()[-1]
+    server = Server(data).start()
+    slow = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; }\n  fc = x * texture(color, tc)")
+    payloads = [slow, shader("reference.frag"), shader("starter.frag"), slow,
+                shader("calibration/bad/b05_flipped_y.frag"), shader("calibration/good/g03_helper.frag")]
+    with server.client(token) as c:
+        ids = [c.post(SUBMIT, content=p).json()["id"] for p in payloads]
+    server.kill9()  # mid-grading: the endless loops hold both workers for 3 s
+    server = Server(data).start()
+    try:
+        with server.client(token) as c:
+            done = [wait_done(c, sid) for sid in ids]
+            listed = c.get("/api/v1/submissions").json()["submissions"]
+    finally:
+        server.stop()
+    assert [d["status"] for d in done] == ["timeout", "graded", "graded", "timeout", "graded", "graded"]
+    assert done[1]["score"] == 100 and done[5]["score"] == 100
+    assert sorted(s["id"] for s in listed) == sorted(ids)

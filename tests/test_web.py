@@ -1,0 +1,92 @@
+"""The student page in a real headless Chromium (Debian's), driven by Playwright."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from .conftest import SHADERS
+from .service_helpers import Server, cli
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    data = tmp_path_factory.mktemp("web")
+    student = cli("token", "create", "--student", "w1", "--name", "Web Student", data=data).strip().splitlines()[-1]
+    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    server = Server(data).start()
+    yield server, student, teacher
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()
+
+
+def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_path):
+    server, token, _ = site
+    page = browser.new_page()
+    page.goto(server.url + "/")
+    page.fill("input[name=token]", token)
+    page.click("button[type=submit]")
+    assert "Submit a shader" in page.content()
+    assert "30 of 30 submissions left" in page.inner_text("#remaining")
+    page.set_input_files("input[name=file]", str(SHADERS / "calibration/bad/b05_flipped_y.frag"))
+    page.click("text=Grade it")
+    page.wait_for_selector("#score", timeout=30000)
+    score = page.inner_text("#score")
+    assert score.endswith("/ 100") and 0 < float(score.split("/")[0]) < 60
+    assert page.inner_text("#status").startswith("graded")
+    images = page.locator("img")
+    assert images.count() == 9  # three visible cases x (yours, reference, difference)
+    widths = page.eval_on_selector_all("img", "els => els.map(e => e.complete ? e.naturalWidth : 0)")
+    assert all(w > 100 for w in widths), widths
+    page.screenshot(path=str(tmp_path / "result.png"), full_page=True)
+    cookies = page.context.cookies()
+    auth = next(c for c in cookies if c["name"] == "grader_token")
+    assert auth["httpOnly"] and auth["sameSite"] == "Strict"
+    # history shows it; the count went down
+    page.goto(server.url + "/")
+    assert "29 of 30 submissions left" in page.inner_text("#remaining")
+    assert "b05_flipped_y.frag" in page.content()
+    page.close()
+
+
+def test_compile_error_shows_line_numbers_on_the_page(site, browser):
+    server, token, _ = site
+    page = browser.new_page()
+    page.goto(server.url + "/")
+    page.fill("input[name=token]", token)
+    page.click("button[type=submit]")
+    src = (SHADERS / "reference.frag").read_text().replace("normalize(h)", "normalize(nm)")
+    page.fill("textarea[name=source]", src)
+    page.click("text=Grade it")
+    page.wait_for_selector("#diagnostics", timeout=30000)
+    assert "line 31" in page.inner_text("#diagnostics") and "'nm' undeclared" in page.inner_text("#diagnostics")
+    page.close()
+
+
+def test_instructor_sees_class_table_and_csv(site, browser):
+    server, _, teacher = site
+    page = browser.new_page()
+    page.goto(server.url + "/")
+    page.fill("input[name=token]", teacher)
+    page.click("button[type=submit]")
+    page.click("text=class")
+    assert "w1" in page.inner_text("#class")
+    with page.expect_download() as dl:
+        page.click("#csv")
+    text = open(dl.value.path(), encoding="utf-8").read()
+    assert text.startswith("student_id,name,assignment,score") and "w1,Web Student" in text
+    page.close()
