@@ -30,7 +30,8 @@ _COVER_ALL = "#version 410 core\nout vec4 fc;\nvoid main() { fc = vec4(1.0); }\n
 class Options:
     """Per-submission choices that do not change the grade."""
 
-    images: bool = False  # PNGs (student, reference, difference) for visible cases
+    images: bool = False  # pictures (student, reference, difference) of visible cases
+    image_format: str = "png"  # "png" (lossless, 11 ms a picture) or "jpeg" (q92 4:4:4, 2 ms: the service's previews)
     flip: bool = False  # FLIP mean for visible cases (about 0.2 s a case on a CPU)
 
 
@@ -41,7 +42,7 @@ class Reference:
     case: Case
     region: tuple[slice, slice]  # the geometry's bounding box plus the filter margin
     prepared: score.Prepared
-    reference_png: bytes | None = None  # encoded once, on first use
+    reference_pictures: dict[str, bytes] = field(default_factory=dict)  # format -> bytes, encoded once
 
 
 @dataclass
@@ -71,8 +72,15 @@ _MAGMA = _magma_lut()
 
 
 def png_bytes(rgb8: np.ndarray) -> bytes:
+    return encode(rgb8, "png")
+
+
+def encode(rgb8: np.ndarray, fmt: str) -> bytes:
     buf = io.BytesIO()
-    Image.fromarray(rgb8).save(buf, format="PNG", compress_level=1)
+    if fmt == "jpeg":
+        Image.fromarray(rgb8).save(buf, format="JPEG", quality=92, subsampling=0)
+    else:
+        Image.fromarray(rgb8).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
 
 
@@ -241,7 +249,7 @@ class Grader:
                                     nonfinite_pixels=n_nonfinite, coverage=round(m.coverage, 4),
                                     footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
             if options.images and ref.case.visible:
-                images[ref.case.name] = self._images(rgb8, ref, options.flip)
+                images[ref.case.name] = self._images(rgb8, ref, options.flip, options.image_format)
         g = self.spec.grading
         pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
@@ -249,12 +257,12 @@ class Grader:
         graded.images = images
         return graded
 
-    def _images(self, crop8: np.ndarray, ref: Reference, flip: bool) -> dict[str, bytes]:
+    def _images(self, crop8: np.ndarray, ref: Reference, flip: bool, fmt: str = "png") -> dict[str, bytes]:
         """Student, reference and difference PNGs of the object's box (outside it the frame is
         the clear colour whatever the shader does). The difference is NVIDIA FLIP's magma map
         with ``flip``, else the luma difference magnified 4x on the same colour map."""
-        if ref.reference_png is None:
-            ref.reference_png = png_bytes(ref.prepared.reference8)
+        if fmt not in ref.reference_pictures:
+            ref.reference_pictures[fmt] = encode(ref.prepared.reference8, fmt)
         if flip:
             import flip_evaluator
 
@@ -264,7 +272,7 @@ class Grader:
         else:
             diff = np.abs(score.luminance(_to_float(crop8)) - score.luminance(ref.prepared.reference))
             heat8 = _MAGMA[np.clip(diff * 4.0 * 255.0, 0, 255).astype(np.uint8)]
-        return {"student": png_bytes(crop8), "reference": ref.reference_png, "diff": png_bytes(heat8)}
+        return {"student": encode(crop8, fmt), "reference": ref.reference_pictures[fmt], "diff": encode(heat8, fmt)}
 
     def close(self) -> None:
         self.renderer.release()

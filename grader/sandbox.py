@@ -52,6 +52,7 @@ class Task:
     sha256: str
     assignment: str
     images: bool = False
+    image_format: str = "png"
     flip: bool = False
     t: float = 0.0  # for "render"
 
@@ -118,7 +119,8 @@ def _worker_main(conn, config: PoolConfig) -> None:
                 graded = grader.render_student(task.source, task.t, task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
             else:
-                graded = grader.grade(task.source, grading.Options(images=task.images, flip=task.flip), task.sha256)
+                graded = grader.grade(task.source, grading.Options(images=task.images, image_format=task.image_format,
+                                                                   flip=task.flip), task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.images))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
@@ -195,9 +197,10 @@ class WorkerPool:
 
     # --- public API ----------------------------------------------------------------------------
 
-    def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, flip: bool = False) -> Outcome:
+    def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
+              flip: bool = False) -> Outcome:
         """Grade one submission's bytes. Always returns a verdict; never raises for bad input."""
-        return self._submit("grade", data, assignment, images=images, flip=flip)
+        return self._submit("grade", data, assignment, images=images, image_format=image_format, flip=flip)
 
     def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""

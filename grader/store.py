@@ -4,7 +4,7 @@ Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``)::
 
     grader.db                 accounts (token hashes only), submissions, results, timings
     sources/ab/abcdef...      every submitted source, named by its SHA-256
-    images/<id>/<case>-<kind>.png   pictures of visible cases
+    images/<id>/<case>-<kind>.jpg   pictures of visible cases
 
 A submission is accepted only after its source file is fsynced and its row committed, so a
 crash after the answer loses nothing; rows left ``queued`` or ``running`` by a crash are graded
@@ -231,8 +231,8 @@ class Store:
             folder = self.root / "images" / sid
             folder.mkdir(exist_ok=True)
             for case, pngs in images.items():
-                for kind, png in pngs.items():
-                    (folder / f"{_safe(case)}-{_safe(kind)}.png").write_bytes(png)
+                for kind, picture in pngs.items():
+                    (folder / f"{_safe(case)}-{_safe(kind)}.jpg").write_bytes(picture)
         self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, grade_s=? WHERE id=?",
                  (status, score, result_json, time.time(), grade_s, sid))
 
@@ -272,7 +272,7 @@ class Store:
         return [r["created_at"] for r in rows]
 
     def image_path(self, sid: str, case: str, kind: str) -> Path:
-        return self.root / "images" / sid / f"{_safe(case)}-{_safe(kind)}.png"
+        return self.root / "images" / sid / f"{_safe(case)}-{_safe(kind)}.jpg"
 
 
 def _safe(name: str) -> str:

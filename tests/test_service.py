@@ -59,7 +59,8 @@ def test_upload_multipart_wait_returns_the_result(env):
         case = next(c_["name"] for c_ in res["cases"] if c_["visible"])
         for kind in ("student", "reference", "diff"):
             img = c.get(body["images"][case][kind])
-            assert img.status_code == 200 and img.content.startswith(b"\x89PNG")
+            assert img.status_code == 200 and img.content.startswith(b"\xff\xd8\xff")  # JPEG
+            assert img.headers["content-type"] == "image/jpeg"
         assert c.get(f"/api/v1/submissions/{body['id']}/images/{hidden[0]['name']}/student").status_code == 404
 
 

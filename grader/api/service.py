@@ -113,7 +113,7 @@ class GradingService:
                 self.store.mark_running(sid)
                 data = self.store.read_source(sub.sha256)
                 started = time.perf_counter()
-                outcome = self.pool.grade(data, assignment=sub.assignment, images=True)
+                outcome = self.pool.grade(data, assignment=sub.assignment, images=True, image_format="jpeg")
                 r: Result = outcome.result
                 self.store.finish(sid, r.model_dump_json(), r.status.value, r.score, time.perf_counter() - started,
                                   outcome.images)

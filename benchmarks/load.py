@@ -1,0 +1,108 @@
+"""Load test of the grading service on loopback: upload-to-result latency and throughput.
+
+Starts its own `grader serve` on 127.0.0.1 with a fresh data directory, creates one student per
+client, then runs N concurrent clients, each uploading shaders with ?wait=true. Bounded in count
+and time; talks to nothing but 127.0.0.1.
+
+    .venv/bin/python benchmarks/load.py [--clients 1 16] [--requests 60] [--max-seconds 120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tests.service_helpers import Server, cli  # noqa: E402
+
+
+def shaders() -> list[bytes]:
+    folder = ROOT / "reference_shaders" / "ggsample09"
+    files = [folder / "reference.frag"] + sorted((folder / "calibration").glob("*/*.frag"))
+    return [f.read_bytes() for f in files]
+
+
+def run(server: Server, tokens: list[str], n_clients: int, n_requests: int, max_seconds: float) -> dict:
+    payloads = shaders()
+    latencies: list[float] = []
+    errors: list[str] = []
+    lock = threading.Lock()
+    counter = iter(range(n_requests))
+    deadline = time.perf_counter() + max_seconds
+
+    def client(token: str) -> None:
+        with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {token}"}, timeout=60) as c:
+            while time.perf_counter() < deadline:
+                with lock:
+                    i = next(counter, None)
+                if i is None:
+                    return
+                t0 = time.perf_counter()
+                r = c.post("/api/v1/assignments/ggsample09/submissions?wait=true", content=payloads[i % len(payloads)])
+                dt = time.perf_counter() - t0
+                with lock:
+                    if r.status_code == 200 and r.json()["state"] == "done":
+                        latencies.append(dt)
+                    else:
+                        errors.append(f"{r.status_code} {r.text[:100]}")
+
+    threads = [threading.Thread(target=client, args=(tokens[k % len(tokens)],)) for k in range(n_clients)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    lat = sorted(latencies)
+    pct = lambda q: lat[min(int(q / 100 * len(lat)), len(lat) - 1)] * 1000 if lat else float("nan")  # noqa: E731
+    return {"clients": n_clients, "done": len(lat), "errors": len(errors), "wall_s": wall,
+            "throughput": len(lat) / wall, "p50": statistics.median(lat) * 1000 if lat else float("nan"),
+            "p90": pct(90), "p99": pct(99), "max": lat[-1] * 1000 if lat else float("nan"), "first_errors": errors[:3]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clients", type=int, nargs="+", default=[1, 16])
+    ap.add_argument("--requests", type=int, default=120, help="submissions per client count")
+    ap.add_argument("--max-seconds", type=float, default=120.0, help="stop each run after this long")
+    ap.add_argument("--workers", type=int, default=0)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data"
+        roster = Path(tmp) / "roster.csv"
+        n = max(args.clients)
+        roster.write_text("student_id,name,email\n" + "".join(f"load{i},Load {i},\n" for i in range(n)))
+        tokens = [line.split("\t")[1] for line in cli("roster", "import", str(roster), data=data).strip().splitlines()]
+        env = {"GRADER_RATE_LIMIT": "100000", "GRADER_WORKERS": str(args.workers or os.cpu_count() or 1)}
+        server = Server(data, **env).start()
+        try:
+            with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {tokens[0]}"}) as c:
+                for p in shaders()[:4]:  # warm every worker
+                    c.post("/api/v1/assignments/ggsample09/submissions?wait=true", content=p, timeout=60)
+            print(f"| clients | graded | errors | wall s | graded/s | p50 ms | p90 ms | p99 ms | max ms |")
+            print(f"|---|---|---|---|---|---|---|---|---|")
+            failed = False
+            for k in args.clients:
+                r = run(server, tokens, k, args.requests, args.max_seconds)
+                failed |= bool(r["errors"])
+                print(f"| {k} | {r['done']} | {r['errors']} | {r['wall_s']:.1f} | {r['throughput']:.1f} | {r['p50']:.0f} | "
+                      f"{r['p90']:.0f} | {r['p99']:.0f} | {r['max']:.0f} |")
+                for e in r["first_errors"]:
+                    print("   error:", e)
+        finally:
+            server.stop()
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
