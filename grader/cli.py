@@ -129,6 +129,56 @@ def calibrate(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None
 
 
 @app.command()
+def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unpacked Moodle folder, or Moodle ZIP")],
+         out: Annotated[Path, typer.Option("--out", help="output folder")],
+         assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core)")] = 0,
+         worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill")] = None,
+         resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded with the same content")] = False,
+         gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = False,
+         timeout: Annotated[float, typer.Option("--timeout", help="wall-clock limit per submission, seconds")] = 5.0) -> None:
+    """Grade a whole class into grades.csv, per-student JSON, report.html (and a filled worksheet)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from . import bulk as bulk_mod
+
+    if not source.exists():
+        err.print(f"[red]error:[/red] {source} does not exist")
+        raise typer.Exit(2)
+    try:
+        assignment_mod.load(assignment)
+        resolve(assets)
+        if worksheet is not None:
+            from .lms.moodle import read_worksheet
+
+            read_worksheet(worksheet)
+    except (FileNotFoundError, AssetError, ValueError) as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    columns = (TextColumn("grading"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn())
+    with Progress(*columns, console=err, transient=False) as bar:
+        task = bar.add_task("grading", total=None)
+        summary = bulk_mod.run(source, assignment, out, jobs=jobs, worksheet=worksheet, resume=resume,
+                               gradescope_out=gradescope, assets=assets, timeout_s=timeout,
+                               progress=lambda done, total: bar.update(task, completed=done, total=total))
+    graded, errors = summary.graded(), summary.errors()
+    median = summary.median()
+    reused = sum(r.reused for r in summary.rows)
+    console.print(f"{len(summary.rows)} entries: {len(graded)} graded, {len(errors)} with errors"
+                  + (f", {reused} reused (--resume)" if reused else "")
+                  + f"; median score {'-' if median is None else f'{median:g}'}; {summary.wall_s:.1f} s")
+    for s in summary.skipped:
+        console.print(f"  skipped {s}")
+    if worksheet is not None:
+        console.print(f"worksheet: {summary.worksheet_filled} rows filled, {len(summary.unmatched)} left unchanged"
+                      + (f" ({', '.join(summary.unmatched[:10])})" if summary.unmatched else ""))
+    console.print(f"wrote {out / 'grades.csv'}, {out / 'report.html'}, {out / 'json'}/")
+    if summary.interrupted:
+        err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
+        raise typer.Exit(130)
+
+
+@app.command()
 def bench(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
           quick: Annotated[bool, typer.Option("--quick", help="fewer repetitions")] = False) -> None:
     """Measure cold vs warm latency, throughput, fast SSIM, and a hostile mix (prints a table)."""

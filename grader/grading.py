@@ -32,6 +32,7 @@ class Options:
 
     images: bool = False  # pictures (student, reference, difference) of visible cases
     image_format: str = "png"  # "png" (lossless, 11 ms a picture) or "jpeg" (q92 4:4:4, 2 ms: the service's previews)
+    thumbnail: int = 0  # >0: a JPEG of the first visible case, this many pixels wide (bulk reports)
     flip: bool = False  # FLIP mean for visible cases (about 0.2 s a case on a CPU)
 
 
@@ -73,6 +74,14 @@ _MAGMA = _magma_lut()
 
 def png_bytes(rgb8: np.ndarray) -> bytes:
     return encode(rgb8, "png")
+
+
+def thumbnail(rgb8: np.ndarray, width: int) -> bytes:
+    im = Image.fromarray(rgb8)
+    im.thumbnail((width, width), Image.Resampling.LANCZOS)
+    buf = io.BytesIO()
+    im.save(buf, format="JPEG", quality=85)
+    return buf.getvalue()
 
 
 def encode(rgb8: np.ndarray, fmt: str) -> bytes:
@@ -223,6 +232,7 @@ class Grader:
     def _score(self, programs, options: Options, finish) -> Graded:
         sc = self.spec.scoring
         cases, scores, flags, images = [], [], set(), {}
+        render_hash = hashlib.sha256()
         refs = self.references
         submit = lambda ref: self.renderer.submit(programs[self.vertex[ref.case.name]], ref.case, region=ref.region)  # noqa: E731
         pending = submit(refs[0])
@@ -232,6 +242,8 @@ class Grader:
                 pending = submit(refs[i + 1])
             n_nonfinite = int((frame.nonfinite & frame.coverage).sum())
             rgb8 = frame.to_8bit()
+            render_hash.update(rgb8.tobytes())
+            render_hash.update(np.packbits(frame.coverage).tobytes())
             m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=options.flip and sc.flip and ref.case.visible)
             s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit)
             if n_nonfinite:
@@ -250,10 +262,14 @@ class Grader:
                                     footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
             if options.images and ref.case.visible:
                 images[ref.case.name] = self._images(rgb8, ref, options.flip, options.image_format)
+            if options.thumbnail and ref.case.visible and "_thumbnail" not in images:
+                images["_thumbnail"] = {"student": thumbnail(rgb8, options.thumbnail),
+                                        "reference": thumbnail(ref.prepared.reference8, options.thumbnail)}
         g = self.spec.grading
         pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
                         message=_summary(pts, self.spec.assignment.max_score, flags))
+        graded.result.render_sha256 = render_hash.hexdigest()
         graded.images = images
         return graded
 

@@ -50,6 +50,7 @@ class Result(BaseModel):
     assets: str = "builtin"
     renderer: str = ""
     source_sha256: str = ""
+    render_sha256: str = Field("", description="hash of every case's 8-bit render: equal renders, equal hash")
     notes: list[str] = []
     elapsed_s: float = 0.0
 

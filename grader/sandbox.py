@@ -53,6 +53,7 @@ class Task:
     assignment: str
     images: bool = False
     image_format: str = "png"
+    thumbnail: int = 0
     flip: bool = False
     t: float = 0.0  # for "render"
 
@@ -119,8 +120,9 @@ def _worker_main(conn, config: PoolConfig) -> None:
                 graded = grader.render_student(task.source, task.t, task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
             else:
-                graded = grader.grade(task.source, grading.Options(images=task.images, image_format=task.image_format,
-                                                                   flip=task.flip), task.sha256)
+                options = grading.Options(images=task.images, image_format=task.image_format,
+                                          thumbnail=task.thumbnail, flip=task.flip)
+                graded = grader.grade(task.source, options, task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.images))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
@@ -188,9 +190,10 @@ class WorkerPool:
         self._idle: queue.Queue[_Worker | None] = queue.Queue()
         self._lock = threading.Lock()
         self._closed = False
+        self._workers: set[_Worker] = set()
         n = self.config.worker_count()
         with ThreadPoolExecutor(n) as ex:
-            for w in ex.map(lambda _: _Worker(self.config), range(n)):
+            for w in ex.map(lambda _: self._new_worker(), range(n)):
                 self._idle.put(w)
         self.size = n
         self.renderer = ""
@@ -198,9 +201,10 @@ class WorkerPool:
     # --- public API ----------------------------------------------------------------------------
 
     def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
-              flip: bool = False) -> Outcome:
+              thumbnail: int = 0, flip: bool = False) -> Outcome:
         """Grade one submission's bytes. Always returns a verdict; never raises for bad input."""
-        return self._submit("grade", data, assignment, images=images, image_format=image_format, flip=flip)
+        return self._submit("grade", data, assignment, images=images, image_format=image_format,
+                            thumbnail=thumbnail, flip=flip)
 
     def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""
@@ -217,14 +221,18 @@ class WorkerPool:
         return self._run(Task(kind, src, sha, name, **options), start)
 
     def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
-                   images: bool = False) -> Iterator[tuple[object, Outcome]]:
+                   **options) -> Iterator[tuple[object, Outcome]]:
         """Grade ``(key, bytes)`` pairs on all workers, yielding ``(key, outcome)`` as each finishes."""
-        with ThreadPoolExecutor(self.size) as ex:
-            futures = {ex.submit(self.grade, data, assignment=assignment, images=images): key for key, data in items}
+        ex = ThreadPoolExecutor(self.size)
+        try:
+            futures = {ex.submit(self.grade, data, assignment=assignment, **options): key for key, data in items}
             for fut in as_completed(futures):
                 yield futures[fut], fut.result()
+        finally:  # on Ctrl-C or an abandoned generator, drop what has not started
+            ex.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
+        """Retire idle workers politely and kill busy ones (their submissions are abandoned)."""
         self._closed = True
         while True:
             try:
@@ -238,6 +246,12 @@ class WorkerPool:
                 except (OSError, BrokenPipeError):
                     pass
                 w.kill()
+        with self._lock:
+            busy = list(self._workers)
+        for w in busy:
+            if w.proc.is_alive():
+                w.proc.kill()
+                w.proc.join(5)
 
     def __enter__(self) -> "WorkerPool":
         return self
@@ -246,6 +260,12 @@ class WorkerPool:
         self.close()
 
     # --- internals ---------------------------------------------------------------------------
+
+    def _new_worker(self) -> _Worker:
+        w = _Worker(self.config)
+        with self._lock:
+            self._workers.add(w)
+        return w
 
     def _verdict(self, status: Status, message: str, sha: str, start: float, assignment: str | None = None) -> Result:
         from .assignment import load
@@ -264,11 +284,13 @@ class WorkerPool:
         worker = self._idle.get()
         try:
             if worker is None:  # a slot whose worker died earlier: start its replacement now
-                worker = _Worker(self.config)
+                worker = self._new_worker()
             kind, payload, extra = worker.run(task, self.config.timeout_s)
         finally:
             if worker is not None and not worker.alive():
                 worker.kill()
+                with self._lock:
+                    self._workers.discard(worker)
                 worker = None
             self._idle.put(worker)
         if kind == "ok":

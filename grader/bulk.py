@@ -1,0 +1,241 @@
+"""``grader bulk``: grade a whole class from a folder or a Moodle download, write grades and a report.
+
+Outputs in ``OUT``: ``grades.csv``, ``json/<identifier>.json`` (the ``grader grade --json``
+object of each entry), ``report.html``, optionally the filled Moodle worksheet and Gradescope
+``results.json`` files. Each entry's JSON is written as soon as it is graded (atomically), so an
+interrupted run leaves a consistent partial output that ``--resume`` continues.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import re
+import statistics
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import assignment as assignment_mod
+from . import intake
+from .lms import gradescope, moodle
+from .result import Result, Status
+from .sandbox import PoolConfig, WorkerPool
+
+
+@dataclass
+class Row:
+    entry: moodle.Entry
+    result: Result | None = None
+    thumbnail: bytes | None = None
+    reused: bool = False
+
+    @property
+    def key(self) -> str:
+        return re.sub(r"[^\w.-]", "_", f"{self.entry.identifier}")[:100]
+
+
+@dataclass
+class Summary:
+    rows: list[Row]
+    skipped: list[str]
+    unmatched: list[str] = field(default_factory=list)
+    worksheet_filled: int = 0
+    wall_s: float = 0.0
+    interrupted: bool = False
+    reference_thumbnail: bytes | None = None
+
+    def graded(self) -> list[Row]:
+        return [r for r in self.rows if r.result and r.result.status == Status.graded]
+
+    def errors(self) -> list[Row]:
+        return [r for r in self.rows if r.result and r.result.status != Status.graded]
+
+    def median(self) -> float | None:
+        scores = [r.result.score for r in self.graded()]  # type: ignore[union-attr]
+        return statistics.median(scores) if scores else None
+
+
+def feedback(result: Result, entry: moodle.Entry) -> str:
+    """One line a student can act on."""
+    notes = "; ".join(entry.notes)
+    tail = f" ({notes})" if notes else ""
+    if result.status == Status.graded:
+        weak = [c.name for c in result.cases if c.score < 0.9 and c.visible]
+        weak_hidden = sum(1 for c in result.cases if c.score < 0.9 and not c.visible)
+        if weak_hidden:  # hidden cases are counted, never named
+            weak.append(f"{weak_hidden} hidden case{'s' if weak_hidden > 1 else ''}")
+        parts = [f"{result.score:g}/{result.max_score:g}"]
+        if weak:
+            parts.append("differs from the reference in: " + ", ".join(weak))
+        if "nonfinite" in result.flags:
+            parts.append("some pixels are NaN/Inf")
+        if "empty_render" in result.flags:
+            parts.append("nothing was drawn")
+        return "; ".join(parts) + tail
+    if result.diagnostics:
+        d = result.diagnostics[0]
+        where = f"line {d.line}: " if d.line else ""
+        return f"{result.status.value.replace('_', ' ')}: {where}{d.message}{tail}"
+    return f"{result.status.value}: {result.message}{tail}"
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _previous(out: Path) -> dict[str, Result]:
+    found = {}
+    for path in (out / "json").glob("*.json"):
+        try:
+            found[path.stem] = Result.model_validate_json(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+def _rejected(a: assignment_mod.Assignment, message: str, data: bytes | None) -> Result:
+    return Result(assignment=a.name, status=Status.rejected, max_score=a.spec.assignment.max_score, message=message,
+                  source_sha256=hashlib.sha256(data).hexdigest() if data is not None else "")
+
+
+def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: Path | None = None,
+        resume: bool = False, gradescope_out: bool = False, assets: str | None = None, timeout_s: float = 5.0,
+        progress=None) -> Summary:
+    """Grade every entry of ``source`` into ``out``. ``progress(done, total)`` is called as entries finish."""
+    start = time.perf_counter()
+    a = assignment_mod.load(assignment)
+    collected = moodle.collect(source, a.spec.assignment.student_file)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "json").mkdir(exist_ok=True)
+    rows = [Row(e) for e in collected.entries]
+    _unique_keys(rows)
+    previous = _previous(out) if resume else {}
+    by_sha: dict[str, list[Row]] = defaultdict(list)
+    for row in rows:
+        e = row.entry
+        if e.data is None:
+            row.result = _rejected(a, e.problem or "nothing to grade", None)
+            continue
+        sha = hashlib.sha256(e.data).hexdigest()
+        old = previous.get(row.key)
+        if old is not None and old.source_sha256 == sha:
+            row.result, row.reused = old, True
+            thumb = out / "thumbs" / f"{row.key}.jpg"
+            row.thumbnail = thumb.read_bytes() if thumb.is_file() else None
+            continue
+        by_sha[sha].append(row)
+    summary = Summary(rows, collected.skipped)
+    todo = {sha: rs[0].entry.data for sha, rs in by_sha.items()}
+    done = sum(1 for r in rows if r.result is not None)
+    if progress:
+        progress(done, len(rows))
+    (out / "thumbs").mkdir(exist_ok=True)
+    pool = WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=jobs, timeout_s=timeout_s))
+    try:
+        ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), thumbnail=160)
+        summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")
+        for sha, outcome in pool.grade_many(todo.items(), thumbnail=160):
+            thumb = outcome.images.get("_thumbnail", {}).get("student")
+            for row in by_sha[sha]:  # byte-identical files share one grading: the grader is deterministic
+                row.result = outcome.result.model_copy(update={"notes": outcome.result.notes + row.entry.notes})
+                row.thumbnail = thumb
+                _atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
+                if thumb:
+                    _atomic_write(out / "thumbs" / f"{row.key}.jpg", thumb)
+                done += 1
+            if progress:
+                progress(done, len(rows))
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    finally:
+        pool.close()
+        for row in rows:
+            if row.result is not None and not (out / "json" / f"{row.key}.json").is_file():
+                _atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
+        summary.wall_s = time.perf_counter() - start
+        write_outputs(summary, a, out, worksheet, gradescope_out)
+    return summary
+
+
+def _unique_keys(rows: list[Row]) -> None:
+    seen: dict[str, int] = {}
+    for row in rows:
+        k = row.key
+        if k in seen:
+            seen[k] += 1
+            row.entry.identifier = f"{row.entry.identifier}-{seen[k]}"
+        else:
+            seen[k] = 1
+
+
+def write_outputs(summary: Summary, a: assignment_mod.Assignment, out: Path, worksheet: Path | None,
+                  gradescope_out: bool) -> None:
+    from . import report
+
+    cases = [c.name for c in a.spec.cases]
+    buf = [["identifier", "full_name", "score", "max_score", "status", "flags",
+            *[f"{c}_score" for c in cases], *[f"{c}_ssim" for c in cases], "feedback", "file", "source_sha256"]]
+    for row in summary.rows:
+        r = row.result
+        if r is None:
+            buf.append([row.entry.identifier, row.entry.full_name, "", f"{a.spec.assignment.max_score:g}", "not graded (interrupted)",
+                        "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
+            continue
+        by_name = {c.name: c for c in r.cases}
+        buf.append([row.entry.identifier, row.entry.full_name, f"{r.score:g}", f"{r.max_score:g}", r.status.value,
+                    " ".join(r.flags),
+                    *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
+                    *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
+                    feedback(r, row.entry), row.entry.chosen or "", r.source_sha256])
+    with (out / "grades.csv.tmp").open("w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerows(buf)
+    os.replace(out / "grades.csv.tmp", out / "grades.csv")
+    if worksheet is not None:
+        ws = moodle.read_worksheet(worksheet)
+        grades = {row.entry.identifier: (row.result.score, feedback(row.result, row.entry))
+                  for row in summary.rows if row.result is not None and row.entry.kind != "file"}
+        summary.worksheet_filled, summary.unmatched = moodle.fill_worksheet(ws, grades)
+        moodle.write_worksheet(ws, out / worksheet.name)
+    if gradescope_out:
+        for row in summary.rows:
+            if row.result is not None:
+                folder = out / "gradescope" / row.key
+                folder.mkdir(parents=True, exist_ok=True)
+                _atomic_write(folder / "results.json",
+                              json.dumps(gradescope.results_json(row.result, feedback(row.result, row.entry)), indent=2).encode())
+    _atomic_write(out / "report.html", report.render_html(summary, a).encode("utf-8"))
+
+
+def normalized_source(data: bytes) -> str | None:
+    """Source without comments and white space, for spotting copies; None for non-text."""
+    try:
+        src = intake.decode(data, max_bytes=len(data) + 1, precheck=False)
+    except intake.Rejected:
+        return None
+    return re.sub(r"\s+", "", intake.strip_comments(src.text))
+
+
+def duplicate_groups(rows: list[Row]) -> tuple[list[list[Row]], list[list[Row]]]:
+    """Groups with the same normalised source, and groups with identical renders but different sources."""
+    by_source: dict[str, list[Row]] = defaultdict(list)
+    by_render: dict[str, list[Row]] = defaultdict(list)
+    for row in rows:
+        if row.entry.data is None:
+            continue
+        norm = normalized_source(row.entry.data)
+        if norm:
+            by_source[hashlib.sha256(norm.encode()).hexdigest()].append(row)
+        r = row.result
+        # identical to the reference is what everyone should get: not a sign of copying
+        if r is not None and r.render_sha256 and not (r.cases and all(c.identical for c in r.cases)):
+            by_render[r.render_sha256].append(row)
+    same_source = [g for g in by_source.values() if len(g) > 1]
+    source_of = {id(r): k for k, g in by_source.items() for r in g}
+    same_render = [g for g in by_render.values() if len({source_of.get(id(r)) for r in g}) > 1]
+    return same_source, same_render
