@@ -215,7 +215,7 @@ def write_outputs(summary: Summary, a: assignment_mod.Assignment, out: Path, wor
 def normalized_source(data: bytes) -> str | None:
     """Source without comments and white space, for spotting copies; None for non-text."""
     try:
-        src = intake.decode(data, max_bytes=len(data) + 1, precheck=False)
+        src = intake.decode(data, precheck=False)
     except intake.Rejected:
         return None
     return re.sub(r"\s+", "", intake.strip_comments(src.text))

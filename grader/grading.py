@@ -263,8 +263,11 @@ class Grader:
             if options.images and ref.case.visible:
                 images[ref.case.name] = self._images(rgb8, ref, options.flip, options.image_format)
             if options.thumbnail and ref.case.visible and "_thumbnail" not in images:
+                key = f"thumbnail-{options.thumbnail}"
+                if key not in ref.reference_pictures:
+                    ref.reference_pictures[key] = thumbnail(ref.prepared.reference8, options.thumbnail)
                 images["_thumbnail"] = {"student": thumbnail(rgb8, options.thumbnail),
-                                        "reference": thumbnail(ref.prepared.reference8, options.thumbnail)}
+                                        "reference": ref.reference_pictures[key]}
         g = self.spec.grading
         pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),

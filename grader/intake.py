@@ -42,6 +42,8 @@ class Source:
 
 
 _CONTROL = set(range(0, 32)) - {9, 10, 12, 13}
+_CONTROL_RE = re.compile(rb"[\x00-\x08\x0b\x0e-\x1f]")
+_NON_ASCII = re.compile(r"[^\x00-\x7f]")
 
 
 def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = True) -> Source:
@@ -60,7 +62,7 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
         raise Rejected("file is empty")
     if b"\x00" in data:
         raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
-    controls = sum(1 for b in data if b in _CONTROL)
+    controls = len(_CONTROL_RE.findall(data))
     if controls:
         raise Rejected(f"file contains {controls} control byte(s): this looks like a binary file, not GLSL source")
     text, encoding = _decode_text(data)
@@ -69,7 +71,7 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     text = text.replace("\r\n", "\n").replace("\r", "\n")
     # The driver gets ASCII: a non-ASCII character (only legal in comments) becomes one space,
     # so columns and lines stay where they were.
-    ascii_text = "".join(ch if ord(ch) < 128 else " " for ch in text)
+    ascii_text = _NON_ASCII.sub(" ", text)
     stripped = ascii_text.lstrip()
     offset = ascii_text[: len(ascii_text) - len(stripped)].count("\n")
     src = Source(text, stripped.rstrip() + "\n", offset, encoding, notes)
@@ -98,7 +100,7 @@ def check_text(data: bytes) -> None:
         raise Rejected("file is empty")
     if b"\x00" in body:
         raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
-    if any(b in _CONTROL for b in body):
+    if _CONTROL_RE.search(body):
         raise Rejected("file contains control bytes: this looks like a binary file, not GLSL source")
     for enc in TEXT_ENCODINGS:
         try:
