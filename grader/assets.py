@@ -103,6 +103,8 @@ def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride 
     if override and override.alpha is not None:
         pixels = pixels.copy()
         pixels[..., 3] = np.uint8(round(override.alpha * 255))
+    if tex.rows == "flipped":
+        pixels = np.ascontiguousarray(pixels[::-1])
     return pixels
 
 

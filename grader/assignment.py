@@ -76,6 +76,7 @@ class Texture(_Model):
     nz: float = 10.0
     filter: Literal["linear", "nearest"] = "linear"
     wrap: Literal["repeat", "clamp_to_edge", "mirrored_repeat"] = "repeat"
+    rows: Literal["file_order", "flipped"] = "file_order"  # the course's loader uploads rows in file order
 
 
 class TextureOverride(_Model):

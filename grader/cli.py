@@ -18,8 +18,9 @@ from .result import Result, Status
 from .sandbox import PoolConfig, WorkerPool
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Autograder for GLSL shader homework.")
-console = Console()
-err = Console(stderr=True)
+# in logs and pipes (CI), use a width that keeps tables whole
+console = Console() if sys.stdout.isatty() else Console(width=160)
+err = Console(stderr=True) if sys.stderr.isatty() else Console(stderr=True, width=160)
 
 AssignmentOpt = Annotated[str, typer.Option("--assignment", "-a", help="assignment name or folder")]
 AssetsOpt = Annotated[Optional[str], typer.Option("--assets", help="course assets folder (default: $GRADER_ASSETS, else built-in)")]
@@ -126,6 +127,57 @@ def calibrate(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None
     if check and not report.ok:
         err.print("[red]calibration check failed[/red]")
         raise typer.Exit(1)
+
+
+refs_app = typer.Typer(help="Golden renders of the references and drift checks.", no_args_is_help=True)
+app.add_typer(refs_app, name="refs")
+
+
+def _assignments_arg(assignment: str | None) -> list[str]:
+    return [assignment] if assignment else assignment_mod.available()
+
+
+@refs_app.command("check")
+def refs_check(assignment: Annotated[Optional[str], typer.Option("--assignment", "-a", help="default: every installed one")] = None,
+               assets: AssetsOpt = None,
+               out: Annotated[Path, typer.Option("--out", help="where new and difference images go on failure")] = Path("refs-failures")) -> None:
+    """Re-render every reference and starter and compare with the goldens; exit 1 on drift."""
+    from . import refs
+
+    failed = False
+    kind = resolve(assets).kind
+    for name in _assignments_arg(assignment):
+        a = assignment_mod.load(name)
+        with _pool(name, assets) as pool:
+            arrays, info = pool.references(name)
+        checks = refs.check(a, arrays, info, kind, out / a.name)
+        table = Table("case", "role", "max |d| LSB", ">1 LSB", "SSIM", "FLIP", "", title=f"{a.name} references ({kind} assets; {info['renderer']})")
+        for c in checks:
+            fmt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
+            table.add_row(c.case, c.role, fmt(c.max_abs, "d"), fmt(c.share_over_1, ".3%"), fmt(c.ssim, ".5f"), fmt(c.flip, ".4f"),
+                          ("[green]ok[/green]" + (" (identical)" if c.hash_equal else "")) if c.ok else f"[red]FAIL[/red] {c.reason}")
+        console.print(table)
+        bad = [c for c in checks if not c.ok]
+        if bad:
+            failed = True
+            err.print(f"[red]{a.name}: {len(bad)} reference frame(s) drifted[/red]; new and difference images in {out / a.name}/ "
+                      "(if the change is intended: `grader refs update`)")
+    if failed:
+        raise typer.Exit(1)
+
+
+@refs_app.command("update")
+def refs_update(assignment: Annotated[Optional[str], typer.Option("--assignment", "-a")] = None, assets: AssetsOpt = None) -> None:
+    """Regenerate goldens and manifest (built-in: PNGs and numbers; course assets: numbers only)."""
+    from . import refs
+
+    kind = resolve(assets).kind
+    for name in _assignments_arg(assignment):
+        a = assignment_mod.load(name)
+        with _pool(name, assets) as pool:
+            arrays, info = pool.references(name)
+        changes = refs.update(a, arrays, info, kind)
+        console.print(f"{a.name} ({kind} assets): " + (", ".join(changes) if changes else "no change"))
 
 
 @app.command()

@@ -119,6 +119,15 @@ def _worker_main(conn, config: PoolConfig) -> None:
             if task.kind == "render":
                 graded = grader.render_student(task.source, task.t, task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
+            elif task.kind == "references":  # fresh renders of reference and starter, no cache
+                import io
+
+                import numpy as np
+
+                buf = io.BytesIO()
+                np.savez_compressed(buf, **grader._render_references())
+                info = {"renderer": grader.renderer.renderer_string, "assets": grader.asset_set.kind}
+                conn.send(("ok", info, buf.getvalue()))
             else:
                 options = grading.Options(images=task.images, image_format=task.image_format,
                                           thumbnail=task.thumbnail, flip=task.flip)
@@ -209,6 +218,27 @@ class WorkerPool:
     def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""
         return self._submit("render", data, assignment, t=t)
+
+    def references(self, assignment: str | None = None) -> tuple[dict, dict]:
+        """Fresh (uncached) renders of an assignment's reference and starter for every case:
+        ``({"<case>/<role>/<rgb|cov|nonfinite>": array}, {"renderer": ..., "assets": ...})``."""
+        import io
+
+        import numpy as np
+
+        name = assignment or self.config.assignment
+        src = intake.decode(b"// references\n")
+        worker = self._idle.get()
+        try:
+            if worker is None:
+                worker = self._new_worker()
+            kind, info, data = worker.run(Task("references", src, "", name), max(self.config.timeout_s, 120))
+        finally:
+            self._idle.put(worker if worker is not None and worker.alive() else None)
+        if kind != "ok":
+            raise RuntimeError(f"rendering the references failed: {info}")
+        with np.load(io.BytesIO(data)) as z:  # type: ignore[arg-type]
+            return {k: z[k] for k in z.files}, info  # type: ignore[return-value]
 
     def _submit(self, kind: str, data: bytes, assignment: str | None, **options) -> Outcome:
         start = time.perf_counter()

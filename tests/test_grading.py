@@ -25,7 +25,7 @@ def _check_calibration(p):
     outside = [(r.file, r.result.status.value, r.result.score, (r.low, r.high)) for r in report.rows if not r.inside]
     assert not outside, outside
     assert report.gap is not None and report.gap >= report.margin, report.gap
-    assert len([r for r in report.rows if r.good]) >= 5 and len([r for r in report.rows if not r.good]) >= 5
+    assert len([r for r in report.rows if r.good]) >= 12 and len([r for r in report.rows if not r.good]) >= 10
 
 
 def test_calibration_bands_builtin(pool):
