@@ -92,7 +92,7 @@ def normal_map(height: np.ndarray, nz: float) -> np.ndarray:
 def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride | None = None) -> np.ndarray:
     """The RGBA8 pixels the grader uploads for ``tex``, with a case's override applied
     (``nz``: a normal map's strength; ``alpha``: a constant alpha channel)."""
-    image = load_image(asset_set, tex)
+    image = builtin(override.builtin) if override and override.builtin else load_image(asset_set, tex)
     nz = override.nz if override and override.nz is not None else tex.nz
     if tex.kind == "normal_from_height":
         pixels = normal_map(image, nz)
@@ -100,6 +100,10 @@ def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride 
         pixels = np.repeat(image[..., None], 4, axis=-1)
     else:
         pixels = image
+    if override and override.noise_lsb:  # +-n LSB on the uploaded RGB texels; alpha (the gate) stays exact
+        noise = np.random.RandomState(override.seed).randint(-override.noise_lsb, override.noise_lsb + 1, pixels.shape)
+        noise[..., 3] = 0
+        pixels = np.clip(pixels.astype(int) + noise, 0, 255).astype(np.uint8)
     if override and override.alpha is not None:
         pixels = pixels.copy()
         pixels[..., 3] = np.uint8(round(override.alpha * 255))
@@ -167,9 +171,24 @@ def _terrain() -> tuple[np.ndarray, np.ndarray]:
     return np.rint(np.clip(rgba, 0, 255)).astype(np.uint8), h
 
 
+def _steps() -> np.ndarray:
+    """Height map of hard steps: 8x4 tiles of 0 and 255 (every edge a cliff)."""
+    width, height = BUILTIN_SIZE
+    y, x = np.mgrid[0:height, 0:width]
+    return np.where(((x // (width // 8)) + (y // (height // 4))) % 2 == 0, 255, 0).astype(np.uint8)
+
+
+def _noise() -> np.ndarray:
+    """Height map of pure white noise in 1..255 (no flat sea)."""
+    width, height = BUILTIN_SIZE
+    return np.random.RandomState(4).randint(1, 256, (height, width)).astype(np.uint8)
+
+
 _BUILTINS = {
     "terrain_color": lambda: _terrain()[0],
     "terrain_height": lambda: _terrain()[1],
+    "height_steps": _steps,
+    "height_noise": _noise,
 }
 
 

@@ -82,6 +82,9 @@ class Texture(_Model):
 class TextureOverride(_Model):
     nz: float | None = Field(None, description="normal-map z factor (bump strength) for this case")
     alpha: float | None = Field(None, ge=0, le=1, description="constant alpha instead of the height")
+    builtin: str | None = Field(None, description="use this built-in image instead (stress: step edges, noise)")
+    noise_lsb: int = Field(0, ge=0, le=16, description="add uniform integer noise of +-this many LSB to the uploaded RGB texels")
+    seed: int = 0
 
 
 class Case(_Model):
@@ -90,9 +93,13 @@ class Case(_Model):
     visible: bool = True
     vertex: str | None = None
     textures: dict[str, TextureOverride] = {}
+    tilt_deg: float = Field(0.0, description="model tilt about the x axis before the spin (90 shows a pole)")
+    angle_offset_deg: float = Field(0.0, description="extra spin angle (pose jitter)")
+    uniforms: dict[str, float | list[float]] = Field({}, description="values for uniforms the program declares")
 
 
 class Scoring(_Model):
+    metric: Literal["ssim+low", "ssim", "flip"] = "ssim+low"  # the similarity behind a case's score
     ssim_sigma: float = 1.5
     ssim_percentile: float = 5.0
     highpass_sigma: float = 2.0
@@ -197,8 +204,19 @@ def available() -> list[str]:
     return sorted(p.name for p in root.iterdir() if (p / "assignment.toml").is_file()) if root.is_dir() else []
 
 
-def load(name_or_folder: str | Path) -> Assignment:
-    """Load an assignment by name (under :func:`shaders_root`) or from a folder path."""
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load(name_or_folder: str | Path, overrides: dict | None = None) -> Assignment:
+    """Load an assignment by name (under :func:`shaders_root`) or from a folder path.
+
+    ``overrides`` is merged into the spec's TOML data before validation (lists, such as
+    ``cases``, are replaced whole): how sweeps and stress runs vary one thing at a time.
+    """
     folder = Path(name_or_folder)
     if not (folder / "assignment.toml").is_file():
         folder = shaders_root() / str(name_or_folder)
@@ -207,7 +225,8 @@ def load(name_or_folder: str | Path) -> Assignment:
         known = ", ".join(available()) or "none"
         raise FileNotFoundError(f"no assignment {str(name_or_folder)!r} (installed: {known})")
     with spec_file.open("rb") as fh:
-        spec = Spec.model_validate(tomllib.load(fh))
+        data = tomllib.load(fh)
+    spec = Spec.model_validate(_merge(data, overrides) if overrides else data)
     cal_file = folder / "calibration" / "calibration.toml"
     calibration = Calibration()
     if cal_file.is_file():

@@ -106,7 +106,7 @@ def _rejected(a: assignment_mod.Assignment, message: str, data: bytes | None) ->
 
 def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: Path | None = None,
         resume: bool = False, gradescope_out: bool = False, assets: str | None = None, timeout_s: float = 5.0,
-        progress=None) -> Summary:
+        progress=None, broker: str | None = None) -> Summary:
     """Grade every entry of ``source`` into ``out``. ``progress(done, total)`` is called as entries finish."""
     start = time.perf_counter()
     a = assignment_mod.load(assignment)
@@ -136,7 +136,12 @@ def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: P
     if progress:
         progress(done, len(rows))
     (out / "thumbs").mkdir(exist_ok=True)
-    pool = WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=jobs, timeout_s=timeout_s))
+    if broker:  # fan out to Celery workers (they bring their own assets configuration)
+        from .distributed import CeleryPool
+
+        pool = CeleryPool(broker, assignment=assignment, concurrency=max(jobs, 16), timeout_s=timeout_s)
+    else:
+        pool = WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=jobs, timeout_s=timeout_s))
     try:
         ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), thumbnail=160)
         summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")

@@ -188,7 +188,8 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
          worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill")] = None,
          resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded with the same content")] = False,
          gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = False,
-         timeout: Annotated[float, typer.Option("--timeout", help="wall-clock limit per submission, seconds")] = 5.0) -> None:
+         timeout: Annotated[float, typer.Option("--timeout", help="wall-clock limit per submission, seconds")] = 5.0,
+         broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = None) -> None:
     """Grade a whole class into grades.csv, per-student JSON, report.html (and a filled worksheet)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -211,7 +212,7 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
     with Progress(*columns, console=err, transient=False) as bar:
         task = bar.add_task("grading", total=None)
         summary = bulk_mod.run(source, assignment, out, jobs=jobs, worksheet=worksheet, resume=resume,
-                               gradescope_out=gradescope, assets=assets, timeout_s=timeout,
+                               gradescope_out=gradescope, assets=assets, timeout_s=timeout, broker=broker,
                                progress=lambda done, total: bar.update(task, completed=done, total=total))
     graded, errors = summary.graded(), summary.errors()
     median = summary.median()
@@ -228,6 +229,60 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
     if summary.interrupted:
         err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
         raise typer.Exit(130)
+
+
+@app.command()
+def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+             plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None) -> None:
+    """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
+    from . import tradeoff as tradeoff_mod
+
+    rows = tradeoff_mod.run(assignment, assets, echo=console.print)
+    table = Table("configuration", "median ms", "mean |d|", "max |d|", "worst submission", "Pareto")
+    for r in rows:
+        table.add_row(r["config"], f"{r['median_ms']:.1f}", f"{r['mean_err']:.2f}", f"{r['max_err']:.2f}", r["worst"],
+                      "yes" if r["pareto"] else "")
+    console.print(table)
+    if plot is not None:
+        tradeoff_mod.plot(rows, plot)
+        console.print(f"wrote {plot}")
+
+
+@app.command()
+def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stress (default: the reference)")] = None,
+           assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+           stability: Annotated[bool, typer.Option("--stability/--no-stability", help="also grade the calibration set under jitter and noise")] = True) -> None:
+    """Extreme cases (poles, grazing light, bump strength, shininess, sizes), metric edge cases, score stability."""
+    from . import stress as stress_mod
+
+    a = assignment_mod.load(assignment)
+    data = _read(shader) if shader else (a.folder / a.spec.shaders.reference).read_bytes()
+    rows = stress_mod.extreme_cases(a, data, assets)
+    table = Table("case", "status", "score", "NaN/Inf px", "out of [0,1] px", "reference NaN px (excluded)", "footprint px", "note",
+                  title=f"{a.name}: {shader or 'reference'} on extreme cases ({resolve(assets).kind} assets)")
+    for r in rows:
+        table.add_row(r.case, r.status, f"{r.score:.1f}", str(r.nonfinite_px), str(r.out_of_range_px),
+                      str(r.reference_nonfinite_px), str(r.footprint_px), r.note)
+    console.print(table)
+    edges = stress_mod.metric_edges(a, assets)
+    t2 = Table("render", "status", "score", "flags", "finite and in range", title="metric edge cases")
+    for name, r in edges:
+        t2.add_row(name, r.status.value, f"{r.score:g}", " ".join(r.flags), "yes" if stress_mod.finite_and_meaningful(r) else "[red]NO[/red]")
+    console.print(t2)
+    bad = [r.case for r in rows if not r.finite] + [n for n, r in edges if not stress_mod.finite_and_meaningful(r)]
+    if stability:
+        st = stress_mod.stability(a, assets)
+        t3 = Table("calibration shader", "score", "max |d|", "worst perturbation", title="score stability (points)")
+        for r in st:
+            t3.add_row(r["file"], f"{r['baseline']:.2f}", f"{r['max_delta']:.2f}", r["worst"])
+        console.print(t3)
+        worst = max(st, key=lambda r: r["max_delta"])
+        console.print(f"worst change: {worst['max_delta']:.2f} points ({worst['file']}, {worst['worst']})")
+        if worst["max_delta"] > 1.0:
+            bad.append(f"stability {worst['file']}")
+    if bad:
+        err.print(f"[red]unstable:[/red] {', '.join(bad)}")
+        raise typer.Exit(1)
 
 
 @app.command()

@@ -33,6 +33,7 @@ class Options:
     images: bool = False  # pictures (student, reference, difference) of visible cases
     image_format: str = "png"  # "png" (lossless, 11 ms a picture) or "jpeg" (q92 4:4:4, 2 ms: the service's previews)
     thumbnail: int = 0  # >0: a JPEG of the first visible case, this many pixels wide (bulk reports)
+    range_check: bool = False  # count finite values outside [0, 1] (stress runs)
     flip: bool = False  # FLIP mean for visible cases (about 0.2 s a case on a CPU)
 
 
@@ -109,7 +110,8 @@ class Grader:
 
     def cache_key(self) -> str:
         digest = hashlib.sha256()
-        for part in (self.assignment.fingerprint(), assets_mod.fingerprint(self.asset_set, self.assignment),
+        for part in (self.assignment.fingerprint(), self.spec.model_dump_json(),
+                     assets_mod.fingerprint(self.asset_set, self.assignment),
                      self.renderer.renderer_string, repr(self.renderer.size), repr(self.renderer.samples)):
             digest.update(part.encode())
         here = Path(__file__).parent
@@ -142,7 +144,8 @@ class Grader:
             region = score.bbox(a["geometry"], pad, shape) or (slice(0, shape[0]), slice(0, shape[1]))
             prep = score.prepare(a["ref/rgb"][region], a["starter/rgb"][region], a["ref/cov"][region],
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
-                                 sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma)
+                                 sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma,
+                                 with_flip=sc.metric == "flip")
             refs.append(Reference(case, region, prep))
         return refs
 
@@ -165,6 +168,7 @@ class Grader:
         try:
             return self.renderer.draw(program, case, jitter_rad)
         finally:
+            self.renderer.forget(program)
             program.release()
 
     # --- grading -----------------------------------------------------------------------------
@@ -210,6 +214,7 @@ class Grader:
             return self._score(programs, options or Options(), finish)
         finally:
             for prog in programs.values():
+                self.renderer.forget(prog)
                 prog.release()
 
     def render_student(self, src: intake.Source, t: float, sha256: str = "") -> Graded:
@@ -223,6 +228,7 @@ class Grader:
         try:
             frame = self.renderer.draw(programs[vertex], case)
         finally:
+            self.renderer.forget(programs[vertex])
             programs[vertex].release()
         flags = ["nonfinite"] if (frame.nonfinite & frame.coverage).any() else []
         graded = finish(status=Status.graded, flags=flags, message=f"rendered at t = {t:g}")
@@ -241,11 +247,13 @@ class Grader:
             if i + 1 < len(refs):  # the driver renders the next case while this one is scored
                 pending = submit(refs[i + 1])
             n_nonfinite = int((frame.nonfinite & frame.coverage).sum())
+            n_out = int((frame.out_of_range & frame.coverage).sum()) if options.range_check else 0
             rgb8 = frame.to_8bit()
             render_hash.update(rgb8.tobytes())
             render_hash.update(np.packbits(frame.coverage).tobytes())
-            m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=options.flip and sc.flip and ref.case.visible)
-            s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit)
+            with_flip = sc.metric == "flip" or (options.flip and sc.flip and ref.case.visible)
+            m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=with_flip)
+            s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric)
             if n_nonfinite:
                 flags.add("nonfinite")
             if m.footprint_px == 0 or not frame.coverage.any():
@@ -258,7 +266,7 @@ class Grader:
             cases.append(CaseResult(name=ref.case.name, visible=ref.case.visible, score=round(s, 4),
                                     ssim=round(m.ssim, 5), ssim_low=round(m.ssim_low, 5),
                                     relief=_r(m.relief), progress=_r(m.progress), flip=_r(m.flip),
-                                    nonfinite_pixels=n_nonfinite, coverage=round(m.coverage, 4),
+                                    nonfinite_pixels=n_nonfinite, out_of_range_pixels=n_out, coverage=round(m.coverage, 4),
                                     footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
             if options.images and ref.case.visible:
                 images[ref.case.name] = self._images(rgb8, ref, options.flip, options.image_format)

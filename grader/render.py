@@ -45,6 +45,11 @@ class Frame:
         rgb = self.rgb
         return ~np.isfinite(rgb[..., 0] + rgb[..., 1] + rgb[..., 2])
 
+    @property
+    def out_of_range(self) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return ((self.rgb < 0.0) | (self.rgb > 1.0)).any(axis=-1) & ~self.nonfinite
+
     def to_8bit(self) -> np.ndarray:
         """RGB uint8 as the course's window shows it: clamp to [0, 1], round; NaN shows black."""
         rgb = np.clip(self.rgb, 0.0, 1.0)  # +Inf -> 1, -Inf -> 0; NaN stays NaN
@@ -74,6 +79,8 @@ class Renderer:
         self._buffers: dict[str, moderngl.Buffer] = {}
         self._textures: dict[tuple[str, str | None], moderngl.Texture] = {}
         self._index = self.ctx.buffer(self.mesh.indices.tobytes())
+        self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms})
+        self._initial_uniforms: dict[int, dict] = {}
         self._fbo, self._resolve = self._framebuffers()
 
     @property
@@ -141,10 +148,18 @@ class Renderer:
         :meth:`collect` reads it back. One pending draw at a time."""
         ctx = self.ctx
         members = set(program)
-        mats = scene.matrices(self.spec, case.t, self.size, jitter_rad)
+        mats = scene.matrices(self.spec, case.t, self.size, jitter_rad + np.radians(case.angle_offset_deg),
+                              np.radians(case.tilt_deg))
         for name, semantic in self.spec.uniforms.items():
             if name in members:
                 program[name].write(scene.gl_bytes(mats[semantic]))
+        # Uniform values persist in a program across draws: a case that does not set one gets the
+        # value the program linked with (its initializer), not the previous case's.
+        initial = self._initial_uniforms.setdefault(program.glo, {
+            name: program[name].value for name in self._case_uniform_names if name in members})
+        for name, value in initial.items():
+            wanted = case.uniforms.get(name, value)
+            program[name].value = tuple(wanted) if isinstance(wanted, list) else wanted
         bound = []
         for tex in self.spec.textures:
             if tex.sampler in members:
@@ -177,6 +192,10 @@ class Renderer:
         finally:
             vao.release()
         return _Pending(viewport)
+
+    def forget(self, program: moderngl.Program) -> None:
+        """Drop what the renderer remembers about a program about to be released."""
+        self._initial_uniforms.pop(program.glo, None)
 
     def collect(self, pending: "_Pending") -> Frame:
         source = self._resolve if self._resolve is not None else self._fbo

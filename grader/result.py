@@ -32,6 +32,7 @@ class CaseResult(BaseModel):
     progress: float | None = Field(None, description="signed correlation of the change from the starter")
     flip: float | None = Field(None, description="mean NVIDIA FLIP error over the footprint")
     nonfinite_pixels: int = 0
+    out_of_range_pixels: int = Field(0, description="covered pixels with a finite channel below 0 or above 1 (clamped on screen)")
     coverage: float = Field(1.0, description="share of the reference footprint the student covered")
     footprint_px: int = 0
     excluded_px: int = Field(0, description="footprint pixels where the reference itself is non-finite")

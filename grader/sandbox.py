@@ -10,6 +10,7 @@ is killed and replaced; a worker that dies gets ``crashed`` and is replaced; wor
 from __future__ import annotations
 
 import hashlib
+import json
 import multiprocessing as mp
 import os
 import queue
@@ -40,6 +41,7 @@ class PoolConfig:
     size: tuple[int, int] | None = None
     samples: int = 0
     lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: 1 when several workers share the cores
+    overrides: str = ""  # JSON merged into the spec (sweeps and stress runs); "" for none
 
     def worker_count(self) -> int:
         return self.workers or os.cpu_count() or 1
@@ -55,6 +57,7 @@ class Task:
     image_format: str = "png"
     thumbnail: int = 0
     flip: bool = False
+    range_check: bool = False
     t: float = 0.0  # for "render"
 
 
@@ -96,7 +99,8 @@ def _worker_main(conn, config: PoolConfig) -> None:
         def grader_for(name: str) -> grading.Grader:
             nonlocal ctx
             if name not in graders:  # one context per worker; each assignment's state built once
-                g = grading.Grader(assignment.load(name), asset_set, size=config.size, samples=config.samples, ctx=ctx)
+                over = json.loads(config.overrides) if config.overrides else None
+                g = grading.Grader(assignment.load(name, over), asset_set, size=config.size, samples=config.samples, ctx=ctx)
                 ctx = g.renderer.ctx
                 graders[name] = g
             return graders[name]
@@ -130,7 +134,7 @@ def _worker_main(conn, config: PoolConfig) -> None:
                 conn.send(("ok", info, buf.getvalue()))
             else:
                 options = grading.Options(images=task.images, image_format=task.image_format,
-                                          thumbnail=task.thumbnail, flip=task.flip)
+                                          thumbnail=task.thumbnail, flip=task.flip, range_check=task.range_check)
                 graded = grader.grade(task.source, options, task.sha256)
                 conn.send(("ok", graded.result.model_dump(mode="json"), graded.images))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
@@ -210,10 +214,10 @@ class WorkerPool:
     # --- public API ----------------------------------------------------------------------------
 
     def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
-              thumbnail: int = 0, flip: bool = False) -> Outcome:
+              thumbnail: int = 0, flip: bool = False, range_check: bool = False) -> Outcome:
         """Grade one submission's bytes. Always returns a verdict; never raises for bad input."""
         return self._submit("grade", data, assignment, images=images, image_format=image_format,
-                            thumbnail=thumbnail, flip=flip)
+                            thumbnail=thumbnail, flip=flip, range_check=range_check)
 
     def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""

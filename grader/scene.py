@@ -104,13 +104,17 @@ def normal_matrix(mw: np.ndarray) -> np.ndarray:
     return m
 
 
-def matrices(spec: Spec, t: float, size: tuple[int, int] | None = None, jitter_rad: float = 0.0) -> dict[str, np.ndarray]:
-    """Every matrix semantic for animation phase ``t`` (and an optional extra pose angle)."""
+def matrices(spec: Spec, t: float, size: tuple[int, int] | None = None, jitter_rad: float = 0.0,
+             tilt_rad: float = 0.0) -> dict[str, np.ndarray]:
+    """Every matrix semantic for animation phase ``t`` (an extra spin angle and an x-axis tilt
+    of the model are for stress and stability runs; both are 0 in the course's program)."""
     cam: Camera = spec.camera
     width, height = size or spec.render.size
     view = look_at(cam.eye, cam.center, cam.up)
     angle = np.float32(spec.animation.radians_per_cycle) * np.float32(t) + jitter_rad
     model = rotation(spec.animation.axis, float(angle))
+    if tilt_rad:
+        model = rotation((1.0, 0.0, 0.0), tilt_rad) @ model
     mw = view @ model
     proj = perspective(cam.fovy, width / height, cam.near, cam.far)
     return {

@@ -102,6 +102,7 @@ class CaseMetrics:
     coverage: float  # share of the reference footprint the student covered
     footprint_px: int
     excluded_px: int  # footprint pixels left out because the reference is non-finite there
+    correlation: float | None = None  # Pearson correlation of student and reference luma
 
 
 @dataclass
@@ -129,7 +130,7 @@ class Prepared:
 
 def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndarray, starter_cov: np.ndarray,
             excluded: np.ndarray | None = None, *, sigma: float = 1.5, percentile: float = 5.0,
-            highpass_sigma: float = 2.0, data_range: float = 1.0) -> Prepared:
+            highpass_sigma: float = 2.0, data_range: float = 1.0, with_flip: bool = False) -> Prepared:
     """Precompute the reference side of :func:`measure` for one case (crops already taken)."""
     ref = reference8.astype(np.float32) / np.float32(255.0)
     st = starter8.astype(np.float32) / np.float32(255.0)
@@ -144,7 +145,7 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
     prep = Prepared(ref, np.ascontiguousarray(reference8), r0, reference_cov,
                     excluded if excluded is not None else np.zeros_like(reference_cov),
                     st, st_lum, mu_r0, var_r, np.abs(dr - _blur(dr, hk)), dr, k, hk, data_range, percentile)
-    prep.starter_metrics = measure(starter8, starter_cov, prep)
+    prep.starter_metrics = measure(starter8, starter_cov, prep, with_flip=with_flip)
     return prep
 
 
@@ -179,7 +180,7 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     if n == 0:
         return CaseMetrics(0.0, 0.0, None, None, None, False, coverage, 0, n_excluded)
     if np.array_equal(student8, prep.reference8) and np.array_equal(student_cov, prep.reference_cov):
-        return CaseMetrics(1.0, 1.0, 1.0, 1.0, 0.0 if with_flip else None, True, coverage, n, n_excluded)
+        return CaseMetrics(1.0, 1.0, 1.0, 1.0, 0.0 if with_flip else None, True, coverage, n, n_excluded, 1.0)
     s = student8.astype(np.float32) / np.float32(255.0)
     s_lum = luminance(s)
     smap = _ssim_against(prep, s_lum)[footprint]
@@ -188,8 +189,9 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     relief = _corr(hs[footprint], prep.relief_r[footprint])
     signed = _corr(ds[footprint], prep.signed_r[footprint])
     flip = float(flip_map(prep.reference, s)[footprint].mean()) if with_flip else None
+    correlation = _corr(s_lum[footprint], prep.reference_lum[footprint])
     return CaseMetrics(float(smap.mean(dtype=np.float64)), low_percentile(smap, prep.percentile),
-                       relief, signed, flip, False, coverage, n, n_excluded)
+                       relief, signed, flip, False, coverage, n, n_excluded, correlation)
 
 
 def low_percentile(values: np.ndarray, q: float) -> float:
@@ -213,26 +215,46 @@ def case_metrics(student: np.ndarray, reference: np.ndarray, starter: np.ndarray
     return measure(q(student), student_cov, prep, with_flip=with_flip)
 
 
-def similarity(metrics: CaseMetrics, starter: CaseMetrics) -> float:
+def similarity(metrics: CaseMetrics, starter: CaseMetrics, metric: str = "ssim+low") -> float:
     """Similarity normalised so the starter scores 0 and the reference 1.
 
-    The SSIM error (1 - SSIM) of the mean and of the low percentile are each divided by the
-    starter's; the worse of the two counts, so a local error the mean hides still costs.
+    ``"ssim+low"`` (default): the SSIM error (1 - SSIM) of the mean and of the low percentile are
+    each divided by the starter's; the worse of the two counts, so a local error the mean hides
+    still costs. ``"ssim"``: the mean alone. ``"flip"``: the mean FLIP error divided by the
+    starter's (needs FLIP computed for both).
     """
     if metrics.identical:
         return 1.0
-    def norm(v: float, v0: float) -> float:
-        return (1.0 - v) / max(1.0 - v0, 1e-6)
-    err = max(norm(metrics.ssim, starter.ssim), norm(metrics.ssim_low, starter.ssim_low))
+
+    def norm(err: float, err0: float) -> float:
+        return err / max(err0, 1e-6)
+    if metric == "flip":
+        if metrics.flip is None or starter.flip is None:
+            raise ValueError("the flip metric needs FLIP values")
+        err = norm(metrics.flip, starter.flip)
+    elif metric == "ssim":
+        err = norm(1.0 - metrics.ssim, 1.0 - starter.ssim)
+    else:
+        err = max(norm(1.0 - metrics.ssim, 1.0 - starter.ssim), norm(1.0 - metrics.ssim_low, 1.0 - starter.ssim_low))
     return float(np.clip(1.0 - err, 0.0, 1.0))
 
 
-def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float, min_coverage: float = 0.5) -> float:
-    """Score of one case in [0, 1]: similarity, or partial credit for visible relief progress."""
+MIN_CORRELATION = 0.3  # relief credit needs a render that still looks like the object
+
+
+def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float, min_coverage: float = 0.5,
+               metric: str = "ssim+low") -> float:
+    """Score of one case in [0, 1]: similarity, or partial credit for visible relief progress.
+
+    Relief credit is only given to a render whose luma still correlates with the reference's
+    (at least ``MIN_CORRELATION``): a black, NaN or constant frame also "changes" the relief
+    pattern, by deleting it.
+    """
     if metrics.footprint_px == 0 or metrics.coverage < min_coverage:
         return 0.0
-    partial = relief_credit * max(metrics.relief or 0.0, 0.0)
-    return float(max(similarity(metrics, starter), partial))
+    looks_like_it = metrics.correlation is not None and metrics.correlation >= MIN_CORRELATION
+    partial = relief_credit * max(metrics.relief or 0.0, 0.0) if looks_like_it else 0.0
+    return float(max(similarity(metrics, starter, metric), partial))
 
 
 def points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float) -> float:

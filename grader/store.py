@@ -233,8 +233,9 @@ class Store:
             for case, pngs in images.items():
                 for kind, picture in pngs.items():
                     (folder / f"{_safe(case)}-{_safe(kind)}.jpg").write_bytes(picture)
-        self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, grade_s=? WHERE id=?",
-                 (status, score, result_json, time.time(), grade_s, sid))
+        # first result wins: a redelivered or duplicated grading never replaces or adds a result
+        self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, grade_s=? "
+                 "WHERE id=? AND state != 'done'", (status, score, result_json, time.time(), grade_s, sid))
 
     def requeue(self, sid: str) -> None:
         self._tx("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "

@@ -24,7 +24,7 @@ class GradingService:
     def __init__(self, settings: Settings, store: Store):
         self.settings = settings
         self.store = store
-        self.pool: WorkerPool | None = None
+        self.pool = None  # a WorkerPool, or a CeleryPool when a broker is configured
         self.ready = threading.Event()
         self.error: str | None = None
         self._queue: queue.Queue[str | None] = queue.Queue()
@@ -42,8 +42,14 @@ class GradingService:
     def _boot(self) -> None:
         s = self.settings
         try:
-            self.pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=s.workers,
-                                              timeout_s=s.timeout_s, max_bytes=s.max_bytes))
+            if s.broker_url:  # scale-out: the same grading on Celery workers
+                from ..distributed import CeleryPool
+
+                self.pool = CeleryPool(s.broker_url, assignment=s.default_assignment, concurrency=s.inflight,
+                                       timeout_s=s.timeout_s)
+            else:
+                self.pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=s.workers,
+                                                  timeout_s=s.timeout_s, max_bytes=s.max_bytes))
         except Exception as exc:  # the probe reports it; nothing was accepted yet that could be lost
             self.error = f"workers failed to start: {exc}"
             log.error(self.error)
@@ -113,7 +119,8 @@ class GradingService:
                 self.store.mark_running(sid)
                 data = self.store.read_source(sub.sha256)
                 started = time.perf_counter()
-                outcome = self.pool.grade(data, assignment=sub.assignment, images=True, image_format="jpeg")
+                outcome = self.pool.grade(data, assignment=sub.assignment, images=True, image_format="jpeg",
+                                          **({"task_id": f"{sid}-{sub.attempts + 1}"} if self.settings.broker_url else {}))
                 r: Result = outcome.result
                 self.store.finish(sid, r.model_dump_json(), r.status.value, r.score, time.perf_counter() - started,
                                   outcome.images)

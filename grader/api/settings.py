@@ -24,3 +24,5 @@ class Settings:
     rate_window_s: float = 3600.0
     wait_s: float = field(default_factory=lambda: float(os.environ.get("GRADER_WAIT", 30.0)))  # ?wait=true bound
     default_assignment: str = field(default_factory=lambda: os.environ.get("GRADER_DEFAULT_ASSIGNMENT", "ggsample09"))
+    broker_url: str | None = field(default_factory=lambda: os.environ.get("GRADER_BROKER_URL") or None)  # Celery if set
+    inflight: int = field(default_factory=lambda: _int("GRADER_INFLIGHT", 32))  # tasks kept in flight on Celery

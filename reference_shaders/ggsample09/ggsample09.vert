@@ -2,7 +2,7 @@
 // ggsample09 vertex shader (the grader's own text; behaviour of the course's program).
 // Outputs l and h are in tangent space; the tangent degenerates at the poles.
 
-const vec3 lightDirection = vec3(4.0, 5.0, 6.0);
+uniform vec3 lightDirection = vec3(4.0, 5.0, 6.0);   // eye space; the course's value (cases may move it)
 
 in vec4 pv;                 // position (location 0)
 in vec4 nv;                 // normal

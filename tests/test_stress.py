@@ -1,0 +1,81 @@
+"""Numerical stability: extreme cases stay finite, metric edge cases stay meaningful, grades are stable."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from grader import assignment, stress
+from grader.sandbox import PoolConfig, WorkerPool
+
+from .conftest import SHADERS, shader
+
+
+def _grade_on(cases: list[dict], data: bytes, size=None):
+    with WorkerPool(PoolConfig(workers=1, size=size, overrides=json.dumps({"cases": cases}), timeout_s=30)) as p:
+        return p.grade(data, range_check=True).result
+
+
+def test_pole_views_and_back_light_stay_finite():
+    a = assignment.load("ggsample09")
+    cases = [c for c in stress.load_cases(a) if c["name"] in ("pole-facing-camera", "light-behind", "extreme-bumps", "step-edge-heights")]
+    assert len(cases) == 4
+    r = _grade_on(cases, shader("reference.frag"))
+    assert r.status.value == "graded" and r.score == 100
+    for c in r.cases:
+        assert math.isfinite(c.score) and c.footprint_px > 10000
+        # the course's tangent is normalize(0) at the pole; the reference's max() swallows the NaN
+        assert c.nonfinite_pixels == 0
+    assert all(c.identical for c in r.cases)
+
+
+def test_reference_nonfinite_pixels_are_excluded_and_reported(tmp_path):
+    """Where the reference itself is NaN, pixels are left out of scoring and reported, never counted."""
+    import os
+    import shutil
+
+    root = tmp_path / "shaders"
+    shutil.copytree(SHADERS, root / "ggsample09")
+    ref = root / "ggsample09" / "reference.frag"
+    text = ref.read_text()
+    ref.write_text(text.replace("  fc = texture(color, tc)", "  if (tc.x < 0.15) { fc = vec4(sqrt(-1.0 - tc.x)); return; }\n  fc = texture(color, tc)", 1))
+    os.environ["GRADER_ASSIGNMENTS"] = str(root)
+    try:
+        with WorkerPool(PoolConfig(workers=1, timeout_s=30)) as p:
+            clean = p.grade(shader("reference.frag")).result  # the finite original against the NaN reference
+            itself = p.grade(ref.read_bytes()).result
+    finally:
+        del os.environ["GRADER_ASSIGNMENTS"]
+    assert "reference_nonfinite" in clean.flags
+    assert sum(c.excluded_px for c in clean.cases) > 1000
+    assert all(math.isfinite(c.score) for c in clean.cases)
+    assert clean.score >= 95  # the pixels that differ are exactly the excluded ones
+    assert itself.score == 100 and "nonfinite" in itself.flags
+
+
+def test_tiny_render_is_finite():
+    r = _grade_on([{"name": "tiny", "t": 0.15}], shader("calibration/bad/b05_flipped_y.frag"), size=(16, 16))
+    assert r.status.value == "graded" and math.isfinite(r.score) and 0 <= r.score <= 100
+
+
+def test_metric_edge_cases_are_finite_and_near_zero():
+    a = assignment.load("ggsample09")
+    for name, r in stress.metric_edges(a):
+        assert stress.finite_and_meaningful(r), (name, r)
+        assert r.score <= 5, (name, r.score)
+    nan = dict(stress.metric_edges(a))["all NaN"]
+    assert "nonfinite" in nan.flags
+
+
+def test_grades_are_stable_under_jitter_and_texture_noise():
+    a = assignment.load("ggsample09")
+    files = ["good/g03_helper.frag", "bad/b02_no_remap.frag", "bad/b04_diffuse_only_bump.frag", "bad/b06_no_specular.frag",
+             "good/g01_no_normalize.frag"]
+    rows = {r["file"]: r for r in stress.stability(a, files=files)}
+    for f in files[:-1]:
+        assert rows[f]["max_delta"] <= 1.0, rows[f]
+    # Without normalize(), +-1 LSB on the normal map is +-1 % of normal length, which pow(., 40)
+    # turns into +-40 % of the highlight: a real sensitivity of that shader (docs/STABILITY.md), bounded.
+    g01 = rows["good/g01_no_normalize.frag"]
+    assert g01["deltas"]["+0.5 deg"] <= 1.0 and g01["deltas"]["-0.5 deg"] <= 1.0
+    assert g01["max_delta"] <= 5.0
