@@ -184,9 +184,55 @@ def _noise() -> np.ndarray:
     return np.random.RandomState(4).randint(1, 256, (height, width)).astype(np.uint8)
 
 
+def _specular() -> np.ndarray:
+    """Specular (gloss) map for the terrain: bright, even gloss on the sea, dull speckled land."""
+    rgba, h = _terrain()
+    detail = _fbm(*BUILTIN_SIZE, 24, 3, seed=33)
+    land = 0.1 + 0.25 * detail
+    gloss = np.where(h == 0, 0.9, land)
+    g = np.rint(gloss * 255).astype(np.uint8)
+    return np.stack([g, g, g, np.full_like(g, 255)], axis=-1)
+
+
+def _spots(width: int, height: int, cols: int, rows: int, radius: float) -> np.ndarray:
+    """1.0 inside a grid of discs (in texture space), else 0.0."""
+    y, x = np.mgrid[0:height, 0:width]
+    cx = (x % (width / cols)) / (width / cols) - 0.5
+    cy = (y % (height / rows)) / (height / rows) - 0.5
+    return ((cx * cx + cy * cy) < radius * radius).astype(np.float64)
+
+
+def _decal() -> np.ndarray:
+    """A decal: red discs with a white ring on a fully transparent background."""
+    width, height = BUILTIN_SIZE
+    inner = _spots(width, height, 8, 4, 0.28)
+    ring = _spots(width, height, 8, 4, 0.36) - inner
+    rgb = np.zeros((height, width, 3))
+    rgb[inner > 0] = (220, 30, 40)
+    rgb[ring > 0] = (250, 250, 250)
+    alpha = np.clip(inner + ring, 0, 1) * 255
+    return np.rint(np.concatenate([rgb, alpha[..., None]], axis=-1)).astype(np.uint8)
+
+
+def _cutout() -> np.ndarray:
+    """The terrain colour map with round holes: alpha 0 in the holes, 255 elsewhere, and a soft
+    ramp between so the 0.5 threshold matters."""
+    rgba = _terrain()[0].copy()
+    width, height = BUILTIN_SIZE
+    y, x = np.mgrid[0:height, 0:width]
+    cx = (x % (width / 12)) / (width / 12) - 0.5
+    cy = (y % (height / 6)) / (height / 6) - 0.5
+    d = np.sqrt(cx * cx + cy * cy)
+    rgba[..., 3] = np.rint(np.clip((d - 0.22) / 0.12, 0, 1) * 255).astype(np.uint8)
+    return rgba
+
+
 _BUILTINS = {
     "terrain_color": lambda: _terrain()[0],
     "terrain_height": lambda: _terrain()[1],
+    "terrain_specular": _specular,
+    "decal_discs": _decal,
+    "terrain_with_holes": _cutout,
     "height_steps": _steps,
     "height_noise": _noise,
 }

@@ -41,6 +41,7 @@ class RenderState(_Model):
     clear_color: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     depth_test: bool = True
     cull_face: Literal["back", "front", "none"] = "back"
+    blend: Literal["none", "alpha"] = "none"  # "alpha": src_alpha, one_minus_src_alpha
     fragment_output: str = "fc"
 
 
@@ -95,7 +96,7 @@ class Case(_Model):
     textures: dict[str, TextureOverride] = {}
     tilt_deg: float = Field(0.0, description="model tilt about the x axis before the spin (90 shows a pole)")
     angle_offset_deg: float = Field(0.0, description="extra spin angle (pose jitter)")
-    uniforms: dict[str, float | list[float]] = Field({}, description="values for uniforms the program declares")
+    uniforms: dict[str, int | float | list[float]] = Field({}, description="values for uniforms the program declares")
 
 
 class Scoring(_Model):
@@ -117,6 +118,14 @@ class Grading(_Model):
         if v <= info.data.get("zero_at", 0.0):
             raise ValueError("full_at must be above zero_at")
         return v
+
+
+class Iteration(_Model):
+    """A reference that iterates: ``grader tradeoff`` reports its error against iterations."""
+
+    uniform: str  # the int uniform holding the iteration count
+    values: list[int]
+    gold: int
 
 
 class Band(_Model):
@@ -145,6 +154,7 @@ class Spec(_Model):
     cases: list[Case]
     scoring: Scoring = Scoring()
     grading: Grading = Grading()
+    iteration: Iteration | None = None
 
     @field_validator("cases")
     @classmethod

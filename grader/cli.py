@@ -237,6 +237,14 @@ def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
     from . import tradeoff as tradeoff_mod
 
+    a = assignment_mod.load(assignment)
+    if a.spec.iteration is not None:
+        it = tradeoff_mod.iteration_sweep(a, assets, echo=console.print)
+        t_it = Table(a.spec.iteration.uniform, "median ms per submission", "score against the gold count", "min case SSIM",
+                     title=f"{a.name}: the reference's own cost against accuracy (gold: {a.spec.iteration.gold})")
+        for r in it:
+            t_it.add_row(str(r["iterations"]), f"{r['median_ms']:.1f}", f"{r['score']:.2f}", f"{r['min_ssim']:.5f}")
+        console.print(t_it)
     rows = tradeoff_mod.run(assignment, assets, echo=console.print)
     table = Table("configuration", "median ms", "mean |d|", "max |d|", "worst submission", "Pareto")
     for r in rows:
@@ -386,12 +394,35 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
     uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
 
 
-@app.command("assignments")
-def list_assignments() -> None:
-    """List installed assignments."""
+assignment_app = typer.Typer(help="Installed assignments and new ones.", no_args_is_help=True)
+app.add_typer(assignment_app, name="assignment")
+
+
+@assignment_app.command("list")
+def assignment_list() -> None:
+    """List installed assignments (name, cases, calibration shaders, title)."""
+    table = Table("name", "cases (hidden)", "calibration", "student file", "title")
     for name in assignment_mod.available():
         a = assignment_mod.load(name)
-        console.print(f"{name}\t{a.spec.assignment.title}")
+        hidden = sum(not c.visible for c in a.spec.cases)
+        table.add_row(name, f"{len(a.spec.cases)} ({hidden})", str(len(a.calibration.shaders)), a.spec.assignment.student_file,
+                      a.spec.assignment.title)
+    console.print(table)
+
+
+@assignment_app.command("new")
+def assignment_new(name: str, template: Annotated[str, typer.Option("--from", help="assignment to start from")] = "ggsample09",
+                   root: Annotated[Optional[Path], typer.Option("--root", help="assignments folder (default: $GRADER_ASSIGNMENTS or reference_shaders/)")] = None) -> None:
+    """Scaffold reference_shaders/NAME/ (spec, vertex shader, starter, reference, empty calibration set)."""
+    from . import scaffold
+
+    try:
+        folder = scaffold.new(name, template, root)
+    except (ValueError, FileExistsError, FileNotFoundError) as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    console.print(f"created {folder}: edit assignment.toml, {', '.join(scaffold.EDIT_FIRST)}; "
+                  f"add calibration shaders; then `grader refs update --assignment {name}`")
 
 
 def main() -> None:

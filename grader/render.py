@@ -159,7 +159,11 @@ class Renderer:
             name: program[name].value for name in self._case_uniform_names if name in members})
         for name, value in initial.items():
             wanted = case.uniforms.get(name, value)
-            program[name].value = tuple(wanted) if isinstance(wanted, list) else wanted
+            if isinstance(wanted, list):
+                wanted = tuple(type(v)(w) for v, w in zip(value, wanted)) if isinstance(value, tuple) else tuple(wanted)
+            elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
+                wanted = type(value)(round(wanted))
+            program[name].value = wanted
         bound = []
         for tex in self.spec.textures:
             if tex.sampler in members:
@@ -182,6 +186,9 @@ class Renderer:
             if rs.cull_face != "none":
                 flags |= moderngl.CULL_FACE
                 ctx.cull_face = rs.cull_face
+            if rs.blend == "alpha":
+                flags |= moderngl.BLEND
+                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
             ctx.front_face = "ccw"
             ctx.enable_only(flags)
             vao.render(moderngl.TRIANGLES)

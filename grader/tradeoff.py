@@ -134,3 +134,34 @@ def plot(rows: list[dict], path) -> None:
     ax.legend()
     fig.tight_layout()
     fig.savefig(path)
+
+
+def iteration_sweep(a: assignment_mod.Assignment, assets: str | None = None, echo=print) -> list[dict]:
+    """The reference's own cost against accuracy over its iteration count (``[iteration]`` in the
+    spec): the reference with N iterations graded against the reference with the gold count."""
+    import re
+
+    it = a.spec.iteration
+    if it is None:
+        return []
+    ref = (a.folder / a.spec.shaders.reference).read_text()
+    decl = re.compile(rf"uniform\s+int\s+{re.escape(it.uniform)}\s*=\s*\d+\s*;")
+    if not decl.search(ref):
+        raise ValueError(f"{a.name}: the reference declares no 'uniform int {it.uniform} = N;'")
+    cases = [dict(c.model_dump(exclude_defaults=True), uniforms={**c.uniforms, it.uniform: it.gold}) for c in a.spec.cases]
+    pool_cfg = PoolConfig(assignment=a.name, assets=assets, workers=1, timeout_s=120, overrides=json.dumps({"cases": cases}))
+    rows = []
+    with WorkerPool(pool_cfg) as pool:
+        for n in [*it.values, it.gold]:
+            src = decl.sub(f"const int {it.uniform} = {n};", ref).encode()  # the case uniform cannot reach a const
+            pool.grade(src)
+            times, result = [], None
+            for _ in range(5):
+                t0 = time.perf_counter()
+                result = pool.grade(src).result
+                times.append(time.perf_counter() - t0)
+            row = {"iterations": n, "median_ms": statistics.median(times) * 1000, "score": result.score,
+                   "min_ssim": min(c.ssim for c in result.cases if c.ssim is not None)}
+            rows.append(row)
+            echo(f"  {it.uniform} = {n:4d}: {row['median_ms']:7.1f} ms, score {row['score']:6.2f}, min SSIM {row['min_ssim']:.5f}")
+    return rows

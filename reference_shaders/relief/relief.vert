@@ -1,0 +1,36 @@
+#version 410 core
+// Tangent-space lighting vectors, as in ggsample09.
+// Outputs l and h are in tangent space; the tangent degenerates at the poles.
+
+uniform vec3 lightDirection = vec3(4.0, 5.0, 6.0);   // eye space; the course's value (cases may move it)
+
+in vec4 pv;                 // position (location 0)
+in vec4 nv;                 // normal
+in vec2 tv;                 // texture coordinate
+
+uniform mat4 mw;            // model-view
+uniform mat4 mc;            // model-view-projection
+uniform mat4 mg;            // normal matrix
+
+out vec3 l;                 // light vector, tangent space
+out vec3 h;                 // half vector, tangent space
+out vec2 tc;                // texture coordinate
+out vec3 v;                 // view vector, tangent space
+
+void main(void)
+{
+  vec3 n = normalize((mg * nv).xyz);
+  vec3 t = normalize(vec3(n.z, 0.0, -n.x));
+  vec3 b = cross(n, t);
+  mat3 m = transpose(mat3(t, b, n));
+
+  vec4 p = mw * pv;
+  vec3 vv = -m * normalize(p.xyz / p.w);
+
+  l = normalize(m * lightDirection);
+  h = normalize(l + vv);
+  v = vv;
+  tc = tv;
+
+  gl_Position = mc * pv;
+}

@@ -1,0 +1,34 @@
+#version 410 core
+
+// light
+const vec4 lamb   = vec4(0.2, 0.2, 0.2, 1.0);   // ambient intensity
+const vec4 ldiff  = vec4(1.0, 1.0, 1.0, 0.0);   // diffuse intensity
+const vec4 lspec  = vec4(1.0, 1.0, 1.0, 0.0);   // specular intensity
+
+// material
+const vec4 kamb   = vec4(0.6, 0.6, 0.6, 1.0);   // ambient reflectance
+const vec4 kdiff  = vec4(0.6, 0.6, 0.6, 1.0);   // diffuse reflectance
+const vec4 kspec  = vec4(0.4, 0.4, 0.4, 1.0);   // specular reflectance
+const float kshi  = 40.0;                       // shininess
+
+in vec3 l;                                      // light vector (tangent space)
+in vec3 h;                                      // half vector (tangent space)
+in vec2 tc;                                     // texture coordinate
+
+uniform sampler2D dmap;                         // diffuse (colour) map
+uniform sampler2D smap;                         // specular (gloss) map
+
+out vec4 fc;
+
+void main(void)
+{
+  vec3 nl = normalize(l);
+  vec3 nh = normalize(h);
+
+  vec4 dc = lamb + max(nl.z, 0.0) * ldiff;               // light reaching the diffuse part
+  vec4 sc = pow(max(nh.z, 0.0), kshi) * lspec;           // light reaching the specular part
+
+  vec4 kd = texture(dmap, tc);
+  vec4 ks = texture(smap, tc);
+  fc = kd * dc + ks * sc;
+}

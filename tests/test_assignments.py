@@ -1,0 +1,106 @@
+"""Every installed assignment: reference max, starter <= 5 %, calibration bands; and a new one from data only."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from grader import assignment, calibrate, tradeoff
+from grader.sandbox import PoolConfig, WorkerPool
+
+from .conftest import ROOT, course_assets, requires_course
+
+NAMES = assignment.available()
+
+
+def test_the_lecture_is_installed():
+    assert {"ggsample09", "specmap", "decal", "cutout", "phong", "parallax", "relief", "emboss"} <= set(NAMES)
+
+
+@pytest.fixture(scope="module")
+def any_pool():
+    with WorkerPool(PoolConfig(workers=2, timeout_s=10)) as p:  # workers load each assignment on first use
+        yield p
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if n != "ggsample09"])
+def test_reference_max_starter_low_bands_hold(any_pool, name):
+    a = assignment.load(name)
+    ref = any_pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), assignment=name).result
+    assert ref.status.value == "graded" and ref.score == ref.max_score, ref.message
+    starter = any_pool.grade((a.folder / a.spec.shaders.starter).read_bytes(), assignment=name).result
+    assert starter.score <= 0.05 * starter.max_score
+    assert sum(not c.visible for c in a.spec.cases) >= 2 and sum(c.visible for c in a.spec.cases) >= 3
+    report = calibrate.run(a, _Bound(any_pool, name))
+    assert len([r for r in report.rows if r.good]) >= 3 and len([r for r in report.rows if not r.good]) >= 3
+    assert all(r.inside for r in report.rows), [(r.file, r.result.score, r.low, r.high) for r in report.rows if not r.inside]
+    assert report.gap >= report.margin
+
+
+class _Bound:
+    """A pool view that grades for one assignment (calibrate.run's pool interface)."""
+
+    def __init__(self, pool, name):
+        self.pool, self.name = pool, name
+
+    def grade_many(self, items, **kw):
+        return self.pool.grade_many(items, assignment=self.name, **kw)
+
+
+@requires_course
+@pytest.mark.parametrize("name", [n for n in NAMES if n != "ggsample09"])
+def test_bands_hold_on_course_assets(name):
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "calibrate", "--check", "-a", name, "--assets",
+                           str(course_assets())], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+
+
+def test_relief_reference_converges_with_steps():
+    rows = tradeoff.iteration_sweep(assignment.load("relief"), echo=lambda *_: None)
+    by_n = {r["iterations"]: r for r in rows}
+    gold = max(by_n)
+    assert by_n[gold]["score"] == 100 and by_n[gold]["min_ssim"] == 1.0
+    assert by_n[2]["min_ssim"] < by_n[16]["min_ssim"] < by_n[64]["min_ssim"]  # more steps, closer to the gold march
+    assert by_n[32]["min_ssim"] > 0.999
+    assert by_n[2]["median_ms"] < by_n[gold]["median_ms"]
+
+
+def test_scaffold_edit_data_only_and_grade(tmp_path):
+    root = tmp_path / "shaders"
+    root.mkdir()
+    env = {**os.environ, "GRADER_ASSIGNMENTS": str(root)}
+    env.pop("GRADER_ASSETS", None)
+
+    def grader(*args):
+        return subprocess.run([sys.executable, "-m", "grader.cli", *args], cwd=ROOT, capture_output=True, text=True, env=env)
+
+    # the scaffold starts from an installed assignment; point it at the repository's copy
+    made = subprocess.run([sys.executable, "-m", "grader.cli", "assignment", "new", "toon", "--root", str(root)],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    folder = root / "toon"
+    assert {p.name for p in folder.iterdir()} >= {"assignment.toml", "ggsample09.vert", "starter.frag", "reference.frag", "calibration"}
+    # the homework: quantise the diffuse term into 3 bands (toon shading) -- data files only
+    spec = folder / "assignment.toml"
+    spec.write_text(spec.read_text().replace('student_file = "ggsample09.frag"', 'student_file = "toon.frag"')
+                    .replace('title = "Texture mapping 2: tangent-space normal mapping"', 'title = "Toon shading"'))
+    ref = folder / "reference.frag"
+    ref.write_text(ref.read_text().replace("  vec4 idiff = max(dot(nn, nl), 0.0) * kdiff * ldiff;",
+                                           "  vec4 idiff = floor(max(dot(nn, nl), 0.0) * 3.0) / 3.0 * kdiff * ldiff;"))
+    listing = grader("assignment", "list")
+    assert "toon" in listing.stdout and "Toon shading" in listing.stdout
+    student = tmp_path / "toon.frag"
+    student.write_text(ref.read_text().replace("floor(max(dot(nn, nl), 0.0) * 3.0) / 3.0", "floor(3.0 * max(dot(nn, nl), 0.0)) / 3.0"))
+    graded = grader("grade", str(student), "-a", "toon", "--json")
+    assert graded.returncode == 0, graded.stderr
+    import json
+
+    body = json.loads(graded.stdout)
+    assert body["assignment"] == "toon" and body["status"] == "graded" and body["score"] == 100
+    starter = json.loads(grader("grade", str(folder / "starter.frag"), "-a", "toon", "--json").stdout)
+    assert starter["score"] < 100
+    assert grader("calibrate", "--check", "-a", "toon").returncode == 0  # an empty calibration set passes
+    assert grader("assignment", "new", "toon", "--root", str(root)).returncode == 2  # never overwrites
