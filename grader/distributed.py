@@ -18,13 +18,12 @@ from __future__ import annotations
 import base64
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from typing import Iterable, Iterator
 
 from celery import Celery, signals
 
 from .result import Result, Status
-from .sandbox import Outcome, PoolConfig, WorkerPool
+from .sandbox import Outcome, PoolConfig, WorkerPool, stream
 
 ENV_VAR = "GRADER_BROKER_URL"
 _TIMEOUT = float(os.environ.get("GRADER_TIMEOUT", 10.0))
@@ -119,13 +118,7 @@ class CeleryPool:
 
     def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
                    **options) -> Iterator[tuple[object, Outcome]]:
-        ex = ThreadPoolExecutor(self.size)
-        try:
-            futures = {ex.submit(self.grade, data, assignment=assignment, **options): key for key, data in items}
-            for fut in as_completed(futures):
-                yield futures[fut], fut.result()
-        finally:
-            ex.shutdown(wait=False, cancel_futures=True)
+        return stream(self.grade, items, self.size, assignment=assignment, **options)
 
     def close(self) -> None:
         pass

@@ -70,6 +70,18 @@ class Outcome:
     png: bytes | None = None
 
 
+def stream(grade, items: Iterable[tuple[object, bytes]], width: int, **options) -> Iterator[tuple[object, Outcome]]:
+    """Run ``grade(data, **options)`` for ``(key, data)`` pairs, ``width`` at a time, yielding
+    ``(key, outcome)`` as each finishes; on Ctrl-C or an abandoned generator, drop what has not started."""
+    ex = ThreadPoolExecutor(width)
+    try:
+        futures = {ex.submit(grade, data, **options): key for key, data in items}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+    finally:
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
 # --- the worker process --------------------------------------------------------------------
 
 
@@ -257,13 +269,7 @@ class WorkerPool:
     def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
                    **options) -> Iterator[tuple[object, Outcome]]:
         """Grade ``(key, bytes)`` pairs on all workers, yielding ``(key, outcome)`` as each finishes."""
-        ex = ThreadPoolExecutor(self.size)
-        try:
-            futures = {ex.submit(self.grade, data, assignment=assignment, **options): key for key, data in items}
-            for fut in as_completed(futures):
-                yield futures[fut], fut.result()
-        finally:  # on Ctrl-C or an abandoned generator, drop what has not started
-            ex.shutdown(wait=False, cancel_futures=True)
+        return stream(self.grade, items, self.size, assignment=assignment, **options)
 
     def close(self) -> None:
         """Retire idle workers politely and kill busy ones (their submissions are abandoned)."""

@@ -34,12 +34,17 @@ def browser():
         b.close()
 
 
-def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_path):
-    server, token, _ = site
+def login(browser, server, token):
     page = browser.new_page()
     page.goto(server.url + "/")
     page.fill("input[name=token]", token)
     page.click("button[type=submit]")
+    return page
+
+
+def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_path):
+    server, token, _ = site
+    page = login(browser, server, token)
     assert "Submit a shader" in page.content()
     assert "30 of 30 submissions left" in page.inner_text("#remaining")
     page.set_input_files("input[name=file]", str(SHADERS / "calibration/bad/b05_flipped_y.frag"))
@@ -65,10 +70,7 @@ def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_pa
 
 def test_compile_error_shows_line_numbers_on_the_page(site, browser):
     server, token, _ = site
-    page = browser.new_page()
-    page.goto(server.url + "/")
-    page.fill("input[name=token]", token)
-    page.click("button[type=submit]")
+    page = login(browser, server, token)
     src = (SHADERS / "reference.frag").read_text().replace("normalize(h)", "normalize(nm)")
     page.fill("textarea[name=source]", src)
     page.click("text=Grade it")
@@ -79,10 +81,7 @@ def test_compile_error_shows_line_numbers_on_the_page(site, browser):
 
 def test_instructor_sees_class_table_and_csv(site, browser):
     server, _, teacher = site
-    page = browser.new_page()
-    page.goto(server.url + "/")
-    page.fill("input[name=token]", teacher)
-    page.click("button[type=submit]")
+    page = login(browser, server, teacher)
     page.click("text=class")
     assert "w1" in page.inner_text("#class")
     with page.expect_download() as dl:
