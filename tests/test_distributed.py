@@ -138,3 +138,23 @@ def test_service_on_celery_gives_the_same_json(redis_url, tmp_path):
         local = p.grade(shader("calibration/bad/b02_no_remap.frag")).result
     assert body["result"]["score"] == local.score
     assert [c_["ssim"] for c_ in body["result"]["cases"] if c_["visible"]] == [c_.ssim for c_ in local.cases if c_.visible]
+
+
+def test_bulk_fans_out_to_celery(redis_url, tmp_path):
+    import csv as csv_mod
+
+    worker = start_worker(redis_url, "bulk", tmp_path / "bulk.log")
+    src = tmp_path / "class"
+    src.mkdir()
+    (src / "alice.frag").write_bytes(shader("reference.frag"))
+    (src / "bob.frag").write_bytes(shader("calibration/bad/b02_no_remap.frag"))
+    (src / "carl.frag").write_bytes(b"\x00binary")
+    try:
+        proc = subprocess.run([sys.executable, "-m", "grader.cli", "bulk", str(src), "--out", str(tmp_path / "out"),
+                               "--broker", redis_url], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    finally:
+        os.killpg(worker.pid, signal.SIGKILL)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = {r["identifier"]: r for r in csv_mod.DictReader((tmp_path / "out" / "grades.csv").open(encoding="utf-8"))}
+    assert float(rows["alice"]["score"]) == 100 and rows["carl"]["status"] == "rejected"
+    assert 10 < float(rows["bob"]["score"]) < 40
