@@ -89,8 +89,8 @@ def main() -> int:
             with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {tokens[0]}"}) as c:
                 for p in shaders()[:4]:  # warm every worker
                     c.post("/api/v1/assignments/ggsample09/submissions?wait=true", content=p, timeout=60)
-            print(f"| clients | graded | errors | wall s | graded/s | p50 ms | p90 ms | p99 ms | max ms |")
-            print(f"|---|---|---|---|---|---|---|---|---|")
+            print("| clients | graded | errors | wall s | graded/s | p50 ms | p90 ms | p99 ms | max ms |")
+            print("|---|---|---|---|---|---|---|---|---|")
             failed = False
             for k in args.clients:
                 r = run(server, tokens, k, args.requests, args.max_seconds)

@@ -260,6 +260,8 @@ class WorkerPool:
         start = time.perf_counter()
         name = assignment or self.config.assignment
         sha = hashlib.sha256(data).hexdigest()
+        if self._closed:  # never start workers again after close(); answer at once instead of waiting
+            return Outcome(self._verdict(Status.crashed, "the grading pool is shut down", sha, start, name))
         try:
             src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
         except intake.Rejected as why:

@@ -205,7 +205,6 @@ def test_japanese_worksheet_header(tmp_path):
 
 
 def test_ctrl_c_leaves_consistent_partial_output_and_resume_finishes(tmp_path):
-    import os
     import signal
     import time
 

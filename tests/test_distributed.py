@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from grader import assignment, bench
-from grader.result import Status
 
 from .conftest import ROOT, shader
 

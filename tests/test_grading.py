@@ -157,3 +157,10 @@ def test_images_for_visible_cases_only(pool):
         assert set(pngs) == {"student", "reference", "diff"}
         assert all(p.startswith(b"\x89PNG") for p in pngs.values())
     assert all(c.flip is not None and c.flip > 0 for c in out.result.cases if c.visible)
+
+
+def test_a_closed_pool_answers_at_once():
+    p = WorkerPool(PoolConfig(workers=1))
+    p.close()
+    r = p.grade(shader("reference.frag")).result
+    assert r.status == Status.crashed and "shut down" in r.message
