@@ -72,10 +72,7 @@ def test_grades_are_stable_under_jitter_and_texture_noise():
     files = ["good/g03_helper.frag", "bad/b02_no_remap.frag", "bad/b04_diffuse_only_bump.frag", "bad/b06_no_specular.frag",
              "good/g01_no_normalize.frag"]
     rows = {r["file"]: r for r in stress.stability(a, files=files)}
-    for f in files[:-1]:
+    # g01 skips normalize(): +-1 LSB on the normal map is +-1 % of normal length, which pow(., 40)
+    # turns into +-40 % of the highlight; full marks start at the known-good noise floor, so it holds too
+    for f in files:
         assert rows[f]["max_delta"] <= 1.0, rows[f]
-    # Without normalize(), +-1 LSB on the normal map is +-1 % of normal length, which pow(., 40)
-    # turns into +-40 % of the highlight: a real sensitivity of that shader (docs/STABILITY.md), bounded.
-    g01 = rows["good/g01_no_normalize.frag"]
-    assert g01["deltas"]["+0.5 deg"] <= 1.0 and g01["deltas"]["-0.5 deg"] <= 1.0
-    assert g01["max_delta"] <= 5.0
