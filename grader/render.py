@@ -164,12 +164,10 @@ class Renderer:
             elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
                 wanted = type(value)(round(wanted))
             program[name].value = wanted
-        bound = []
         for tex in self.spec.textures:
             if tex.sampler in members:
                 program[tex.sampler].value = tex.unit
                 self._texture(tex.sampler, case).use(location=tex.unit)
-                bound.append(tex.sampler)
         content = [(self._buffer(sem), "3f" if sem != "texcoord" else "2f", name)
                    for name, sem in self.spec.mesh.attributes.items() if name in members]
         vao = ctx.vertex_array(program, content, self._index, index_element_size=4)

@@ -7,6 +7,7 @@ import io
 import math
 import time
 
+import anyio
 from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse, JSONResponse
 
@@ -22,10 +23,6 @@ from .settings import Settings
 router = APIRouter(prefix="/api/v1")
 probes = APIRouter()
 IMAGE_KINDS = ("student", "reference", "diff")
-
-
-class BodyTooLarge(Exception):
-    pass
 
 
 async def read_capped(request: Request, cap: int) -> bytes:
@@ -77,6 +74,16 @@ def rate_info(store: Store, settings: Settings, user: User, assignment: str) -> 
     return RateInfo(limit=settings.rate_limit, remaining=remaining, window_s=settings.rate_window_s), retry
 
 
+def check_rate(store: Store, settings: Settings, user: User, assignment: str) -> RateInfo:
+    """The caller's rate information, or 429 with Retry-After when a student's limit is reached."""
+    info, retry = rate_info(store, settings, user, assignment)
+    if not user.is_instructor and info.remaining <= 0:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            f"limit of {settings.rate_limit} submissions per hour reached; try again in {math.ceil(retry)} s",
+                            headers={"Retry-After": str(math.ceil(retry))})
+    return info
+
+
 def known_assignment(name: str) -> str:
     if name not in assignment_mod.available():
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no assignment {name!r}")
@@ -112,14 +119,8 @@ async def submit(assignment: str, request: Request, wait: bool = Query(False, de
                  service: GradingService = Depends(get_service), settings: Settings = Depends(get_settings)):
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
     known_assignment(assignment)
-    info, retry = rate_info(store, settings, user, assignment)
-    if not user.is_instructor and info.remaining <= 0:
-        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
-                            f"limit of {settings.rate_limit} submissions per hour reached; try again in {math.ceil(retry)} s",
-                            headers={"Retry-After": str(math.ceil(retry))})
+    info = check_rate(store, settings, user, assignment)
     data, filename = await upload_bytes(request, settings)
-    import anyio
-
     sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
     done = False
     if wait:

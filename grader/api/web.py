@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -15,7 +14,7 @@ from .. import assignment as assignment_mod
 from ..result import Result
 from ..store import Store, Submission, User
 from .deps import COOKIE, get_service, get_settings, get_store, optional_user
-from .routes import owned, rate_info, upload_bytes, view
+from .routes import check_rate, known_assignment, owned, rate_info, upload_bytes, view
 from .service import GradingService
 from .settings import Settings
 
@@ -82,13 +81,11 @@ async def submit_page(request: Request, user: User | None = Depends(optional_use
     except HTTPException as exc:
         return _home(request, user, store, settings, error=exc.detail, status_code=exc.status_code)
     assignment = str(form.get("assignment") or settings.default_assignment)
-    if assignment not in assignment_mod.available():
-        return _home(request, user, store, settings, error=f"no assignment {assignment!r}", status_code=404)
-    rate, retry = rate_info(store, settings, user, assignment)
-    if not user.is_instructor and rate.remaining <= 0:
-        return _home(request, user, store, settings, assignment,
-                     error=f"limit of {rate.limit} submissions per hour reached; try again in {math.ceil(retry)} s",
-                     status_code=429)
+    try:
+        check_rate(store, settings, user, known_assignment(assignment))
+    except HTTPException as exc:
+        known = assignment if exc.status_code != 404 else None
+        return _home(request, user, store, settings, known, error=exc.detail, status_code=exc.status_code)
     sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
     await anyio.to_thread.run_sync(service.wait, sub.id, settings.wait_s)
     return RedirectResponse(f"/s/{sub.id}", status_code=303)
