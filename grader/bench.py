@@ -56,6 +56,20 @@ def hostile_samples(a: assignment_mod.Assignment) -> list[Sample]:
     ]
 
 
+def never_seen(sample: Sample, k: int, output: str = "fc") -> Sample:
+    """A copy of ``sample`` that no driver cache has seen, graded exactly like it.
+
+    llvmpipe compiles each new fragment shader to machine code at its first draw (about 50 ms
+    here) and keeps the result in Mesa's on-disk shader cache, so a shader graded before costs
+    far less than a student's first upload. ``max(fc, vec4(-1000 - k))`` makes the program
+    unique without changing any displayed pixel (values below 0 show black either way).
+    """
+    text = sample.data.decode("utf-8", "surrogateescape")  # one calibration shader is Shift_JIS
+    end = text.rstrip().rfind("}")
+    line = f"  {output} = max({output}, vec4(-1000.0 - {k}.0));  // bench: unique per submission\n"
+    return Sample(f"{sample.name}#{k}", (text[:end] + line + text[end:]).encode("utf-8", "surrogateescape"), sample.expect)
+
+
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -64,6 +78,8 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
         n_cold: int = 5, timeout_s: float = 3.0, echo=print) -> dict:
     a = assignment_mod.load(assignment)
     samples = calibration_samples(a)
+    output = a.spec.render.fragment_output
+    stamp = int(time.time() * 1000) % 10_000_000 * 1000  # "never seen" shaders differ from every earlier run's
     cores = os.cpu_count() or 1
     out: dict = {"machine": f"{platform.node()} {platform.machine()}, {cores} cores", "date": time.strftime("%Y-%m-%d")}
 
@@ -78,18 +94,29 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
     # warm: one worker, sequential submissions
     with WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=1)) as pool:
         out["renderer"] = pool._idle.queue[0].renderer
-        pool.grade(samples[0].data)
-        warm = []
+        for s in samples:  # every calibration shader once: the "seen before" rows hit the driver's cache
+            pool.grade(s.data)
+        warm, fresh, mismatched = [], [], []
         for i in range(n_latency):
             t0 = time.perf_counter()
-            pool.grade(samples[i % len(samples)].data)
+            seen = pool.grade(samples[i % len(samples)].data).result
             warm.append(time.perf_counter() - t0)
+            new = never_seen(samples[i % len(samples)], stamp + i, output)
+            t0 = time.perf_counter()
+            r = pool.grade(new.data).result
+            fresh.append(time.perf_counter() - t0)
+            if (r.status, r.score) != (seen.status, seen.score):
+                mismatched.append(new.name)
     out["cold_median_ms"] = statistics.median(cold) * 1000
     out["warm_median_ms"] = statistics.median(warm) * 1000
     out["warm_p95_ms"] = _pct(warm, 95) * 1000
     out["warm_speedup"] = statistics.median(cold) / statistics.median(warm)
+    out["fresh_median_ms"] = statistics.median(fresh) * 1000
+    out["fresh_p95_ms"] = _pct(fresh, 95) * 1000
+    out["fresh_speedup"] = statistics.median(cold) / statistics.median(fresh)
+    out["fresh_mismatched"] = mismatched
 
-    # throughput with 1 worker and with one per core
+    # throughput with 1 worker and with one per core, for shaders seen before and never seen
     items = [(i, samples[i % len(samples)].data) for i in range(n_throughput)]
     for workers in sorted({1, cores}):
         lp = 1 if workers > 1 else None
@@ -98,6 +125,11 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
             t0 = time.perf_counter()
             n = sum(1 for _ in pool.grade_many(items))
             out[f"throughput_{workers}"] = n / (time.perf_counter() - t0)
+            stamp += n_latency + n_throughput
+            new = [(i, never_seen(samples[i % len(samples)], stamp + i, output).data) for i in range(n_throughput)]
+            t0 = time.perf_counter()
+            n = sum(1 for _ in pool.grade_many(new))
+            out[f"fresh_throughput_{workers}"] = n / (time.perf_counter() - t0)
 
     # fast SSIM against scikit-image on a real render-sized crop
     out.update(ssim_check())
@@ -162,15 +194,18 @@ def ssim_check(repeat: int = 20) -> dict:
 
 def _report(o: dict, cores: int, echo) -> None:
     echo(f"machine: {o['machine']}; renderer: {o['renderer']}; date: {o['date']}")
+    echo(f"cold (fresh process per submission), median: {o['cold_median_ms']:.0f} ms")
+    echo("| warm pool | shader seen before | never-seen shader |")
+    echo("|---|---|---|")
+    echo(f"| median latency | {o['warm_median_ms']:.1f} ms | {o['fresh_median_ms']:.1f} ms |")
+    echo(f"| p95 latency | {o['warm_p95_ms']:.1f} ms | {o['fresh_p95_ms']:.1f} ms |")
+    echo(f"| speed-up over cold | {o['warm_speedup']:.1f}x | {o['fresh_speedup']:.1f}x |")
+    echo(f"| throughput, 1 worker | {o['throughput_1']:.1f} /s | {o['fresh_throughput_1']:.1f} /s |")
+    if cores > 1:
+        echo(f"| throughput, {cores} workers | {o[f'throughput_{cores}']:.1f} /s | {o[f'fresh_throughput_{cores}']:.1f} /s |")
+    echo(f"never-seen copies graded differently from their originals: {len(o['fresh_mismatched'])}")
     echo("| measure | value |")
     echo("|---|---|")
-    echo(f"| cold (fresh process per submission), median | {o['cold_median_ms']:.0f} ms |")
-    echo(f"| warm pool, median latency | {o['warm_median_ms']:.1f} ms |")
-    echo(f"| warm pool, p95 latency | {o['warm_p95_ms']:.1f} ms |")
-    echo(f"| warm speed-up over cold | {o['warm_speedup']:.1f}x |")
-    echo(f"| throughput, 1 worker | {o['throughput_1']:.1f} submissions/s |")
-    if cores > 1:
-        echo(f"| throughput, {cores} workers | {o[f'throughput_{cores}']:.1f} submissions/s |")
     echo(f"| SSIM 400x400: OpenCV / scikit-image | {o['ssim_fast_ms']:.2f} ms / {o['ssim_skimage_ms']:.2f} ms ({o['ssim_speedup']:.1f}x) |")
     echo(f"| SSIM max pixel difference / mean difference | {o['ssim_max_pixel_diff']:.1e} / {o['ssim_mean_diff']:.1e} |")
     echo(f"| 100-submission mix with 10 hostile, wall | {o['mix_wall_s']:.1f} s |")

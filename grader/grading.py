@@ -17,7 +17,7 @@ import numpy as np
 from PIL import Image
 
 from . import assets as assets_mod
-from . import intake, score
+from . import intake, scene, score
 from .assignment import Assignment, Case
 from .render import BuildError, Frame, Renderer
 from .result import CaseResult, Diagnostic, Result, Status
@@ -44,6 +44,7 @@ class Reference:
     case: Case
     region: tuple[slice, slice]  # the geometry's bounding box plus the filter margin
     prepared: score.Prepared
+    geometry: np.ndarray  # (h, w) bool: every pixel the geometry covers inside the region
     reference_pictures: dict[str, bytes] = field(default_factory=dict)  # format -> bytes, encoded once
 
 
@@ -146,7 +147,7 @@ class Grader:
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
                                  sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma,
                                  with_flip=sc.metric == "flip")
-            refs.append(Reference(case, region, prep))
+            refs.append(Reference(case, region, prep, np.ascontiguousarray(a["geometry"][region])))
         return refs
 
     def _render_references(self) -> dict[str, np.ndarray]:
@@ -210,8 +211,11 @@ class Grader:
         programs, failed = self._build(src, self.vertex.values(), finish)
         if failed:
             return failed
+        # Without self-occlusion and without a way to drop fragments, coverage is the geometry's
+        # and the draws skip the depth buffer.
+        known_coverage = scene.occlusion_free(self.spec) and not src.may_drop_fragments
         try:
-            return self._score(programs, options or Options(), finish)
+            return self._score(programs, options or Options(), finish, known_coverage)
         finally:
             for prog in programs.values():
                 self.renderer.forget(prog)
@@ -235,18 +239,20 @@ class Grader:
         graded.png = png_bytes(frame.to_8bit())
         return graded
 
-    def _score(self, programs, options: Options, finish) -> Graded:
+    def _score(self, programs, options: Options, finish, known_coverage: bool = False) -> Graded:
         sc = self.spec.scoring
         cases, scores, flags, images = [], [], set(), {}
         render_hash = hashlib.sha256()
         refs = self.references
-        submit = lambda ref: self.renderer.submit(programs[self.vertex[ref.case.name]], ref.case, region=ref.region)  # noqa: E731
+        def submit(ref: Reference):
+            return self.renderer.submit(programs[self.vertex[ref.case.name]], ref.case, region=ref.region,
+                                        coverage=ref.geometry if known_coverage else None)
         pending = submit(refs[0])
         for i, ref in enumerate(refs):
             frame = self.renderer.collect(pending)
             if i + 1 < len(refs):  # the driver renders the next case while this one is scored
                 pending = submit(refs[i + 1])
-            n_nonfinite = int((frame.nonfinite & frame.coverage).sum())
+            n_nonfinite = frame.count_nonfinite()
             n_out = int((frame.out_of_range & frame.coverage).sum()) if options.range_check else 0
             rgb8 = frame.to_8bit()
             render_hash.update(rgb8.tobytes())

@@ -40,6 +40,16 @@ class Source:
     encoding: str
     notes: list[str] = field(default_factory=list)
 
+    @property
+    def may_drop_fragments(self) -> bool:
+        """Whether the shader could leave a pixel of the geometry unwritten or change its
+        depth: ``discard``, ``gl_FragDepth`` or ``gl_SampleMask`` anywhere in the text
+        (comments included), or token pasting or a line continuation, which could spell them."""
+        return _DROPS_FRAGMENTS.search(self.compile_text.replace("\\\n", "")) is not None
+
+
+_DROPS_FRAGMENTS = re.compile(r"discard|gl_FragDepth|gl_SampleMask|##")
+
 
 _CONTROL = set(range(0, 32)) - {9, 10, 12, 13}
 _CONTROL_RE = re.compile(rb"[\x00-\x08\x0b\x0e-\x1f]")

@@ -12,6 +12,7 @@ import ctypes
 import re
 from dataclasses import dataclass
 
+import cv2
 import moderngl
 import numpy as np
 
@@ -34,10 +35,20 @@ class BuildError(Exception):
 
 @dataclass
 class Frame:
-    """One rendered case: float RGB (top row first) and the object's coverage."""
+    """One rendered case: float RGBA as read back (bottom row first) and the object's coverage
+    (top row first). ``rgb`` is the top-row-first view the rest of the engine uses."""
 
-    rgb: np.ndarray  # (H, W, 3) float32, may hold NaN/Inf
-    coverage: np.ndarray  # (H, W) bool: a fragment was written (depth < 1)
+    raw: np.ndarray  # (H, W, 4) float32, bottom row first, may hold NaN/Inf
+    coverage: np.ndarray  # (H, W) bool: a fragment was written
+
+    @property
+    def rgb(self) -> np.ndarray:
+        return self.raw[::-1, :, :3]
+
+    @property
+    def all_finite(self) -> bool:
+        """No NaN or Inf anywhere (a finite sum of all channels proves it; one pass)."""
+        return bool(np.isfinite(self.raw.sum(dtype=np.float32)))
 
     @property
     def nonfinite(self) -> np.ndarray:
@@ -45,16 +56,26 @@ class Frame:
         rgb = self.rgb
         return ~np.isfinite(rgb[..., 0] + rgb[..., 1] + rgb[..., 2])
 
+    def count_nonfinite(self) -> int:
+        """Covered pixels with a NaN or Inf in R, G or B."""
+        if self.all_finite:
+            return 0
+        return int(np.count_nonzero(self.nonfinite & self.coverage))
+
     @property
     def out_of_range(self) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             return ((self.rgb < 0.0) | (self.rgb > 1.0)).any(axis=-1) & ~self.nonfinite
 
     def to_8bit(self) -> np.ndarray:
-        """RGB uint8 as the course's window shows it: clamp to [0, 1], round; NaN shows black."""
+        """RGB uint8 as the course's window shows it: clamp to [0, 1], round half to even;
+        NaN shows black, +Inf white."""
+        h, w = self.coverage.shape
+        if self.all_finite:  # one saturating multiply (OpenCV rounds half to even, as np.rint does)
+            rgba8 = cv2.multiply(self.raw.reshape(h, w * 4), 255.0, dtype=cv2.CV_8U).reshape(h, w, 4)
+            return np.ascontiguousarray(rgba8[::-1, :, :3])
         rgb = np.clip(self.rgb, 0.0, 1.0)  # +Inf -> 1, -Inf -> 0; NaN stays NaN
-        if not np.isfinite(rgb.sum()):
-            rgb = np.where(np.isnan(rgb), np.float32(0.0), rgb)
+        rgb = np.where(np.isnan(rgb), np.float32(0.0), rgb)
         return np.rint(rgb * np.float32(255.0)).astype(np.uint8)
 
 
@@ -81,7 +102,10 @@ class Renderer:
         self._index = self.ctx.buffer(self.mesh.indices.tobytes())
         self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms})
         self._initial_uniforms: dict[int, dict] = {}
+        self._vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> its vertex array
+        self._matrices: dict[tuple, dict[str, bytes]] = {}
         self._fbo, self._resolve = self._framebuffers()
+        self._color_only = None  # framebuffer without depth, for draws whose coverage is known
 
     @property
     def renderer_string(self) -> str:
@@ -102,6 +126,15 @@ class Renderer:
             resolve = self.ctx.framebuffer([rcolor], rdepth)
             self._attachments += [rcolor, rdepth]
         return fbo, resolve
+
+    def _colour_framebuffer(self) -> moderngl.Framebuffer:
+        if self._color_only is None:
+            self._color_only = self.ctx.framebuffer([self._attachments[0]])
+            # Alpha is never graded. Leaving it unwritten also keeps llvmpipe from compiling a
+            # second, whole-tile variant of every new shader (it does for fully opaque
+            # colour writes): about 30 ms less per never-seen shader, at no cost per draw.
+            self._color_only.color_mask = (True, True, True, False)
+        return self._color_only
 
     def _buffer(self, semantic: str) -> moderngl.Buffer:
         if semantic not in self._buffers:
@@ -143,16 +176,19 @@ class Renderer:
         return self.collect(self.submit(program, case, jitter_rad, region))
 
     def submit(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
-               region: tuple[slice, slice] | None = None) -> "_Pending":
+               region: tuple[slice, slice] | None = None, coverage: np.ndarray | None = None) -> "_Pending":
         """Queue one case's draw and flush, so the driver renders while the caller works;
-        :meth:`collect` reads it back. One pending draw at a time."""
+        :meth:`collect` reads it back. One pending draw at a time.
+
+        ``coverage`` (the region's coverage, known in advance) says the draw needs no depth
+        buffer: the scene has no self-occlusion (see :func:`grader.scene.occlusion_free`) and
+        the program cannot drop fragments, so the depth test could never reject a fragment and
+        coverage is the geometry's. Only multisampled renderers ignore it."""
         ctx = self.ctx
         members = set(program)
-        mats = scene.matrices(self.spec, case.t, self.size, jitter_rad + np.radians(case.angle_offset_deg),
-                              np.radians(case.tilt_deg))
-        for name, semantic in self.spec.uniforms.items():
+        for name, data in self._case_matrices(case, jitter_rad).items():
             if name in members:
-                program[name].write(scene.gl_bytes(mats[semantic]))
+                program[name].write(data)
         # Uniform values persist in a program across draws: a case that does not set one gets the
         # value the program linked with (its initializer), not the previous case's.
         initial = self._initial_uniforms.setdefault(program.glo, {
@@ -168,50 +204,77 @@ class Renderer:
             if tex.sampler in members:
                 program[tex.sampler].value = tex.unit
                 self._texture(tex.sampler, case).use(location=tex.unit)
-        content = [(self._buffer(sem), "3f" if sem != "texcoord" else "2f", name)
-                   for name, sem in self.spec.mesh.attributes.items() if name in members]
-        vao = ctx.vertex_array(program, content, self._index, index_element_size=4)
+        vao = self._vertex_array(program, members)
         width, height = self.size
         rows, cols = region or (slice(0, height), slice(0, width))
         viewport = (int(cols.start), int(height - rows.stop), int(cols.stop - cols.start), int(rows.stop - rows.start))
-        try:
-            self._fbo.use()
-            rs = self.spec.render
-            ctx.viewport = (0, 0, *self.size)
-            ctx.scissor = viewport  # nothing outside the region is read: neither clear nor shade it
+        depth = coverage is None or self.samples > 0
+        rs = self.spec.render
+        (self._fbo if depth else self._colour_framebuffer()).use()
+        ctx.viewport = (0, 0, *self.size)
+        ctx.scissor = viewport  # nothing outside the region is read: neither clear nor shade it
+        if depth:
             ctx.clear(*rs.clear_color, depth=1.0)
-            flags = moderngl.DEPTH_TEST if rs.depth_test else 0
-            if rs.cull_face != "none":
-                flags |= moderngl.CULL_FACE
-                ctx.cull_face = rs.cull_face
-            if rs.blend == "alpha":
-                flags |= moderngl.BLEND
-                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-            ctx.front_face = "ccw"
-            ctx.enable_only(flags)
-            vao.render(moderngl.TRIANGLES)
-            ctx.scissor = None
-            if self._resolve is not None:
-                ctx.copy_framebuffer(self._resolve, self._fbo)
-            _gl_flush()
-        finally:
-            vao.release()
-        return _Pending(viewport)
+        else:
+            ctx.clear(*rs.clear_color)
+        flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
+        if rs.cull_face != "none":
+            flags |= moderngl.CULL_FACE
+            ctx.cull_face = rs.cull_face
+        if rs.blend == "alpha":
+            flags |= moderngl.BLEND
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.front_face = "ccw"
+        ctx.enable_only(flags)
+        vao.render(moderngl.TRIANGLES)
+        ctx.scissor = None
+        if self._resolve is not None:
+            ctx.copy_framebuffer(self._resolve, self._fbo)
+        _gl_flush()
+        return _Pending(viewport, None if depth else coverage)
+
+    def _case_matrices(self, case: Case, jitter_rad: float) -> dict[str, bytes]:
+        """The case's matrix uniforms as GL bytes, computed once per pose."""
+        key = (case.t, jitter_rad, case.angle_offset_deg, case.tilt_deg)
+        if key not in self._matrices:
+            mats = scene.matrices(self.spec, case.t, self.size, jitter_rad + np.radians(case.angle_offset_deg),
+                                  np.radians(case.tilt_deg))
+            self._matrices[key] = {name: scene.gl_bytes(mats[sem]) for name, sem in self.spec.uniforms.items()}
+        return self._matrices[key]
+
+    def _vertex_array(self, program: moderngl.Program, members: set[str]) -> moderngl.VertexArray:
+        """One vertex array per program, holding only the attributes it uses."""
+        vao = self._vaos.get(program.glo)
+        if vao is None:
+            content = [(self._buffer(sem), "3f" if sem != "texcoord" else "2f", name)
+                       for name, sem in self.spec.mesh.attributes.items() if name in members]
+            vao = self._vaos[program.glo] = self.ctx.vertex_array(program, content, self._index, index_element_size=4)
+        return vao
 
     def forget(self, program: moderngl.Program) -> None:
-        """Drop what the renderer remembers about a program about to be released."""
+        """Release what the renderer made for a program about to be released."""
         self._initial_uniforms.pop(program.glo, None)
+        vao = self._vaos.pop(program.glo, None)
+        if vao is not None:
+            vao.release()
 
     def collect(self, pending: "_Pending") -> Frame:
-        source = self._resolve if self._resolve is not None else self._fbo
         x, y, w, h = pending.viewport
-        rgb = np.frombuffer(source.read(pending.viewport, components=3, dtype="f4"), dtype=np.float32).reshape(h, w, 3)
+        if pending.coverage is not None:
+            raw = self._colour_framebuffer().read(pending.viewport, components=4, dtype="f4")
+            return Frame(np.frombuffer(raw, dtype=np.float32).reshape(h, w, 4), pending.coverage)
+        source = self._resolve if self._resolve is not None else self._fbo
+        # RGBA as stored: a straight copy (reading 3 of 4 channels costs a conversion)
+        raw = np.frombuffer(source.read(pending.viewport, components=4, dtype="f4"), dtype=np.float32).reshape(h, w, 4)
         depth = np.frombuffer(source.read(pending.viewport, attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
-        return Frame(np.ascontiguousarray(rgb[::-1]), np.ascontiguousarray(depth[::-1] < 1.0))
+        return Frame(raw, np.ascontiguousarray(depth[::-1] < 1.0))
 
     def release(self) -> None:
-        for obj in (*self._buffers.values(), *self._textures.values(), self._index):
+        for obj in (*self._vaos.values(), *self._buffers.values(), *self._textures.values(), self._index):
             obj.release()
+        self._vaos.clear()
+        if self._color_only is not None:
+            self._color_only.release()
         self._fbo.release()
         if self._resolve is not None:
             self._resolve.release()
@@ -224,6 +287,7 @@ class Renderer:
 @dataclass(frozen=True)
 class _Pending:
     viewport: tuple[int, int, int, int]
+    coverage: np.ndarray | None  # known coverage of a depth-free draw
 
 
 _FLUSH = None

@@ -104,6 +104,11 @@ def _worker_main(conn, config: PoolConfig) -> None:
     try:
         from . import assets, assignment, grading
 
+        if threads == 1:  # workers share the cores: OpenCV's filters stay on the worker's own thread too
+            import cv2
+
+            cv2.setNumThreads(1)
+
         asset_set = assets.resolve(config.assets)
         ctx = None
         graders: dict[str, grading.Grader] = {}

@@ -58,6 +58,16 @@ def build_mesh(mesh: Mesh) -> MeshArrays:
     raise ValueError(f"unknown mesh kind {mesh.kind!r}")
 
 
+CONVEX_KINDS = frozenset({"sphere"})
+
+
+def occlusion_free(spec: Spec) -> bool:
+    """True when no two fragments of a draw can land on one pixel, so a depth test could never
+    reject one: a convex closed mesh drawn with back faces culled (the vertex shaders move it
+    rigidly). Such a draw needs no depth buffer once its coverage is known."""
+    return spec.mesh.kind in CONVEX_KINDS and spec.render.cull_face == "back"
+
+
 def look_at(eye, center, up) -> np.ndarray:
     eye, center, up = (np.asarray(v, dtype=np.float64) for v in (eye, center, up))
     z = eye - center

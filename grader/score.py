@@ -71,15 +71,6 @@ def luminance(img: np.ndarray) -> np.ndarray:
     return img[..., 0] * _LUMA[0] + img[..., 1] * _LUMA[1] + img[..., 2] * _LUMA[2]
 
 
-def _corr(a: np.ndarray, b: np.ndarray) -> float | None:
-    a = a - a.mean()
-    b = b - b.mean()
-    den = float(np.sqrt((a * a).sum() * (b * b).sum()))
-    if den < 1e-12:
-        return None
-    return float((a * b).sum() / den)
-
-
 def flip_map(reference: np.ndarray, test: np.ndarray) -> np.ndarray:
     """NVIDIA FLIP (Andersson et al., "FLIP: A Difference Evaluator for Alternating Images",
     HPG 2020) error map for LDR sRGB images in [0, 1], at the default 67 pixels per degree."""
@@ -106,9 +97,34 @@ class CaseMetrics:
 
 
 @dataclass
+class _Side:
+    """The reference side of the correlations on one footprint: values centred, sum of squares."""
+
+    centred: np.ndarray
+    sumsq: float
+
+    @classmethod
+    def of(cls, values: np.ndarray) -> "_Side":
+        if values.size == 0:
+            return cls(values, 0.0)
+        c = values - np.float32(values.mean(dtype=np.float64))
+        return cls(c, float(np.dot(c, c)))
+
+    def corr(self, values: np.ndarray) -> float | None:
+        """Pearson correlation of ``values`` (same pixels) with this side; None if either is flat."""
+        c = values - np.float32(values.mean(dtype=np.float64))
+        den = float(np.sqrt(float(np.dot(c, c)) * self.sumsq))
+        if den < 1e-12:
+            return None
+        return float(np.dot(c, self.centred)) / den
+
+
+@dataclass
 class Prepared:
     """Reference-side statistics of one case, computed once per worker and reused for every
-    submission: crops, Gaussian moments of the reference, the reference's relief change."""
+    submission: crops, Gaussian moments of the reference, the reference's relief change, and
+    the reference side of every correlation on the reference's own footprint (the footprint of
+    nearly every submission that draws the object where the reference does)."""
 
     reference: np.ndarray  # (h, w, 3) float32 crop, 8-bit quantised values
     reference8: np.ndarray  # (h, w, 3) uint8 crop, for the exact-match short cut
@@ -126,6 +142,37 @@ class Prepared:
     data_range: float
     percentile: float
     starter_metrics: CaseMetrics | None = None
+    # SSIM terms that do not depend on the student: 2 * mean, mean^2 + C1, variance + C2
+    two_uy: np.ndarray | None = None
+    uy2_c1: np.ndarray | None = None
+    vy_c2: np.ndarray | None = None
+    # footprint of a student whose coverage equals the reference's, and the sides on it
+    own_footprint: np.ndarray | None = None
+    own_idx: np.ndarray | None = None  # flat indices of own_footprint
+    sides: dict[str, _Side] | None = None
+
+    def __post_init__(self):
+        c1 = np.float32((K1 * self.data_range) ** 2)
+        c2 = np.float32((K2 * self.data_range) ** 2)
+        uy = self.mu_r + np.float32(self.data_range / 2)
+        self.two_uy = 2 * uy
+        self.uy2_c1 = uy * uy + c1
+        self.vy_c2 = self.var_r + c2
+        self.own_footprint = self.reference_cov & ~self.excluded
+        self.own_idx = np.flatnonzero(self.own_footprint)
+        self.sides = self._sides(self.own_idx)
+
+    def _sides(self, idx: np.ndarray) -> dict[str, _Side]:
+        return {"relief": _Side.of(self.relief_r.ravel()[idx]), "signed": _Side.of(self.signed_r.ravel()[idx]),
+                "lum": _Side.of(self.reference_lum.ravel()[idx])}
+
+
+def luma8(rgb8: np.ndarray) -> np.ndarray:
+    """Rec. 709 luma in [0, 1] of an 8-bit RGB image, float32 (:func:`luminance` of ``rgb8 / 255``)."""
+    return cv2.transform(rgb8.astype(np.float32), _LUMA8)
+
+
+_LUMA8 = (_LUMA / np.float32(255.0)).reshape(1, 3).astype(np.float32)
 
 
 def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndarray, starter_cov: np.ndarray,
@@ -135,12 +182,12 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
     ref = reference8.astype(np.float32) / np.float32(255.0)
     st = starter8.astype(np.float32) / np.float32(255.0)
     k, hk = gaussian_kernel(sigma), gaussian_kernel(highpass_sigma)
-    ref_lum = luminance(ref)
+    ref_lum = luma8(reference8)
     mid = np.float32(data_range / 2)
     r0 = ref_lum - mid  # centred moments, as in :func:`ssim_map`
     mu_r0 = _blur(r0, k)
     var_r = _blur(r0 * r0, k) - mu_r0 * mu_r0
-    st_lum = luminance(st)
+    st_lum = luma8(starter8)
     dr = ref_lum - st_lum
     prep = Prepared(ref, np.ascontiguousarray(reference8), r0, reference_cov,
                     excluded if excluded is not None else np.zeros_like(reference_cov),
@@ -153,11 +200,28 @@ def _ssim_against(prep: Prepared, s: np.ndarray) -> np.ndarray:
     """SSIM map of luma ``s`` against the prepared reference (the maths of :func:`ssim_map`)."""
     k = prep.kernel
     mid = np.float32(prep.data_range / 2)
+    c1 = np.float32((K1 * prep.data_range) ** 2)
+    c2 = np.float32((K2 * prep.data_range) ** 2)
     s0 = s - mid
-    mu_s0 = _blur(s0, k)
-    var_s = _blur(s0 * s0, k) - mu_s0 * mu_s0
-    cov = _blur(s0 * prep.reference_lum, k) - mu_s0 * prep.mu_r
-    return _ssim_formula(mu_s0 + mid, prep.mu_r + mid, var_s, prep.var_r, cov, prep.data_range)
+    mu = _blur(s0, k)
+    mu2 = mu * mu
+    var = _blur(s0 * s0, k)
+    var -= mu2
+    var += prep.vy_c2  # denominator's second factor: var_s + var_r + C2
+    cov = _blur(s0 * prep.reference_lum, k)
+    mu_r_mu = mu * prep.mu_r
+    cov -= mu_r_mu
+    cov *= 2
+    cov += c2  # numerator's second factor: 2 cov + C2
+    mu += mid  # mu is now the student's mean
+    num = mu * prep.two_uy
+    num += c1
+    num *= cov
+    mu *= mu
+    mu += prep.uy2_c1
+    mu *= var
+    num /= mu
+    return num
 
 
 def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, with_flip: bool = False) -> CaseMetrics:
@@ -172,24 +236,34 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     asks whether the reference's relief pattern is there at all, even when it is lit wrongly.
     Both are None where the reference does not differ from the starter.
     """
-    footprint = (student_cov | prep.reference_cov) & ~prep.excluded
-    n_excluded = int((prep.excluded & (student_cov | prep.reference_cov)).sum())
-    n_ref = int(prep.reference_cov.sum())
-    coverage = float((student_cov & prep.reference_cov).sum() / n_ref) if n_ref else 0.0
-    n = int(footprint.sum())
+    n_ref = prep.own_idx.size + int(np.count_nonzero(prep.excluded & prep.reference_cov))
+    if np.array_equal(student_cov, prep.reference_cov):  # the usual case: the reference's own footprint
+        idx, sides = prep.own_idx, prep.sides
+        n_excluded = n_ref - idx.size
+        coverage = 1.0 if n_ref else 0.0
+    else:
+        footprint = (student_cov | prep.reference_cov) & ~prep.excluded
+        idx = np.flatnonzero(footprint)
+        sides = None
+        n_excluded = int(np.count_nonzero(prep.excluded & (student_cov | prep.reference_cov)))
+        coverage = float(np.count_nonzero(student_cov & prep.reference_cov) / n_ref) if n_ref else 0.0
+    n = int(idx.size)
     if n == 0:
         return CaseMetrics(0.0, 0.0, None, None, None, False, coverage, 0, n_excluded)
-    if np.array_equal(student8, prep.reference8) and np.array_equal(student_cov, prep.reference_cov):
+    if sides is not None and np.array_equal(student8, prep.reference8):
         return CaseMetrics(1.0, 1.0, 1.0, 1.0, 0.0 if with_flip else None, True, coverage, n, n_excluded, 1.0)
-    s = student8.astype(np.float32) / np.float32(255.0)
-    s_lum = luminance(s)
-    smap = _ssim_against(prep, s_lum)[footprint]
+    if sides is None:
+        sides = prep._sides(idx)
+    s_lum = luma8(student8)
+    smap = _ssim_against(prep, s_lum).ravel()[idx]
     ds = s_lum - prep.starter_lum
-    hs = np.abs(ds - _blur(ds, prep.hp_kernel))
-    relief = _corr(hs[footprint], prep.relief_r[footprint])
-    signed = _corr(ds[footprint], prep.signed_r[footprint])
-    flip = float(flip_map(prep.reference, s)[footprint].mean()) if with_flip else None
-    correlation = _corr(s_lum[footprint], prep.reference_lum[footprint])
+    hs = np.abs(ds - _blur(ds, prep.hp_kernel)).ravel()[idx]
+    relief = sides["relief"].corr(hs)
+    signed = sides["signed"].corr(ds.ravel()[idx])
+    correlation = sides["lum"].corr(s_lum.ravel()[idx])
+    flip = None
+    if with_flip:
+        flip = float(flip_map(prep.reference, student8.astype(np.float32) / np.float32(255.0)).ravel()[idx].mean())
     return CaseMetrics(float(smap.mean(dtype=np.float64)), low_percentile(smap, prep.percentile),
                        relief, signed, flip, False, coverage, n, n_excluded, correlation)
 
