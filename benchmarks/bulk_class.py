@@ -5,7 +5,7 @@ compile errors, and 5 hostile files (endless loop, 10^8-iteration loop, binary j
 macro bomb). Every file is distinct (students' comments and spacing differ), so nothing is
 shared between entries. Prints one table row; numbers go in docs/PERFORMANCE.md.
 
-    .venv/bin/python benchmarks/bulk_class.py [--n 300] [--timeout 3]
+    .venv/bin/python benchmarks/bulk_class.py [--n 300] [--timeout 3] [--jobs N] [--unique]
 """
 
 from __future__ import annotations
@@ -27,7 +27,11 @@ sys.path.insert(0, str(ROOT))
 from grader import assignment, bench  # noqa: E402
 
 
-def generate(n: int, seed: int = 9) -> list[tuple[str, bytes]]:
+def generate(n: int, seed: int = 9, unique: int | None = None) -> list[tuple[str, bytes]]:
+    """The class. With ``unique`` (a stamp), every correct or partial entry is also a program the
+    driver has never compiled (see ``grader.bench.never_seen``), as in a real class on its first
+    run; without it the programs repeat (only comments and spacing differ), so after one run
+    Mesa's shader cache holds them all."""
     a = assignment.load("ggsample09")
     rng = random.Random(seed)
     cal = a.folder / "calibration"
@@ -47,6 +51,8 @@ def generate(n: int, seed: int = 9) -> list[tuple[str, bytes]]:
             text = rng.choice(bad).read_bytes()
         else:
             text = rng.choice(broken).encode()
+        if unique is not None and r < 0.9:
+            text = bench.never_seen(bench.Sample("", text), unique + i).data
         # a student's own touch: a comment and some spacing
         text = text + f"\n// student {i}: {'tabs' if rng.random() < .5 else 'spaces'}{' ' * rng.randint(0, 5)}\n".encode()
         out.append((f"Student {i:03d}_{10000 + i}_assignsubmission_file/ggsample09.frag", text))
@@ -61,11 +67,13 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=300)
     ap.add_argument("--timeout", type=float, default=3.0)
     ap.add_argument("--jobs", type=int, default=0)
+    ap.add_argument("--unique", action="store_true", help="every program new to the driver (a class's first run)")
     args = ap.parse_args()
+    stamp = int(time.time() * 1000) % 10_000_000 * 1000 if args.unique else None
     with tempfile.TemporaryDirectory() as tmp:
         zpath = Path(tmp) / "class.zip"
         with zipfile.ZipFile(zpath, "w", zipfile.ZIP_DEFLATED) as zf:
-            for name, data in generate(args.n):
+            for name, data in generate(args.n, unique=stamp):
                 zf.writestr(name, data)
         out = Path(tmp) / "out"
         t0 = time.perf_counter()
@@ -78,9 +86,10 @@ def main() -> int:
             return 1
         rows = list(csv.DictReader((out / "grades.csv").open(encoding="utf-8")))
         statuses = Counter(r["status"] for r in rows)
-        print("| submissions | wall s (whole command) | per-entry timeout | verdicts |")
-        print("|---|---|---|---|")
-        print(f"| {len(rows)} | {wall:.1f} | {args.timeout:g} s | " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())) + " |")
+        print("| submissions | programs | jobs | wall s (whole command) | per-entry timeout | verdicts |")
+        print("|---|---|---|---|---|---|")
+        print(f"| {len(rows)} | {'all new to the driver' if args.unique else 'repeating'} | {args.jobs or 'default'} | "
+              f"{wall:.1f} | {args.timeout:g} s | " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())) + " |")
         print(proc.stdout.strip().splitlines()[0])
     return 0
 

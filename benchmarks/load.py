@@ -4,7 +4,7 @@ Starts its own `grader serve` on 127.0.0.1 with a fresh data directory, creates 
 client, then runs N concurrent clients, each uploading shaders with ?wait=true. Bounded in count
 and time; talks to nothing but 127.0.0.1.
 
-    .venv/bin/python benchmarks/load.py [--clients 1 16] [--requests 60] [--max-seconds 120]
+    .venv/bin/python benchmarks/load.py [--clients 1 16] [--requests 60] [--max-seconds 120] [--unique]
 """
 
 from __future__ import annotations
@@ -32,8 +32,32 @@ def shaders() -> list[bytes]:
     return [f.read_bytes() for f in files]
 
 
-def run(server: Server, tokens: list[str], n_clients: int, n_requests: int, max_seconds: float) -> dict:
+def _cpu_s(pgid: int) -> dict[str, float]:
+    """CPU seconds (user + system) of the server's process group: the web process and its workers."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {"web": 0.0, "workers": 0.0}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        f = stat[stat.rindex(")") + 2:].split()
+        if int(f[2]) != pgid:
+            continue
+        out["web" if int(d.name) == pgid else "workers"] += (int(f[11]) + int(f[12])) / tick
+    return out
+
+
+def run(server: Server, tokens: list[str], n_clients: int, n_requests: int, max_seconds: float,
+        unique: int | None = None) -> dict:
     payloads = shaders()
+    if unique is not None:  # every upload a program the driver has never compiled (a student's first upload)
+        from grader import bench
+
+        payloads = [bench.never_seen(bench.Sample("", payloads[i % len(payloads)]), unique + i).data
+                    for i in range(n_requests)]
     latencies: list[float] = []
     errors: list[str] = []
     lock = threading.Lock()
@@ -57,17 +81,22 @@ def run(server: Server, tokens: list[str], n_clients: int, n_requests: int, max_
                         errors.append(f"{r.status_code} {r.text[:100]}")
 
     threads = [threading.Thread(target=client, args=(tokens[k % len(tokens)],)) for k in range(n_clients)]
+    cpu0, own0 = _cpu_s(server.proc.pid), time.process_time()
     t0 = time.perf_counter()
     for t in threads:
         t.start()
     for t in threads:
         t.join()
     wall = time.perf_counter() - t0
+    cpu1, own1 = _cpu_s(server.proc.pid), time.process_time()
+    per = max(len(latencies), 1) / 1000  # -> ms per graded submission
+    cpu_ms = {k: (cpu1[k] - cpu0[k]) / per for k in cpu0} | {"clients": (own1 - own0) / per}
     lat = sorted(latencies)
     pct = lambda q: lat[min(int(q / 100 * len(lat)), len(lat) - 1)] * 1000 if lat else float("nan")  # noqa: E731
     return {"clients": n_clients, "done": len(lat), "errors": len(errors), "wall_s": wall,
             "throughput": len(lat) / wall, "p50": statistics.median(lat) * 1000 if lat else float("nan"),
-            "p90": pct(90), "p99": pct(99), "max": lat[-1] * 1000 if lat else float("nan"), "first_errors": errors[:3]}
+            "p90": pct(90), "p99": pct(99), "max": lat[-1] * 1000 if lat else float("nan"), "first_errors": errors[:3],
+            "cpu_ms": cpu_ms}
 
 
 def main() -> int:
@@ -76,7 +105,9 @@ def main() -> int:
     ap.add_argument("--requests", type=int, default=120, help="submissions per client count")
     ap.add_argument("--max-seconds", type=float, default=120.0, help="stop each run after this long")
     ap.add_argument("--workers", type=int, default=0)
+    ap.add_argument("--unique", action="store_true", help="every upload a program new to the driver")
     args = ap.parse_args()
+    stamp = int(time.time() * 1000) % 10_000_000 * 1000 if args.unique else None
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "data"
         roster = Path(tmp) / "roster.csv"
@@ -89,14 +120,16 @@ def main() -> int:
             with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {tokens[0]}"}) as c:
                 for p in shaders()[:4]:  # warm every worker
                     c.post("/api/v1/assignments/ggsample09/submissions?wait=true", content=p, timeout=60)
-            print("| clients | graded | errors | wall s | graded/s | p50 ms | p90 ms | p99 ms | max ms |")
-            print("|---|---|---|---|---|---|---|---|---|")
+            print("| clients | graded | errors | wall s | graded/s | p50 ms | p90 ms | p99 ms | max ms "
+                  "| CPU ms per submission: web / workers / load clients |")
+            print("|---|---|---|---|---|---|---|---|---|---|")
             failed = False
             for k in args.clients:
-                r = run(server, tokens, k, args.requests, args.max_seconds)
+                r = run(server, tokens, k, args.requests, args.max_seconds, None if stamp is None else stamp + 100_000 * k)
                 failed |= bool(r["errors"])
                 print(f"| {k} | {r['done']} | {r['errors']} | {r['wall_s']:.1f} | {r['throughput']:.1f} | {r['p50']:.0f} | "
-                      f"{r['p90']:.0f} | {r['p99']:.0f} | {r['max']:.0f} |")
+                      f"{r['p90']:.0f} | {r['p99']:.0f} | {r['max']:.0f} | "
+                      f"{r['cpu_ms']['web']:.0f} / {r['cpu_ms']['workers']:.0f} / {r['cpu_ms']['clients']:.0f} |")
                 for e in r["first_errors"]:
                     print("   error:", e)
         finally:

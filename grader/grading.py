@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 from PIL import Image
 
@@ -83,6 +84,15 @@ def thumbnail(rgb8: np.ndarray, width: int) -> bytes:
     im.thumbnail((width, width), Image.Resampling.LANCZOS)
     buf = io.BytesIO()
     im.save(buf, format="JPEG", quality=85)
+    return buf.getvalue()
+
+
+def palette_png(index8: np.ndarray, palette: np.ndarray) -> bytes:
+    """An 8-bit index image with a 256-colour palette, as PNG."""
+    im = Image.fromarray(np.ascontiguousarray(index8), mode="L")
+    im.putpalette(palette.astype(np.uint8).ravel().tobytes())
+    buf = io.BytesIO()
+    im.save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
 
 
@@ -291,9 +301,10 @@ class Grader:
         return graded
 
     def _images(self, crop8: np.ndarray, ref: Reference, flip: bool, fmt: str = "png") -> dict[str, bytes]:
-        """Student, reference and difference PNGs of the object's box (outside it the frame is
-        the clear colour whatever the shader does). The difference is NVIDIA FLIP's magma map
-        with ``flip``, else the luma difference magnified 4x on the same colour map."""
+        """Student, reference and difference pictures of the object's box (outside it the frame
+        is the clear colour whatever the shader does), in ``fmt``. The difference is NVIDIA
+        FLIP's magma map with ``flip``; else the luma difference magnified 4x, as a palette PNG
+        on the same colour map (lossless, a few KB, 0.5 ms)."""
         if fmt not in ref.reference_pictures:
             ref.reference_pictures[fmt] = encode(ref.prepared.reference8, fmt)
         if flip:
@@ -302,10 +313,12 @@ class Grader:
             heat, _, _ = flip_evaluator.evaluate(ref.prepared.reference, _to_float(crop8), "LDR",
                                                  applyMagma=True, computeMeanError=False)
             heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(crop8.shape)
+            diff = encode(heat8, fmt)
         else:
-            diff = np.abs(score.luminance(_to_float(crop8)) - score.luminance(ref.prepared.reference))
-            heat8 = _MAGMA[np.clip(diff * 4.0 * 255.0, 0, 255).astype(np.uint8)]
-        return {"student": encode(crop8, fmt), "reference": ref.reference_pictures[fmt], "diff": encode(heat8, fmt)}
+            prep = ref.prepared
+            d = score.luma8(crop8) - np.float32(prep.data_range / 2) - prep.reference_lum
+            diff = palette_png(cv2.convertScaleAbs(d, alpha=4.0 * 255.0), _MAGMA)
+        return {"student": encode(crop8, fmt), "reference": ref.reference_pictures[fmt], "diff": diff}
 
     def close(self) -> None:
         self.renderer.release()

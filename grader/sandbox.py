@@ -33,6 +33,7 @@ class PoolConfig:
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
     workers: int = 0  # 0: one per core
     timeout_s: float = 10.0  # wall clock per submission, from when the worker receives it
+    demote_after_s: float = 1.0  # a submission still running after this yields the CPU (nice 19) until its timeout
     startup_timeout_s: float = 120.0
     memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
     max_tasks: int = 500  # recycle a worker after this many submissions
@@ -100,6 +101,9 @@ def _worker_main(conn, config: PoolConfig) -> None:
     if threads is not None and "LP_NUM_THREADS" not in os.environ:
         os.environ["LP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    if threads == 1:  # one worker per core: BLAS must not spin threads of its own (set before numpy loads)
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
     _limit_memory(config.memory_mb)
     try:
         from . import assets, assignment, grading
@@ -171,6 +175,7 @@ class _Worker:
         child.close()
         self.tasks = 0
         self.renderer = ""
+        self.demoted = False
         if not self.conn.poll(config.startup_timeout_s):
             self.kill()
             raise RuntimeError("grading worker did not start in time")
@@ -184,7 +189,21 @@ class _Worker:
         self.renderer = msg[1]
 
     def alive(self) -> bool:
-        return self.proc.is_alive() and self.tasks < self.config.max_tasks
+        return self.proc.is_alive() and self.tasks < self.config.max_tasks and not self.demoted
+
+    def _renice(self, value: int) -> bool:
+        """Set the niceness of every thread of the worker (Linux niceness is per thread, and a
+        shader loop spins in llvmpipe's rasterizer threads, not the main one)."""
+        try:
+            tids = [int(t) for t in os.listdir(f"/proc/{self.proc.pid}/task")]
+        except (OSError, ValueError):
+            return False
+        try:
+            for tid in tids:
+                os.setpriority(os.PRIO_PROCESS, tid, value)
+        except (OSError, ProcessLookupError):
+            return False
+        return True
 
     def kill(self) -> None:
         if self.proc.is_alive():
@@ -197,9 +216,14 @@ class _Worker:
         self.tasks += 1
         try:
             self.conn.send(task)
-            if not self.conn.poll(timeout_s):
-                self.kill()
-                return "timeout", f"grading took longer than {timeout_s:g} s (an endless or very long loop?)", None
+            first = min(self.config.demote_after_s, timeout_s) if self.config.demote_after_s > 0 else timeout_s
+            if not self.conn.poll(first):
+                # Far slower than any sound shader: let the other workers have the CPU while this
+                # one runs out its time. A demoted worker is replaced after its task.
+                self.demoted = self._renice(19)
+                if not self.conn.poll(timeout_s - first):
+                    self.kill()
+                    return "timeout", f"grading took longer than {timeout_s:g} s (an endless or very long loop?)", None
             msg = self.conn.recv()
         except (EOFError, OSError, BrokenPipeError):
             self.proc.join(2)
@@ -221,6 +245,7 @@ class WorkerPool:
         self._lock = threading.Lock()
         self._closed = False
         self._workers: set[_Worker] = set()
+        self._specs: dict = {}
         n = self.config.worker_count()
         with ThreadPoolExecutor(n) as ex:
             for w in ex.map(lambda _: self._new_worker(), range(n)):
@@ -315,12 +340,18 @@ class WorkerPool:
         return w
 
     def _verdict(self, status: Status, message: str, sha: str, start: float, assignment: str | None = None) -> Result:
-        from .assignment import load
-
-        spec = load(assignment or self.config.assignment).spec
+        spec = self._spec(assignment or self.config.assignment)
         return Result(assignment=spec.assignment.name, status=status, max_score=spec.assignment.max_score,
                       message=message, assets=self._asset_kind(), source_sha256=sha, renderer=self.renderer,
                       elapsed_s=round(time.perf_counter() - start, 4))
+
+    def _spec(self, name: str):
+        """An assignment's spec, read once per pool (verdicts that never reach a worker need it)."""
+        if name not in self._specs:
+            from .assignment import load
+
+            self._specs[name] = load(name).spec
+        return self._specs[name]
 
     def _asset_kind(self) -> str:
         from .assets import resolve

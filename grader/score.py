@@ -163,8 +163,8 @@ class Prepared:
         self.sides = self._sides(self.own_idx)
 
     def _sides(self, idx: np.ndarray) -> dict[str, _Side]:
-        return {"relief": _Side.of(self.relief_r.ravel()[idx]), "signed": _Side.of(self.signed_r.ravel()[idx]),
-                "lum": _Side.of(self.reference_lum.ravel()[idx])}
+        return {"relief": _Side.of(np.take(self.relief_r, idx)), "signed": _Side.of(np.take(self.signed_r, idx)),
+                "lum": _Side.of(np.take(self.reference_lum, idx))}
 
 
 def luma8(rgb8: np.ndarray) -> np.ndarray:
@@ -255,26 +255,27 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     if sides is None:
         sides = prep._sides(idx)
     s_lum = luma8(student8)
-    smap = _ssim_against(prep, s_lum).ravel()[idx]
+    smap = np.take(_ssim_against(prep, s_lum), idx)  # np.take: a flat gather, faster than [idx]
     ds = s_lum - prep.starter_lum
-    hs = np.abs(ds - _blur(ds, prep.hp_kernel)).ravel()[idx]
-    relief = sides["relief"].corr(hs)
-    signed = sides["signed"].corr(ds.ravel()[idx])
-    correlation = sides["lum"].corr(s_lum.ravel()[idx])
+    hs = np.abs(ds - _blur(ds, prep.hp_kernel))
+    relief = sides["relief"].corr(np.take(hs, idx))
+    signed = sides["signed"].corr(np.take(ds, idx))
+    correlation = sides["lum"].corr(np.take(s_lum, idx))
     flip = None
     if with_flip:
-        flip = float(flip_map(prep.reference, student8.astype(np.float32) / np.float32(255.0)).ravel()[idx].mean())
+        flip = float(np.take(flip_map(prep.reference, student8.astype(np.float32) / np.float32(255.0)), idx).mean())
     return CaseMetrics(float(smap.mean(dtype=np.float64)), low_percentile(smap, prep.percentile),
                        relief, signed, flip, False, coverage, n, n_excluded, correlation)
 
 
 def low_percentile(values: np.ndarray, q: float) -> float:
-    """``np.percentile(values, q)`` (linear interpolation) with one partial sort."""
+    """``np.percentile(values, q)`` (linear interpolation) with one partial sort: the value at
+    the lower rank, then the smallest value above it."""
     pos = (values.size - 1) * q / 100.0
     lo = int(np.floor(pos))
-    hi = min(lo + 1, values.size - 1)
-    part = np.partition(values, [lo, hi])
-    return float(part[lo] + (part[hi] - part[lo]) * (pos - lo))
+    part = np.partition(values, lo)
+    hi = part[lo + 1:].min() if lo + 1 < values.size else part[lo]
+    return float(part[lo] + (hi - part[lo]) * (pos - lo))
 
 
 def case_metrics(student: np.ndarray, reference: np.ndarray, starter: np.ndarray,

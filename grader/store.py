@@ -4,7 +4,7 @@ Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``)::
 
     grader.db                 accounts (token hashes only), submissions, results, timings
     sources/ab/abcdef...      every submitted source, named by its SHA-256
-    images/<id>/<case>-<kind>.jpg   pictures of visible cases
+    images/<id>/<case>-<kind>.jpg   pictures of visible cases (.png for difference maps)
 
 A submission is accepted only after its source file is fsynced and its row committed, so a
 crash after the answer loses nothing; rows left ``queued`` or ``running`` by a crash are graded
@@ -232,7 +232,8 @@ class Store:
             folder.mkdir(exist_ok=True)
             for case, pngs in images.items():
                 for kind, picture in pngs.items():
-                    (folder / f"{_safe(case)}-{_safe(kind)}.jpg").write_bytes(picture)
+                    ext = "png" if picture.startswith(b"\x89PNG") else "jpg"
+                    (folder / f"{_safe(case)}-{_safe(kind)}.{ext}").write_bytes(picture)
         # first result wins: a redelivered or duplicated grading never replaces or adds a result
         self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, grade_s=? "
                  "WHERE id=? AND state != 'done'", (status, score, result_json, time.time(), grade_s, sid))
@@ -273,7 +274,10 @@ class Store:
         return [r["created_at"] for r in rows]
 
     def image_path(self, sid: str, case: str, kind: str) -> Path:
-        return self.root / "images" / sid / f"{_safe(case)}-{_safe(kind)}.jpg"
+        """Where a picture is: ``.jpg`` for renders, ``.png`` for difference maps."""
+        base = self.root / "images" / sid / f"{_safe(case)}-{_safe(kind)}"
+        png = base.with_name(base.name + ".png")
+        return png if png.is_file() else base.with_name(base.name + ".jpg")
 
 
 def _safe(name: str) -> str:

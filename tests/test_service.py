@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import io
 import time
 
 import pytest
+from PIL import Image
 
 from .conftest import shader, variant
 from .service_helpers import Server, cli
@@ -55,12 +57,14 @@ def test_upload_multipart_wait_returns_the_result(env):
         hidden = [c_ for c_ in res["cases"] if not c_["visible"]]
         assert hidden and all(h["ssim"] is None for h in hidden)
         assert r.headers["location"].endswith(body["id"])
-        # images of a visible case are PNGs; a hidden case has none
+        # a visible case has JPEG renders and a PNG difference map; a hidden case has no pictures
         case = next(c_["name"] for c_ in res["cases"] if c_["visible"])
-        for kind in ("student", "reference", "diff"):
+        for kind, magic, media in (("student", b"\xff\xd8\xff", "image/jpeg"), ("reference", b"\xff\xd8\xff", "image/jpeg"),
+                                   ("diff", b"\x89PNG", "image/png")):
             img = c.get(body["images"][case][kind])
-            assert img.status_code == 200 and img.content.startswith(b"\xff\xd8\xff")  # JPEG
-            assert img.headers["content-type"] == "image/jpeg"
+            assert img.status_code == 200 and img.content.startswith(magic)
+            assert img.headers["content-type"] == media
+            assert Image.open(io.BytesIO(img.content)).size == (400, 400)
         assert c.get(f"/api/v1/submissions/{body['id']}/images/{hidden[0]['name']}/student").status_code == 404
 
 

@@ -139,8 +139,8 @@ def get_submission(sid: str, user: User = Depends(current_user), store: Store = 
 
 @router.get("/submissions/{sid}/images/{case}/{kind}", response_class=FileResponse, responses={404: {"model": Problem}})
 def get_image(sid: str, case: str, kind: str, user: User = Depends(current_user), store: Store = Depends(get_store)):
-    """JPEG (quality 92, no chroma subsampling) of a visible case: the student's render, the
-    reference, or their difference."""
+    """A visible case's picture: the student's render or the reference as JPEG (quality 92, no
+    chroma subsampling), or their difference as a palette PNG."""
     sub = owned(store, sid, user)
     if kind not in IMAGE_KINDS or not sub.result_json:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such image")
@@ -150,7 +150,8 @@ def get_image(sid: str, case: str, kind: str, user: User = Depends(current_user)
     path = store.image_path(sid, case, kind)
     if not path.is_file():
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such image")
-    return FileResponse(path, media_type="image/jpeg", headers={"Cache-Control": "private, max-age=3600"})
+    media = "image/png" if path.suffix == ".png" else "image/jpeg"
+    return FileResponse(path, media_type=media, headers={"Cache-Control": "private, max-age=3600"})
 
 
 @router.get("/submissions", response_model=SubmissionList)

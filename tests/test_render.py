@@ -1,0 +1,128 @@
+"""Render-side details that change no grade: the 8-bit conversion, depth-free draws, demotion."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grader import bench, intake
+from grader.render import Frame
+from grader.result import Status
+from grader.sandbox import PoolConfig, WorkerPool
+
+from .conftest import shader, variant
+
+
+def _slow_8bit(rgb: np.ndarray) -> np.ndarray:
+    rgb = np.clip(rgb, 0.0, 1.0)
+    rgb = np.where(np.isnan(rgb), np.float32(0.0), rgb)
+    return np.rint(rgb * np.float32(255.0)).astype(np.uint8)
+
+
+def _frame(rgb: np.ndarray) -> Frame:
+    h, w = rgb.shape[:2]
+    raw = np.concatenate([rgb, np.zeros((h, w, 1), np.float32)], axis=-1)[::-1].copy()  # as read back
+    return Frame(raw, np.ones((h, w), bool))
+
+
+def test_fast_8bit_conversion_equals_clamp_and_round_half_even():
+    rng = np.random.default_rng(5)
+    rgb = (rng.random((64, 96, 3)) * 1.4 - 0.2).astype(np.float32)
+    rgb[0, :, 0] = (np.arange(96) % 256 + 0.5) / 255  # exact halves: ties go to even, as np.rint
+    f = _frame(rgb)
+    assert f.all_finite and f.count_nonfinite() == 0
+    assert np.array_equal(f.to_8bit(), _slow_8bit(rgb))
+    assert np.array_equal(f.rgb, rgb)
+
+
+def test_nonfinite_pixels_show_as_the_window_shows_them():
+    rgb = np.full((4, 4, 3), 0.5, np.float32)
+    rgb[0, 0] = np.nan
+    rgb[1, 1] = np.inf
+    rgb[2, 2] = -np.inf
+    f = _frame(rgb)
+    assert not f.all_finite and f.count_nonfinite() == 3
+    out = f.to_8bit()
+    assert out[0, 0].tolist() == [0, 0, 0] and out[1, 1].tolist() == [255, 255, 255] and out[2, 2].tolist() == [0, 0, 0]
+    assert out[3, 3].tolist() == [128, 128, 128]
+
+
+@pytest.mark.parametrize("text,drops", [
+    ("void main(){ fc = vec4(1.0); }", False),
+    ("void main(){ if (tc.x > 2.0) discard; fc = vec4(1.0); }", True),
+    ("void main(){ gl_FragDepth = 0.5; fc = vec4(1.0); }", True),
+    ("void main(){ gl_SampleMask[0] = 0; fc = vec4(1.0); }", True),
+    ("#define D(a, b) a ## b\nvoid main(){ fc = vec4(1.0); }", True),
+    ("#define K disc\\\nard\nvoid main(){ fc = vec4(1.0); }", True),
+])
+def test_shaders_that_may_drop_fragments_are_spotted(text, drops):
+    src = intake.decode(("#version 410 core\nin vec2 tc;\nout vec4 fc;\n" + text + "\n").encode())
+    assert src.may_drop_fragments is drops
+
+
+def test_depth_free_draws_grade_exactly_like_depth_tested_ones(pool):
+    """A discard that never fires sends the same shader down the depth-buffer path: same render
+    hash, same coverage, same scores as the depth-free draw of the plain shader."""
+    for name in ("reference.frag", "calibration/bad/b05_flipped_y.frag"):
+        plain = pool.grade(shader(name)).result
+        text = (Path(__file__).resolve().parent.parent / "reference_shaders" / "ggsample09" / name).read_text()
+        guarded = text.replace("void main(void)\n{", "void main(void)\n{\n  if (tc.x > 2.0) discard;", 1)
+        assert guarded != text
+        depth = pool.grade(guarded.encode()).result
+        assert plain.status == depth.status == Status.graded
+        assert plain.render_sha256 == depth.render_sha256
+        assert [c.model_dump() for c in plain.cases] == [c.model_dump() for c in depth.cases]
+
+
+def test_never_seen_copies_grade_like_their_originals(pool):
+    for name in ("reference.frag", "calibration/bad/b03_no_spec_gating.frag"):
+        base = bench.Sample(name, shader(name))
+        a, b = pool.grade(base.data).result, pool.grade(bench.never_seen(base, 123456).data).result
+        assert (a.status, a.score, a.render_sha256) == (b.status, b.score, b.render_sha256)
+
+
+def _nice_values(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+        except OSError:
+            continue
+        out.append(int(stat[stat.rindex(")") + 2:].split()[16]))  # field 19: nice
+    return out
+
+
+def test_a_slow_submission_yields_the_cpu_then_its_worker_is_replaced():
+    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+    with WorkerPool(PoolConfig(workers=1, timeout_s=3.0, demote_after_s=0.3)) as pool:
+        (worker,) = pool._workers
+        seen: list[list[int]] = []
+        stop = threading.Event()
+
+        def watch():
+            while not stop.is_set():
+                try:
+                    seen.append(_nice_values(worker.proc.pid))
+                except OSError:
+                    pass
+                time.sleep(0.05)
+
+        t = threading.Thread(target=watch)
+        t.start()
+        r = pool.grade(loop).result
+        stop.set()
+        t.join()
+        assert r.status == Status.timeout
+        assert any(vals and all(v == 19 for v in vals) for vals in seen)  # every thread, the rasterizer's too
+        # a sound shader that merely runs past the demotion point still gets its grade; its
+        # demoted worker is then replaced by a fresh one, which grades the next submission
+        slow = PoolConfig(workers=1, timeout_s=10.0, demote_after_s=0.001)
+    with WorkerPool(slow) as pool:
+        first = next(iter(pool._workers))
+        assert pool.grade(shader("reference.frag")).result.score == 100
+        assert not first.proc.is_alive()
+        assert pool.grade(shader("reference.frag")).result.score == 100
