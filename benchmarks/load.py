@@ -104,7 +104,7 @@ def main() -> int:
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 16])
     ap.add_argument("--requests", type=int, default=120, help="submissions per client count")
     ap.add_argument("--max-seconds", type=float, default=120.0, help="stop each run after this long")
-    ap.add_argument("--workers", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=0, help="0: the service default (one per core, plus one)")
     ap.add_argument("--unique", action="store_true", help="every upload a program new to the driver")
     args = ap.parse_args()
     stamp = int(time.time() * 1000) % 10_000_000 * 1000 if args.unique else None
@@ -114,7 +114,7 @@ def main() -> int:
         n = max(args.clients)
         roster.write_text("student_id,name,email\n" + "".join(f"load{i},Load {i},\n" for i in range(n)))
         tokens = [line.split("\t")[1] for line in cli("roster", "import", str(roster), data=data).strip().splitlines()]
-        env = {"GRADER_RATE_LIMIT": "100000", "GRADER_WORKERS": str(args.workers or os.cpu_count() or 1)}
+        env = {"GRADER_RATE_LIMIT": "100000", "GRADER_WORKERS": str(args.workers)}  # 0: the service default
         server = Server(data, **env).start()
         try:
             with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {tokens[0]}"}) as c:

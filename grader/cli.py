@@ -183,7 +183,7 @@ def refs_update(assignment: Annotated[Optional[str], typer.Option("--assignment"
 def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unpacked Moodle folder, or Moodle ZIP")],
          out: Annotated[Path, typer.Option("--out", help="output folder")],
          assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
-         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core)")] = 0,
+         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core, plus one)")] = 0,
          worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill")] = None,
          resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded with the same content")] = False,
          gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = False,
@@ -359,7 +359,7 @@ def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="
 @app.command()
 def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Annotated[int, typer.Option("--port")] = 8000,
           data: DataOpt = None, assets: AssetsOpt = None,
-          workers: Annotated[int, typer.Option("--workers", "-j", help="grading workers (0: one per core)")] = 0,
+          workers: Annotated[int, typer.Option("--workers", "-j", help="grading workers (0: one per core, plus one)")] = 0,
           demo: Annotated[bool, typer.Option("--demo", help="create a demo roster and print its tokens")] = False) -> None:
     """Run the grading service (FastAPI + uvicorn over the warm worker pool)."""
     import os

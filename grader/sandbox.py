@@ -31,7 +31,7 @@ _CTX = mp.get_context("spawn")
 class PoolConfig:
     assignment: str = "ggsample09"
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
-    workers: int = 0  # 0: one per core
+    workers: int = 0  # 0: one per core, plus one (see worker_count)
     timeout_s: float = 10.0  # wall clock per submission, from when the worker receives it
     demote_after_s: float = 1.0  # a submission still running after this yields the CPU (nice 19) until its timeout
     startup_timeout_s: float = 120.0
@@ -45,7 +45,10 @@ class PoolConfig:
     overrides: str = ""  # JSON merged into the spec (sweeps and stress runs); "" for none
 
     def worker_count(self) -> int:
-        return self.workers or os.cpu_count() or 1
+        """``workers``, or one per core plus one: a worker whose submission runs past
+        ``demote_after_s`` yields its core (nice 19), and the spare keeps every core grading
+        meanwhile (300-student bulk run on 2 cores: 15.2 s with 2 workers, 14.2 s with 3)."""
+        return self.workers or (os.cpu_count() or 1) + 1
 
 
 @dataclass
