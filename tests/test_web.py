@@ -89,3 +89,27 @@ def test_instructor_sees_class_table_and_csv(site, browser):
     text = open(dl.value.path(), encoding="utf-8").read()
     assert text.startswith("student_id,name,assignment,score") and "w1,Web Student" in text
     page.close()
+
+
+def test_the_page_says_when_the_hourly_limit_is_reached(tmp_path, browser):
+    data = tmp_path / "limited"
+    token = cli("token", "create", "--student", "w2", "--name", "Busy Student", data=data).strip().splitlines()[-1]
+    server = Server(data, GRADER_RATE_LIMIT="1").start()
+    try:
+        page = login(browser, server, token)
+        assert "1 of 1 submissions left" in page.inner_text("#remaining")
+        page.fill("textarea[name=source]", (SHADERS / "reference.frag").read_text())
+        page.click("text=Grade it")
+        page.wait_for_selector("#score", timeout=30000)
+        page.goto(server.url + "/")
+        assert "0 of 1 submissions left" in page.inner_text("#remaining")
+        page.fill("textarea[name=source]", (SHADERS / "starter.frag").read_text())
+        with page.expect_response(lambda r: r.url.endswith("/submit")) as answer:
+            page.click("text=Grade it")
+        assert answer.value.status == 429
+        message = page.inner_text("#error")
+        assert "limit of 1 submissions per hour reached" in message and "try again in" in message
+        assert page.locator("table tr").count() == 2  # history: the header and the one accepted submission
+        page.close()
+    finally:
+        server.stop()
