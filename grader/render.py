@@ -284,7 +284,7 @@ class Renderer:
         self._textures.clear()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Pending:
     viewport: tuple[int, int, int, int]
     coverage: np.ndarray | None  # known coverage of a depth-free draw

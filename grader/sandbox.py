@@ -222,12 +222,15 @@ class _Worker:
             first = min(self.config.demote_after_s, timeout_s) if self.config.demote_after_s > 0 else timeout_s
             if not self.conn.poll(first):
                 # Far slower than any sound shader: let the other workers have the CPU while this
-                # one runs out its time. A demoted worker is replaced after its task.
+                # one runs out its time. After its task a demoted worker gets its priority back,
+                # or is replaced where raising priority is not permitted.
                 self.demoted = self._renice(19)
                 if not self.conn.poll(timeout_s - first):
                     self.kill()
                     return "timeout", f"grading took longer than {timeout_s:g} s (an endless or very long loop?)", None
             msg = self.conn.recv()
+            if self.demoted and self._renice(0):  # back to normal priority where allowed (root or
+                self.demoted = False               # CAP_SYS_NICE); otherwise alive() retires it
         except (EOFError, OSError, BrokenPipeError):
             self.proc.join(2)
             code = self.proc.exitcode

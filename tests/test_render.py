@@ -96,7 +96,7 @@ def _nice_values(pid: int) -> list[int]:
     return out
 
 
-def test_a_slow_submission_yields_the_cpu_then_its_worker_is_replaced():
+def test_a_slow_submission_yields_the_cpu_then_gets_its_priority_back():
     loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
     with WorkerPool(PoolConfig(workers=1, timeout_s=3.0, demote_after_s=0.3)) as pool:
         (worker,) = pool._workers
@@ -118,11 +118,15 @@ def test_a_slow_submission_yields_the_cpu_then_its_worker_is_replaced():
         t.join()
         assert r.status == Status.timeout
         assert any(vals and all(v == 19 for v in vals) for vals in seen)  # every thread, the rasterizer's too
-        # a sound shader that merely runs past the demotion point still gets its grade; its
-        # demoted worker is then replaced by a fresh one, which grades the next submission
+        # a sound shader that merely runs past the demotion point still gets its grade, and the
+        # worker that grades the next submission runs at normal priority again (reniced back
+        # where that is permitted, else a fresh worker)
         slow = PoolConfig(workers=1, timeout_s=10.0, demote_after_s=0.001)
     with WorkerPool(slow) as pool:
-        first = next(iter(pool._workers))
+        (first,) = pool._workers
         assert pool.grade(shader("reference.frag")).result.score == 100
-        assert not first.proc.is_alive()
+        if first.proc.is_alive():  # reniced back (permitted here) ...
+            assert all(v == 0 for v in _nice_values(first.proc.pid))
+        else:  # ... or retired, and a fresh worker takes the next submission
+            assert first not in pool._workers
         assert pool.grade(shader("reference.frag")).result.score == 100
