@@ -4,7 +4,10 @@ Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``)::
 
     grader.db                 accounts (token hashes only), submissions, results, timings
     sources/ab/abcdef...      every submitted source, named by its SHA-256
-    images/<id>/<case>-<kind>.jpg   pictures of visible cases (.png for difference maps)
+    pictures/ab/abcdef....jpg  every picture once, named by its SHA-256 (.png for difference maps)
+    images/<id>/<case>-<kind>.jpg   a submission's pictures of visible cases: hard links into
+                              pictures/ (the reference's pictures, and a perfect render, are
+                              stored once however many submissions show them)
 
 A submission is accepted only after its source file is fsynced and its row committed, so a
 crash after the answer loses nothing; rows left ``queued`` or ``running`` by a crash are graded
@@ -203,6 +206,25 @@ class Store:
         _fsync_dir(path.parent)
         return sha
 
+    def _link_picture(self, picture: bytes, ext: str, target: Path) -> None:
+        """Store ``picture`` once under its hash and hard-link it at ``target`` (a copy where
+        the file system has no hard links). Pictures can be made again, so no fsync."""
+        sha = hashlib.sha256(picture).hexdigest()
+        blob = self.root / "pictures" / sha[:2] / f"{sha}.{ext}"
+        if not (blob.is_file() and blob.stat().st_size == len(picture)):
+            blob.parent.mkdir(parents=True, exist_ok=True)
+            tmp = blob.with_name(f"{blob.name}.{secrets.token_hex(4)}.tmp")
+            tmp.write_bytes(picture)
+            os.replace(tmp, blob)
+        if target.exists():  # a redelivered grading: same pictures, already in place
+            return
+        try:
+            os.link(blob, target)
+        except FileExistsError:
+            pass
+        except OSError:
+            target.write_bytes(picture)
+
     def read_source(self, sha256: str) -> bytes:
         return self.source_path(sha256).read_bytes()
 
@@ -230,10 +252,10 @@ class Store:
         if images:
             folder = self.root / "images" / sid
             folder.mkdir(exist_ok=True)
-            for case, pngs in images.items():
-                for kind, picture in pngs.items():
+            for case, pictures in images.items():
+                for kind, picture in pictures.items():
                     ext = "png" if picture.startswith(b"\x89PNG") else "jpg"
-                    (folder / f"{_safe(case)}-{_safe(kind)}.{ext}").write_bytes(picture)
+                    self._link_picture(picture, ext, folder / f"{_safe(case)}-{_safe(kind)}.{ext}")
         # first result wins: a redelivered or duplicated grading never replaces or adds a result
         self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, grade_s=? "
                  "WHERE id=? AND state != 'done'", (status, score, result_json, time.time(), grade_s, sid))

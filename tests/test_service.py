@@ -167,3 +167,27 @@ def test_kill_9_mid_grading_loses_nothing(tmp_path):
     assert [d["status"] for d in done] == ["timeout", "graded", "graded", "timeout", "graded", "graded"]
     assert done[1]["score"] == 100 and done[5]["score"] == 100
     assert sorted(s["id"] for s in listed) == sorted(ids)
+
+
+def test_pictures_are_stored_once_however_many_submissions_show_them(pool, tmp_path):
+    """Real grading pictures through the real store: the reference's pictures, and a perfect
+    render (byte-identical to the reference's), are one file on disk, hard-linked."""
+    from grader.store import Store
+
+    store = Store(tmp_path / "data")
+    user = store.upsert_user("pics")
+    ids = []
+    for data in (shader("reference.frag"), shader("calibration/bad/b05_flipped_y.frag")):
+        out = pool.grade(data, images=True, image_format="jpeg")
+        sub = store.create_submission(user, "ggsample09", data)
+        store.finish(sub.id, out.result.model_dump_json(), out.result.status.value, out.result.score,
+                     out.result.elapsed_s, out.images)
+        ids.append(sub.id)
+    case = "front"
+    ref_a, ref_b = (store.image_path(i, case, "reference") for i in ids)
+    assert ref_a.read_bytes() == ref_b.read_bytes() and ref_a.stat().st_ino == ref_b.stat().st_ino
+    perfect, flawed = (store.image_path(i, case, "student") for i in ids)
+    assert perfect.stat().st_ino == ref_a.stat().st_ino  # the perfect render is the reference picture
+    assert flawed.stat().st_ino != ref_a.stat().st_ino
+    assert store.image_path(ids[1], case, "diff").suffix == ".png"
+    store.close()
