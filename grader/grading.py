@@ -244,7 +244,7 @@ class Grader:
         finally:
             self.renderer.forget(programs[vertex])
             programs[vertex].release()
-        flags = ["nonfinite"] if (frame.nonfinite & frame.coverage).any() else []
+        flags = ["nonfinite"] if frame.count_nonfinite() else []
         graded = finish(status=Status.graded, flags=flags, message=f"rendered at t = {t:g}")
         graded.png = png_bytes(frame.to_8bit())
         return graded

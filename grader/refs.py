@@ -178,9 +178,7 @@ def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarr
     c.max_abs = int(diff.max())
     c.share_over_1 = float((diff[foot] > 1).mean()) if foot.any() else 0.0
     box = score.bbox(foot, 6, foot.shape) or (slice(0, new.shape[0]), slice(0, new.shape[1]))
-    n = score.luminance(new[box].astype(np.float32) / 255)
-    g = score.luminance(golden[box].astype(np.float32) / 255)
-    c.ssim = float(score.ssim_map(n, g)[foot[box]].mean()) if foot.any() else 1.0
+    c.ssim = float(score.ssim_map(score.luma8(new[box]), score.luma8(golden[box]))[foot[box]].mean()) if foot.any() else 1.0
     c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box].astype(np.float32) / 255,
                                                              new[box].astype(np.float32) / 255)[foot[box]].mean())
     problems = []

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import re
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import moderngl
@@ -45,9 +46,9 @@ class Frame:
     def rgb(self) -> np.ndarray:
         return self.raw[::-1, :, :3]
 
-    @property
+    @cached_property
     def all_finite(self) -> bool:
-        """No NaN or Inf anywhere (a finite sum of all channels proves it; one pass)."""
+        """No NaN or Inf anywhere (a finite sum of all channels proves it; one pass, once)."""
         return bool(np.isfinite(self.raw.sum(dtype=np.float32)))
 
     @property

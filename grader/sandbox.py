@@ -280,13 +280,7 @@ class WorkerPool:
 
         name = assignment or self.config.assignment
         src = intake.decode(b"// references\n")
-        worker = self._idle.get()
-        try:
-            if worker is None:
-                worker = self._new_worker()
-            kind, info, data = worker.run(Task("references", src, "", name), max(self.config.timeout_s, 120))
-        finally:
-            self._idle.put(worker if worker is not None and worker.alive() else None)
+        kind, info, data = self._dispatch(Task("references", src, "", name), max(self.config.timeout_s, 120))
         if kind != "ok":
             raise RuntimeError(f"rendering the references failed: {info}")
         with np.load(io.BytesIO(data)) as z:  # type: ignore[arg-type]
@@ -364,12 +358,14 @@ class WorkerPool:
 
         return resolve(self.config.assets).kind
 
-    def _run(self, task: Task, start: float) -> Outcome:
+    def _dispatch(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
+        """Run ``task`` on an idle worker; a worker that died, timed out, was demoted for good or
+        is due for recycling leaves its slot empty, and the next task starts its replacement."""
         worker = self._idle.get()
         try:
             if worker is None:  # a slot whose worker died earlier: start its replacement now
                 worker = self._new_worker()
-            kind, payload, extra = worker.run(task, self.config.timeout_s)
+            return worker.run(task, timeout_s)
         finally:
             if worker is not None and not worker.alive():
                 worker.kill()
@@ -377,6 +373,9 @@ class WorkerPool:
                     self._workers.discard(worker)
                 worker = None
             self._idle.put(worker)
+
+    def _run(self, task: Task, start: float) -> Outcome:
+        kind, payload, extra = self._dispatch(task, self.config.timeout_s)
         if kind == "ok":
             result = Result.model_validate(payload)
             result.elapsed_s = round(time.perf_counter() - start, 4)

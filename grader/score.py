@@ -37,23 +37,61 @@ def ssim_map(im1: np.ndarray, im2: np.ndarray, *, sigma: float = 1.5, data_range
     Numerically the map of ``skimage.metrics.structural_similarity(..., gaussian_weights=True,
     use_sample_covariance=False, full=True)``, computed with OpenCV separable filters in float32.
     """
-    # Moments are taken about the middle of the range: variances do not change, and float32
-    # loses far less to cancellation in E[x^2] - E[x]^2.
-    mid = np.float32(data_range / 2)
-    x = np.ascontiguousarray(im1, dtype=np.float32) - mid
-    y = np.ascontiguousarray(im2, dtype=np.float32) - mid
-    k = gaussian_kernel(sigma)
-    ux, uy = _blur(x, k), _blur(y, k)
-    vx = _blur(x * x, k) - ux * ux
-    vy = _blur(y * y, k) - uy * uy
-    vxy = _blur(x * y, k) - ux * uy
-    return _ssim_formula(ux + mid, uy + mid, vx, vy, vxy, data_range)
+    return Moments.of(im2, gaussian_kernel(sigma), data_range).ssim_map(np.ascontiguousarray(im1, dtype=np.float32))
 
 
-def _ssim_formula(ux, uy, vx, vy, vxy, data_range: float) -> np.ndarray:
-    c1 = np.float32((K1 * data_range) ** 2)
-    c2 = np.float32((K2 * data_range) ** 2)
-    return ((2 * ux * uy + c1) * (2 * vxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
+@dataclass
+class Moments:
+    """The side of :func:`ssim_map` that one image fixes: its values centred on the middle of
+    the range (variances do not change, and float32 loses far less to cancellation in
+    E[x^2] - E[x]^2), their Gaussian mean, and the terms of Wang's formula that do not depend on
+    the other image. Computed once per reference, reused for every submission."""
+
+    centred: np.ndarray
+    mean: np.ndarray  # Gaussian mean of ``centred``
+    two_mean: np.ndarray  # 2 * mean of the image itself
+    mean2_c1: np.ndarray  # mean^2 + C1
+    var_c2: np.ndarray  # variance + C2
+    kernel: np.ndarray
+    data_range: float
+
+    @classmethod
+    def of(cls, img: np.ndarray, kernel: np.ndarray, data_range: float) -> Moments:
+        mid = np.float32(data_range / 2)
+        centred = np.ascontiguousarray(img, dtype=np.float32) - mid
+        mean = _blur(centred, kernel)
+        var = _blur(centred * centred, kernel) - mean * mean
+        uy = mean + mid
+        c1 = np.float32((K1 * data_range) ** 2)
+        c2 = np.float32((K2 * data_range) ** 2)
+        return cls(centred, mean, 2 * uy, uy * uy + c1, var + c2, kernel, data_range)
+
+    def ssim_map(self, s: np.ndarray) -> np.ndarray:
+        """SSIM map of ``s`` against this image, in place where it can be (the hot path)."""
+        k = self.kernel
+        mid = np.float32(self.data_range / 2)
+        c1 = np.float32((K1 * self.data_range) ** 2)
+        c2 = np.float32((K2 * self.data_range) ** 2)
+        s0 = s - mid
+        mu = _blur(s0, k)
+        mu2 = mu * mu
+        var = _blur(s0 * s0, k)
+        var -= mu2
+        var += self.var_c2  # denominator's second factor: var_s + var_r + C2
+        cov = _blur(s0 * self.centred, k)
+        mu_r_mu = mu * self.mean
+        cov -= mu_r_mu
+        cov *= 2
+        cov += c2  # numerator's second factor: 2 cov + C2
+        mu += mid  # mu is now the student's mean
+        num = mu * self.two_mean
+        num += c1
+        num *= cov
+        mu *= mu
+        mu += self.mean2_c1
+        mu *= var
+        num /= mu
+        return num
 
 
 def bbox(mask: np.ndarray, pad: int, shape: tuple[int, int]) -> tuple[slice, slice] | None:
@@ -104,7 +142,7 @@ class _Side:
     sumsq: float
 
     @classmethod
-    def of(cls, values: np.ndarray) -> "_Side":
+    def of(cls, values: np.ndarray) -> _Side:
         if values.size == 0:
             return cls(values, 0.0)
         c = values - np.float32(values.mean(dtype=np.float64))
@@ -122,45 +160,39 @@ class _Side:
 @dataclass
 class Prepared:
     """Reference-side statistics of one case, computed once per worker and reused for every
-    submission: crops, Gaussian moments of the reference, the reference's relief change, and
-    the reference side of every correlation on the reference's own footprint (the footprint of
+    submission: crops, the reference's SSIM moments, the reference's relief change, and the
+    reference side of every correlation on the reference's own footprint (the footprint of
     nearly every submission that draws the object where the reference does)."""
 
-    reference: np.ndarray  # (h, w, 3) float32 crop, 8-bit quantised values
+    reference: np.ndarray  # (h, w, 3) float32 crop, 8-bit quantised values (for FLIP)
     reference8: np.ndarray  # (h, w, 3) uint8 crop, for the exact-match short cut
-    reference_lum: np.ndarray  # (h, w) float32 luma minus data_range / 2
+    moments: Moments  # of the reference's luma
     reference_cov: np.ndarray  # (h, w) bool
     excluded: np.ndarray  # (h, w) bool: reference non-finite
-    starter: np.ndarray
     starter_lum: np.ndarray
-    mu_r: np.ndarray  # Gaussian mean of the centred luma
-    var_r: np.ndarray
     relief_r: np.ndarray  # |high-pass(luminance(reference - starter))|
     signed_r: np.ndarray  # luminance(reference - starter)
-    kernel: np.ndarray
     hp_kernel: np.ndarray
-    data_range: float
     percentile: float
     starter_metrics: CaseMetrics | None = None
-    # SSIM terms that do not depend on the student: 2 * mean, mean^2 + C1, variance + C2
-    two_uy: np.ndarray | None = None
-    uy2_c1: np.ndarray | None = None
-    vy_c2: np.ndarray | None = None
-    # footprint of a student whose coverage equals the reference's, and the sides on it
-    own_footprint: np.ndarray | None = None
-    own_idx: np.ndarray | None = None  # flat indices of own_footprint
+    # the footprint of a student whose coverage equals the reference's, and the sides on it
+    own_idx: np.ndarray | None = None  # flat indices of reference_cov & ~excluded
     sides: dict[str, _Side] | None = None
+    n_reference: int = 0  # pixels the reference covers, excluded ones included
 
     def __post_init__(self):
-        c1 = np.float32((K1 * self.data_range) ** 2)
-        c2 = np.float32((K2 * self.data_range) ** 2)
-        uy = self.mu_r + np.float32(self.data_range / 2)
-        self.two_uy = 2 * uy
-        self.uy2_c1 = uy * uy + c1
-        self.vy_c2 = self.var_r + c2
-        self.own_footprint = self.reference_cov & ~self.excluded
-        self.own_idx = np.flatnonzero(self.own_footprint)
+        self.own_idx = np.flatnonzero(self.reference_cov & ~self.excluded)
         self.sides = self._sides(self.own_idx)
+        self.n_reference = int(np.count_nonzero(self.reference_cov))
+
+    @property
+    def reference_lum(self) -> np.ndarray:
+        """The reference's luma minus data_range / 2."""
+        return self.moments.centred
+
+    @property
+    def data_range(self) -> float:
+        return self.moments.data_range
 
     def _sides(self, idx: np.ndarray) -> dict[str, _Side]:
         return {"relief": _Side.of(np.take(self.relief_r, idx)), "signed": _Side.of(np.take(self.signed_r, idx)),
@@ -180,48 +212,15 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
             highpass_sigma: float = 2.0, data_range: float = 1.0, with_flip: bool = False) -> Prepared:
     """Precompute the reference side of :func:`measure` for one case (crops already taken)."""
     ref = reference8.astype(np.float32) / np.float32(255.0)
-    st = starter8.astype(np.float32) / np.float32(255.0)
-    k, hk = gaussian_kernel(sigma), gaussian_kernel(highpass_sigma)
+    hk = gaussian_kernel(highpass_sigma)
     ref_lum = luma8(reference8)
-    mid = np.float32(data_range / 2)
-    r0 = ref_lum - mid  # centred moments, as in :func:`ssim_map`
-    mu_r0 = _blur(r0, k)
-    var_r = _blur(r0 * r0, k) - mu_r0 * mu_r0
     st_lum = luma8(starter8)
     dr = ref_lum - st_lum
-    prep = Prepared(ref, np.ascontiguousarray(reference8), r0, reference_cov,
-                    excluded if excluded is not None else np.zeros_like(reference_cov),
-                    st, st_lum, mu_r0, var_r, np.abs(dr - _blur(dr, hk)), dr, k, hk, data_range, percentile)
+    prep = Prepared(ref, np.ascontiguousarray(reference8), Moments.of(ref_lum, gaussian_kernel(sigma), data_range),
+                    reference_cov, excluded if excluded is not None else np.zeros_like(reference_cov),
+                    st_lum, np.abs(dr - _blur(dr, hk)), dr, hk, percentile)
     prep.starter_metrics = measure(starter8, starter_cov, prep, with_flip=with_flip)
     return prep
-
-
-def _ssim_against(prep: Prepared, s: np.ndarray) -> np.ndarray:
-    """SSIM map of luma ``s`` against the prepared reference (the maths of :func:`ssim_map`)."""
-    k = prep.kernel
-    mid = np.float32(prep.data_range / 2)
-    c1 = np.float32((K1 * prep.data_range) ** 2)
-    c2 = np.float32((K2 * prep.data_range) ** 2)
-    s0 = s - mid
-    mu = _blur(s0, k)
-    mu2 = mu * mu
-    var = _blur(s0 * s0, k)
-    var -= mu2
-    var += prep.vy_c2  # denominator's second factor: var_s + var_r + C2
-    cov = _blur(s0 * prep.reference_lum, k)
-    mu_r_mu = mu * prep.mu_r
-    cov -= mu_r_mu
-    cov *= 2
-    cov += c2  # numerator's second factor: 2 cov + C2
-    mu += mid  # mu is now the student's mean
-    num = mu * prep.two_uy
-    num += c1
-    num *= cov
-    mu *= mu
-    mu += prep.uy2_c1
-    mu *= var
-    num /= mu
-    return num
 
 
 def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, with_flip: bool = False) -> CaseMetrics:
@@ -236,7 +235,7 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     asks whether the reference's relief pattern is there at all, even when it is lit wrongly.
     Both are None where the reference does not differ from the starter.
     """
-    n_ref = prep.own_idx.size + int(np.count_nonzero(prep.excluded & prep.reference_cov))
+    n_ref = prep.n_reference
     if np.array_equal(student_cov, prep.reference_cov):  # the usual case: the reference's own footprint
         idx, sides = prep.own_idx, prep.sides
         n_excluded = n_ref - idx.size
@@ -255,7 +254,7 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     if sides is None:
         sides = prep._sides(idx)
     s_lum = luma8(student8)
-    smap = np.take(_ssim_against(prep, s_lum), idx)  # np.take: a flat gather, faster than [idx]
+    smap = np.take(prep.moments.ssim_map(s_lum), idx)  # np.take: a flat gather, faster than [idx]
     ds = s_lum - prep.starter_lum
     hs = np.abs(ds - _blur(ds, prep.hp_kernel))
     relief = sides["relief"].corr(np.take(hs, idx))

@@ -105,6 +105,23 @@ class Submission:
     name: str = ""
 
 
+def _write_once(path: Path, data: bytes, *, durable: bool) -> None:
+    """Write a content-addressed file unless it is already there: through a temporary name and
+    an atomic rename, fsynced (file and folder) when ``durable``."""
+    if path.is_file() and path.stat().st_size == len(data):
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        if durable:
+            fh.flush()
+            os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    if durable:
+        _fsync_dir(path.parent)
+
+
 def _fsync_dir(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
@@ -193,17 +210,7 @@ class Store:
     def put_source(self, data: bytes) -> str:
         """Write ``data`` under its SHA-256 (durably) and return the hash."""
         sha = hashlib.sha256(data).hexdigest()
-        path = self.source_path(sha)
-        if path.is_file() and path.stat().st_size == len(data):
-            return sha
-        path.parent.mkdir(exist_ok=True)
-        tmp = path.with_suffix(f".{secrets.token_hex(4)}.tmp")
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
+        _write_once(self.source_path(sha), data, durable=True)
         return sha
 
     def _link_picture(self, picture: bytes, ext: str, target: Path) -> None:
@@ -211,11 +218,7 @@ class Store:
         the file system has no hard links). Pictures can be made again, so no fsync."""
         sha = hashlib.sha256(picture).hexdigest()
         blob = self.root / "pictures" / sha[:2] / f"{sha}.{ext}"
-        if not (blob.is_file() and blob.stat().st_size == len(picture)):
-            blob.parent.mkdir(parents=True, exist_ok=True)
-            tmp = blob.with_name(f"{blob.name}.{secrets.token_hex(4)}.tmp")
-            tmp.write_bytes(picture)
-            os.replace(tmp, blob)
+        _write_once(blob, picture, durable=False)
         if target.exists():  # a redelivered grading: same pictures, already in place
             return
         try:

@@ -32,7 +32,7 @@ def test_prepared_ssim_equals_skimage_on_a_render_crop():
     r = score.luminance(ref8.astype(np.float32) / 255)
     _, ref_map = structural_similarity(r, s, gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
                                        data_range=1.0, full=True)
-    ours = score._ssim_against(prep, s)
+    ours = prep.moments.ssim_map(s)
     assert abs(float(ours[5:-5, 5:-5].mean(dtype=np.float64)) - float(ref_map[5:-5, 5:-5].mean(dtype=np.float64))) < 1e-6
     assert np.abs(ours - ref_map).max() < 1e-5
 
