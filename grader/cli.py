@@ -120,6 +120,9 @@ def calibrate(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None
         mean_ssim = sum(c.ssim or 0 for c in r.cases) / len(r.cases) if r.cases else 0.0
         table.add_row(row.file, r.status.value, f"{r.score:.1f}", f"{row.low:g}-{row.high:g}", f"{min_case:.2f}", f"{mean_ssim:.4f}", mark)
     console.print(table)
+    for row in report.rows:
+        if row.result.status.value != "graded":  # say why, so a failed check can be diagnosed from its log
+            console.print(f"{row.file}: {row.result.status.value}: {row.result.message}", markup=False)
     gap = report.gap
     console.print(f"gap between worst known-good and best known-bad: {gap:.1f} points (margin {report.margin:g})"
                   if gap is not None else "no gap: the set needs both good and bad shaders")

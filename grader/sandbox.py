@@ -3,8 +3,9 @@
 Each worker is a ``spawn``-started process that creates its EGL context once, renders the
 assignment's references once, and then grades submissions sent over a pipe. The parent never
 imports moderngl. A submission that exceeds the wall-clock limit gets ``timeout`` and its worker
-is killed and replaced; a worker that dies gets ``crashed`` and is replaced; workers retire after
-``max_tasks`` submissions so nothing a driver leaks can accumulate.
+is killed and replaced; a worker that dies is replaced and the submission graded once more on
+another worker (a second death gives ``crashed``); workers retire after ``max_tasks`` submissions
+so nothing a driver leaks can accumulate.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ class PoolConfig:
     startup_timeout_s: float = 120.0
     memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
     max_tasks: int = 500  # recycle a worker after this many submissions
+    crash_retries: int = 1  # a submission whose worker dies is graded once more on another worker
     max_bytes: int = intake.DEFAULT_MAX_BYTES
     precheck: bool = True  # complexity pre-check before the driver sees the text
     size: tuple[int, int] | None = None
@@ -376,9 +378,20 @@ class WorkerPool:
 
     def _run(self, task: Task, start: float) -> Outcome:
         kind, payload, extra = self._dispatch(task, self.config.timeout_s)
+        retried = False
+        if kind == "crashed" and self.config.crash_retries > 0:
+            # A worker that dies mid-task may have died of something passing (the kernel's OOM
+            # killer, a rare driver race): grade once more on another worker. A shader that
+            # crashes the driver crashes it again and gets ``crashed``.
+            retried = True
+            kind, payload, extra = self._dispatch(task, self.config.timeout_s)
+            if kind == "crashed":
+                payload = f"{payload}, on two workers"
         if kind == "ok":
             result = Result.model_validate(payload)
             result.elapsed_s = round(time.perf_counter() - start, 4)
+            if retried:
+                result.flags = sorted({*result.flags, "retried_after_crash"})
             if task.kind == "render":
                 return Outcome(result, png=extra)  # type: ignore[arg-type]
             return Outcome(result, images=extra or {})  # type: ignore[arg-type]

@@ -70,9 +70,27 @@ def test_real_compiler_crash_gives_crashed_and_pool_recovers():
     with WorkerPool(PoolConfig(workers=1, precheck=False, timeout_s=30)) as p:
         r = p.grade(MACRO_BOMB).result
         assert r.status == Status.crashed, r.message
-        assert "crashed" in r.message
+        assert "crashed" in r.message and "on two workers" in r.message  # retried once, crashed again
         after = p.grade(shader("reference.frag")).result
         assert after.status == Status.graded and after.score == 100
+
+
+def test_a_worker_killed_from_outside_costs_no_verdict():
+    """A worker that dies of something not the submission's doing (here SIGKILL, as the kernel's
+    OOM killer sends) is replaced and the submission graded again: the student gets a grade."""
+    import os
+    import signal
+
+    with WorkerPool(PoolConfig(workers=1, timeout_s=30)) as p:
+        assert p.grade(shader("reference.frag")).result.score == 100
+        (worker,) = p._workers
+        os.kill(worker.proc.pid, signal.SIGKILL)
+        worker.proc.join(5)
+        r = p.grade(shader("reference.frag")).result
+        assert r.status == Status.graded and r.score == 100, r.message
+        assert "retried_after_crash" in r.flags
+        assert not worker.proc.is_alive() and worker not in p._workers
+        assert "retried_after_crash" not in p.grade(shader("reference.frag")).result.flags
 
 
 def test_hostile_neighbours_do_not_change_good_grades(pool):
