@@ -60,19 +60,26 @@ def cache_dir() -> Path:
     return Path(os.environ.get("GRADER_CACHE") or Path.home() / ".cache" / "glsl-grader")
 
 
-def _to_float(rgb8: np.ndarray) -> np.ndarray:
-    return rgb8.astype(np.float32) / np.float32(255.0)
-
-
-def _magma_lut() -> np.ndarray:
-    """256-entry approximation of matplotlib's magma colour map (black -> purple -> orange -> pale yellow)."""
-    stops = np.array([[0, 0, 4], [59, 15, 112], [140, 41, 129], [222, 73, 104], [254, 159, 109], [252, 253, 191]], float)
-    x = np.linspace(0, 1, len(stops))
-    t = np.linspace(0, 1, 256)
-    return np.stack([np.interp(t, x, stops[:, c]) for c in range(3)], axis=-1).round().astype(np.uint8)
-
-
-_MAGMA = _magma_lut()
+# matplotlib's magma colour map (van der Walt and Smith, CC0), 256 entries rounded to 8 bits: the
+# map NVIDIA FLIP colours its error maps with, so FLIP and luma difference pictures read alike.
+_MAGMA = np.frombuffer(bytes.fromhex(
+    "00000401000501010601010802010902020b02020d03030f03031204041405041606051806051a07061c08071e090720"
+    "0a08220b09240c09260d0a290e0b2b100b2d110c2f120d31130d34140e36150e38160f3b180f3d19103f1a10421c1044"
+    "1d11471e114920114b21114e22115024125325125527125829115a2a115c2c115f2d11612f1163311165331067341069"
+    "36106b38106c390f6e3b0f703d0f713f0f72400f74420f75440f764510774710784910784a10794c117a4e117b4f127b"
+    "51127c52137c54137d56147d57157e59157e5a167e5c167f5d177f5f187f601880621980641a80651a80671b80681c81"
+    "6a1c816b1d816d1d816e1e81701f81721f817320817521817621817822817922827b23827c23827e2482802582812581"
+    "8326818426818627818827818928818b29818c29818e2a81902a81912b81932b80942c80962c80982d80992d809b2e7f"
+    "9c2e7f9e2f7fa02f7fa1307ea3307ea5317ea6317da8327daa337dab337cad347cae347bb0357bb2357bb3367ab5367a"
+    "b73779b83779ba3878bc3978bd3977bf3a77c03a76c23b75c43c75c53c74c73d73c83e73ca3e72cc3f71cd4071cf4070"
+    "d0416fd2426fd3436ed5446dd6456cd8456cd9466bdb476adc4869de4968df4a68e04c67e24d66e34e65e44f64e55064"
+    "e75263e85362e95462ea5661eb5760ec5860ed5a5fee5b5eef5d5ef05f5ef1605df2625df2645cf3655cf4675cf4695c"
+    "f56b5cf66c5cf66e5cf7705cf7725cf8745cf8765cf9785df9795df97b5dfa7d5efa7f5efa815ffb835ffb8560fb8761"
+    "fc8961fc8a62fc8c63fc8e64fc9065fd9266fd9467fd9668fd9869fd9a6afd9b6bfe9d6cfe9f6dfea16efea36ffea571"
+    "fea772fea973feaa74feac76feae77feb078feb27afeb47bfeb67cfeb77efeb97ffebb81febd82febf84fec185fec287"
+    "fec488fec68afec88cfeca8dfecc8ffecd90fecf92fed194fed395fed597fed799fed89afdda9cfddc9efddea0fde0a1"
+    "fde2a3fde3a5fde5a7fde7a9fde9aafdebacfcecaefceeb0fcf0b2fcf2b4fcf4b6fcf6b8fcf7b9fcf9bbfcfbbdfcfdbf"
+), np.uint8).reshape(256, 3)
 
 
 def png_bytes(rgb8: np.ndarray) -> bytes:
@@ -268,7 +275,11 @@ class Grader:
             render_hash.update(rgb8.tobytes())
             render_hash.update(np.packbits(frame.coverage).tobytes())
             with_flip = sc.metric == "flip" or (options.flip and sc.flip and ref.case.visible)
-            m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=with_flip)
+            picture = options.images and ref.case.visible
+            flip_error = None
+            if with_flip or (picture and options.flip):  # one FLIP map serves the metric and the picture
+                flip_error = score.flip_map(ref.prepared.reference, rgb8)
+            m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=with_flip, flip_error=flip_error)
             s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric)
             if n_nonfinite:
                 flags.add("nonfinite")
@@ -284,8 +295,9 @@ class Grader:
                                     relief=_r(m.relief), progress=_r(m.progress), flip=_r(m.flip),
                                     nonfinite_pixels=n_nonfinite, out_of_range_pixels=n_out, coverage=round(m.coverage, 4),
                                     footprint_px=m.footprint_px, excluded_px=m.excluded_px, identical=m.identical))
-            if options.images and ref.case.visible:
-                images[ref.case.name] = self._images(rgb8, ref, options.flip, options.image_format)
+            if picture:
+                images[ref.case.name] = self._images(rgb8, ref, flip_error if options.flip else None,
+                                                     options.image_format)
             if options.thumbnail and ref.case.visible and "_thumbnail" not in images:
                 key = f"thumbnail-{options.thumbnail}"
                 if key not in ref.reference_pictures:
@@ -300,20 +312,17 @@ class Grader:
         graded.images = images
         return graded
 
-    def _images(self, crop8: np.ndarray, ref: Reference, flip: bool, fmt: str = "png") -> dict[str, bytes]:
+    def _images(self, crop8: np.ndarray, ref: Reference, flip_error: np.ndarray | None,
+                fmt: str = "png") -> dict[str, bytes]:
         """Student, reference and difference pictures of the object's box (outside it the frame
-        is the clear colour whatever the shader does), in ``fmt``. The difference is NVIDIA
-        FLIP's magma map with ``flip``; else the luma difference magnified 4x, as a palette PNG
-        on the same colour map (lossless, a few KB, 0.5 ms)."""
+        is the clear colour whatever the shader does), in ``fmt``. The difference is a palette
+        PNG on the magma map (lossless, a few KB): of NVIDIA FLIP's per-pixel error where
+        ``flip_error`` is given (the map the metric used), else of the luma difference
+        magnified 4x."""
         if fmt not in ref.reference_pictures:
             ref.reference_pictures[fmt] = encode(ref.prepared.reference8, fmt)
-        if flip:
-            import flip_evaluator
-
-            heat, _, _ = flip_evaluator.evaluate(ref.prepared.reference, _to_float(crop8), "LDR",
-                                                 applyMagma=True, computeMeanError=False)
-            heat8 = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(crop8.shape)
-            diff = encode(heat8, fmt)
+        if flip_error is not None:  # FLIP's own picture: its magma map at round(255 x error)
+            diff = palette_png(np.floor(np.clip(flip_error, 0, 1) * 255 + 0.5).astype(np.uint8), _MAGMA)
         else:
             prep = ref.prepared
             d = score.luma8(crop8) - np.float32(prep.data_range / 2) - prep.reference_lum

@@ -111,7 +111,13 @@ def luminance(img: np.ndarray) -> np.ndarray:
 
 def flip_map(reference: np.ndarray, test: np.ndarray) -> np.ndarray:
     """NVIDIA FLIP (Andersson et al., "FLIP: A Difference Evaluator for Alternating Images",
-    HPG 2020) error map for LDR sRGB images in [0, 1], at the default 67 pixels per degree."""
+    HPG 2020) error map, in [0, 1] per pixel, for LDR sRGB images: float in [0, 1] or 8-bit
+    (read as value / 255), at the default 67 pixels per degree. Identical images give zeros
+    without running FLIP (about 0.2 s for a 300x300 crop on one core)."""
+    if test.dtype == np.uint8:
+        test = test.astype(np.float32) / np.float32(255.0)
+    if np.array_equal(reference, test):
+        return np.zeros(reference.shape[:2], np.float32)
     import flip_evaluator
 
     err, _, _ = flip_evaluator.evaluate(np.ascontiguousarray(reference, dtype=np.float32),
@@ -223,7 +229,8 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
     return prep
 
 
-def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, with_flip: bool = False) -> CaseMetrics:
+def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, with_flip: bool = False,
+            flip_error: np.ndarray | None = None) -> CaseMetrics:
     """All metrics of one case for an 8-bit student crop aligned with the prepared reference.
 
     SSIM (mean and low percentile of the map, on Rec. 709 luma as Wang et al. grade grey-level
@@ -233,7 +240,9 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     correlation of the luminance changes (student - starter vs reference - starter); ``relief``
     correlates the magnitudes of their high-pass parts (change minus its Gaussian blur), which
     asks whether the reference's relief pattern is there at all, even when it is lit wrongly.
-    Both are None where the reference does not differ from the starter.
+    Both are None where the reference does not differ from the starter. With ``with_flip`` the
+    mean FLIP error over the footprint too, from ``flip_error`` (:func:`flip_map` of this crop)
+    where the caller has it already.
     """
     n_ref = prep.n_reference
     if np.array_equal(student_cov, prep.reference_cov):  # the usual case: the reference's own footprint
@@ -262,7 +271,9 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     correlation = sides["lum"].corr(np.take(s_lum, idx))
     flip = None
     if with_flip:
-        flip = float(np.take(flip_map(prep.reference, student8.astype(np.float32) / np.float32(255.0)), idx).mean())
+        if flip_error is None:
+            flip_error = flip_map(prep.reference, student8)
+        flip = float(np.take(flip_error, idx).mean())
     return CaseMetrics(float(smap.mean(dtype=np.float64)), low_percentile(smap, prep.percentile),
                        relief, signed, flip, False, coverage, n, n_excluded, correlation)
 

@@ -177,6 +177,28 @@ def test_images_for_visible_cases_only(pool):
     assert all(c.flip is not None and c.flip > 0 for c in out.result.cases if c.visible)
 
 
+def test_flip_picture_is_flips_own_magma_picture(pool):
+    """The FLIP difference picture reuses the metric's error map; it must be the very picture
+    flip_evaluator draws itself (applyMagma), pixel for pixel."""
+    import io
+
+    import flip_evaluator
+    import numpy as np
+    from PIL import Image
+
+    def rgb(png):
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+    out = pool.grade(shader("calibration/bad/b05_flipped_y.frag"), images=True, flip=True)
+    for case, pngs in out.images.items():
+        student, reference = rgb(pngs["student"]), rgb(pngs["reference"])
+        assert not np.array_equal(student, reference)
+        heat, _, _ = flip_evaluator.evaluate(reference.astype(np.float32) / 255, student.astype(np.float32) / 255,
+                                             "LDR", applyMagma=True, computeMeanError=False)
+        own = np.rint(np.clip(np.asarray(heat), 0, 1) * 255).astype(np.uint8).reshape(student.shape)
+        assert np.array_equal(rgb(pngs["diff"]), own), case
+
+
 def test_a_closed_pool_answers_at_once():
     p = WorkerPool(PoolConfig(workers=1))
     p.close()
