@@ -74,6 +74,10 @@ def grade_task(self, source_b64: str, assignment: str, options: dict) -> dict:
     if _pool is None:  # a solo or threads pool never ran worker_process_init
         _start_pool()
     outcome = _pool.grade(base64.b64decode(source_b64), assignment=assignment, **options)  # type: ignore[union-attr]
+    if outcome.abandoned:  # this worker is shutting down: hand the task back to the queue, give no verdict
+        from celery.exceptions import Reject
+
+        raise Reject("grading pool shut down", requeue=True)
     images = {case: {k: base64.b64encode(v).decode() for k, v in pics.items()} for case, pics in outcome.images.items()}
     return {"result": outcome.result.model_dump(mode="json"), "images": images, "worker": self.request.hostname}
 

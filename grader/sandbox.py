@@ -74,6 +74,7 @@ class Outcome:
     result: Result
     images: dict[str, dict[str, bytes]] = field(default_factory=dict)
     png: bytes | None = None
+    abandoned: bool = False  # the pool shut down before a verdict: nothing about the shader; grade it later
 
 
 def stream(grade, items: Iterable[tuple[object, bytes]], width: int, **options) -> Iterator[tuple[object, Outcome]]:
@@ -293,7 +294,7 @@ class WorkerPool:
         name = assignment or self.config.assignment
         sha = hashlib.sha256(data).hexdigest()
         if self._closed:  # never start workers again after close(); answer at once instead of waiting
-            return Outcome(self._verdict(Status.crashed, "the grading pool is shut down", sha, start, name))
+            return Outcome(self._verdict(Status.crashed, "the grading pool is shut down", sha, start, name), abandoned=True)
         try:
             src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
         except intake.Rejected as why:
@@ -366,6 +367,8 @@ class WorkerPool:
         worker = self._idle.get()
         try:
             if worker is None:  # a slot whose worker died earlier: start its replacement now
+                if self._closed:  # ... unless the pool is shutting down
+                    return "crashed", "the grading pool is shut down", None
                 worker = self._new_worker()
             return worker.run(task, timeout_s)
         finally:
@@ -379,6 +382,9 @@ class WorkerPool:
     def _run(self, task: Task, start: float) -> Outcome:
         kind, payload, extra = self._dispatch(task, self.config.timeout_s)
         retried = False
+        if kind == "crashed" and self._closed:  # close() killed its worker: not the shader's doing
+            return Outcome(self._verdict(Status.crashed, "the grading pool was shut down while this submission was grading",
+                                         task.sha256, start, task.assignment), abandoned=True)
         if kind == "crashed" and self.config.crash_retries > 0:
             # A worker that dies mid-task may have died of something passing (the kernel's OOM
             # killer, a rare driver race): grade once more on another worker. A shader that

@@ -213,8 +213,11 @@ def test_ctrl_c_leaves_consistent_partial_output_and_resume_finishes(tmp_path):
     for i in range(80):  # distinct files, so nothing is shared
         (src / f"s{i:03d}.frag").write_bytes(REF + f"// student {i}\n".encode())
     out = tmp_path / "out"
+    # Ctrl-C as a terminal sends it. A test run started in the background (`cmd &` in a script)
+    # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler: restore it.
     proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "bulk", str(src), "--out", str(out), "--jobs", "1"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 60
     while time.time() < deadline and len(list((out / "json").glob("*.json"))) < 5:
         time.sleep(0.05)

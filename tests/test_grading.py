@@ -199,8 +199,32 @@ def test_flip_picture_is_flips_own_magma_picture(pool):
         assert np.array_equal(rgb(pngs["diff"]), own), case
 
 
+def test_closing_a_busy_pool_abandons_its_task_and_starts_no_worker():
+    """close() kills a busy worker; its submission is abandoned ("shut down"), not graded again
+    on a freshly started worker."""
+    import multiprocessing
+    import threading
+    import time
+
+    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+    before = set(multiprocessing.active_children())  # other tests' pools
+    p = WorkerPool(PoolConfig(workers=1, timeout_s=60))
+    box = {}
+    t = threading.Thread(target=lambda: box.update(outcome=p.grade(loop)))
+    t.start()
+    time.sleep(1.0)
+    p.close()
+    t.join(30)
+    assert not t.is_alive()
+    r = box["outcome"].result
+    assert r.status == Status.crashed and "shut down" in r.message, r.message
+    assert box["outcome"].abandoned  # the service leaves such a submission queued, not failed
+    time.sleep(0.5)
+    assert not [c for c in set(multiprocessing.active_children()) - before if c.is_alive()]
+
+
 def test_a_closed_pool_answers_at_once():
     p = WorkerPool(PoolConfig(workers=1))
     p.close()
-    r = p.grade(shader("reference.frag")).result
-    assert r.status == Status.crashed and "shut down" in r.message
+    out = p.grade(shader("reference.frag"))
+    assert out.result.status == Status.crashed and "shut down" in out.result.message and out.abandoned

@@ -121,6 +121,9 @@ class GradingService:
                 started = time.perf_counter()
                 outcome = self.pool.grade(data, assignment=sub.assignment, images=True, image_format="jpeg",
                                           **({"task_id": f"{sid}-{sub.attempts + 1}"} if self.settings.broker_url else {}))
+                if outcome.abandoned:  # shutting down mid-grading: the row stays queued for the next start
+                    log.warning("grading %s abandoned at shutdown; it is graded at the next start", sid)
+                    continue
                 r: Result = outcome.result
                 self.store.finish(sid, r.model_dump_json(), r.status.value, r.score, time.perf_counter() - started,
                                   outcome.images)
