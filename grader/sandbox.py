@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import multiprocessing as mp
 import os
 import queue
@@ -26,6 +27,7 @@ from . import intake
 from .result import Result, Status
 
 _CTX = mp.get_context("spawn")
+log = logging.getLogger("grader.sandbox")
 
 
 @dataclass(frozen=True)
@@ -390,6 +392,7 @@ class WorkerPool:
             # killer, a rare driver race): grade once more on another worker. A shader that
             # crashes the driver crashes it again and gets ``crashed``.
             retried = True
+            log.warning("a grading worker died under submission %s (%s); grading it again", task.sha256[:12], payload)
             kind, payload, extra = self._dispatch(task, self.config.timeout_s)
             if kind == "crashed":
                 payload = f"{payload}, on two workers"

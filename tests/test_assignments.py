@@ -55,7 +55,7 @@ class _Bound:
 def test_bands_hold_on_course_assets(name):
     proc = subprocess.run([sys.executable, "-m", "grader.cli", "calibrate", "--check", "-a", name, "--assets",
                            str(course_assets())], cwd=ROOT, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
 
 
 def test_relief_reference_converges_with_steps():
