@@ -179,8 +179,7 @@ def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarr
     c.share_over_1 = float((diff[foot] > 1).mean()) if foot.any() else 0.0
     box = score.bbox(foot, 6, foot.shape) or (slice(0, new.shape[0]), slice(0, new.shape[1]))
     c.ssim = float(score.ssim_map(score.luma8(new[box]), score.luma8(golden[box]))[foot[box]].mean()) if foot.any() else 1.0
-    c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box].astype(np.float32) / 255,
-                                                             new[box].astype(np.float32) / 255)[foot[box]].mean())
+    c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box], new[box])[foot[box]].mean())
     problems = []
     if c.max_abs > tol["max_abs"]:
         problems.append(f"max difference {c.max_abs} LSB > {tol['max_abs']}")

@@ -114,8 +114,8 @@ def flip_map(reference: np.ndarray, test: np.ndarray) -> np.ndarray:
     HPG 2020) error map, in [0, 1] per pixel, for LDR sRGB images: float in [0, 1] or 8-bit
     (read as value / 255), at the default 67 pixels per degree. Identical images give zeros
     without running FLIP (about 0.2 s for a 300x300 crop on one core)."""
-    if test.dtype == np.uint8:
-        test = test.astype(np.float32) / np.float32(255.0)
+    reference, test = (im.astype(np.float32) / np.float32(255.0) if im.dtype == np.uint8 else im
+                       for im in (reference, test))
     if np.array_equal(reference, test):
         return np.zeros(reference.shape[:2], np.float32)
     import flip_evaluator
