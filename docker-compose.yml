@@ -38,7 +38,7 @@ services:
     environment:
       <<: *grader-env
       GRADER_MAX_TASKS_PER_CHILD: "1000"
-    volumes: ["./assets:/assets:ro"]
+    volumes: ["./assets:/assets:ro", "shader-cache:/cache"]  # compiled shaders outlive a restart
     depends_on:
       redis: {condition: service_healthy}
     # each worker process holds about 1.2 GB of address space (LLVM); give the container room
@@ -55,7 +55,7 @@ services:
     environment:
       <<: *grader-env
       NVIDIA_DRIVER_CAPABILITIES: graphics,compute,utility
-    volumes: ["./assets:/assets:ro"]
+    volumes: ["./assets:/assets:ro", "gpu-shader-cache:/cache"]
     depends_on:
       redis: {condition: service_healthy}
     runtime: nvidia
@@ -70,3 +70,5 @@ services:
 volumes:
   redis-data:
   grader-data:
+  shader-cache:
+  gpu-shader-cache:

@@ -30,3 +30,5 @@ def test_compose_config_validates_with_gpu_profile():
     # the worker can be scaled: no fixed container name or host port
     worker = gpu.stdout.split("  worker:")[1].split("\n  ", 1)[0] if "  worker:" in gpu.stdout else ""
     assert "container_name" not in worker
+    # the shader cache lives on a volume, not in the container (short or long volume syntax)
+    assert "shader-cache:/cache" in gpu.stdout or "target: /cache" in gpu.stdout
