@@ -368,6 +368,10 @@ class WorkerPool:
         is due for recycling leaves its slot empty, and the next task starts its replacement."""
         worker = self._idle.get()
         try:
+            if worker is not None and not worker.proc.is_alive():  # died while idle: not this task's doing
+                log.warning("a grading worker died while idle (exit code %s); replacing it", worker.proc.exitcode)
+                self._retire(worker)
+                worker = None
             if worker is None:  # a slot whose worker died earlier: start its replacement now
                 if self._closed:  # ... unless the pool is shutting down
                     return "crashed", "the grading pool is shut down", None
@@ -375,11 +379,14 @@ class WorkerPool:
             return worker.run(task, timeout_s)
         finally:
             if worker is not None and not worker.alive():
-                worker.kill()
-                with self._lock:
-                    self._workers.discard(worker)
+                self._retire(worker)
                 worker = None
             self._idle.put(worker)
+
+    def _retire(self, worker: _Worker) -> None:
+        worker.kill()
+        with self._lock:
+            self._workers.discard(worker)
 
     def _run(self, task: Task, start: float) -> Outcome:
         kind, payload, extra = self._dispatch(task, self.config.timeout_s)

@@ -77,20 +77,34 @@ def test_real_compiler_crash_gives_crashed_and_pool_recovers():
 
 def test_a_worker_killed_from_outside_costs_no_verdict():
     """A worker that dies of something not the submission's doing (here SIGKILL, as the kernel's
-    OOM killer sends) is replaced and the submission graded again: the student gets a grade."""
+    OOM killer sends) is replaced: killed mid-grading, the submission is graded again on another
+    worker; killed while idle, the next submission goes to a fresh worker. Either way the student
+    gets a grade."""
     import os
     import signal
+    import threading
+    import time
 
-    with WorkerPool(PoolConfig(workers=1, timeout_s=30)) as p:
-        assert p.grade(shader("reference.frag")).result.score == 100
+    slow = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  for (int i = 0; i < 1500; ++i) x = fract(x * 1.0001 + 0.1);\n"
+                   "  fc = (0.5 + 1e-6 * x) * texture(color, tc)")  # about a second of shading
+    with WorkerPool(PoolConfig(workers=1, timeout_s=60)) as p:
+        expected = p.grade(slow).result
+        assert expected.status == Status.graded and expected.elapsed_s > 0.5, expected.elapsed_s
+        (worker,) = p._workers
+        threading.Timer(0.3, os.kill, (worker.proc.pid, signal.SIGKILL)).start()
+        t = time.perf_counter()
+        r = p.grade(slow).result
+        assert time.perf_counter() - t > 0.3  # it was still grading when the kill came
+        assert r.status == Status.graded and r.score == expected.score, r.message
+        assert "retried_after_crash" in r.flags
+        assert not worker.proc.is_alive() and worker not in p._workers
+
         (worker,) = p._workers
         os.kill(worker.proc.pid, signal.SIGKILL)
         worker.proc.join(5)
         r = p.grade(shader("reference.frag")).result
-        assert r.status == Status.graded and r.score == 100, r.message
-        assert "retried_after_crash" in r.flags
-        assert not worker.proc.is_alive() and worker not in p._workers
-        assert "retried_after_crash" not in p.grade(shader("reference.frag")).result.flags
+        assert r.status == Status.graded and r.score == 100 and "retried_after_crash" not in r.flags, r.message
+        assert worker not in p._workers and len(p._workers) == 1
 
 
 def test_hostile_neighbours_do_not_change_good_grades(pool):
