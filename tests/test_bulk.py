@@ -214,10 +214,12 @@ def test_ctrl_c_leaves_consistent_partial_output_and_resume_finishes(tmp_path):
         (src / f"s{i:03d}.frag").write_bytes(REF + f"// student {i}\n".encode())
     out = tmp_path / "out"
     # Ctrl-C as a terminal sends it. A test run started in the background (`cmd &` in a script)
-    # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler: restore it.
-    proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "bulk", str(src), "--out", str(out), "--jobs", "1"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler: the child
+    # installs it before it runs `python -m grader.cli`.
+    as_from_a_terminal = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                          "runpy.run_module('grader.cli', run_name='__main__', alter_sys=True)")
+    proc = subprocess.Popen([sys.executable, "-c", as_from_a_terminal, "bulk", str(src), "--out", str(out), "--jobs", "1"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline and len(list((out / "json").glob("*.json"))) < 5:
         time.sleep(0.05)
