@@ -45,7 +45,7 @@ def build_zip(path, evil: bool = True):
                 zf.writestr(zipfile.ZipInfo(name), b"")
                 continue
             for fname, data in files.items():
-                zf.writestr(name + fname if name.endswith("/") else name + fname, data)
+                zf.writestr(name + fname, data)
         if evil:
             zf.writestr("../evil.frag", REF)
             zf.writestr("/abs/evil.frag", REF)
