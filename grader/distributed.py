@@ -70,7 +70,6 @@ def _stop_pool(**_) -> None:
 @app.task(name="grader.grade", bind=True)
 def grade_task(self, source_b64: str, assignment: str, options: dict) -> dict:
     """Grade one submission; returns ``{"result": <Result JSON>, "images": {...base64...}}``."""
-    global _pool
     if _pool is None:  # a solo or threads pool never ran worker_process_init
         _start_pool()
     outcome = _pool.grade(base64.b64decode(source_b64), assignment=assignment, **options)  # type: ignore[union-attr]

@@ -157,3 +157,21 @@ def test_bulk_fans_out_to_celery(redis_url, tmp_path):
     rows = {r["identifier"]: r for r in csv_mod.DictReader((tmp_path / "out" / "grades.csv").open(encoding="utf-8"))}
     assert float(rows["alice"]["score"]) == 100 and rows["carl"]["status"] == "rejected"
     assert 10 < float(rows["bob"]["score"]) < 40
+
+
+def test_a_task_whose_pool_shut_down_goes_back_to_the_queue(monkeypatch):
+    """A Celery worker process whose sandbox has shut down gives no verdict: the task is rejected
+    with requeue (late acknowledgement puts it back for another worker)."""
+    import base64
+
+    from celery.exceptions import Reject
+
+    from grader import distributed
+    from grader.sandbox import PoolConfig, WorkerPool
+
+    closed = WorkerPool(PoolConfig(workers=1))
+    closed.close()
+    monkeypatch.setattr(distributed, "_pool", closed)
+    with pytest.raises(Reject) as info:
+        distributed.grade_task(base64.b64encode(shader("reference.frag")).decode(), "ggsample09", {})
+    assert info.value.requeue
