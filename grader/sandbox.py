@@ -40,7 +40,7 @@ class PoolConfig:
     startup_timeout_s: float = 120.0
     memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
     max_tasks: int = 500  # recycle a worker after this many submissions
-    crash_retries: int = 1  # a submission whose worker dies is graded once more on another worker
+    crash_retries: int = 1  # a submission whose worker dies is graded again on another worker, this often
     max_bytes: int = intake.DEFAULT_MAX_BYTES
     precheck: bool = True  # complexity pre-check before the driver sees the text
     size: tuple[int, int] | None = None
@@ -390,23 +390,23 @@ class WorkerPool:
 
     def _run(self, task: Task, start: float) -> Outcome:
         kind, payload, extra = self._dispatch(task, self.config.timeout_s)
-        retried = False
+        retries = 0
+        while kind == "crashed" and not self._closed and retries < self.config.crash_retries:
+            # A worker that dies mid-task may have died of something passing (the kernel's OOM
+            # killer, a rare driver race): grade again on another worker. A shader that crashes
+            # the driver crashes it every time and gets ``crashed``.
+            retries += 1
+            log.warning("a grading worker died under submission %s (%s); grading it again", task.sha256[:12], payload)
+            kind, payload, extra = self._dispatch(task, self.config.timeout_s)
         if kind == "crashed" and self._closed:  # close() killed its worker: not the shader's doing
             return Outcome(self._verdict(Status.crashed, "the grading pool was shut down while this submission was grading",
                                          task.sha256, start, task.assignment), abandoned=True)
-        if kind == "crashed" and self.config.crash_retries > 0:
-            # A worker that dies mid-task may have died of something passing (the kernel's OOM
-            # killer, a rare driver race): grade once more on another worker. A shader that
-            # crashes the driver crashes it again and gets ``crashed``.
-            retried = True
-            log.warning("a grading worker died under submission %s (%s); grading it again", task.sha256[:12], payload)
-            kind, payload, extra = self._dispatch(task, self.config.timeout_s)
-            if kind == "crashed":
-                payload = f"{payload}, on two workers"
+        if kind == "crashed" and retries:
+            payload = f"{payload}, on {retries + 1} workers"
         if kind == "ok":
             result = Result.model_validate(payload)
             result.elapsed_s = round(time.perf_counter() - start, 4)
-            if retried:
+            if retries:
                 result.flags = sorted({*result.flags, "retried_after_crash"})
             if task.kind == "render":
                 return Outcome(result, png=extra)  # type: ignore[arg-type]

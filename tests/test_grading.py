@@ -70,7 +70,7 @@ def test_real_compiler_crash_gives_crashed_and_pool_recovers():
     with WorkerPool(PoolConfig(workers=1, precheck=False, timeout_s=30)) as p:
         r = p.grade(MACRO_BOMB).result
         assert r.status == Status.crashed, r.message
-        assert "crashed" in r.message and "on two workers" in r.message  # retried once, crashed again
+        assert "crashed" in r.message and "on 2 workers" in r.message  # retried once, crashed again
         after = p.grade(shader("reference.frag")).result
         assert after.status == Status.graded and after.score == 100
 
