@@ -38,7 +38,18 @@ app.conf.update(
     worker_max_tasks_per_child=int(os.environ.get("GRADER_MAX_TASKS_PER_CHILD", 1000)),
     task_time_limit=_TIMEOUT * 3 + 30,  # backstop: the sandbox answers `timeout` long before
     result_expires=24 * 3600,
-    broker_transport_options={"visibility_timeout": int(os.environ.get("GRADER_VISIBILITY_TIMEOUT", 300))},
+    broker_transport_options={
+        # A task a dead worker had taken is handed out again once it has been unacknowledged this
+        # long: more than a reserved task's wait behind a running one plus its own run (two time
+        # limits), so a live worker's task is never delivered twice.
+        "visibility_timeout": int(os.environ.get("GRADER_VISIBILITY_TIMEOUT", 2 * (_TIMEOUT * 3 + 30) + 30)),
+        # Every worker looks for such tasks every 5 s (kombu's default looks every 10th sweep of
+        # 10 s: a dead worker's tasks waited up to 100 s more), and a worker killed during that
+        # look holds its Redis lock 30 s at most (default 300 s, during which nobody looks).
+        "unacked_restore_interval": 5,
+        "unacked_restore_throttle": 1,
+        "unacked_mutex_expire": 30,
+    },
     broker_connection_retry_on_startup=True,
 )
 
