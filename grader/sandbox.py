@@ -285,7 +285,7 @@ class WorkerPool:
 
         name = assignment or self.config.assignment
         src = intake.decode(b"// references\n")
-        kind, info, data = self._dispatch(Task("references", src, "", name), max(self.config.timeout_s, 120))
+        kind, info, data, _ = self._attempt(Task("references", src, "", name), max(self.config.timeout_s, 120))
         if kind != "ok":
             raise RuntimeError(f"rendering the references failed: {info}")
         with np.load(io.BytesIO(data)) as z:  # type: ignore[arg-type]
@@ -388,16 +388,22 @@ class WorkerPool:
         with self._lock:
             self._workers.discard(worker)
 
-    def _run(self, task: Task, start: float) -> Outcome:
-        kind, payload, extra = self._dispatch(task, self.config.timeout_s)
+    def _attempt(self, task: Task, timeout_s: float) -> tuple[str, object, object, int]:
+        """:meth:`_dispatch`, again on another worker when the worker died under the task (up to
+        ``crash_retries`` times): a death may be passing (the kernel's OOM killer, a rare driver
+        race), while a shader that crashes the driver crashes it every time. Returns the last
+        answer and how many retries it took."""
+        kind, payload, extra = self._dispatch(task, timeout_s)
         retries = 0
         while kind == "crashed" and not self._closed and retries < self.config.crash_retries:
-            # A worker that dies mid-task may have died of something passing (the kernel's OOM
-            # killer, a rare driver race): grade again on another worker. A shader that crashes
-            # the driver crashes it every time and gets ``crashed``.
             retries += 1
-            log.warning("a grading worker died under submission %s (%s); grading it again", task.sha256[:12], payload)
-            kind, payload, extra = self._dispatch(task, self.config.timeout_s)
+            log.warning("a grading worker died under task %s %s (%s); running it again", task.kind,
+                        task.sha256[:12] or task.assignment, payload)
+            kind, payload, extra = self._dispatch(task, timeout_s)
+        return kind, payload, extra, retries
+
+    def _run(self, task: Task, start: float) -> Outcome:
+        kind, payload, extra, retries = self._attempt(task, self.config.timeout_s)
         if kind == "crashed" and self._closed:  # close() killed its worker: not the shader's doing
             return Outcome(self._verdict(Status.crashed, "the grading pool was shut down while this submission was grading",
                                          task.sha256, start, task.assignment), abandoned=True)
