@@ -85,16 +85,17 @@ def test_a_worker_killed_from_outside_costs_no_verdict():
     import threading
     import time
 
-    slow = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  for (int i = 0; i < 1500; ++i) x = fract(x * 1.0001 + 0.1);\n"
-                   "  fc = (0.5 + 1e-6 * x) * texture(color, tc)")  # about a second of shading
+    slow = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  for (int i = 0; i < 4000; ++i) x = fract(x * 1.0001 + 0.1);\n"
+                   "  fc = (0.5 + 1e-6 * x) * texture(color, tc)")  # seconds of shading on llvmpipe
     with WorkerPool(PoolConfig(workers=1, timeout_s=60)) as p:
         expected = p.grade(slow).result
-        assert expected.status == Status.graded and expected.elapsed_s > 0.5, expected.elapsed_s
+        assert expected.status == Status.graded, expected.message
+        kill_at = expected.elapsed_s / 2  # half way through the grading, however fast the renderer
         (worker,) = p._workers
-        threading.Timer(0.3, os.kill, (worker.proc.pid, signal.SIGKILL)).start()
+        threading.Timer(kill_at, os.kill, (worker.proc.pid, signal.SIGKILL)).start()
         t = time.perf_counter()
         r = p.grade(slow).result
-        assert time.perf_counter() - t > 0.3  # it was still grading when the kill came
+        assert time.perf_counter() - t > kill_at  # it was still grading when the kill came
         assert r.status == Status.graded and r.score == expected.score, r.message
         assert "retried_after_crash" in r.flags
         assert not worker.proc.is_alive() and worker not in p._workers
