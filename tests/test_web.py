@@ -79,6 +79,18 @@ def test_compile_error_shows_line_numbers_on_the_page(site, browser):
     page.close()
 
 
+def test_a_nan_shader_is_explained_in_plain_words(site, browser):
+    server, token, _ = site
+    page = login(browser, server, token)
+    src = (SHADERS / "reference.frag").read_text().replace("  fc = texture(color, tc)", "  fc = sqrt(tc.x - 0.5) * texture(color, tc)", 1)
+    page.fill("textarea[name=source]", src)
+    page.click("text=Grade it")
+    page.wait_for_selector("#score", timeout=30000)
+    flag = page.locator("[data-flag=nonfinite]")
+    assert flag.count() == 1 and "NaN or infinite" in flag.inner_text() and "sqrt()" in flag.inner_text()
+    page.close()
+
+
 def test_instructor_sees_class_table_and_csv(site, browser):
     server, _, teacher = site
     page = login(browser, server, teacher)

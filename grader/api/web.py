@@ -21,6 +21,17 @@ from .settings import Settings
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
 
+# What a result's flags mean, in the student's terms (the JSON keeps the short names).
+FLAG_TEXT = {
+    "nonfinite": "Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
+                 "zero vector, or sqrt() / pow() of a negative number.",
+    "empty_render": "Nothing was drawn where the object is: every fragment was discarded or left out.",
+    "missing_object": "Less than half of the object was drawn.",
+    "reference_nonfinite": "The reference itself is undefined at a few pixels; they were left out of the score.",
+    "retried_after_crash": "The grader's worker failed once while grading this and graded it again; "
+                           "this says nothing about your shader.",
+}
+
 
 def _when(ts: float) -> str:
     return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(ts))
@@ -102,7 +113,7 @@ def submission_page(sid: str, request: Request, user: User | None = Depends(opti
     max_score = result.max_score if result else 100
     return templates.TemplateResponse(request, "submission.html", {
         "user": user, "sub": sub, "r": result, "done": done, "images": out.images, "created": _when(sub.created_at),
-        "score_text": f"{sub.score:g} / {max_score:g}" if done else ""})
+        "score_text": f"{sub.score:g} / {max_score:g}" if done else "", "flag_text": FLAG_TEXT})
 
 
 @router.get("/instructor", response_class=HTMLResponse)
