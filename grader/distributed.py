@@ -27,6 +27,7 @@ from .sandbox import Outcome, PoolConfig, WorkerPool, stream
 
 ENV_VAR = "GRADER_BROKER_URL"
 _TIMEOUT = float(os.environ.get("GRADER_TIMEOUT", 10.0))
+_TIME_LIMIT = _TIMEOUT * 3 + 30  # backstop per task: the sandbox answers `timeout` long before
 
 app = Celery("grader", broker=os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"),
              backend=os.environ.get("GRADER_RESULT_URL") or os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"))
@@ -36,13 +37,13 @@ app.conf.update(
     task_reject_on_worker_lost=True,  # ... and put back when its worker process died under it
     worker_prefetch_multiplier=1,
     worker_max_tasks_per_child=int(os.environ.get("GRADER_MAX_TASKS_PER_CHILD", 1000)),
-    task_time_limit=_TIMEOUT * 3 + 30,  # backstop: the sandbox answers `timeout` long before
+    task_time_limit=_TIME_LIMIT,
     result_expires=24 * 3600,
     broker_transport_options={
         # A task a dead worker had taken is handed out again once it has been unacknowledged this
         # long: more than a reserved task's wait behind a running one plus its own run (two time
         # limits), so a live worker's task is never delivered twice.
-        "visibility_timeout": int(os.environ.get("GRADER_VISIBILITY_TIMEOUT", 2 * (_TIMEOUT * 3 + 30) + 30)),
+        "visibility_timeout": int(os.environ.get("GRADER_VISIBILITY_TIMEOUT", 2 * _TIME_LIMIT + 30)),
         # Every worker looks for such tasks every 5 s (kombu's default looks every 10th sweep of
         # 10 s: a dead worker's tasks waited up to 100 s more), and a worker killed during that
         # look holds its Redis lock 30 s at most (default 300 s, during which nobody looks).

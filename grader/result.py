@@ -16,6 +16,19 @@ class Status(str, Enum):
     crashed = "crashed"
 
 
+# Every flag a result can carry, and what it means in the student's terms (the page shows these;
+# the JSON keeps the short names).
+FLAG_TEXT = {
+    "nonfinite": "Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
+                 "zero vector, or sqrt() / pow() of a negative number.",
+    "empty_render": "Nothing was drawn where the object is: every fragment was discarded or left out.",
+    "missing_object": "Less than half of the object was drawn.",
+    "reference_nonfinite": "The reference itself is undefined at a few pixels; they were left out of the score.",
+    "retried_after_crash": "The grader's worker failed once while grading this and graded it again; "
+                           "this says nothing about your shader.",
+}
+
+
 class Diagnostic(BaseModel):
     line: int | None = Field(None, description="line in the student's own file, 1-based")
     severity: str = "error"
@@ -45,7 +58,7 @@ class Result(BaseModel):
     score: float = 0.0
     max_score: float = 100.0
     message: str = ""
-    flags: list[str] = []
+    flags: list[str] = Field([], description="warnings about the render; FLAG_TEXT says what each means")
     diagnostics: list[Diagnostic] = []
     cases: list[CaseResult] = []
     assets: str = "builtin"

@@ -11,7 +11,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.templating import Jinja2Templates
 
 from .. import assignment as assignment_mod
-from ..result import Result
+from ..result import FLAG_TEXT, Result
 from ..store import Store, Submission, User
 from .deps import COOKIE, get_service, get_settings, get_store, optional_user
 from .routes import check_rate, known_assignment, owned, rate_info, upload_bytes, view
@@ -20,17 +20,6 @@ from .settings import Settings
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
-
-# What a result's flags mean, in the student's terms (the JSON keeps the short names).
-FLAG_TEXT = {
-    "nonfinite": "Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
-                 "zero vector, or sqrt() / pow() of a negative number.",
-    "empty_render": "Nothing was drawn where the object is: every fragment was discarded or left out.",
-    "missing_object": "Less than half of the object was drawn.",
-    "reference_nonfinite": "The reference itself is undefined at a few pixels; they were left out of the score.",
-    "retried_after_crash": "The grader's worker failed once while grading this and graded it again; "
-                           "this says nothing about your shader.",
-}
 
 
 def _when(ts: float) -> str:
