@@ -27,7 +27,9 @@ from .sandbox import Outcome, PoolConfig, WorkerPool, stream
 
 ENV_VAR = "GRADER_BROKER_URL"
 _TIMEOUT = float(os.environ.get("GRADER_TIMEOUT", 10.0))
-_TIME_LIMIT = _TIMEOUT * 3 + 30  # backstop per task: the sandbox answers `timeout` long before
+# backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its own
+# wall-clock backstop, PoolConfig.backstop_s) before this
+_TIME_LIMIT = PoolConfig(timeout_s=_TIMEOUT).backstop_s + 30
 
 app = Celery("grader", broker=os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"),
              backend=os.environ.get("GRADER_RESULT_URL") or os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"))

@@ -2,20 +2,27 @@
 
 Each worker is a ``spawn``-started process that creates its EGL context once, renders the
 assignment's references once, and then grades submissions sent over a pipe. The parent never
-imports moderngl. A submission that exceeds the wall-clock limit gets ``timeout`` and its worker
-is killed and replaced; a worker that dies is replaced and the submission graded once more on
-another worker (a second death gives ``crashed``); workers retire after ``max_tasks`` submissions
-so nothing a driver leaks can accumulate.
+imports moderngl. A submission is budgeted by the CPU time its worker spends (every thread,
+llvmpipe's rasterizer threads included), so its verdict does not depend on what else the machine
+is doing: one that spends more than its budget gets ``timeout`` and its worker is killed and
+replaced. A wall-clock backstop several times the budget ends a worker that is not scheduled at
+all; that says nothing about the shader, so it gives no verdict (the outcome is ``abandoned`` and
+the caller grades it again later). A worker that dies is replaced and the submission graded once
+more on another worker (a second death gives ``crashed``); workers retire after ``max_tasks``
+submissions so nothing a driver leaks can accumulate. Workers die with the process that started
+them (``PR_SET_PDEATHSIG``), so a ``kill -9`` of a server leaves no looping shader behind.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import logging
 import multiprocessing as mp
 import os
 import queue
+import signal
 import threading
 import time
 import traceback
@@ -35,8 +42,10 @@ class PoolConfig:
     assignment: str = "ggsample09"
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
     workers: int = 0  # 0: one per core, plus one (see worker_count)
-    timeout_s: float = 10.0  # wall clock per submission, from when the worker receives it
-    demote_after_s: float = 1.0  # a submission still running after this yields the CPU (nice 19) until its timeout
+    timeout_s: float = 10.0  # CPU seconds per submission (all the worker's threads), from when it receives it
+    backstop_factor: float = 8.0  # wall-clock backstop: this many times timeout_s (a worker not scheduled at all)
+    clock: str = "auto"  # "cpu", "wall", or "auto": CPU time for software rasterizers, wall clock for GPUs
+    demote_after_s: float = 1.0  # CPU seconds after which a submission yields the CPU (nice DEMOTED_NICE) for a while
     startup_timeout_s: float = 120.0
     memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
     max_tasks: int = 500  # recycle a worker after this many submissions
@@ -47,6 +56,10 @@ class PoolConfig:
     samples: int = 0
     lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: 1 when several workers share the cores
     overrides: str = ""  # JSON merged into the spec (sweeps and stress runs); "" for none
+
+    @property
+    def backstop_s(self) -> float:
+        return self.timeout_s * self.backstop_factor
 
     def worker_count(self) -> int:
         """``workers``, or one per core plus one: a worker whose submission runs past
@@ -76,7 +89,7 @@ class Outcome:
     result: Result
     images: dict[str, dict[str, bytes]] = field(default_factory=dict)
     png: bytes | None = None
-    abandoned: bool = False  # the pool shut down before a verdict: nothing about the shader; grade it later
+    abandoned: bool = False  # no verdict (the pool shut down, or the machine starved the worker): grade it later
 
 
 def stream(grade, items: Iterable[tuple[object, bytes]], width: int, **options) -> Iterator[tuple[object, Outcome]]:
@@ -104,7 +117,26 @@ def _limit_memory(mb: int) -> None:
         pass
 
 
-def _worker_main(conn, config: PoolConfig) -> None:
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel to SIGKILL this process when the thread that started it ends (Linux
+    ``prctl(PR_SET_PDEATHSIG)``); the pool starts every worker from one long-lived thread (see
+    :class:`_Starter`), so that is when the pool's process ends, ``kill -9`` included. A parent
+    that died before the call is caught by the ``getppid`` check."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the pipe's EOF still ends an idle worker
+        return
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+
+def _worker_main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
+    if parent_pid:
+        _die_with_parent(parent_pid)
     threads = config.lp_threads if config.lp_threads is not None else (1 if config.worker_count() > 1 else None)
     if threads is not None and "LP_NUM_THREADS" not in os.environ:
         os.environ["LP_NUM_THREADS"] = str(threads)
@@ -174,16 +206,96 @@ def _worker_main(conn, config: PoolConfig) -> None:
     conn.send(("retired", done))
 
 
+class _Starter:
+    """The one thread that starts every worker process of a pool.
+
+    ``PR_SET_PDEATHSIG`` fires when the *thread* that forked the child ends, not the process: a
+    worker started from a short-lived thread (the pool's start-up executor, a dispatcher that
+    replaces a dead worker) would be killed when that thread finished. Starting them all here,
+    on a thread that lives as long as the pool, makes the signal mean "the pool's process died"."""
+
+    def __init__(self) -> None:
+        self._jobs: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._loop, name="grader-worker-starter", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            proc, done = job
+            try:
+                proc.start()
+            except BaseException as exc:  # report to the caller, keep serving
+                done.error = exc
+            done.set()
+
+    def start(self, proc) -> None:
+        done = threading.Event()
+        done.error = None  # type: ignore[attr-defined]
+        self._jobs.put((proc, done))
+        done.wait()
+        if done.error is not None:  # type: ignore[attr-defined]
+            raise done.error  # type: ignore[attr-defined]
+
+    def stop(self) -> None:
+        self._jobs.put(None)
+
+
+_CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+DEMOTED_NICE = 10  # yields to every normal-priority process; raised back to 0 well before the backstop
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User plus system CPU time of process ``pid``, all its threads together (``/proc/<pid>/stat``
+    fields 14 and 15), or None where there is no ``/proc``."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(b")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
+
+
+def _may_raise_priority() -> bool:
+    """Whether this process may set a thread's niceness back to 0 (root, CAP_SYS_NICE or an
+    RLIMIT_NICE of 20). Without it a demotion could not be undone, so the pool does not demote."""
+    if os.geteuid() == 0:
+        return True
+    try:
+        import resource
+
+        return resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20
+    except (ImportError, AttributeError, OSError, ValueError):
+        return False
+
+
+def _uses_cpu_clock(config: PoolConfig, renderer: str) -> bool:
+    """Budget by CPU time on a software rasterizer (the shader runs on this machine's cores, so
+    CPU time is what it costs, however busy the machine); by wall clock on a GPU, whose time
+    does not show in the worker's CPU time."""
+    if config.clock != "auto":
+        return config.clock == "cpu"
+    return any(name in renderer.lower() for name in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
+
+
 class _Worker:
-    def __init__(self, config: PoolConfig):
+    def __init__(self, config: PoolConfig, starter: _Starter | None = None):
         self.config = config
         self.conn, child = _CTX.Pipe()
-        self.proc = _CTX.Process(target=_worker_main, args=(child, config), daemon=True)
-        self.proc.start()
+        self.proc = _CTX.Process(target=_worker_main, args=(child, config, os.getpid() if starter else 0), daemon=True)
+        if starter is not None:
+            starter.start(self.proc)
+        else:
+            self.proc.start()
         child.close()
         self.tasks = 0
         self.renderer = ""
         self.demoted = False
+        self._nice: dict[int, int] = {}
+        self.cpu_clock = False
         if not self.conn.poll(config.startup_timeout_s):
             self.kill()
             raise RuntimeError("grading worker did not start in time")
@@ -195,21 +307,33 @@ class _Worker:
             self.kill()
             raise RuntimeError(f"grading worker failed to start: {msg[1]}")
         self.renderer = msg[1]
+        self.cpu_clock = _uses_cpu_clock(config, self.renderer) and cpu_seconds(self.proc.pid) is not None
 
     def alive(self) -> bool:
         return self.proc.is_alive() and self.tasks < self.config.max_tasks and not self.demoted
 
-    def _renice(self, value: int) -> bool:
-        """Set the niceness of every thread of the worker (Linux niceness is per thread, and a
-        shader loop spins in llvmpipe's rasterizer threads, not the main one)."""
+    def _demote(self) -> bool:
+        """Lower every thread of the worker to :data:`DEMOTED_NICE` (Linux niceness is per
+        thread, and a shader loop spins in llvmpipe's rasterizer threads, not the main one),
+        remembering each thread's own value: Mesa runs its shader-cache thread at 19 already."""
         try:
             tids = [int(t) for t in os.listdir(f"/proc/{self.proc.pid}/task")]
+            self._nice = {tid: os.getpriority(os.PRIO_PROCESS, tid) for tid in tids}
+            for tid, own in self._nice.items():
+                os.setpriority(os.PRIO_PROCESS, tid, max(own, DEMOTED_NICE))
         except (OSError, ValueError):
             return False
+        return True
+
+    def _restore(self) -> bool:
+        """Give every demoted thread its own niceness back."""
         try:
-            for tid in tids:
-                os.setpriority(os.PRIO_PROCESS, tid, value)
-        except (OSError, ProcessLookupError):
+            for tid, own in self._nice.items():
+                try:
+                    os.setpriority(os.PRIO_PROCESS, tid, own)
+                except ProcessLookupError:  # a thread that ended meanwhile
+                    pass
+        except OSError:
             return False
         return True
 
@@ -219,23 +343,51 @@ class _Worker:
         self.proc.join(5)
         self.conn.close()
 
+    def _used(self, cpu0: float, t0: float) -> float:
+        """What the running task has spent of its budget: CPU or wall seconds."""
+        if self.cpu_clock:
+            now = cpu_seconds(self.proc.pid)
+            return (now - cpu0) if now is not None else time.monotonic() - t0
+        return time.monotonic() - t0
+
     def run(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
-        """("ok", result, extra) or ("timeout"|"crashed"|"error", message, None)."""
+        """("ok", result, extra) or ("timeout"|"starved"|"crashed"|"error", message, None).
+
+        ``timeout_s`` is a budget of CPU seconds (wall seconds on a GPU, see :func:`_uses_cpu_clock`).
+        The pipe is first watched for up to 0.2 s with no other work, so a sound submission costs
+        one ``/proc`` read; after that the budget is checked every 50 ms. A submission that has
+        used ``demote_after_s`` of it yields the CPU (nice :data:`DEMOTED_NICE`) so the rest of the
+        class goes on grading, and gets normal priority back at a quarter of the backstop, so it
+        has its fair share of the machine for the rest: demotion slows a verdict, it never
+        changes it. The wall-clock backstop (``backstop_factor`` times the budget) ends a worker
+        the machine did not schedule enough to use its budget: "starved", no verdict."""
         self.tasks += 1
+        cfg = self.config
+        backstop = timeout_s * cfg.backstop_factor
+        can_demote = cfg.demote_after_s > 0 and _may_raise_priority()
         try:
             self.conn.send(task)
-            first = min(self.config.demote_after_s, timeout_s) if self.config.demote_after_s > 0 else timeout_s
-            if not self.conn.poll(first):
-                # Far slower than any sound shader: let the other workers have the CPU while this
-                # one runs out its time. After its task a demoted worker gets its priority back,
-                # or is replaced where raising priority is not permitted.
-                self.demoted = self._renice(19)
-                if not self.conn.poll(timeout_s - first):
+            t0 = time.monotonic()
+            cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
+            step = min(0.2, timeout_s, cfg.demote_after_s if can_demote else 0.2)
+            while not self.conn.poll(step):
+                used, wall = self._used(cpu0, t0), time.monotonic() - t0
+                if used >= timeout_s:
                     self.kill()
-                    return "timeout", f"grading took longer than {timeout_s:g} s (an endless or very long loop?)", None
+                    unit = "CPU seconds" if self.cpu_clock else "seconds"
+                    return "timeout", f"grading used more than {timeout_s:g} {unit} (an endless or very long loop?)", None
+                if wall >= backstop:
+                    self.kill()
+                    return "starved", (f"the grading machine was too busy to grade this submission in {backstop:g} s "
+                                       f"(it had used {used:.1f} of its {timeout_s:g} s); it will be graded again"), None
+                if can_demote and not self.demoted and used >= cfg.demote_after_s and wall < backstop / 4:
+                    self.demoted = self._demote()
+                elif self.demoted and wall >= backstop / 4 and self._restore():
+                    self.demoted = False
+                step = min(0.05, max(backstop - wall, 0.001))
             msg = self.conn.recv()
-            if self.demoted and self._renice(0):  # back to normal priority where allowed (root or
-                self.demoted = False               # CAP_SYS_NICE); otherwise alive() retires it
+            if self.demoted and self._restore():  # back to normal priority (permitted: see _may_raise_priority)
+                self.demoted = False               # otherwise alive() retires it
         except (EOFError, OSError, BrokenPipeError):
             self.proc.join(2)
             code = self.proc.exitcode
@@ -257,12 +409,17 @@ class WorkerPool:
         self._closed = False
         self._workers: set[_Worker] = set()
         self._specs: dict = {}
+        self._starter = _Starter()
         n = self.config.worker_count()
-        with ThreadPoolExecutor(n) as ex:
-            for w in ex.map(lambda _: self._new_worker(), range(n)):
-                self._idle.put(w)
+        try:
+            with ThreadPoolExecutor(n) as ex:
+                for w in ex.map(lambda _: self._new_worker(), range(n)):
+                    self._idle.put(w)
+        except BaseException:
+            self.close()
+            raise
         self.size = n
-        self.renderer = ""
+        self.renderer = next(iter(self._workers)).renderer
 
     # --- public API ----------------------------------------------------------------------------
 
@@ -329,6 +486,7 @@ class WorkerPool:
             if w.proc.is_alive():
                 w.proc.kill()
                 w.proc.join(5)
+        self._starter.stop()
 
     def __enter__(self) -> "WorkerPool":
         return self
@@ -339,7 +497,7 @@ class WorkerPool:
     # --- internals ---------------------------------------------------------------------------
 
     def _new_worker(self) -> _Worker:
-        w = _Worker(self.config)
+        w = _Worker(self.config, self._starter)
         with self._lock:
             self._workers.add(w)
         return w
@@ -407,6 +565,9 @@ class WorkerPool:
         if kind == "crashed" and self._closed:  # close() killed its worker: not the shader's doing
             return Outcome(self._verdict(Status.crashed, "the grading pool was shut down while this submission was grading",
                                          task.sha256, start, task.assignment), abandoned=True)
+        if kind == "starved":  # the machine, not the shader: no verdict; the caller grades it again later
+            log.warning("grading %s starved: %s", task.sha256[:12], payload)
+            return Outcome(self._verdict(Status.crashed, str(payload), task.sha256, start, task.assignment), abandoned=True)
         if kind == "crashed" and retries:
             payload = f"{payload}, on {retries + 1} workers"
         if kind == "ok":

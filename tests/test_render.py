@@ -12,7 +12,7 @@ import pytest
 from grader import bench, intake
 from grader.render import Frame
 from grader.result import Status
-from grader.sandbox import PoolConfig, WorkerPool
+from grader.sandbox import DEMOTED_NICE, PoolConfig, WorkerPool
 
 from .conftest import shader, variant
 
@@ -86,13 +86,17 @@ def test_never_seen_copies_grade_like_their_originals(pool):
 
 
 def _nice_values(pid: int) -> list[int]:
-    out = []
+    return list(_nice_by_thread(pid).values())
+
+
+def _nice_by_thread(pid: int) -> dict[int, int]:
+    out = {}
     for task in Path(f"/proc/{pid}/task").iterdir():
         try:
             stat = (task / "stat").read_text()
         except OSError:
             continue
-        out.append(int(stat[stat.rindex(")") + 2:].split()[16]))  # field 19: nice
+        out[int(task.name)] = int(stat[stat.rindex(")") + 2:].split()[16])  # field 19: nice
     return out
 
 
@@ -117,16 +121,19 @@ def test_a_slow_submission_yields_the_cpu_then_gets_its_priority_back():
         stop.set()
         t.join()
         assert r.status == Status.timeout
-        assert any(vals and all(v == 19 for v in vals) for vals in seen)  # every thread, the rasterizer's too
+        # every thread, the rasterizer's too (Mesa's shader-cache thread runs at 19 of its own)
+        assert any(vals and all(v >= DEMOTED_NICE for v in vals) and DEMOTED_NICE in vals for vals in seen)
         # a sound shader that merely runs past the demotion point still gets its grade, and the
         # worker that grades the next submission runs at normal priority again (reniced back
         # where that is permitted, else a fresh worker)
         slow = PoolConfig(workers=1, timeout_s=10.0, demote_after_s=0.001)
     with WorkerPool(slow) as pool:
         (first,) = pool._workers
+        own = _nice_by_thread(first.proc.pid)
         assert pool.grade(shader("reference.frag")).result.score == 100
-        if first.proc.is_alive():  # reniced back (permitted here) ...
-            assert all(v == 0 for v in _nice_values(first.proc.pid))
+        if first.proc.is_alive():  # reniced back (permitted here), each thread to its own value ...
+            after = _nice_by_thread(first.proc.pid)
+            assert {tid: after[tid] for tid in own} == own
         else:  # ... or retired, and a fresh worker takes the next submission
             assert first not in pool._workers
         assert pool.grade(shader("reference.frag")).result.score == 100

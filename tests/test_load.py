@@ -1,0 +1,92 @@
+"""A grade is a fact about the shader, not about the machine: the same source gets the same
+verdict on an idle machine and on one saturated by other work.
+
+The busy machine here is real: six processes that spin at normal priority on the two cores,
+started beside a real ``grader grade`` (the command an instructor runs) or a real pool.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from grader.result import Status
+from grader.sandbox import PoolConfig, WorkerPool
+
+from .conftest import ROOT, variant
+
+# About 2 CPU seconds of shading on llvmpipe, and correct: 1e-6 * x never shows in 8 bits.
+SLOW_CORRECT = variant("  fc = texture(color, tc)",
+                       "  float x = tc.x;\n  for (int i = 0; i < 2500; ++i) x = fract(x * 1.0001 + 0.1);\n"
+                       "  fc = (1.0 + 1e-6 * x) * texture(color, tc)")
+ENDLESS = variant("  fc = texture(color, tc)",
+                  "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+HOGS = 6
+
+
+@contextmanager
+def saturated(n: int = HOGS):
+    """``n`` CPU-bound processes at normal priority for the duration of the block."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        time.sleep(0.5)  # let the scheduler see them as long-running
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+        for h in hogs:
+            h.wait()
+
+
+def _grade_cli(path: Path, timeout: float) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "grade", str(path), "--json", "--timeout", str(timeout)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout)
+
+
+def test_a_correct_slow_shader_keeps_its_grade_on_a_saturated_machine(tmp_path):
+    """Reproduces the exam-rush failure: with a wall-clock limit this shader (about 2 CPU s,
+    limit 4) got ``timeout`` and 0 points while six other processes shared the two cores."""
+    path = tmp_path / "ggsample09.frag"
+    path.write_bytes(SLOW_CORRECT)
+    idle = _grade_cli(path, timeout=4)
+    assert idle["status"] == "graded" and idle["score"] == 100, idle["message"]
+    with saturated():
+        t = time.perf_counter()
+        busy = _grade_cli(path, timeout=4)
+        busy_wall = time.perf_counter() - t
+    assert (busy["status"], busy["score"], busy["cases"]) == (idle["status"], idle["score"], idle["cases"]), busy["message"]
+    assert busy_wall > idle["elapsed_s"]  # it really was slowed down, and still kept its grade
+
+
+def test_an_endless_loop_still_times_out_within_the_backstop_on_a_saturated_machine():
+    config = PoolConfig(workers=1, timeout_s=2.0)
+    with WorkerPool(config) as pool, saturated():
+        t = time.perf_counter()
+        r = pool.grade(ENDLESS).result
+        wall = time.perf_counter() - t
+    assert r.status == Status.timeout, r.message
+    assert r.message == "grading used more than 2 CPU seconds (an endless or very long loop?)"
+    assert wall < config.backstop_s
+
+
+def test_a_worker_the_machine_never_schedules_gives_no_verdict():
+    """The backstop ends a worker that could not use its budget at all (here: stopped with
+    SIGSTOP, as a machine would that never schedules it). That is not the shader's doing, so the
+    outcome is ``abandoned`` (the service grades it again later) rather than a ``timeout``."""
+    with WorkerPool(PoolConfig(workers=1, timeout_s=0.5, backstop_factor=4)) as pool:
+        (worker,) = pool._workers
+        os.kill(worker.proc.pid, signal.SIGSTOP)
+        out = pool.grade(ENDLESS)
+        assert out.abandoned and out.result.status == Status.crashed
+        assert out.result.message.startswith("the grading machine was too busy to grade this submission in 2 s (it had used 0.0 of")
+        assert not worker.proc.is_alive()
+        r = pool.grade(variant("vec3 nl = normalize(l);", "vec3 nl = normalize(l)")).result  # a fresh worker
+        assert r.status == Status.compile_error
