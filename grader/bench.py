@@ -9,7 +9,10 @@ from __future__ import annotations
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +35,7 @@ def calibration_samples(a: assignment_mod.Assignment) -> list[Sample]:
 
 
 def hostile_samples(a: assignment_mod.Assignment) -> list[Sample]:
-    """The ten kinds of hostile input the service sees every week."""
+    """The kinds of hostile input the service sees every week."""
     ref = (a.folder / a.spec.shaders.reference).read_text()
     fc = "  fc = texture(color, tc)"
     assert fc in ref
@@ -42,6 +45,9 @@ def hostile_samples(a: assignment_mod.Assignment) -> list[Sample]:
     bomb = "#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" for i in range(1, 40)).replace("A0 A0", "x x")
     bomb += "out vec4 fc;\nvoid main() { float x = 1.0; fc = vec4(A39); }\n"
     nan = ref.replace(fc, "  fc = sqrt(tc.x - 0.5) * texture(color, tc)", 1)
+    fbomb = ref.replace("void main(void)", "#define D1(x) x x\n" + "".join(
+        f"#define D{k}(x) D{k-1}(D{k-1}(x))\n" for k in range(2, 7)) + "float f(float x) { return D6(D6(x)); }\nvoid main(void)")
+    array = ref.replace(fc, "  float big[100000000];\n  big[int(tc.x)] = 1.0;\n  fc = big[0] * texture(color, tc)", 1)
     return [
         Sample("endless-loop", endless.encode(), Status.timeout),
         Sample("1e8-iterations", long_loop.encode(), Status.timeout),
@@ -53,6 +59,8 @@ def hostile_samples(a: assignment_mod.Assignment) -> list[Sample]:
         Sample("empty", b"", Status.rejected),
         Sample("control-bytes", b"#version 410 core\n\x1b[2J\x07void main(){}", Status.rejected),
         Sample("syntax-error", ref.replace("normalize(l);", "normalize(l)").encode(), Status.compile_error),
+        Sample("function-macro-bomb", fbomb.encode(), Status.rejected),
+        Sample("1e8-element-array", array.encode(), Status.rejected),
     ]
 
 
@@ -134,30 +142,54 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
     # fast SSIM against scikit-image on a real render-sized crop
     out.update(ssim_check())
 
-    # a hostile mix: 100 submissions, 10 hostile, on all cores
+    # a hostile mix: 100 submissions, 10 hostile, on all cores; then again while the machine is
+    # saturated by other work (a grade is a fact about the shader, not the machine's load)
+    for key, busy in (("mix", 0), ("busy_mix", BUSY_PROCESSES)):
+        with saturated(busy):
+            out.update({f"{key}_{k}": v for k, v in hostile_mix(a, samples, assets, cores, timeout_s).items()})
+    _report(out, cores, echo)
+    return out
+
+
+BUSY_PROCESSES = 6  # CPU-bound processes beside the saturated mix: three per core here
+
+
+@contextmanager
+def saturated(n: int):
+    """``n`` CPU-bound processes at normal priority for the duration of the block."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+
+
+def hostile_mix(a: assignment_mod.Assignment, samples: list[Sample], assets: str | None, cores: int,
+                timeout_s: float) -> dict:
+    """100 submissions, the hostile ones among them, on all cores: wall time, and every verdict
+    that differs from what the submission gets alone on a fresh pool."""
     hostile = hostile_samples(a)
-    mix = [(("good", i), samples[i % len(samples)].data) for i in range(90)]
+    mix = [(("good", i), samples[i % len(samples)].data) for i in range(100 - len(hostile))]
     for k, h in enumerate(hostile):
-        mix.insert(k * 10 + 5, (("hostile", k), h.data))
-    with WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=cores, timeout_s=timeout_s,
+        mix.insert(k * 8 + 5, (("hostile", k), h.data))
+    with WorkerPool(PoolConfig(assignment=a.name, assets=assets, workers=cores, timeout_s=timeout_s,
                                lp_threads=1 if cores > 1 else None)) as pool:
         expected = {s.name: pool.grade(s.data).result.score for s in samples}  # verdicts alone on a fresh pool
         t0 = time.perf_counter()
         results = dict(pool.grade_many(mix))
-        out["mix_wall_s"] = time.perf_counter() - t0
+        wall = time.perf_counter() - t0
     wrong = []
-    for key, outcome in results.items():
-        kind, i = key
+    for (kind, i), outcome in results.items():
         r = outcome.result
         if kind == "hostile":
             if r.status != hostile[i].expect:
                 wrong.append(f"{hostile[i].name}: {r.status.value} (expected {hostile[i].expect.value})")
         elif r.status != Status.graded or abs(r.score - expected[samples[i % len(samples)].name]) > 1e-6:
             wrong.append(f"{samples[i % len(samples)].name}: {r.status.value} {r.score}")
-    out["mix_wrong"] = wrong
-    out["mix_verdicts"] = {hostile[i].name: results[("hostile", i)].result.status.value for i in range(len(hostile))}
-    _report(out, cores, echo)
-    return out
+    return {"wall_s": wall, "wrong": wrong,
+            "verdicts": {hostile[i].name: results[("hostile", i)].result.status.value for i in range(len(hostile))}}
 
 
 def ssim_check(repeat: int = 20) -> dict:
@@ -208,6 +240,9 @@ def _report(o: dict, cores: int, echo) -> None:
     echo("|---|---|")
     echo(f"| SSIM 400x400: OpenCV / scikit-image | {o['ssim_fast_ms']:.2f} ms / {o['ssim_skimage_ms']:.2f} ms ({o['ssim_speedup']:.1f}x) |")
     echo(f"| SSIM max pixel difference / mean difference | {o['ssim_max_pixel_diff']:.1e} / {o['ssim_mean_diff']:.1e} |")
-    echo(f"| 100-submission mix with 10 hostile, wall | {o['mix_wall_s']:.1f} s |")
+    n = len(o["mix_verdicts"])
+    echo(f"| 100-submission mix with {n} hostile, wall | {o['mix_wall_s']:.1f} s |")
     echo(f"| mix: wrong verdicts | {len(o['mix_wrong'])} {'; '.join(o['mix_wrong'])} |")
+    echo(f"| the same mix beside {BUSY_PROCESSES} CPU-bound processes, wall | {o['busy_mix_wall_s']:.1f} s |")
+    echo(f"| saturated mix: wrong verdicts | {len(o['busy_mix_wrong'])} {'; '.join(o['busy_mix_wrong'])} |")
     echo("hostile verdicts: " + ", ".join(f"{k}={v}" for k, v in o["mix_verdicts"].items()))

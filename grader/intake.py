@@ -12,6 +12,9 @@ MAX_NESTING = 200  # parenthesis depth; Mesa's recursive-descent compiler overfl
 MAX_STATEMENT = 16 * 1024  # characters in one statement; chained expressions of ~40 KB crash Mesa
 MAX_MACROS = 2000
 MAX_MACRO_TOKENS = 100_000  # estimated tokens one macro expands to; nested doubling crashes Mesa's preprocessor
+# Elements in one array: a sound shader uses a few dozen; on llvmpipe 16,384 floats cost ~5 CPU s
+# to compile, 65,536 more than 10 s, and `float big[100000000]` segfaults the code generator.
+MAX_ARRAY_ELEMENTS = 4096
 
 
 class Rejected(Exception):
@@ -84,11 +87,17 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     ascii_text = _NON_ASCII.sub(" ", text)
     stripped = ascii_text.lstrip()
     offset = ascii_text[: len(ascii_text) - len(stripped)].count("\n")
-    src = Source(text, stripped.rstrip() + "\n", offset, encoding, notes)
+    compile_text, n_line = _LINE_DIRECTIVE.subn("", stripped.rstrip() + "\n")
+    if n_line:  # the driver would number lines from the directive on: report the file's own lines
+        notes.append(f"ignored {n_line} #line directive(s), so messages name the lines of your file")
+    src = Source(text, compile_text, offset, encoding, notes)
     if precheck:
         _complexity(src)
     return src
 
+
+# A `#line` directive, replaced by an empty line (the line count stays) before the driver sees it.
+_LINE_DIRECTIVE = re.compile(r"^[ \t]*#[ \t]*line\b[^\n]*", re.M)
 
 TEXT_ENCODINGS = ("utf-8", "cp932", "euc_jp")  # UTF-8, and the Japanese encodings the course's files use
 
@@ -122,7 +131,8 @@ def check_text(data: bytes) -> None:
 
 
 def _complexity(src: Source) -> None:
-    """Cheap checks that keep compiler-crashing inputs away from the driver."""
+    """Cheap checks that keep compiler-crashing inputs away from the driver. Comments count for
+    nothing (a block of commented-out code is no risk), and neither does white space."""
     code = strip_comments(src.text)
     depth = worst = 0
     for ch in code:
@@ -133,18 +143,186 @@ def _complexity(src: Source) -> None:
             depth -= 1
     if worst > MAX_NESTING:
         raise Rejected(f"brackets nest {worst} deep; the grader accepts at most {MAX_NESTING}")
-    longest = max((len(s) for s in code.split(";")), default=0)
+    longest = max((len(_WHITE.sub("", s)) for s in code.split(";")), default=0)
     if longest > MAX_STATEMENT:
         raise Rejected(f"one statement is {longest:,} characters long; the grader accepts at most {MAX_STATEMENT:,}")
-    defines = re.findall(r"^[ \t]*#[ \t]*define[ \t]+(\w+)(?:\([^)]*\))?(.*)$", code, re.M)
+    _macro_sizes(code)
+    _array_sizes(code)
+
+
+_WHITE = re.compile(r"\s+")
+_DEFINE = re.compile(r"^[ \t]*#[ \t]*define[ \t]+(\w+)(\([^)]*\))?(.*)$", re.M)
+_TOKEN = re.compile(r"\w+|\S")
+
+
+def _macro_sizes(code: str) -> None:
+    """Estimate how many tokens each macro, and the code that uses them, expands to; refuse a
+    macro bomb before the preprocessor (which crashes on one) sees it.
+
+    Each macro gets a linear bound ``fixed + per_arg * (size of its largest argument)``: an
+    object-like macro has ``per_arg`` 0, a parameter token counts 0 + 1, any other token 1 + 0,
+    and an invocation of a function-like macro ``M(a, b)`` counts
+    ``fixed_M + per_arg_M * max(size a, size b)``. ``#define D(x) x x`` is 0 + 2x; nested six deep
+    through ``D2(x) D1(D1(x))`` and so on it is 0 + 2**32 x, refused at its definition. Macro
+    bodies are taken as written (the last definition of a name counts), which over-estimates
+    rather than misses."""
+    defines = _DEFINE.findall(code)
     if len(defines) > MAX_MACROS:
         raise Rejected(f"{len(defines)} macro definitions; the grader accepts at most {MAX_MACROS}")
-    size: dict[str, int] = {}
-    for name, body in defines:
-        tokens = re.findall(r"\w+|\S", body)
-        size[name] = sum(size.get(t, 1) for t in tokens) or 1
-        if size[name] > MAX_MACRO_TOKENS:
-            raise Rejected(f"macro '{name}' expands to more than {MAX_MACRO_TOKENS:,} tokens")
+    sizes: dict[str, tuple[int, int, bool]] = {}  # name -> (fixed, per_arg, function-like)
+    for name, params, body in defines:
+        names = {p.strip() for p in params[1:-1].split(",") if p.strip()} if params else set()
+        fixed, per_arg = _expansion(_TOKEN.findall(body), sizes, names)
+        if max(fixed, per_arg) > MAX_MACRO_TOKENS:
+            what = f"repeats its argument {per_arg:,} times" if per_arg > MAX_MACRO_TOKENS else f"expands to {fixed:,} tokens"
+            raise Rejected(f"macro '{name}' {what}; the grader accepts at most {MAX_MACRO_TOKENS:,} tokens per macro")
+        sizes[name] = (fixed, per_arg, bool(params))
+    if sizes:
+        body = "\n".join(ln for ln in code.split("\n") if not ln.lstrip().startswith("#"))
+        total, _ = _expansion(_TOKEN.findall(body), sizes, set())
+        if total > 10 * MAX_MACRO_TOKENS:
+            raise Rejected(f"the shader's macros expand to about {total:,} tokens; "
+                           f"the grader accepts at most {10 * MAX_MACRO_TOKENS:,}")
+
+
+def _expansion(tokens: list[str], sizes: dict[str, tuple[int, int, bool]], params: set[str]) -> tuple[int, int]:
+    """``(fixed, per_arg)`` for a token sequence (see :func:`_macro_sizes`); capped far above the
+    limits so a bomb's estimate stays a small number."""
+    cap = 1 << 62
+    fixed = per_arg = 0
+    i = 0
+    while i < len(tokens):
+        tok = tokens[i]
+        macro = sizes.get(tok)
+        if tok in params:
+            per_arg += 1
+        elif macro is not None and macro[2] and i + 1 < len(tokens) and tokens[i + 1] == "(":
+            args, i = _arguments(tokens, i + 1)
+            parts = [_expansion(a, sizes, params) for a in args] or [(0, 0)]
+            arg_fixed, arg_per = max(p[0] for p in parts), max(p[1] for p in parts)
+            fixed += macro[0] + macro[1] * arg_fixed
+            per_arg += macro[1] * arg_per
+        elif macro is not None and not macro[2]:
+            fixed += macro[0]
+        else:
+            fixed += 1
+        fixed, per_arg = min(fixed, cap), min(per_arg, cap)
+        i += 1
+    return fixed, per_arg
+
+
+def _arguments(tokens: list[str], open_at: int) -> tuple[list[list[str]], int]:
+    """The comma-separated arguments of the call whose ``(`` is at ``open_at``, and the index
+    of its ``)`` (the last token when it is never closed)."""
+    args: list[list[str]] = [[]]
+    depth = 0
+    for j in range(open_at, len(tokens)):
+        tok = tokens[j]
+        if tok == "(":
+            depth += 1
+            if depth == 1:
+                continue
+        elif tok == ")":
+            depth -= 1
+            if depth == 0:
+                return [a for a in args if a], j
+        elif tok == "," and depth == 1:
+            args.append([])
+            continue
+        args[-1].append(tok)
+    return [a for a in args if a], len(tokens) - 1
+
+
+_ARRAY_DECL = re.compile(r"\b\w+\s*((?:\[[^\[\]]*\]\s*)+)")
+_INT_CONST = re.compile(r"\b(?:const\s+)?(?:u?int)\s+(\w+)\s*=\s*([^;]+);")
+_SIMPLE_DEFINE = re.compile(r"^[ \t]*#[ \t]*define[ \t]+(\w+)[ \t]+([^\n]+)$", re.M)
+
+
+def _array_sizes(code: str) -> None:
+    """Refuse an array whose element count (all dimensions together) is absurd for a shader.
+    Sizes are integer literals, integer constants and object-like macros with plain arithmetic;
+    a size the check cannot work out is left to the driver."""
+    known: dict[str, str] = {n: v for n, v in _SIMPLE_DEFINE.findall(code)}
+    known.update({n: v for n, v in _INT_CONST.findall(code)})
+    for m in _ARRAY_DECL.finditer(code):
+        count = 1
+        for dim in re.findall(r"\[([^\[\]]*)\]", m.group(1)):
+            value = _int_value(dim, known)
+            if value is None:
+                break
+            count *= max(value, 1)
+        if count > MAX_ARRAY_ELEMENTS:
+            line = code.count("\n", 0, m.start()) + 1
+            raise Rejected(f"line {line}: an array of {count:,} elements; the grader accepts at most {MAX_ARRAY_ELEMENTS:,}")
+
+
+_INT_LITERAL = re.compile(r"0[xX][0-9a-fA-F]+|\d+")
+_NAME = re.compile(r"[A-Za-z_]\w*")
+
+
+def _int_value(expr: str, known: dict[str, str]) -> int | None:
+    """The value of a constant integer expression (literals, known names, ``+ - * / %`` and
+    parentheses), or None when it is anything else. A small parser, not ``eval``."""
+    for _ in range(8):  # names defined through other names
+        replaced = _NAME.sub(lambda m: f"({known[m.group(0)]})" if m.group(0) in known else m.group(0), expr)
+        if replaced == expr:
+            break
+        expr = replaced
+    tokens = re.findall(r"0[xX][0-9a-fA-F]+[uU]?|\d+[uU]?|[A-Za-z_]\w*|\S", expr)
+    if len(tokens) > 200:
+        return None
+    pos = 0
+
+    def atom() -> int | None:
+        nonlocal pos
+        if pos >= len(tokens):
+            return None
+        tok = tokens[pos].rstrip("uU")
+        pos += 1
+        if tok == "(":
+            value = sum_()
+            if value is None or pos >= len(tokens) or tokens[pos] != ")":
+                return None
+            pos += 1
+            return value
+        if tok in "+-" and tok:
+            value = atom()
+            return None if value is None else (value if tok == "+" else -value)
+        if _INT_LITERAL.fullmatch(tok):
+            return int(tok, 16) if tok[:2] in ("0x", "0X") else int(tok, 8 if tok.startswith("0") and len(tok) > 1 else 10)
+        return None
+
+    def product() -> int | None:
+        nonlocal pos
+        value = atom()
+        while value is not None and pos < len(tokens) and tokens[pos] in ("*", "/", "%"):
+            op = tokens[pos]
+            pos += 1
+            right = atom()
+            if right is None or (op != "*" and right == 0):
+                return None
+            value = value * right if op == "*" else int(value / right) if op == "/" else value % right
+            if abs(value) > 1 << 62:
+                return 1 << 62
+        return value
+
+    def sum_() -> int | None:
+        nonlocal pos
+        value = product()
+        while value is not None and pos < len(tokens) and tokens[pos] in ("+", "-"):
+            op = tokens[pos]
+            pos += 1
+            right = product()
+            if right is None:
+                return None
+            value = value + right if op == "+" else value - right
+        return value
+
+    try:
+        value = sum_()
+    except ValueError:  # e.g. an "octal" literal with an 8 or 9 in it
+        return None
+    return value if pos == len(tokens) else None
 
 
 def strip_comments(text: str) -> str:
@@ -197,6 +375,8 @@ def check_interface(fragment: Source, vertex_text: str) -> list[Diagnostic]:
 _LOG_FORMATS = [
     # Mesa: 0:12(5): error: `nm' undeclared
     re.compile(r"^\s*\d+:(?P<line>\d+)\(\d+\):\s*(?P<sev>error|warning)\s*:\s*(?P<msg>.*)$", re.I),
+    # Mesa's preprocessor: 0:26(1): preprocessor error: #error ...
+    re.compile(r"^\s*\d+:(?P<line>\d+)\(\d+\):\s*preprocessor\s+(?P<sev>error|warning)\s*:\s*(?P<msg>.*)$", re.I),
     # NVIDIA: 0(12) : error C1008: undefined variable "nm"
     re.compile(r"^\s*\d+\((?P<line>\d+)\)\s*:\s*(?P<sev>error|warning)\s+\w*\d*\s*:\s*(?P<msg>.*)$", re.I),
     # AMD / ANGLE / glslang: ERROR: 0:12: 'nm' : undeclared identifier
@@ -245,7 +425,7 @@ def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
     if diag.line is None or "syntax error" not in diag.message or "';'" not in diag.message:
         return diag
     lines = strip_comments(text).split("\n")
-    k = diag.line - 2  # index of the previous line
+    k = min(diag.line - 2, len(lines) - 1)  # index of the previous line (a line past the end: the last)
     while k >= 0 and not lines[k].strip():
         k -= 1
     if k < 0 or lines[k].rstrip().endswith((";", "{", "}")) or lines[k].lstrip().startswith("#"):

@@ -24,6 +24,9 @@ from .assignment import Assignment, Case
 _STAGE_RE = re.compile(r"^(vertex_shader|fragment_shader|geometry_shader|tess_control_shader|tess_evaluation_shader)\s*$", re.M)
 
 
+_INCLUDE_RE = re.compile(r"^\s*#\s*include\b")
+
+
 class BuildError(Exception):
     """A program failed to compile or link. ``stage`` is the shader stage named by the driver."""
 
@@ -169,6 +172,10 @@ class Renderer:
             stage = _STAGE_RE.search(log)
             return_stage = stage.group(1).replace("_shader", "") if stage else None
             raise BuildError(kind, log, return_stage) from None
+        except KeyError as exc:  # moderngl resolves `#include "x"` itself (Context.includes), and we give it none
+            line = next((k for k, text in enumerate(fragment_source.split("\n"), 1) if _INCLUDE_RE.match(text)), 1)
+            raise BuildError("compile", f"0:{line}(1): error: {exc.args[0] if exc.args else '#include'}: the grader "
+                                        "compiles your one file, so #include is not available", "fragment") from None
 
     def draw(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
              region: tuple[slice, slice] | None = None) -> Frame:

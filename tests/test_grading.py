@@ -62,7 +62,8 @@ MACRO_BOMB = ("#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" fo
 
 def test_macro_bomb_is_rejected_before_the_driver(pool):
     r = pool.grade(MACRO_BOMB).result
-    assert r.status == Status.rejected and "expands to more than" in r.message
+    assert r.status == Status.rejected
+    assert r.message == "macro 'A17' expands to 131,072 tokens; the grader accepts at most 100,000 tokens per macro"
 
 
 def test_real_compiler_crash_gives_crashed_and_pool_recovers():
@@ -243,3 +244,46 @@ def test_a_closed_pool_answers_at_once():
     p.close()
     out = p.grade(shader("reference.frag"))
     assert out.result.status == Status.crashed and "shut down" in out.result.message and out.abandoned
+
+
+def _line_of(src: bytes, needle: str) -> int:
+    return next(k for k, text in enumerate(src.decode().split("\n"), 1) if needle in text)
+
+
+def test_student_mistakes_are_never_crashed(pool):
+    """Each of these once came back ``crashed`` ("internal grader error", or two dead workers):
+    an ``#include`` (moderngl raised KeyError), a ``#line`` that moved the driver's line past
+    the end of the file (IndexError), a preprocessor error and an ``#error`` after leading blank
+    lines (no line at all), a function-like macro bomb and an absurd array (segfaults)."""
+    include = variant("void main(void)", '#extension GL_ARB_shading_language_include : require\n#include "x"\nvoid main(void)')
+    r = pool.grade(include).result
+    assert r.status == Status.compile_error and r.diagnostics[0].line == _line_of(include, "#include")
+    assert r.diagnostics[0].message == 'cannot include "x": the grader compiles your one file, so #include is not available'
+
+    shifted = variant("vec3 nl = normalize(l);", "#line 1000\nvec3 nl = normalize(l)")
+    r = pool.grade(shifted).result
+    assert r.status == Status.compile_error and r.diagnostics[0].line == _line_of(shifted, "vec3 nl = normalize(l)")
+    assert "missing ';'" in r.diagnostics[0].message
+
+    pre = b"\n\n\n" + variant("void main(void)", "#error students wrote this\nvoid main(void)")
+    r = pool.grade(pre).result
+    assert r.status == Status.compile_error
+    assert [(d.line, d.message) for d in r.diagnostics] == [(_line_of(pre, "#error"), "#error students wrote this")]
+    bad_if = variant("void main(void)", "#if 1 +\n#endif\nvoid main(void)")
+    r = pool.grade(bad_if).result
+    assert r.status == Status.compile_error and r.diagnostics[0].line == _line_of(bad_if, "#if 1 +")
+
+    bomb = variant("void main(void)", "#define D1(x) x x\n" + "".join(f"#define D{k}(x) D{k-1}(D{k-1}(x))\n" for k in range(2, 7))
+                   + "float f(float x) { return D6(D6(x)); }\nvoid main(void)")
+    array = variant("  fc = texture(color, tc)", "  float big[100000000];\n  big[int(tc.x)] = 1.0;\n  fc = big[0] * texture(color, tc)")
+    for data in (bomb, array):
+        r = pool.grade(data).result
+        assert r.status == Status.rejected and "retried_after_crash" not in r.flags, r.message
+
+
+def test_commented_out_code_does_not_refuse_a_correct_shader(pool):
+    old = "  // float old = 1.0 + 2.0 + 3.0; commented out code, kept for later\n" * 350
+    data = variant("void main(void)", "/*\n" + old + "*/\nvoid main(void)")
+    assert len(data) > 18_000
+    r = pool.grade(data).result
+    assert r.status == Status.graded and r.score == 100, r.message

@@ -73,3 +73,67 @@ def test_exponential_macros_rejected_but_normal_macros_fine():
         intake.decode(bomb.encode())
     ok = "#version 410 core\n#define KSHI 40.0\n#define SQ(x) ((x) * (x))\nvoid main(){ float a = SQ(KSHI); }\n"
     intake.decode(ok.encode())
+
+
+def test_comments_and_white_space_do_not_count_toward_a_statement():
+    """A correct shader with ~18 KB of commented-out code was refused as one long statement."""
+    old = "  // float old = 1.0 + 2.0 + 3.0; commented out code, kept for later\n" * 350
+    text = "#version 410 core\nout vec4 fc;\n/*\n" + old + "*/\nvoid main(){ fc = vec4(1.0); }\n"
+    assert len(text) > intake.MAX_STATEMENT
+    intake.decode(text.encode())
+    spaced = "#version 410 core\nout vec4 fc;\nvoid main(){ fc = vec4(1.0" + " " * 20000 + "); }\n"
+    intake.decode(spaced.encode())
+    chain = "#version 410 core\nfloat f(float x) { return " + "x+" * 10000 + "x; }\n"
+    longest = len("#version410corefloatf(floatx){return") + 20001
+    with pytest.raises(intake.Rejected, match=f"one statement is {longest:,} characters long"):
+        intake.decode(chain.encode())
+
+
+def test_function_like_macro_bomb_refused_at_its_definition():
+    nested = "".join(f"#define D{k}(x) D{k-1}(D{k-1}(x))\n" for k in range(2, 7))
+    bomb = "#version 410 core\n#define D1(x) x x\n" + nested + "float f(float x) { return D6(D6(x)); }\n"
+    with pytest.raises(intake.Rejected) as why:
+        intake.decode(bomb.encode())
+    assert str(why.value) == "macro 'D6' repeats its argument 4,294,967,296 times; the grader accepts at most 100,000 tokens per macro"
+    # applied, not defined, too big: D4 repeats its argument 256 times, D4(D4(D4(x))) 16.7 million
+    # times, beside the function's ten other tokens
+    applied = "#version 410 core\n#define D1(x) x x\n" + "".join(nested.splitlines(True)[:3]) + "float f(float x) { return D4(D4(D4(x))); }\n"
+    with pytest.raises(intake.Rejected, match="the shader's macros expand to about 16,777,226 tokens"):
+        intake.decode(applied.encode())
+    fine = "#version 410 core\n#define SQ(x) ((x) * (x))\n#define QUAD(x) SQ(SQ(x))\nvoid main(){ float a = QUAD(QUAD(2.0)); }\n"
+    intake.decode(fine.encode())
+
+
+@pytest.mark.parametrize("decl,elements,line", [
+    ("float big[100000000];", 100_000_000, 3), ("const int N = 1000;\nvec4 grid[N][N];", 1_000_000, 4),
+    ("#define SIZE (0x100 * 64)\nfloat a[SIZE];", 16_384, 4), ("float[5000] b;", 5_000, 3),
+])
+def test_absurd_arrays_refused(decl, elements, line):
+    text = f"#version 410 core\nout vec4 fc;\n{decl}\nvoid main(){{ fc = vec4(1.0); }}\n"
+    with pytest.raises(intake.Rejected) as why:
+        intake.decode(text.encode())
+    assert str(why.value) == f"line {line}: an array of {elements:,} elements; the grader accepts at most 4,096"
+
+
+def test_sound_arrays_and_unknown_sizes_pass():
+    text = ("#version 410 core\nout vec4 fc;\nconst int K = 16;\nuniform float w[K];\nvec2 o[4 * K];\n"
+            "void main(){ float a[3]; int i = int(w[0]); fc = vec4(o[i * 1000000].x); }\n")
+    intake.decode(text.encode())
+
+
+def test_line_directives_do_not_move_the_reported_line():
+    src = intake.decode(b"#version 410 core\n#line 1000\nvoid main(){}\n")
+    assert src.compile_text == "#version 410 core\n\nvoid main(){}\n"
+    assert src.notes == ["ignored 1 #line directive(s), so messages name the lines of your file"]
+
+
+def test_preprocessor_errors_are_on_the_students_line():
+    log = "0:26(1): preprocessor error: #error students wrote this\n"
+    assert [(d.line, d.severity, d.message) for d in intake.parse_log(log, 3)] == [(29, "error", "#error students wrote this")]
+
+
+def test_a_syntax_error_past_the_last_line_does_not_crash_the_mapping():
+    text = "#version 410 core\nvoid main(){\n  float a = 1.0\n"
+    log = "0:1004(3): error: syntax error, unexpected BASIC_TYPE_TOK, expecting ',' or ';'\n"
+    d = intake.parse_log(log, 0, text)[0]
+    assert d.line == 3 and "missing ';'" in d.message

@@ -13,9 +13,9 @@ import signal
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
+from grader.bench import BUSY_PROCESSES, saturated
 from grader.result import Status
 from grader.sandbox import PoolConfig, WorkerPool
 
@@ -27,23 +27,6 @@ SLOW_CORRECT = variant("  fc = texture(color, tc)",
                        "  fc = (1.0 + 1e-6 * x) * texture(color, tc)")
 ENDLESS = variant("  fc = texture(color, tc)",
                   "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
-HOGS = 6
-
-
-@contextmanager
-def saturated(n: int = HOGS):
-    """``n`` CPU-bound processes at normal priority for the duration of the block."""
-    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
-    try:
-        time.sleep(0.5)  # let the scheduler see them as long-running
-        yield
-    finally:
-        for h in hogs:
-            h.kill()
-        for h in hogs:
-            h.wait()
-
-
 def _grade_cli(path: Path, timeout: float) -> dict:
     proc = subprocess.run([sys.executable, "-m", "grader.cli", "grade", str(path), "--json", "--timeout", str(timeout)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -58,7 +41,7 @@ def test_a_correct_slow_shader_keeps_its_grade_on_a_saturated_machine(tmp_path):
     path.write_bytes(SLOW_CORRECT)
     idle = _grade_cli(path, timeout=4)
     assert idle["status"] == "graded" and idle["score"] == 100, idle["message"]
-    with saturated():
+    with saturated(BUSY_PROCESSES):
         t = time.perf_counter()
         busy = _grade_cli(path, timeout=4)
         busy_wall = time.perf_counter() - t
@@ -68,7 +51,7 @@ def test_a_correct_slow_shader_keeps_its_grade_on_a_saturated_machine(tmp_path):
 
 def test_an_endless_loop_still_times_out_within_the_backstop_on_a_saturated_machine():
     config = PoolConfig(workers=1, timeout_s=2.0)
-    with WorkerPool(config) as pool, saturated():
+    with WorkerPool(config) as pool, saturated(BUSY_PROCESSES):
         t = time.perf_counter()
         r = pool.grade(ENDLESS).result
         wall = time.perf_counter() - t
