@@ -6,7 +6,7 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libglvnd0 \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY grader ./grader
 COPY reference_shaders ./reference_shaders
 RUN pip install --no-cache-dir ".[distributed]" && useradd --create-home grader && mkdir -p /data /cache && chown grader /data /cache

@@ -4,9 +4,15 @@ VENV := .venv
 BIN := $(VENV)/bin
 ASSETS ?= $(wildcard ../shared/ggsample09)
 
-.PHONY: run test bench calibrate clean
+.PHONY: run test bench calibrate clean system-deps runtime-deps
 
-$(BIN)/grader: pyproject.toml
+# Debian packages (Mesa EGL; Chromium, Redis and docker-compose for the tests), installed when missing.
+system-deps:
+	@scripts/system-deps.sh
+runtime-deps:
+	@scripts/system-deps.sh runtime
+
+$(BIN)/grader: pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test]'
@@ -14,10 +20,10 @@ $(BIN)/grader: pyproject.toml
 
 # The grading service on the embedded default: SQLite in submissions/, local warm pool,
 # built-in textures unless GRADER_ASSETS names the course's, and a demo roster (tokens printed).
-run: $(BIN)/grader
+run: runtime-deps $(BIN)/grader
 	$(BIN)/grader serve --demo
 
-test: $(BIN)/grader
+test: system-deps $(BIN)/grader
 	GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 
 bench: $(BIN)/grader

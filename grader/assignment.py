@@ -201,17 +201,34 @@ class Assignment:
         return digest.hexdigest()
 
 
+def shaders_roots() -> list[Path]:
+    """Folders holding one sub-folder per assignment, searched in order (the first folder that
+    has a name wins): each folder of ``GRADER_ASSIGNMENTS`` (``os.pathsep``-separated), which add
+    assignments or override installed ones of the same name, then the installed set: the wheel
+    ships ``reference_shaders/`` inside the package (see setup.py); a checkout has it beside
+    the package."""
+    roots = [Path(p) for p in os.environ.get("GRADER_ASSIGNMENTS", "").split(os.pathsep) if p]
+    here = Path(__file__).resolve().parent
+    installed = next((c for c in (here / "reference_shaders", here.parent / "reference_shaders") if c.is_dir()), None)
+    return roots + ([installed] if installed is not None else [])
+
+
 def shaders_root() -> Path:
-    """Folder holding one sub-folder per assignment (env ``GRADER_ASSIGNMENTS`` overrides)."""
-    env = os.environ.get("GRADER_ASSIGNMENTS")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parent.parent / "reference_shaders"
+    """Where a new assignment is made: the first of :func:`shaders_roots`."""
+    roots = shaders_roots()
+    return roots[0] if roots else Path(__file__).resolve().parent.parent / "reference_shaders"
+
+
+def _folder(name: str) -> Path | None:
+    for root in shaders_roots():
+        if (root / name / "assignment.toml").is_file():
+            return root / name
+    return None
 
 
 def available() -> list[str]:
-    root = shaders_root()
-    return sorted(p.name for p in root.iterdir() if (p / "assignment.toml").is_file()) if root.is_dir() else []
+    names = {p.name for root in shaders_roots() if root.is_dir() for p in root.iterdir() if (p / "assignment.toml").is_file()}
+    return sorted(names)
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -222,14 +239,14 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def load(name_or_folder: str | Path, overrides: dict | None = None) -> Assignment:
-    """Load an assignment by name (under :func:`shaders_root`) or from a folder path.
+    """Load an assignment by name (under :func:`shaders_roots`) or from a folder path.
 
     ``overrides`` is merged into the spec's TOML data before validation (lists, such as
     ``cases``, are replaced whole): how sweeps and stress runs vary one thing at a time.
     """
     folder = Path(name_or_folder)
     if not (folder / "assignment.toml").is_file():
-        folder = shaders_root() / str(name_or_folder)
+        folder = _folder(str(name_or_folder)) or Path(str(name_or_folder))
     spec_file = folder / "assignment.toml"
     if not spec_file.is_file():
         known = ", ".join(available()) or "none"

@@ -48,7 +48,7 @@ def test_deliberate_breakage_fails_with_a_diff_image(copy, tmp_path, breakage):
         text = spec.read_text()
         spec.write_text(text.replace('wrap = "clamp_to_edge"', 'wrap = "clamp_to_edge"\nrows = "flipped"', 1))
     out = tmp_path / "failures"
-    proc = grader("refs", "check", "--out", out, env={"GRADER_ASSIGNMENTS": str(copy)})
+    proc = grader("refs", "check", "-a", "ggsample09", "--out", out, env={"GRADER_ASSIGNMENTS": str(copy)})
     assert proc.returncode == 1, proc.stdout
     assert "drifted" in proc.stderr and "FAIL" in proc.stdout and "LSB" in proc.stdout
     diffs = sorted(p.name for p in (out / "ggsample09").glob("*-diff.png"))
