@@ -8,7 +8,6 @@ interrupted run leaves a consistent partial output that ``--resume`` continues.
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
 import os
@@ -20,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import assignment as assignment_mod
-from . import intake
+from . import csvsafe, intake
 from .lms import gradescope, moodle
 from .result import Result, Status
 from .sandbox import PoolConfig, WorkerPool
@@ -145,7 +144,7 @@ def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: P
     try:
         ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), thumbnail=160)
         summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")
-        for sha, outcome in pool.grade_many(todo.items(), thumbnail=160):
+        def record(sha: str, outcome) -> int:
             thumb = outcome.images.get("_thumbnail", {}).get("student")
             for row in by_sha[sha]:  # byte-identical files share one grading: the grader is deterministic
                 row.result = outcome.result.model_copy(update={"notes": outcome.result.notes + row.entry.notes})
@@ -153,7 +152,18 @@ def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: P
                 _atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
                 if thumb:
                     _atomic_write(out / "thumbs" / f"{row.key}.jpg", thumb)
-                done += 1
+            return len(by_sha[sha])
+
+        later = []  # no verdict (the machine starved a worker): graded again once the rest is done
+        for sha, outcome in pool.grade_many(todo.items(), thumbnail=160):
+            if outcome.abandoned:
+                later.append(sha)
+                continue
+            done += record(sha, outcome)
+            if progress:
+                progress(done, len(rows))
+        for sha in later:
+            done += record(sha, pool.grade(todo[sha], thumbnail=160))
             if progress:
                 progress(done, len(rows))
     except KeyboardInterrupt:
@@ -198,8 +208,9 @@ def write_outputs(summary: Summary, a: assignment_mod.Assignment, out: Path, wor
                     *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
                     *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
                     feedback(r, row.entry), row.entry.chosen or "", r.source_sha256])
-    with (out / "grades.csv.tmp").open("w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerows(buf)
+    # utf-8-sig: a BOM so that Excel reads UTF-8; csvsafe: names and feedback never run as formulas
+    with (out / "grades.csv.tmp").open("w", newline="", encoding="utf-8-sig") as fh:
+        csvsafe.writer(fh).writerows(buf)
     os.replace(out / "grades.csv.tmp", out / "grades.csv")
     if worksheet is not None:
         ws = moodle.read_worksheet(worksheet)

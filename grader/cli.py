@@ -23,7 +23,7 @@ err = Console(stderr=True) if sys.stderr.isatty() else Console(stderr=True, widt
 
 AssignmentOpt = Annotated[str, typer.Option("--assignment", "-a", help="assignment name or folder")]
 AssetsOpt = Annotated[Optional[str], typer.Option("--assets", help="course assets folder (default: $GRADER_ASSETS, else built-in)")]
-TimeoutOpt = Annotated[float, typer.Option("--timeout", help="wall-clock limit per submission, seconds")]
+TimeoutOpt = Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")]
 
 
 def _pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = 10.0) -> WorkerPool:
@@ -55,6 +55,9 @@ def grade(file: Path, assignment: AssignmentOpt = "ggsample09", assets: AssetsOp
     with _pool(assignment, assets, timeout=timeout) as pool:
         outcome = pool.grade(data, images=images is not None, flip=flip or images is not None)
     result = outcome.result
+    if outcome.abandoned:  # no verdict: the machine did not run the worker enough to reach its budget
+        err.print(f"[red]no verdict:[/red] {result.message}")
+        raise typer.Exit(3)
     if images is not None:
         images.mkdir(parents=True, exist_ok=True)
         for case, pngs in outcome.images.items():
@@ -190,7 +193,7 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
          worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill")] = None,
          resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded with the same content")] = False,
          gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = False,
-         timeout: Annotated[float, typer.Option("--timeout", help="wall-clock limit per submission, seconds")] = 5.0,
+         timeout: Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")] = 5.0,
          broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = None) -> None:
     """Grade a whole class into grades.csv, per-student JSON, report.html (and a filled worksheet)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -303,7 +306,7 @@ def bench(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
 
     n = dict(n_latency=20, n_throughput=40, n_cold=2) if quick else {}
     out = bench_mod.run(assignment, assets, echo=console.print, **n)
-    if out["mix_wrong"]:
+    if out["mix_wrong"] or out["busy_mix_wrong"]:
         raise typer.Exit(1)
 
 
@@ -322,8 +325,14 @@ def _store(data: Path | None):
 
 
 @roster_app.command("import")
-def roster_import(csv_file: Path, data: DataOpt = None) -> None:
-    """Create or update students from a CSV (student_id, name, email); print student_id<TAB>token."""
+def roster_import(csv_file: Path, data: DataOpt = None,
+                  rotate: Annotated[bool, typer.Option("--rotate", help="new tokens for every row (the old ones stop working)")] = False) -> None:
+    """Create or update students from a CSV (student_id, name, email).
+
+    Prints student_id<TAB>token for the students who get a token: new ones (no token yet), or
+    every row with --rotate. Everyone else keeps the token they have, so a late student can be
+    added to the file without locking the class out. Empty name or email cells keep the stored
+    value. One student's token: `grader token create --student ID --rotate`."""
     import csv as csv_mod
 
     store = _store(data)
@@ -332,31 +341,65 @@ def roster_import(csv_file: Path, data: DataOpt = None) -> None:
     if not rows or "student_id" not in rows[0]:
         err.print("[red]error:[/red] the roster needs a header row with student_id, name, email")
         raise typer.Exit(2)
+    issued = kept = 0
     for row in rows:
         sid = (row.get("student_id") or "").strip()
         if not sid:
             continue
         user = store.upsert_user(sid, (row.get("name") or "").strip(), (row.get("email") or "").strip())
-        print(f"{sid}\t{store.issue_token(user)}")
+        if rotate or not store.has_token(user):
+            print(f"{sid}\t{store.issue_token(user)}")
+            issued += 1
+        else:
+            kept += 1
+    print(f"{issued} token(s) issued, {kept} student(s) kept their token"
+          + ("" if rotate or not kept else " (--rotate replaces them)"), file=sys.stderr)
 
 
 @token_app.command("create")
 def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="an instructor token")] = False,
-                 student: Annotated[Optional[str], typer.Option("--student", help="a new token for this student id")] = None,
-                 name: Annotated[str, typer.Option("--name")] = "", data: DataOpt = None) -> None:
-    """Issue a token; the token alone is printed on the last line."""
+                 student: Annotated[Optional[str], typer.Option("--student", help="a token for this student id")] = None,
+                 name: Annotated[str, typer.Option("--name", help="set the name (default: keep the stored one)")] = "",
+                 rotate: Annotated[bool, typer.Option("--rotate", help="replace the user's token (the old one and its page sessions stop working)")] = False,
+                 data: DataOpt = None) -> None:
+    """Issue a token; the token alone is printed on the last line. A user who already has one
+    needs --rotate: issuing a token revokes the previous one."""
     import secrets
 
     store = _store(data)
-    if instructor:
-        user = store.upsert_user(student or f"instructor-{secrets.token_hex(3)}", name or "Instructor", role="instructor")
-    elif student:
-        user = store.upsert_user(student, name)
-    else:
+    if not instructor and not student:
         err.print("[red]error:[/red] say --instructor or --student ID")
         raise typer.Exit(2)
+    existing = store.user(student) if student else None
+    if existing is not None and store.has_token(existing) and not rotate:  # refused before anything changes
+        err.print(f"[red]error:[/red] {existing.student_id} already has a token; --rotate replaces it (the old one stops working)")
+        raise typer.Exit(2)
+    if instructor:
+        user = store.upsert_user(student or f"instructor-{secrets.token_hex(3)}",
+                                 name or ("" if existing else "Instructor"), role="instructor")
+    else:
+        user = store.upsert_user(student, name)  # type: ignore[arg-type]
     print(f"token for {user.student_id} ({user.role}):", file=sys.stderr)
     print(store.issue_token(user))
+
+
+@app.command()
+def worker(concurrency: Annotated[int, typer.Option("--concurrency", "-c", help="grading processes on this machine")] = 2,
+           loglevel: Annotated[str, typer.Option("--loglevel")] = "INFO",
+           assets: AssetsOpt = None) -> None:
+    """Run a Celery grading worker (broker: $GRADER_BROKER_URL); each process keeps a warm sandbox."""
+    import os
+
+    if assets is not None:
+        os.environ["GRADER_ASSETS"] = assets
+    try:
+        resolve(os.environ.get("GRADER_ASSETS") or None)
+    except AssetError as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    from .distributed import app as celery_app
+
+    celery_app.worker_main(["worker", "--concurrency", str(concurrency), "--loglevel", loglevel])
 
 
 @app.command()
@@ -370,6 +413,7 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
     import uvicorn
 
     from .api.app import create_app
+    from .api.server import uvicorn_options
     from .api.settings import Settings
 
     if data is not None:
@@ -393,7 +437,8 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
         store.close()
     console.print(f"grading service on [bold]http://{host}:{port}/[/bold] (API docs at /docs; data in {settings.data_dir}; "
                   f"{resolve(settings.assets).kind} assets)")
-    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
+    # a request head must arrive within GRADER_HEADER_TIMEOUT s; idle keep-alive ends after 5 s
+    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning", **uvicorn_options(settings))
 
 
 assignment_app = typer.Typer(help="Installed assignments and new ones.", no_args_is_help=True)

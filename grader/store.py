@@ -2,7 +2,7 @@
 
 Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``)::
 
-    grader.db                 accounts (token hashes only), submissions, results, timings
+    grader.db                 accounts (token and session hashes only), submissions, results, timings
     sources/ab/abcdef...      every submitted source, named by its SHA-256
     pictures/ab/abcdef....jpg  every picture once, named by its SHA-256 (.png for difference maps)
     images/<id>/<case>-<kind>.jpg   a submission's pictures of visible cases: hard links into
@@ -16,7 +16,10 @@ again at the next start.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
+import math
 import os
 import secrets
 import sqlite3
@@ -41,6 +44,12 @@ CREATE TABLE IF NOT EXISTS tokens (
     user_id INTEGER NOT NULL REFERENCES users(id),
     created_at REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS sessions (
+    session_hash TEXT PRIMARY KEY,
+    user_id INTEGER NOT NULL REFERENCES users(id),
+    created_at REAL NOT NULL,
+    expires_at REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS submissions (
     id TEXT PRIMARY KEY,
     user_id INTEGER NOT NULL REFERENCES users(id),
@@ -56,7 +65,8 @@ CREATE TABLE IF NOT EXISTS submissions (
     started_at REAL,
     finished_at REAL,
     grade_s REAL,
-    attempts INTEGER NOT NULL DEFAULT 0
+    attempts INTEGER NOT NULL DEFAULT 0,
+    detail TEXT  -- why an unfinished submission waits (the result could not be stored): shown to the student
 );
 CREATE INDEX IF NOT EXISTS submissions_by_user ON submissions (user_id, assignment, created_at);
 CREATE INDEX IF NOT EXISTS submissions_by_state ON submissions (state, created_at);
@@ -103,23 +113,30 @@ class Submission:
     attempts: int
     student_id: str = ""
     name: str = ""
+    detail: str | None = None  # why it is still unfinished, e.g. the result could not be stored
 
 
-def _write_once(path: Path, data: bytes, *, durable: bool) -> None:
+def _write_once(path: Path, data: bytes, *, durable: bool) -> bool:
     """Write a content-addressed file unless it is already there: through a temporary name and
-    an atomic rename, fsynced (file and folder) when ``durable``."""
+    an atomic rename, fsynced (file and folder) when ``durable``. True if this call wrote it.
+    A failed write (a full disk) leaves no temporary file behind."""
     if path.is_file() and path.stat().st_size == len(data):
-        return
+        return False
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        if durable:
-            fh.flush()
-            os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     if durable:
         _fsync_dir(path.parent)
+    return True
 
 
 def _fsync_dir(path: Path) -> None:
@@ -145,6 +162,11 @@ class Store:
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.executescript(_SCHEMA)
+        if "detail" not in {r["name"] for r in self._db.execute("PRAGMA table_info(submissions)")}:
+            self._db.execute("ALTER TABLE submissions ADD COLUMN detail TEXT")  # a data directory from before
+        # sid -> detail for submissions whose note the disk would not take (a full disk refuses even
+        # a small UPDATE): they read as queued with that detail until a write succeeds
+        self._notes: dict[str, str] = {}
 
     def close(self) -> None:
         with self._lock:
@@ -158,7 +180,8 @@ class Store:
                 self._db.execute("COMMIT")
                 return cur
             except BaseException:
-                self._db.execute("ROLLBACK")
+                if self._db.in_transaction:  # SQLite has rolled back itself on a full disk
+                    self._db.execute("ROLLBACK")
                 raise
 
     def _query(self, sql: str, args: tuple = ()) -> list[sqlite3.Row]:
@@ -168,20 +191,34 @@ class Store:
     # --- accounts ----------------------------------------------------------------------------
 
     def upsert_user(self, student_id: str, name: str = "", email: str = "", role: str = "student") -> User:
+        """Create the user, or update an existing one. An empty ``name`` or ``email`` keeps what is
+        stored: issuing a token or importing a roster without those columns must not wipe them."""
         with self._lock:
             self._tx("INSERT INTO users (student_id, name, email, role, created_at) VALUES (?, ?, ?, ?, ?) "
-                     "ON CONFLICT(student_id) DO UPDATE SET name=excluded.name, email=excluded.email, role=excluded.role",
+                     "ON CONFLICT(student_id) DO UPDATE SET "
+                     "name=CASE WHEN excluded.name != '' THEN excluded.name ELSE users.name END, "
+                     "email=CASE WHEN excluded.email != '' THEN excluded.email ELSE users.email END, "
+                     "role=excluded.role",
                      (student_id, name, email, role, time.time()))
             row = self._query("SELECT * FROM users WHERE student_id = ?", (student_id,))[0]
         return User(row["id"], row["student_id"], row["name"], row["email"], row["role"])
 
+    def user(self, student_id: str) -> User | None:
+        rows = self._query("SELECT * FROM users WHERE student_id = ?", (student_id,))
+        return User(*(rows[0][k] for k in ("id", "student_id", "name", "email", "role"))) if rows else None
+
+    def has_token(self, user: User) -> bool:
+        return bool(self._query("SELECT 1 FROM tokens WHERE user_id = ? LIMIT 1", (user.id,)))
+
     def issue_token(self, user: User) -> str:
-        """A new token for ``user`` (earlier ones are revoked); only its hash is stored."""
+        """A new token for ``user``; only its hash is stored. This is rotation: the user's earlier
+        tokens, and every page session opened with them, stop working."""
         token = secrets.token_urlsafe(24)
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
                 self._db.execute("DELETE FROM tokens WHERE user_id = ?", (user.id,))
+                self._db.execute("DELETE FROM sessions WHERE user_id = ?", (user.id,))
                 self._db.execute("INSERT INTO tokens (token_hash, user_id, created_at) VALUES (?, ?, ?)",
                                  (hash_token(token), user.id, time.time()))
                 self._db.execute("COMMIT")
@@ -189,6 +226,36 @@ class Store:
                 self._db.execute("ROLLBACK")
                 raise
         return token
+
+    # --- page sessions: the cookie holds a random session id, never the token ------------------
+
+    def create_session(self, user: User, ttl_s: float) -> str:
+        """A new session id for ``user`` (only its hash is stored), valid for ``ttl_s`` seconds."""
+        session = secrets.token_urlsafe(32)
+        now = time.time()
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                self._db.execute("DELETE FROM sessions WHERE expires_at <= ?", (now,))
+                self._db.execute("INSERT INTO sessions (session_hash, user_id, created_at, expires_at) VALUES (?, ?, ?, ?)",
+                                 (hash_token(session), user.id, now, now + ttl_s))
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+        return session
+
+    def user_for_session(self, session: str) -> User | None:
+        rows = self._query("SELECT u.* FROM sessions x JOIN users u ON u.id = x.user_id "
+                           "WHERE x.session_hash = ? AND x.expires_at > ?", (hash_token(session), time.time()))
+        if not rows:
+            return None
+        r = rows[0]
+        return User(r["id"], r["student_id"], r["name"], r["email"], r["role"])
+
+    def delete_session(self, session: str) -> None:
+        """Log out: the session is revoked on the server, so a copy of the cookie is worthless."""
+        self._tx("DELETE FROM sessions WHERE session_hash = ?", (hash_token(session),))
 
     def user_for_token(self, token: str) -> User | None:
         rows = self._query("SELECT u.* FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.token_hash = ?",
@@ -213,65 +280,211 @@ class Store:
         _write_once(self.source_path(sha), data, durable=True)
         return sha
 
-    def _link_picture(self, picture: bytes, ext: str, target: Path) -> None:
+    def _link_picture(self, picture: bytes, ext: str, target: Path) -> Path | None:
         """Store ``picture`` once under its hash and hard-link it at ``target`` (a copy where
-        the file system has no hard links). Pictures can be made again, so no fsync."""
+        the file system has no hard links). Pictures can be made again, so no fsync.
+
+        Whatever ``target`` held before is replaced, atomically (a link or copy at a temporary
+        name, then a rename): a regrade after the assets changed shows its own pictures. Returns
+        the stored picture's path when this call created it (so that a failed result can take
+        it away again), else None."""
         sha = hashlib.sha256(picture).hexdigest()
         blob = self.root / "pictures" / sha[:2] / f"{sha}.{ext}"
-        _write_once(blob, picture, durable=False)
-        if target.exists():  # a redelivered grading: same pictures, already in place
-            return
+        created = _write_once(blob, picture, durable=False)
         try:
-            os.link(blob, target)
-        except FileExistsError:
-            pass
+            if os.path.samefile(blob, target):  # a redelivered grading: the same picture, in place
+                return blob if created else None
         except OSError:
-            target.write_bytes(picture)
+            pass  # no picture there yet
+        tmp = target.with_name(f"{target.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            try:
+                os.link(blob, tmp)
+            except OSError as exc:
+                if is_disk_full(exc):
+                    raise
+                tmp.write_bytes(picture)  # no hard links on this file system
+            os.replace(tmp, target)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        return blob if created else None
 
     def read_source(self, sha256: str) -> bytes:
         return self.source_path(sha256).read_bytes()
 
     # --- submissions -------------------------------------------------------------------------
 
-    def create_submission(self, user: User, assignment: str, data: bytes, filename: str = "") -> Submission:
-        """Durably accept a submission: source fsynced, row committed, state ``queued``."""
-        sha = self.put_source(data)
+    def create_submission(self, user: User, assignment: str, data: bytes, filename: str = "", *,
+                          limit: int = 0, total_limit: int = 0, window_s: float = 3600.0) -> Submission:
+        """Durably accept a submission: source fsynced, row committed, state ``queued``.
+
+        ``limit`` (per assignment) and ``total_limit`` (across assignments) cap the user's
+        submissions in the last ``window_s`` seconds; 0 means no cap (instructors). The count and
+        the INSERT are one ``BEGIN IMMEDIATE`` transaction, so concurrent uploads cannot all pass
+        a count taken before any of them was stored: over a cap raises :class:`RateLimited`."""
         sid = secrets.token_urlsafe(16)
-        now = time.time()
-        self._tx("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
-                 "VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)", (sid, user.id, assignment, sha, filename[:200], len(data), now))
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                now = time.time()
+                self._check_limits(user, assignment, limit, total_limit, window_s, now)
+                sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
+                self._db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
+                                 "VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
+                                 (sid, user.id, assignment, sha, filename[:200], len(data), now))
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
         return self.get(sid)  # type: ignore[return-value]
+
+    def check_limits(self, user: User, assignment: str, *, limit: int = 0, total_limit: int = 0,
+                     window_s: float = 3600.0) -> None:
+        """Raise :class:`RateLimited` if a submission now would be over a cap. A plain read, for a
+        quick answer before an upload is read; the check that holds is create_submission's."""
+        with self._lock:
+            self._check_limits(user, assignment, limit, total_limit, window_s, time.time())
+
+    def _check_limits(self, user: User, assignment: str, limit: int, total_limit: int, window_s: float,
+                      now: float) -> None:
+        if limit <= 0 and total_limit <= 0:
+            return
+        rows = self._db.execute("SELECT assignment, created_at FROM submissions WHERE user_id = ? AND created_at >= ? "
+                                "ORDER BY created_at", (user.id, now - window_s)).fetchall()
+        mine = [r["created_at"] for r in rows if r["assignment"] == assignment]
+        every = [r["created_at"] for r in rows]
+        waits = []
+        if limit > 0 and len(mine) >= limit:
+            waits.append((retry_after(mine, limit, window_s, now), limit, "assignment",
+                          f"limit of {limit} submissions per hour reached"))
+        if total_limit > 0 and len(every) >= total_limit:
+            waits.append((retry_after(every, total_limit, window_s, now), total_limit, "total",
+                          f"limit of {total_limit} submissions per hour across all assignments reached"))
+        if waits:
+            wait, cap, scope, text = max(waits, key=lambda w: w[0])
+            seconds = max(math.ceil(wait), 1)
+            raise RateLimited(f"{text}; try again in {seconds} s", seconds, cap, scope)
 
     def get(self, sid: str) -> Submission | None:
         rows = self._query("SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id WHERE s.id = ?", (sid,))
-        return _submission(rows[0]) if rows else None
+        return self._row(rows[0]) if rows else None
 
-    def mark_running(self, sid: str) -> None:
-        self._tx("UPDATE submissions SET state='running', started_at=?, attempts=attempts+1 WHERE id=?", (time.time(), sid))
+    def _row(self, r: sqlite3.Row) -> Submission:
+        sub = _submission(r)
+        note = self._notes.get(sub.id)
+        if note is not None and sub.state != "done":  # the row could not be updated; this is the truth
+            sub.state, sub.detail = "queued", note
+        return sub
+
+    def mark_running(self, sid: str) -> int | None:
+        """Claim a queued submission for grading: the attempt number, or None when it is not
+        queued (finished, or another dispatcher has it). The UPDATE is conditional, so however
+        often an id was queued, one grading wins it."""
+        with self._lock:
+            # a held note means queued in truth, though the row may still say running
+            cond = "state != 'done'" if sid in self._notes else "state = 'queued'"
+            cur = self._tx(f"UPDATE submissions SET state='running', started_at=?, attempts=attempts+1 WHERE id=? AND {cond}",
+                           (time.time(), sid))
+            if cur.rowcount != 1:
+                return None
+            self._notes.pop(sid, None)
+            return self._query("SELECT attempts FROM submissions WHERE id = ?", (sid,))[0]["attempts"]
 
     def finish(self, sid: str, result_json: str, status: str, score: float, grade_s: float,
-               images: dict[str, dict[str, bytes]] | None = None) -> None:
-        """Store a result (images first, then the row: a row marked done always has its files)."""
-        if images:
-            folder = self.root / "images" / sid
-            folder.mkdir(exist_ok=True)
-            for case, pictures in images.items():
-                for kind, picture in pictures.items():
-                    ext = "png" if picture.startswith(b"\x89PNG") else "jpg"
-                    self._link_picture(picture, ext, folder / f"{_safe(case)}-{_safe(kind)}.{ext}")
-        # first result wins: a redelivered or duplicated grading never replaces or adds a result
-        self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, grade_s=? "
-                 "WHERE id=? AND state != 'done'", (status, score, result_json, time.time(), grade_s, sid))
+               images: dict[str, dict[str, bytes]] | None = None, *, attempt: int | None = None) -> bool:
+        """Store a result (images first, then the row: a row marked done always has its files).
+        True if it was stored.
 
-    def requeue(self, sid: str) -> None:
-        self._tx("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "
-                 "started_at=NULL, finished_at=NULL WHERE id=?", (sid,))
+        First result wins: a redelivered or duplicated grading never replaces or adds a result
+        (nor pictures). With ``attempt`` (mark_running's number), only that grading's result
+        counts, and only while it is still running: a grading overtaken by a regrade is dropped.
+        A regrade's pictures are its own: they replace the earlier ones, and pictures of cases
+        the new result does not have are removed. If storing fails (a full disk), the pictures
+        this call wrote are removed again and the error is raised; the row is not touched."""
+        cond, args = ("state = 'running' AND attempts = ?", (attempt,)) if attempt is not None else ("state != 'done'", ())
+        folder = self.root / "images" / sid
+        with self._lock:  # pictures and row together: no requeue or second grading in between
+            if not self._query(f"SELECT 1 FROM submissions WHERE id = ? AND {cond}", (sid, *args)):
+                return False
+            placed: list[Path] = []  # pictures linked at folder/ by this call
+            created: list[Path] = []  # stored pictures this call created
+            try:
+                for case, pictures in (images or {}).items():
+                    folder.mkdir(exist_ok=True)
+                    for kind, picture in pictures.items():
+                        ext = "png" if picture.startswith(b"\x89PNG") else "jpg"
+                        target = folder / f"{_safe(case)}-{_safe(kind)}.{ext}"
+                        blob = self._link_picture(picture, ext, target)
+                        placed.append(target)
+                        if blob is not None:
+                            created.append(blob)
+                if folder.is_dir():
+                    keep = {t.name for t in placed}
+                    for old in folder.iterdir():
+                        if old.name not in keep:  # a case (or picture) the new result does not have
+                            old.unlink(missing_ok=True)
+                cur = self._tx("UPDATE submissions SET state='done', status=?, score=?, result_json=?, finished_at=?, "
+                               f"grade_s=?, detail=NULL WHERE id=? AND {cond}",
+                               (status, score, result_json, time.time(), grade_s, sid, *args))
+            except BaseException:
+                for t in placed:
+                    t.unlink(missing_ok=True)
+                for blob in created:
+                    with contextlib.suppress(OSError):
+                        if blob.stat().st_nlink == 1:  # no other submission shows it
+                            blob.unlink()
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if empty
+                raise
+            self._notes.pop(sid, None)
+            return cur.rowcount == 1
+
+    def requeue(self, sid: str) -> bool:
+        """Queue a finished submission for grading again (True); one still queued or being graded
+        is left as it is (False): it is graded once, as it would be anew."""
+        cur = self._tx("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "
+                       "started_at=NULL, finished_at=NULL, detail=NULL WHERE id=? AND state='done'", (sid,))
+        return cur.rowcount == 1
+
+    def set_retrying(self, sid: str, detail: str) -> None:
+        """Put an unfinished submission back in the queue with ``detail`` (why it waits) for the
+        student to read. Never raises: if the disk refuses even this, it is held in memory."""
+        with self._lock:
+            try:
+                self._tx("UPDATE submissions SET state='queued', detail=? WHERE id=? AND state != 'done'", (detail, sid))
+                self._notes.pop(sid, None)
+            except sqlite3.Error:
+                self._notes[sid] = detail
+
+    def recover(self) -> int:
+        """At start-up, before any grading: rows a stopped run left ``running`` are queued again."""
+        return self._tx("UPDATE submissions SET state='queued' WHERE state='running'").rowcount
+
+    def disk_problem(self, min_free_bytes: int) -> str:
+        """Why the data directory cannot take results now ("" when it can): it has less than
+        ``min_free_bytes`` free, or a small write fails."""
+        probe = self.root / f".probe-{os.getpid()}-{threading.get_ident()}"
+        try:
+            st = os.statvfs(self.root)
+            with open(probe, "wb", buffering=0) as fh:
+                fh.write(b"\0" * 4096)
+        except OSError as exc:
+            return f"the data directory {self.root} cannot be written: {exc.strerror or exc}"
+        finally:
+            with contextlib.suppress(OSError):
+                probe.unlink()
+        free = st.f_bavail * st.f_frsize
+        if free < min_free_bytes:
+            return (f"the data directory {self.root} has {free / 2**20:.1f} MiB free, "
+                    f"less than the {min_free_bytes / 2**20:g} MiB required (GRADER_MIN_FREE_MB)")
+        return ""
 
     def unfinished(self) -> list[Submission]:
         """Submissions a previous run accepted but did not finish, oldest first."""
         rows = self._query("SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id "
                            "WHERE s.state != 'done' ORDER BY s.created_at")
-        return [_submission(r) for r in rows]
+        return [self._row(r) for r in rows]
 
     def for_user(self, user: User, assignment: str | None = None, limit: int = 100) -> list[Submission]:
         sql = "SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id WHERE s.user_id = ?"
@@ -279,30 +492,74 @@ class Store:
         if assignment:
             sql += " AND s.assignment = ?"
             args += (assignment,)
-        return [_submission(r) for r in self._query(sql + " ORDER BY s.created_at DESC LIMIT ?", args + (limit,))]
+        return [self._row(r) for r in self._query(sql + " ORDER BY s.created_at DESC LIMIT ?", args + (limit,))]
 
     def for_assignment(self, assignment: str) -> list[Submission]:
         rows = self._query("SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id "
                            "WHERE s.assignment = ? ORDER BY s.created_at DESC", (assignment,))
-        return [_submission(r) for r in rows]
+        return [self._row(r) for r in rows]
 
     def latest_per_student(self, assignment: str) -> list[Submission]:
         rows = self._query(
             "SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id "
             "WHERE s.assignment = ? AND s.created_at = (SELECT MAX(created_at) FROM submissions s2 "
             "WHERE s2.user_id = s.user_id AND s2.assignment = s.assignment) ORDER BY u.student_id", (assignment,))
-        return [_submission(r) for r in rows]
+        return [self._row(r) for r in rows]
 
-    def recent_times(self, user: User, assignment: str, since: float) -> list[float]:
-        rows = self._query("SELECT created_at FROM submissions WHERE user_id = ? AND assignment = ? AND created_at >= ? "
-                           "ORDER BY created_at", (user.id, assignment, since))
-        return [r["created_at"] for r in rows]
+    def recent_times(self, user: User, assignment: str | None, since: float) -> list[float]:
+        """Creation times of the user's submissions since ``since``, oldest first (of one
+        assignment, or of all when ``assignment`` is None)."""
+        sql = "SELECT created_at FROM submissions WHERE user_id = ? AND created_at >= ?"
+        args: tuple = (user.id, since)
+        if assignment is not None:
+            sql, args = sql + " AND assignment = ?", args + (assignment,)
+        return [r["created_at"] for r in self._query(sql + " ORDER BY created_at", args)]
 
     def image_path(self, sid: str, case: str, kind: str) -> Path:
         """Where a picture is: ``.jpg`` for renders, ``.png`` for difference maps."""
         base = self.root / "images" / sid / f"{_safe(case)}-{_safe(kind)}"
         png = base.with_name(base.name + ".png")
         return png if png.is_file() else base.with_name(base.name + ".jpg")
+
+
+class RateLimited(Exception):
+    """A submission over the hourly cap; ``retry_after`` is whole seconds until one is allowed."""
+
+    def __init__(self, message: str, retry_after: int, limit: int, scope: str):
+        super().__init__(message)
+        self.message, self.retry_after, self.limit, self.scope = message, retry_after, limit, scope
+
+
+def retry_after(times: list[float], limit: int, window_s: float, now: float) -> float:
+    """Seconds until fewer than ``limit`` of ``times`` (oldest first) are inside the window."""
+    if limit <= 0 or len(times) < limit:
+        return 0.0
+    return max(times[len(times) - limit] + window_s - now, 0.0)
+
+
+DISK_FULL = "the grader's disk is full; your file was not accepted, try again later"
+
+
+class DiskFull(Exception):
+    """An upload refused because the data directory is full (HTTP 507)."""
+
+    def __init__(self, message: str = DISK_FULL):
+        super().__init__(message)
+        self.message = message
+
+
+def is_disk_full(exc: BaseException | None) -> bool:
+    """ENOSPC/EDQUOT from a file, or SQLite's "database or disk is full", here or in the
+    exception's cause or context (a failed ROLLBACK after SQLite rolled back by itself)."""
+    seen = 0
+    while exc is not None and seen < 8:
+        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        if isinstance(exc, sqlite3.Error) and getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL:
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
 
 
 def _safe(name: str) -> str:
@@ -314,4 +571,5 @@ def _submission(r: sqlite3.Row) -> Submission:
     return Submission(*(r[k] for k in ("id", "user_id", "assignment", "sha256", "filename", "size", "state", "status",
                                        "score", "result_json", "created_at", "started_at", "finished_at", "grade_s",
                                        "attempts")),
-                      student_id=r["student_id"] if "student_id" in keys else "", name=r["name"] if "name" in keys else "")
+                      student_id=r["student_id"] if "student_id" in keys else "", name=r["name"] if "name" in keys else "",
+                      detail=r["detail"] if "detail" in keys else None)

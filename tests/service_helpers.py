@@ -36,10 +36,16 @@ class Server:
         self.env.pop("GRADER_ASSETS", None)
         self.proc: subprocess.Popen | None = None
 
-    def start(self, ready_timeout: float = 90.0) -> "Server":
+    def spawn(self) -> "Server":
+        """Start the process without waiting for it (the start-up tests talk to it meanwhile)."""
         self.proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "serve", "--port", str(self.port),
                                       "--data", str(self.data)], cwd=ROOT, env=self.env,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        return self
+
+    def start(self, ready_timeout: float = 90.0) -> "Server":
+        self.spawn()
+        assert self.proc is not None
         deadline = time.time() + ready_timeout
         while time.time() < deadline:
             if self.proc.poll() is not None:

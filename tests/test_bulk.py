@@ -99,7 +99,7 @@ def graded(tmp_path_factory):
 
 def test_grades_csv_has_every_entry_with_the_right_verdict(graded):
     _, out, stdout = graded
-    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8"))}
+    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig"))}
     expected = {name.split("_")[1]: status for name, _, status in CLASS}
     assert {k: rows[k]["status"] for k in expected} == expected
     assert float(rows["101"]["score"]) == 100 and rows["101"]["full_name"] == "Alice Smith"
@@ -167,7 +167,7 @@ def test_unpacked_folder_forms(tmp_path, form):
         (folder / "ggsample09.frag").write_bytes(data)
     out = tmp_path / "out"
     run_bulk(src, "--out", out)
-    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8"))}
+    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig"))}
     assert float(rows["201"]["score"]) == 100 and float(rows["202"]["score"]) <= 5
 
 
@@ -178,7 +178,7 @@ def test_plain_folder_of_frag_files(tmp_path):
     (src / "bob.frag").write_bytes(b"")
     out = tmp_path / "out"
     run_bulk(src, "--out", out)
-    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8"))}
+    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig"))}
     assert rows["alice"]["status"] == "graded" and rows["bob"]["status"] == "rejected"
 
 
@@ -226,7 +226,7 @@ def test_ctrl_c_leaves_consistent_partial_output_and_resume_finishes(tmp_path):
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stdout + stderr
-    rows = list(csv.DictReader((out / "grades.csv").open(encoding="utf-8")))
+    rows = list(csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig")))
     assert len(rows) == 80
     done = [r for r in rows if r["status"] == "graded"]
     assert 5 <= len(done) < 80
@@ -235,7 +235,7 @@ def test_ctrl_c_leaves_consistent_partial_output_and_resume_finishes(tmp_path):
         assert json.loads(path.read_text())["status"] == "graded"  # every file written is whole
     assert "interrupted" in (out / "report.html").read_text()
     stdout = run_bulk(src, "--out", out, "--resume")
-    rows = list(csv.DictReader((out / "grades.csv").open(encoding="utf-8")))
+    rows = list(csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig")))
     assert all(r["status"] == "graded" and float(r["score"]) == 100 for r in rows)
     import re
 

@@ -154,7 +154,7 @@ def test_bulk_fans_out_to_celery(redis_url, tmp_path):
     finally:
         os.killpg(worker.pid, signal.SIGKILL)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    rows = {r["identifier"]: r for r in csv_mod.DictReader((tmp_path / "out" / "grades.csv").open(encoding="utf-8"))}
+    rows = {r["identifier"]: r for r in csv_mod.DictReader((tmp_path / "out" / "grades.csv").open(encoding="utf-8-sig"))}
     assert float(rows["alice"]["score"]) == 100 and rows["carl"]["status"] == "rejected"
     assert 10 < float(rows["bob"]["score"]) < 40
 

@@ -59,8 +59,8 @@ def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_pa
     assert all(w > 100 for w in widths), widths
     page.screenshot(path=str(tmp_path / "result.png"), full_page=True)
     cookies = page.context.cookies()
-    auth = next(c for c in cookies if c["name"] == "grader_token")
-    assert auth["httpOnly"] and auth["sameSite"] == "Strict"
+    auth = next(c for c in cookies if c["name"] == "grader_session")
+    assert auth["httpOnly"] and auth["sameSite"] == "Strict" and auth["value"] != token  # a session id, not the token
     # history shows it; the count went down
     page.goto(server.url + "/")
     assert "29 of 30 submissions left" in page.inner_text("#remaining")
@@ -98,7 +98,9 @@ def test_instructor_sees_class_table_and_csv(site, browser):
     assert "w1" in page.inner_text("#class")
     with page.expect_download() as dl:
         page.click("#csv")
-    text = open(dl.value.path(), encoding="utf-8").read()
+    raw = open(dl.value.path(), "rb").read()
+    assert raw.startswith(b"\xef\xbb\xbf")  # a BOM, so that Excel reads UTF-8
+    text = raw.decode("utf-8-sig")
     assert text.startswith("student_id,name,assignment,score") and "w1,Web Student" in text
     page.close()
 

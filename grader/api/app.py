@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
 
-from ..store import Store
+from ..store import DiskFull, Store
 from . import routes, web
 from .service import GradingService
 from .settings import Settings
@@ -30,6 +31,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="Shader grader", version="1", lifespan=lifespan,
                   description="Grades GLSL fragment shaders against reference renders. Authenticate with "
                               "`Authorization: Bearer TOKEN`.")
+
+    @app.exception_handler(DiskFull)
+    async def disk_full(request: Request, exc: DiskFull) -> JSONResponse:
+        """An upload the full data directory could not take: 507 Insufficient Storage, not a bare 500."""
+        return JSONResponse({"detail": exc.message}, status_code=507)
+
     app.include_router(routes.probes)
     app.include_router(routes.router)
     app.include_router(web.router)

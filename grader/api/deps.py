@@ -8,7 +8,7 @@ from ..store import Store, User
 from .service import GradingService
 from .settings import Settings
 
-COOKIE = "grader_token"
+COOKIE = "grader_session"  # a page session id (hashed in the sessions table), never the token itself
 
 
 def get_settings(request: Request) -> Settings:
@@ -24,15 +24,21 @@ def get_service(request: Request) -> GradingService:
 
 
 def _token(request: Request) -> str | None:
+    """The API's bearer token (Authorization: Bearer TOKEN)."""
     auth = request.headers.get("authorization", "")
     if auth.lower().startswith("bearer "):
         return auth[7:].strip() or None
-    return request.cookies.get(COOKIE)
+    return None
 
 
 def optional_user(request: Request, store: Store = Depends(get_store)) -> User | None:
+    """Who is asking: a bearer token (API clients), else the page's session cookie, which
+    logging out revokes on the server."""
     token = _token(request)
-    return store.user_for_token(token) if token else None
+    if token:
+        return store.user_for_token(token)
+    session = request.cookies.get(COOKIE)
+    return store.user_for_session(session) if session else None
 
 
 def current_user(user: User | None = Depends(optional_user)) -> User:

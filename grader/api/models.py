@@ -21,6 +21,8 @@ class SubmissionOut(BaseModel):
     score: float | None = None
     result: Result | None = Field(None, description="the `grader grade --json` object; hidden cases reduced to scores for students")
     images: dict[str, dict[str, str]] = Field(default_factory=dict, description="visible case -> {student, reference, diff} URL")
+    detail: str | None = Field(None, description="why an unfinished submission waits, e.g. the grader could not "
+                                                 "store the result and will retry; null otherwise")
 
 
 class SubmissionList(BaseModel):
@@ -28,9 +30,11 @@ class SubmissionList(BaseModel):
 
 
 class RateInfo(BaseModel):
-    limit: int
-    remaining: int
+    limit: int = Field(description="submissions per student, assignment and window")
+    remaining: int = Field(description="what the caller may still submit to this assignment now (both caps counted)")
     window_s: float
+    total_limit: int = Field(0, description="submissions per student across all assignments and window; 0: no such cap")
+    total_remaining: int | None = Field(None, description="left under the total cap; null when there is none")
 
 
 class Health(BaseModel):

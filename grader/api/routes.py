@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import io
 import math
 import time
@@ -12,9 +11,9 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response,
 from fastapi.responses import FileResponse, JSONResponse
 
 from .. import assignment as assignment_mod
-from .. import intake
+from .. import csvsafe, intake
 from ..result import Result
-from ..store import Store, Submission, User
+from ..store import RateLimited, Store, Submission, User, retry_after
 from .deps import current_user, get_service, get_settings, get_store, instructor
 from .models import Health, Problem, RateInfo, Ready, SubmissionList, SubmissionOut
 from .service import GradingService
@@ -39,12 +38,19 @@ async def read_capped(request: Request, cap: int) -> bytes:
     return b"".join(chunks)
 
 
-async def upload_bytes(request: Request, settings: Settings, field: str = "file") -> tuple[bytes, str]:
-    """The shader from a multipart field ``file`` (or ``source`` text) or a raw body."""
+async def upload_bytes(request: Request, settings: Settings, field: str = "file", page: bool = False) -> tuple[bytes, str]:
+    """The shader from a multipart field ``file`` (or ``source`` text) or a raw body.
+
+    The page (``page``) takes forms only: multipart, or urlencoded with the pasted ``source``
+    field (what a browser sends for a form without an enctype); any other body is 415. The API
+    reads an urlencoded body as the raw text, as before: `curl --data-binary @x.frag` labels its
+    body that way."""
     cap = settings.max_bytes
-    ctype = request.headers.get("content-type", "")
-    if ctype.startswith("multipart/form-data"):
-        request._body = await read_capped(request, cap + 16 * 1024)  # room for the multipart envelope
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    urlencoded = ctype == "application/x-www-form-urlencoded"
+    if ctype == "multipart/form-data" or (page and urlencoded):
+        # room for the multipart envelope; urlencoding writes a non-ASCII byte as three
+        request._body = await read_capped(request, (3 * cap if urlencoded else cap) + 16 * 1024)
         form = await request.form()
         upload = form.get(field)
         pasted = form.get("source")
@@ -52,8 +58,15 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
         name = (getattr(upload, "filename", "") or "") if data else ""
         if not data and isinstance(pasted, str) and pasted.strip():  # the page's paste box
             data, name = pasted.encode("utf-8"), "pasted.frag"
-        if not data and upload is None:
+        if not data and urlencoded and pasted is None:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
+                                "the form has no 'source' field: paste the shader, or upload the file as multipart/form-data")
+        if not data and upload is None and not urlencoded:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, f"multipart upload needs a '{field}' file field")
+    elif page:
+        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                            f"the page takes a form (multipart/form-data or application/x-www-form-urlencoded), "
+                            f"not {ctype or 'a body without a Content-Type'}; send raw shader text to the API instead")
     else:
         data, name = await read_capped(request, cap), ""
     if len(data) > cap:
@@ -66,22 +79,38 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
 
 
 def rate_info(store: Store, settings: Settings, user: User, assignment: str) -> tuple[RateInfo, float]:
-    """Remaining submissions in the window, and seconds until the next one is allowed."""
+    """Remaining submissions in the window (the lower of the per-assignment and the total cap),
+    and seconds until the next one is allowed. Informative only: the cap that counts is checked
+    with the INSERT (store.create_submission)."""
     now = time.time()
-    times = store.recent_times(user, assignment, now - settings.rate_window_s)
+    since = now - settings.rate_window_s
+    times = store.recent_times(user, assignment, since)
     remaining = max(settings.rate_limit - len(times), 0)
-    retry = 0.0 if remaining else times[0] + settings.rate_window_s - now
-    return RateInfo(limit=settings.rate_limit, remaining=remaining, window_s=settings.rate_window_s), retry
+    retry = retry_after(times, settings.rate_limit, settings.rate_window_s, now)
+    total, total_remaining = settings.rate_limit_total, None
+    if total > 0:
+        every = store.recent_times(user, None, since)
+        total_remaining = max(total - len(every), 0)
+        remaining = min(remaining, total_remaining)
+        retry = max(retry, retry_after(every, total, settings.rate_window_s, now))
+    return RateInfo(limit=settings.rate_limit, remaining=remaining, window_s=settings.rate_window_s,
+                    total_limit=total, total_remaining=total_remaining), retry
+
+
+def too_many(exc: RateLimited) -> HTTPException:
+    return HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, exc.message, headers={"Retry-After": str(exc.retry_after)})
 
 
 def check_rate(store: Store, settings: Settings, user: User, assignment: str) -> RateInfo:
-    """The caller's rate information, or 429 with Retry-After when a student's limit is reached."""
-    info, retry = rate_info(store, settings, user, assignment)
-    if not user.is_instructor and info.remaining <= 0:
-        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
-                            f"limit of {settings.rate_limit} submissions per hour reached; try again in {math.ceil(retry)} s",
-                            headers={"Retry-After": str(math.ceil(retry))})
-    return info
+    """The caller's rate information, or 429 with Retry-After when a student's limit is reached:
+    a quick answer before the body is read (the check that holds is the INSERT's)."""
+    if not user.is_instructor:
+        try:
+            store.check_limits(user, assignment, limit=settings.rate_limit, total_limit=settings.rate_limit_total,
+                               window_s=settings.rate_window_s)
+        except RateLimited as exc:
+            raise too_many(exc) from None
+    return rate_info(store, settings, user, assignment)[0]
 
 
 def known_assignment(name: str) -> str:
@@ -101,7 +130,8 @@ def view(sub: Submission, user: User) -> SubmissionOut:
                       for c in full.cases if c.visible}
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
                          filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
-                         grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images)
+                         grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images,
+                         detail=sub.detail if sub.state != "done" else None)
 
 
 def owned(store: Store, sid: str, user: User) -> Submission:
@@ -113,7 +143,8 @@ def owned(store: Store, sid: str, user: User) -> Submission:
 
 @router.post("/assignments/{assignment}/submissions", status_code=202, response_model=SubmissionOut,
              responses={200: {"model": SubmissionOut}, 401: {"model": Problem}, 404: {"model": Problem},
-                        413: {"model": Problem}, 422: {"model": Problem}, 429: {"model": Problem}})
+                        413: {"model": Problem}, 422: {"model": Problem}, 429: {"model": Problem},
+                        507: {"model": Problem, "description": "the grader's disk is full; nothing was accepted"}})
 async def submit(assignment: str, request: Request, wait: bool = Query(False, description="answer with the finished result"),
                  user: User = Depends(current_user), store: Store = Depends(get_store),
                  service: GradingService = Depends(get_service), settings: Settings = Depends(get_settings)):
@@ -121,10 +152,13 @@ async def submit(assignment: str, request: Request, wait: bool = Query(False, de
     known_assignment(assignment)
     info = check_rate(store, settings, user, assignment)
     data, filename = await upload_bytes(request, settings)
-    sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
+    try:
+        sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
+    except RateLimited as exc:  # the count and the INSERT are one transaction: this is the cap that holds
+        raise too_many(exc) from None
     done = False
     if wait:
-        done = await anyio.to_thread.run_sync(service.wait, sub.id, settings.wait_s)
+        done = await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
     body = view(store.get(sub.id), user)  # type: ignore[arg-type]
     headers = {"Location": f"/api/v1/submissions/{sub.id}",
                "X-RateLimit-Remaining": str(max(info.remaining - 1, 0) if not user.is_instructor else info.limit)}
@@ -185,8 +219,11 @@ def class_submissions(assignment: str, user: User = Depends(instructor), store: 
 
 
 def grades_csv_text(store: Store, assignment: str) -> str:
+    """Latest submission per student, with a BOM so that Excel reads UTF-8 (Japanese names), and
+    every cell formula-safe (a roster name like ``=HYPERLINK(...)`` stays text)."""
     buf = io.StringIO()
-    w = csv.writer(buf)
+    buf.write(csvsafe.BOM)
+    w = csvsafe.writer(buf)
     w.writerow(["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id"])
     max_score = assignment_mod.load(assignment).spec.assignment.max_score
     for s in store.latest_per_student(assignment):
@@ -213,15 +250,19 @@ def regrade(sid: str, user: User = Depends(instructor), store: Store = Depends(g
 
 
 @probes.get("/healthz", response_model=Health)
-def healthz():
-    """Liveness: the web process answers."""
+async def healthz():
+    """Liveness: the web process answers. On the event loop, so that it never queues behind the
+    thread pool (whatever requests are waiting for verdicts)."""
     return Health(status="ok")
 
 
 @probes.get("/readyz", response_model=Ready, responses={503: {"model": Ready}})
 def readyz(service: GradingService = Depends(get_service)):
-    """Readiness: grading workers are up."""
-    ready = service.ready.is_set()
-    body = Ready(ready=ready, workers=service.pool.size if service.pool and ready else 0,
-                 queued=service.queue_length(), detail=service.error or ("" if ready else "workers starting"))
+    """Readiness: grading workers are up, and the data directory can take results (it can be
+    written and has GRADER_MIN_FREE_MB free)."""
+    started = service.ready.is_set()
+    disk = service.disk_problem()
+    ready = started and not disk
+    body = Ready(ready=ready, workers=service.pool.size if service.pool and started else 0,
+                 queued=service.queue_length(), detail=service.error or (disk if started else "workers starting"))
     return JSONResponse(body.model_dump(), status_code=200 if ready else 503)
