@@ -24,12 +24,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from grader import assignment, bench  # noqa: E402
+from grader.engine import assignment  # noqa: E402
+from grader.lab import samples as bench_samples
 
 
 def generate(n: int, seed: int = 9, unique: int | None = None) -> list[tuple[str, bytes]]:
     """The class. With ``unique`` (a stamp), every correct or partial entry is also a program the
-    driver has never compiled (see ``grader.bench.never_seen``), as in a real class on its first
+    driver has never compiled (see ``grader.lab.samples.never_seen``), as in a real class on its first
     run; without it the programs repeat (only comments and spacing differ), so after one run
     Mesa's shader cache holds them all."""
     a = assignment.load("ggsample09")
@@ -40,7 +41,7 @@ def generate(n: int, seed: int = 9, unique: int | None = None) -> list[tuple[str
     ref = (a.folder / "reference.frag").read_text()
     broken = [ref.replace("normalize(l);", "normalize(l)"), ref.replace("normalize(h)", "normalize(nm)"),
               ref.replace("in vec3 l;", "in vec3 light;")]
-    hostile = {h.name: h.data for h in bench.hostile_samples(a)}
+    hostile = {h.name: h.data for h in bench_samples.hostile_samples(a)}
     picks = [hostile[k] for k in ("endless-loop", "1e8-iterations", "binary-junk", "2MB-file", "macro-bomb")]
     out = []
     for i in range(n - len(picks)):
@@ -52,7 +53,7 @@ def generate(n: int, seed: int = 9, unique: int | None = None) -> list[tuple[str
         else:
             text = rng.choice(broken).encode()
         if unique is not None and r < 0.9:
-            text = bench.never_seen(bench.Sample("", text), unique + i).data
+            text = bench_samples.never_seen(bench_samples.Sample("", text), unique + i).data
         # a student's own touch: a comment and some spacing
         text = text + f"\n// student {i}: {'tabs' if rng.random() < .5 else 'spaces'}{' ' * rng.randint(0, 5)}\n".encode()
         out.append((f"Student {i:03d}_{10000 + i}_assignsubmission_file/ggsample09.frag", text))

@@ -23,7 +23,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from grader import assignment, bench  # noqa: E402
+from grader.engine import assignment  # noqa: E402
+from grader.lab import samples as bench_samples
 from grader.sandbox import PoolConfig, WorkerPool  # noqa: E402
 
 
@@ -38,7 +39,7 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=120)
     args = ap.parse_args()
     a = assignment.load("ggsample09")
-    samples = [s.data for s in bench.calibration_samples(a)]
+    samples = [s.data for s in bench_samples.calibration_samples(a)]
     items = [(i, samples[i % len(samples)] + f"// {i}\n".encode()) for i in range(args.n)]
     p = port()
     url = f"redis://127.0.0.1:{p}/0"
@@ -47,7 +48,7 @@ def main() -> int:
                               "--dir", tmp], stdout=subprocess.DEVNULL)
     time.sleep(0.5)
     os.environ["GRADER_BROKER_URL"] = url
-    from grader.distributed import CeleryPool
+    from grader.sandbox.celery import CeleryPool
 
     def seq_latency(pool, n=30):
         pool.grade(samples[0])
@@ -71,7 +72,7 @@ def main() -> int:
         for k in (1, 2):
             while len(workers) < k:
                 env = {**os.environ, "LP_NUM_THREADS": "1"}
-                workers.append(subprocess.Popen([sys.executable, "-m", "celery", "-A", "grader.distributed", "worker",
+                workers.append(subprocess.Popen([sys.executable, "-m", "celery", "-A", "grader.sandbox.celery", "worker",
                                                  "--concurrency", "1", "-n", f"b{len(workers)}@%h", "--without-gossip",
                                                  "--without-mingle", "--loglevel", "WARNING"], cwd=ROOT, env=env,
                                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))

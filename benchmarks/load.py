@@ -54,9 +54,9 @@ def run(server: Server, tokens: list[str], n_clients: int, n_requests: int, max_
         unique: int | None = None) -> dict:
     payloads = shaders()
     if unique is not None:  # every upload a program the driver has never compiled (a student's first upload)
-        from grader import bench
+        from grader.lab import samples as bench_samples
 
-        payloads = [bench.never_seen(bench.Sample("", payloads[i % len(payloads)]), unique + i).data
+        payloads = [bench_samples.never_seen(bench_samples.Sample("", payloads[i % len(payloads)]), unique + i).data
                     for i in range(n_requests)]
     latencies: list[float] = []
     errors: list[str] = []

@@ -17,7 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from grader import assignment as assignment_mod, refs  # noqa: E402
+from grader.engine import assignment as assignment_mod  # noqa: E402
+from grader.instructor import refs
 from grader.sandbox import PoolConfig, WorkerPool  # noqa: E402
 
 

@@ -10,11 +10,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from . import assignment as assignment_mod
-from . import calibrate as calibrate_mod
-from .assets import AssetError, resolve
-from .result import Result, Status
-from .sandbox import PoolConfig, WorkerPool
+from grader.engine import assignment as assignment_mod
+from grader.engine.assets import AssetError, resolve
+from grader.engine.result import Result, Status
+from grader.instructor import calibrate as calibrate_mod
+from grader.sandbox import PoolConfig, WorkerPool
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Autograder for GLSL shader homework.")
 # in logs and pipes (CI), use a width that keeps tables whole
@@ -147,7 +147,7 @@ def refs_check(assignment: Annotated[Optional[str], typer.Option("--assignment",
                assets: AssetsOpt = None,
                out: Annotated[Path, typer.Option("--out", help="where new and difference images go on failure")] = Path("refs-failures")) -> None:
     """Re-render every reference and starter and compare with the goldens; exit 1 on drift."""
-    from . import refs
+    from grader.instructor import refs
 
     failed = False
     kind = resolve(assets).kind
@@ -174,7 +174,7 @@ def refs_check(assignment: Annotated[Optional[str], typer.Option("--assignment",
 @refs_app.command("update")
 def refs_update(assignment: Annotated[Optional[str], typer.Option("--assignment", "-a")] = None, assets: AssetsOpt = None) -> None:
     """Regenerate goldens and manifest (built-in: PNGs and numbers; course assets: numbers only)."""
-    from . import refs
+    from grader.instructor import refs
 
     kind = resolve(assets).kind
     for name in _assignments_arg(assignment):
@@ -196,9 +196,16 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
          timeout: Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")] = 5.0,
          broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = None) -> None:
     """Grade a whole class into grades.csv, per-student JSON, report.html (and a filled worksheet)."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
-    from . import bulk as bulk_mod
+    from grader.instructor import bulk as bulk_mod
 
     if not source.exists():
         err.print(f"[red]error:[/red] {source} does not exist")
@@ -207,7 +214,7 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
         assignment_mod.load(assignment)
         resolve(assets)
         if worksheet is not None:
-            from .lms.moodle import read_worksheet
+            from grader.instructor.lms.moodle import read_worksheet
 
             read_worksheet(worksheet)
     except (FileNotFoundError, AssetError, ValueError) as exc:
@@ -240,7 +247,7 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
 def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
              plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None) -> None:
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
-    from . import tradeoff as tradeoff_mod
+    from grader.lab import tradeoff as tradeoff_mod
 
     a = assignment_mod.load(assignment)
     if a.spec.iteration is not None:
@@ -266,7 +273,7 @@ def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stre
            assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
            stability: Annotated[bool, typer.Option("--stability/--no-stability", help="also grade the calibration set under jitter and noise")] = True) -> None:
     """Extreme cases (poles, grazing light, bump strength, shininess, sizes), metric edge cases, score stability."""
-    from . import stress as stress_mod
+    from grader.lab import stress as stress_mod
 
     a = assignment_mod.load(assignment)
     data = _read(shader) if shader else (a.folder / a.spec.shaders.reference).read_bytes()
@@ -302,7 +309,7 @@ def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stre
 def bench(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
           quick: Annotated[bool, typer.Option("--quick", help="fewer repetitions")] = False) -> None:
     """Measure cold vs warm latency, throughput, fast SSIM, and a hostile mix (prints a table)."""
-    from . import bench as bench_mod
+    from grader.lab import bench as bench_mod
 
     n = dict(n_latency=20, n_throughput=40, n_cold=2) if quick else {}
     out = bench_mod.run(assignment, assets, echo=console.print, **n)
@@ -319,7 +326,7 @@ app.add_typer(token_app, name="token")
 
 
 def _store(data: Path | None):
-    from .store import Store
+    from grader.service.store import Store
 
     return Store(data)
 
@@ -397,7 +404,7 @@ def worker(concurrency: Annotated[int, typer.Option("--concurrency", "-c", help=
     except AssetError as exc:
         err.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2)
-    from .distributed import app as celery_app
+    from grader.sandbox.celery import app as celery_app
 
     celery_app.worker_main(["worker", "--concurrency", str(concurrency), "--loglevel", loglevel])
 
@@ -412,9 +419,9 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
 
     import uvicorn
 
-    from .api.app import create_app
-    from .api.server import uvicorn_options
-    from .api.settings import Settings
+    from grader.service.app import create_app
+    from grader.service.server import uvicorn_options
+    from grader.service.settings import Settings
 
     if data is not None:
         os.environ["GRADER_DATA_DIR"] = str(data)
@@ -461,7 +468,7 @@ def assignment_list() -> None:
 def assignment_new(name: str, template: Annotated[str, typer.Option("--from", help="assignment to start from")] = "ggsample09",
                    root: Annotated[Optional[Path], typer.Option("--root", help="assignments folder (default: $GRADER_ASSIGNMENTS or reference_shaders/)")] = None) -> None:
     """Scaffold reference_shaders/NAME/ (spec, vertex shader, starter, reference, empty calibration set)."""
-    from . import scaffold
+    from grader.instructor import scaffold
 
     try:
         folder = scaffold.new(name, template, root)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from grader import assignment
+from grader.engine import assignment
 from grader.sandbox import PoolConfig, WorkerPool
 
 ROOT = Path(__file__).resolve().parent.parent

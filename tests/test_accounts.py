@@ -14,7 +14,7 @@ from http.cookies import SimpleCookie
 import httpx
 import pytest
 
-from grader.store import Store
+from grader.service.store import Store
 
 from .conftest import ROOT
 from .service_helpers import Server, cli

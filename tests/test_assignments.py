@@ -8,7 +8,9 @@ import sys
 
 import pytest
 
-from grader import assignment, calibrate, tradeoff
+from grader.engine import assignment
+from grader.instructor import calibrate
+from grader.lab import tradeoff
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import ROOT, course_assets, requires_course

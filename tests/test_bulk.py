@@ -13,7 +13,7 @@ from html.parser import HTMLParser
 
 import pytest
 
-from grader.lms import moodle
+from grader.instructor.lms import moodle
 
 from .conftest import ROOT, shader, variant
 

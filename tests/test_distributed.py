@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from grader import assignment, bench
+from grader.engine import assignment
+from grader.lab import samples
 
 from .conftest import ROOT, shader
 
@@ -48,19 +49,19 @@ def redis_url(tmp_path_factory):
 def start_worker(url: str, name: str, log: Path) -> subprocess.Popen:
     env = {**os.environ, "GRADER_BROKER_URL": url, "GRADER_TIMEOUT": "3", "GRADER_VISIBILITY_TIMEOUT": "15"}
     env.pop("GRADER_ASSETS", None)
-    return subprocess.Popen([sys.executable, "-m", "celery", "-A", "grader.distributed", "worker", "--concurrency", "1",
+    return subprocess.Popen([sys.executable, "-m", "celery", "-A", "grader.sandbox.celery", "worker", "--concurrency", "1",
                              "--pool", "prefork", "-n", f"{name}@%h", "--without-gossip", "--without-mingle",
                              "--loglevel", "WARNING"], cwd=ROOT, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT,
                             start_new_session=True)
 
 
 def test_200_submissions_two_workers_one_killed(redis_url, tmp_path):
-    from grader.distributed import CeleryPool
-    from grader.store import Store
+    from grader.sandbox.celery import CeleryPool
+    from grader.service.store import Store
 
     a = assignment.load("ggsample09")
-    good = bench.calibration_samples(a)
-    hostile = [h for h in bench.hostile_samples(a) if h.name in ("endless-loop", "nan-factory", "binary-junk", "syntax-error")]
+    good = samples.calibration_samples(a)
+    hostile = [h for h in samples.hostile_samples(a) if h.name in ("endless-loop", "nan-factory", "binary-junk", "syntax-error")]
     items = []
     for i in range(200):
         if i % 20 == 7:
@@ -166,8 +167,8 @@ def test_a_task_whose_pool_shut_down_goes_back_to_the_queue(monkeypatch):
 
     from celery.exceptions import Reject
 
-    from grader import distributed
     from grader.sandbox import PoolConfig, WorkerPool
+    from grader.sandbox import celery as distributed
 
     closed = WorkerPool(PoolConfig(workers=1))
     closed.close()

@@ -20,8 +20,8 @@ import httpx
 import pytest
 from PIL import Image
 
-from grader.api.service import STORE_RETRY
-from grader.store import DISK_FULL, Store
+from grader.service.dispatcher import STORE_RETRY
+from grader.service.store import DISK_FULL, Store
 
 from .conftest import shader, variant
 from .service_helpers import Server, cli

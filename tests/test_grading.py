@@ -2,8 +2,9 @@
 
 import pytest
 
-from grader import assignment, calibrate
-from grader.result import Status
+from grader.engine import assignment
+from grader.engine.result import Status
+from grader.instructor import calibrate
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import requires_course, shader, variant
@@ -110,12 +111,12 @@ def test_a_worker_killed_from_outside_costs_no_verdict():
 
 
 def test_hostile_neighbours_do_not_change_good_grades(pool):
-    from grader import bench
+    from grader.lab import samples
 
     a = assignment.load("ggsample09")
-    good = bench.calibration_samples(a)[:8]
+    good = samples.calibration_samples(a)[:8]
     solo = {s.name: pool.grade(s.data).result.score for s in good}
-    hostile = [h for h in bench.hostile_samples(a) if h.name in ("endless-loop", "nan-factory", "binary-junk", "2MB-file")]
+    hostile = [h for h in samples.hostile_samples(a) if h.name in ("endless-loop", "nan-factory", "binary-junk", "2MB-file")]
     items = [(("good", s.name), s.data) for s in good] + [(("bad", h.name), h.data) for h in hostile]
     items = items[::2] + items[1::2]
     results = {k: o.result for k, o in pool.grade_many(items)}

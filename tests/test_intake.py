@@ -2,7 +2,7 @@
 
 import pytest
 
-from grader import intake
+from grader.engine import intake
 
 VERTEX = (
     "#version 410 core\nout vec3 l;\nout vec3 h;\nout vec2 tc;\nvoid main(){}\n"

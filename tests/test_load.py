@@ -15,8 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from grader.bench import BUSY_PROCESSES, saturated
-from grader.result import Status
+from grader.engine.result import Status
+from grader.lab.samples import BUSY_PROCESSES, saturated
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import ROOT, variant

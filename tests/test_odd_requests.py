@@ -14,7 +14,7 @@ import sys
 import httpx
 import pytest
 
-from grader import csvsafe
+from grader.instructor import csvsafe
 
 from .conftest import ROOT, shader, variant
 from .service_helpers import Server, cli

@@ -11,7 +11,7 @@ import threading
 
 import pytest
 
-from grader.store import RateLimited, Store
+from grader.service.store import RateLimited, Store
 
 from .conftest import variant
 from .service_helpers import Server, cli

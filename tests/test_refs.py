@@ -78,7 +78,7 @@ def _golden_arrays(noise: int, seed: int = 0):
     import numpy as np
     from PIL import Image
 
-    from grader import assignment
+    from grader.engine import assignment
 
     a = assignment.load("ggsample09")
     rng = np.random.RandomState(seed)
@@ -98,7 +98,7 @@ def _golden_arrays(noise: int, seed: int = 0):
 @pytest.mark.parametrize("noise,renderer,ok", [
     (0, "same", True), (1, "same", False), (2, "other", True), (3, "other", False)])
 def test_tolerance_applies_across_renderers_only(noise, renderer, ok):
-    from grader import refs
+    from grader.instructor import refs
 
     a, arrays = _golden_arrays(noise)
     golden_renderer = refs.load_manifest(a)["sets"]["builtin"]["renderer"]

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grader import bench, intake
-from grader.render import Frame
-from grader.result import Status
+from grader.engine import intake
+from grader.engine.render import Frame
+from grader.engine.result import Status
+from grader.lab import samples
 from grader.sandbox import DEMOTED_NICE, PoolConfig, WorkerPool
 
 from .conftest import shader, variant
@@ -80,8 +81,8 @@ def test_depth_free_draws_grade_exactly_like_depth_tested_ones(pool):
 
 def test_never_seen_copies_grade_like_their_originals(pool):
     for name in ("reference.frag", "calibration/bad/b03_no_spec_gating.frag"):
-        base = bench.Sample(name, shader(name))
-        a, b = pool.grade(base.data).result, pool.grade(bench.never_seen(base, 123456).data).result
+        base = samples.Sample(name, shader(name))
+        a, b = pool.grade(base.data).result, pool.grade(samples.never_seen(base, 123456).data).result
         assert (a.status, a.score, a.render_sha256) == (b.status, b.score, b.render_sha256)
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from skimage.metrics import structural_similarity
 
-from grader import score
+from grader.engine import metrics as score
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -172,7 +172,7 @@ def test_kill_9_mid_grading_loses_nothing(tmp_path):
 def test_pictures_are_stored_once_however_many_submissions_show_them(pool, tmp_path):
     """Real grading pictures through the real store: the reference's pictures, and a perfect
     render (byte-identical to the reference's), are one file on disk, hard-linked."""
-    from grader.store import Store
+    from grader.service.store import Store
 
     store = Store(tmp_path / "data")
     user = store.upsert_user("pics")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 import math
 
-from grader import assignment, stress
+from grader.engine import assignment
+from grader.lab import stress
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import SHADERS, shader

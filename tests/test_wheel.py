@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from grader import assignment
+from grader.engine import assignment
 
 from .conftest import ROOT, SHADERS
 
@@ -46,7 +46,7 @@ def installed(tmp_path_factory):
 
 def test_the_installed_grader_lists_every_assignment(installed):
     bin_dir, elsewhere, env = installed
-    proc = _run(bin_dir / "python", "-c", "import json, grader.assignment as a; print(json.dumps(a.available()))",
+    proc = _run(bin_dir / "python", "-c", "import json, grader.engine.assignment as a; print(json.dumps(a.available()))",
                 cwd=elsewhere, env=env)
     assert json.loads(proc.stdout) == assignment.available()
     assert len(assignment.available()) == 8
@@ -60,7 +60,7 @@ def test_the_installed_grader_grades_the_reference_100(installed):
     student.write_bytes((SHADERS / "reference.frag").read_bytes())
     result = json.loads(_run(bin_dir / "grader", "grade", student, "--json", cwd=elsewhere, env=env).stdout)
     assert (result["status"], result["score"], result["assets"]) == ("graded", 100.0, "builtin")
-    where = _run(bin_dir / "python", "-c", "import grader.assignment as a; print(a.load('ggsample09').folder)",
+    where = _run(bin_dir / "python", "-c", "import grader.engine.assignment as a; print(a.load('ggsample09').folder)",
                  cwd=elsewhere, env=env).stdout.strip()
     assert "site-packages" in where and not where.startswith(str(ROOT))
 
@@ -88,7 +88,7 @@ def test_grader_assignments_adds_and_overrides(installed, tmp_path):
     for name in ("toon", "phong"):
         (extra / name).mkdir(parents=True)
         (extra / name / "assignment.toml").write_text((SHADERS / "assignment.toml").read_text())
-    code = "import json, grader.assignment as a; print(json.dumps([a.available(), str(a.load('phong').folder)]))"
+    code = "import json, grader.engine.assignment as a; print(json.dumps([a.available(), str(a.load('phong').folder)]))"
     names, phong = json.loads(_run(bin_dir / "python", "-c", code, cwd=elsewhere,
                                    env={**env, "GRADER_ASSIGNMENTS": str(extra)}).stdout)
     assert names == sorted({*assignment.available(), "toon"})

@@ -10,7 +10,7 @@ import threading
 import time
 from pathlib import Path
 
-from grader.result import Status
+from grader.engine.result import Status
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import shader

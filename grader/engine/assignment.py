@@ -1,0 +1,262 @@
+"""The assignment spec: a model of ``reference_shaders/<name>/assignment.toml`` and its loader.
+
+An assignment is data. Everything the engine needs to know about a homework (scene, textures,
+cases, scoring thresholds, calibration bands) is read from its folder; nothing here is specific
+to one homework.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+Vec3 = tuple[float, float, float]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Info(_Model):
+    name: str
+    title: str = ""
+    student_file: str
+    max_score: float = 100.0
+    glsl_version: int = 410
+
+
+class Shaders(_Model):
+    vertex: str
+    starter: str
+    reference: str
+
+
+class RenderState(_Model):
+    size: tuple[int, int] = (640, 480)
+    clear_color: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    depth_test: bool = True
+    cull_face: Literal["back", "front", "none"] = "back"
+    blend: Literal["none", "alpha"] = "none"  # "alpha": src_alpha, one_minus_src_alpha
+    fragment_output: str = "fc"
+
+
+class Camera(_Model):
+    eye: Vec3
+    center: Vec3 = (0.0, 0.0, 0.0)
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fovy: float = Field(gt=0, lt=3.14159, description="radians")
+    near: float = Field(gt=0)
+    far: float = Field(gt=0)
+
+
+class Animation(_Model):
+    axis: Vec3 = (0.0, 1.0, 0.0)
+    radians_per_cycle: float = 0.0
+
+
+class Mesh(_Model):
+    kind: Literal["sphere"] = "sphere"
+    radius: float = 1.0
+    slices: int = Field(64, ge=3, le=4096)
+    stacks: int = Field(32, ge=2, le=4096)
+    pi: float = 3.141592653589793
+    attributes: dict[str, Literal["position", "normal", "texcoord"]]
+
+
+class Texture(_Model):
+    sampler: str
+    unit: int = Field(ge=0, le=15)
+    kind: Literal["color", "normal_from_height", "height"]
+    file: str | None = None
+    builtin: str
+    nz: float = 10.0
+    filter: Literal["linear", "nearest"] = "linear"
+    wrap: Literal["repeat", "clamp_to_edge", "mirrored_repeat"] = "repeat"
+    rows: Literal["file_order", "flipped"] = "file_order"  # the course's loader uploads rows in file order
+
+
+class TextureOverride(_Model):
+    nz: float | None = Field(None, description="normal-map z factor (bump strength) for this case")
+    alpha: float | None = Field(None, ge=0, le=1, description="constant alpha instead of the height")
+    builtin: str | None = Field(None, description="use this built-in image instead (stress: step edges, noise)")
+    noise_lsb: int = Field(0, ge=0, le=16, description="add uniform integer noise of +-this many LSB to the uploaded RGB texels")
+    seed: int = 0
+
+
+class Case(_Model):
+    name: str
+    t: float
+    visible: bool = True
+    vertex: str | None = None
+    textures: dict[str, TextureOverride] = {}
+    tilt_deg: float = Field(0.0, description="model tilt about the x axis before the spin (90 shows a pole)")
+    angle_offset_deg: float = Field(0.0, description="extra spin angle (pose jitter)")
+    uniforms: dict[str, int | float | list[float]] = Field({}, description="values for uniforms the program declares")
+
+
+class Scoring(_Model):
+    metric: Literal["ssim+low", "ssim", "flip"] = "ssim+low"  # the similarity behind a case's score
+    ssim_sigma: float = 1.5
+    ssim_percentile: float = 5.0
+    highpass_sigma: float = 2.0
+    relief_credit: float = Field(0.6, ge=0, le=1)
+    flip: bool = True  # FLIP mean for visible cases when a report asks for it (it is slow)
+
+
+class Grading(_Model):
+    zero_at: float = 0.05
+    full_at: float = 0.97
+
+    @field_validator("full_at")
+    @classmethod
+    def _ordered(cls, v: float, info) -> float:
+        if v <= info.data.get("zero_at", 0.0):
+            raise ValueError("full_at must be above zero_at")
+        return v
+
+
+class Iteration(_Model):
+    """A reference that iterates: ``grader tradeoff`` reports its error against iterations."""
+
+    uniform: str  # the int uniform holding the iteration count
+    values: list[int]
+    gold: int
+
+
+class Band(_Model):
+    """Expected grade band of one calibration shader, in points."""
+
+    file: str
+    low: float
+    high: float
+    why: str = ""
+
+
+class Calibration(_Model):
+    margin: float = 10.0  # points between the worst known-good and the best known-bad
+    shaders: list[Band] = []
+
+
+class Spec(_Model):
+    assignment: Info
+    shaders: Shaders
+    render: RenderState = RenderState()
+    camera: Camera
+    animation: Animation = Animation()
+    mesh: Mesh
+    uniforms: dict[str, Literal["modelview", "normal_matrix", "modelview_projection", "projection"]]
+    textures: list[Texture] = []
+    cases: list[Case]
+    scoring: Scoring = Scoring()
+    grading: Grading = Grading()
+    iteration: Iteration | None = None
+
+    @field_validator("cases")
+    @classmethod
+    def _unique_names(cls, cases: list[Case]) -> list[Case]:
+        names = [c.name for c in cases]
+        if len(set(names)) != len(names):
+            raise ValueError("case names must be unique")
+        if not cases:
+            raise ValueError("an assignment needs at least one case")
+        return cases
+
+
+class Assignment:
+    """A loaded assignment: its spec plus the folder it came from."""
+
+    def __init__(self, folder: Path, spec: Spec, calibration: Calibration):
+        self.folder = folder
+        self.spec = spec
+        self.calibration = calibration
+
+    @property
+    def name(self) -> str:
+        return self.spec.assignment.name
+
+    def read(self, relative: str) -> str:
+        return (self.folder / relative).read_text(encoding="utf-8")
+
+    def vertex_source(self, case: Case | None = None) -> str:
+        return self.read(case.vertex if case and case.vertex else self.spec.shaders.vertex)
+
+    def texture(self, sampler: str) -> Texture:
+        for tex in self.spec.textures:
+            if tex.sampler == sampler:
+                return tex
+        raise KeyError(sampler)
+
+    def fingerprint(self) -> str:
+        """Hash of every file of the assignment folder that shapes a reference render or a grade."""
+        digest = hashlib.sha256()
+        for path in sorted(self.folder.rglob("*")):
+            if path.is_file() and "goldens" not in path.parts and path.suffix in {".toml", ".vert", ".frag", ".glsl"}:
+                digest.update(str(path.relative_to(self.folder)).encode())
+                digest.update(path.read_bytes())
+        return digest.hexdigest()
+
+
+def shaders_roots() -> list[Path]:
+    """Folders holding one sub-folder per assignment, searched in order (the first folder that
+    has a name wins): each folder of ``GRADER_ASSIGNMENTS`` (``os.pathsep``-separated), which add
+    assignments or override installed ones of the same name, then the installed set: the wheel
+    ships ``reference_shaders/`` inside the package (see setup.py); a checkout has it beside
+    the package."""
+    roots = [Path(p) for p in os.environ.get("GRADER_ASSIGNMENTS", "").split(os.pathsep) if p]
+    package = Path(__file__).resolve().parent.parent  # grader/
+    installed = next((c for c in (package / "reference_shaders", package.parent / "reference_shaders") if c.is_dir()), None)
+    return roots + ([installed] if installed is not None else [])
+
+
+def shaders_root() -> Path:
+    """Where a new assignment is made: the first of :func:`shaders_roots`."""
+    roots = shaders_roots()
+    return roots[0] if roots else Path(__file__).resolve().parent.parent.parent / "reference_shaders"
+
+
+def _folder(name: str) -> Path | None:
+    for root in shaders_roots():
+        if (root / name / "assignment.toml").is_file():
+            return root / name
+    return None
+
+
+def available() -> list[str]:
+    names = {p.name for root in shaders_roots() if root.is_dir() for p in root.iterdir() if (p / "assignment.toml").is_file()}
+    return sorted(names)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load(name_or_folder: str | Path, overrides: dict | None = None) -> Assignment:
+    """Load an assignment by name (under :func:`shaders_roots`) or from a folder path.
+
+    ``overrides`` is merged into the spec's TOML data before validation (lists, such as
+    ``cases``, are replaced whole): how sweeps and stress runs vary one thing at a time.
+    """
+    folder = Path(name_or_folder)
+    if not (folder / "assignment.toml").is_file():
+        folder = _folder(str(name_or_folder)) or Path(str(name_or_folder))
+    spec_file = folder / "assignment.toml"
+    if not spec_file.is_file():
+        known = ", ".join(available()) or "none"
+        raise FileNotFoundError(f"no assignment {str(name_or_folder)!r} (installed: {known})")
+    with spec_file.open("rb") as fh:
+        data = tomllib.load(fh)
+    spec = Spec.model_validate(_merge(data, overrides) if overrides else data)
+    cal_file = folder / "calibration" / "calibration.toml"
+    calibration = Calibration()
+    if cal_file.is_file():
+        with cal_file.open("rb") as fh:
+            calibration = Calibration.model_validate(tomllib.load(fh))
+    return Assignment(folder.resolve(), spec, calibration)

@@ -1,0 +1,316 @@
+"""GL side of the engine: headless EGL context, program build, drawing a case, read-back.
+
+Only worker processes import this module (the parent of a pool never touches GL). A
+:class:`Renderer` owns one context and creates only what the assignment and the linked program
+use: vertex buffers for active attributes, textures for active samplers, uniforms that exist.
+Frames are drawn into an RGBA32F target so NaN and Inf survive to the read-back.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+from dataclasses import dataclass
+from functools import cached_property
+
+import cv2
+import moderngl
+import numpy as np
+
+from grader.engine import assets as assets_mod
+from grader.engine import scene
+from grader.engine.assignment import Assignment, Case
+
+_STAGE_RE = re.compile(r"^(vertex_shader|fragment_shader|geometry_shader|tess_control_shader|tess_evaluation_shader)\s*$", re.M)
+
+
+_INCLUDE_RE = re.compile(r"^\s*#\s*include\b")
+
+
+class BuildError(Exception):
+    """A program failed to compile or link. ``stage`` is the shader stage named by the driver."""
+
+    def __init__(self, kind: str, log: str, stage: str | None):
+        super().__init__(log)
+        self.kind = kind  # "compile" or "link"
+        self.log = log
+        self.stage = stage
+
+
+@dataclass
+class Frame:
+    """One rendered case: float RGBA as read back (bottom row first) and the object's coverage
+    (top row first). ``rgb`` is the top-row-first view the rest of the engine uses."""
+
+    raw: np.ndarray  # (H, W, 4) float32, bottom row first, may hold NaN/Inf
+    coverage: np.ndarray  # (H, W) bool: a fragment was written
+
+    @property
+    def rgb(self) -> np.ndarray:
+        return self.raw[::-1, :, :3]
+
+    @cached_property
+    def all_finite(self) -> bool:
+        """No NaN or Inf anywhere (a finite sum of all channels proves it; one pass, once)."""
+        return bool(np.isfinite(self.raw.sum(dtype=np.float32)))
+
+    @property
+    def nonfinite(self) -> np.ndarray:
+        # a NaN or Inf in any channel makes the channel sum non-finite (Inf - Inf is NaN)
+        rgb = self.rgb
+        return ~np.isfinite(rgb[..., 0] + rgb[..., 1] + rgb[..., 2])
+
+    def count_nonfinite(self) -> int:
+        """Covered pixels with a NaN or Inf in R, G or B."""
+        if self.all_finite:
+            return 0
+        return int(np.count_nonzero(self.nonfinite & self.coverage))
+
+    @property
+    def out_of_range(self) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return ((self.rgb < 0.0) | (self.rgb > 1.0)).any(axis=-1) & ~self.nonfinite
+
+    def to_8bit(self) -> np.ndarray:
+        """RGB uint8 as the course's window shows it: clamp to [0, 1], round half to even;
+        NaN shows black, +Inf white."""
+        h, w = self.coverage.shape
+        if self.all_finite:  # one saturating multiply (OpenCV rounds half to even, as np.rint does)
+            rgba8 = cv2.multiply(self.raw.reshape(h, w * 4), 255.0, dtype=cv2.CV_8U).reshape(h, w, 4)
+            return cv2.flip(cv2.cvtColor(rgba8, cv2.COLOR_RGBA2RGB), 0)  # numpy's strided copy is 5x slower
+        rgb = np.clip(self.rgb, 0.0, 1.0)  # +Inf -> 1, -Inf -> 0; NaN stays NaN
+        rgb = np.where(np.isnan(rgb), np.float32(0.0), rgb)
+        return np.rint(rgb * np.float32(255.0)).astype(np.uint8)
+
+
+def create_context() -> moderngl.Context:
+    """A headless EGL context (Mesa llvmpipe on CPU hosts, the vendor's EGL on GPU hosts)."""
+    return moderngl.create_context(standalone=True, backend="egl", require=410)
+
+
+class Renderer:
+    """Draws an assignment's cases with one warm context."""
+
+    def __init__(self, assignment: Assignment, asset_set: assets_mod.AssetSet,
+                 size: tuple[int, int] | None = None, samples: int = 0,
+                 ctx: moderngl.Context | None = None):
+        self.assignment = assignment
+        self.spec = assignment.spec
+        self.asset_set = asset_set
+        self.size = tuple(size or self.spec.render.size)
+        self.samples = samples
+        self.ctx = ctx or create_context()
+        self.mesh = scene.build_mesh(self.spec.mesh)
+        self._buffers: dict[str, moderngl.Buffer] = {}
+        self._textures: dict[tuple[str, str | None], moderngl.Texture] = {}
+        self._index = self.ctx.buffer(self.mesh.indices.tobytes())
+        self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms})
+        self._initial_uniforms: dict[int, dict] = {}
+        self._vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> its vertex array
+        self._matrices: dict[tuple, dict[str, bytes]] = {}
+        self._fbo, self._resolve = self._framebuffers()
+        self._color_only = None  # framebuffer without depth, for draws whose coverage is known
+
+    @property
+    def renderer_string(self) -> str:
+        info = self.ctx.info
+        return f"{info['GL_RENDERER']} | {info['GL_VERSION']}"
+
+    # --- resources, created on first use -------------------------------------------------------
+
+    def _framebuffers(self):
+        color = self.ctx.renderbuffer(self.size, 4, dtype="f4", samples=self.samples)
+        depth = self.ctx.depth_renderbuffer(self.size, samples=self.samples)
+        fbo = self.ctx.framebuffer([color], depth)
+        self._attachments = [color, depth]
+        resolve = None
+        if self.samples:
+            rcolor = self.ctx.renderbuffer(self.size, 4, dtype="f4")
+            rdepth = self.ctx.depth_renderbuffer(self.size)
+            resolve = self.ctx.framebuffer([rcolor], rdepth)
+            self._attachments += [rcolor, rdepth]
+        return fbo, resolve
+
+    def _colour_framebuffer(self) -> moderngl.Framebuffer:
+        if self._color_only is None:
+            self._color_only = self.ctx.framebuffer([self._attachments[0]])
+            # Alpha is never graded. Leaving it unwritten also keeps llvmpipe from compiling a
+            # second, whole-tile variant of every new shader (it does for fully opaque
+            # colour writes): about 30 ms less per never-seen shader, at no cost per draw.
+            self._color_only.color_mask = (True, True, True, False)
+        return self._color_only
+
+    def _buffer(self, semantic: str) -> moderngl.Buffer:
+        if semantic not in self._buffers:
+            self._buffers[semantic] = self.ctx.buffer(self.mesh.attribute(semantic).tobytes())
+        return self._buffers[semantic]
+
+    def _texture(self, sampler: str, case: Case) -> moderngl.Texture:
+        tex = self.assignment.texture(sampler)
+        override = case.textures.get(sampler)
+        key = (sampler, override.model_dump_json() if override else None)
+        if key not in self._textures:
+            pixels = assets_mod.texture_pixels(self.asset_set, tex, override)
+            h, w = pixels.shape[:2]
+            gl_tex = self.ctx.texture((w, h), 4, np.ascontiguousarray(pixels).tobytes())
+            filt = moderngl.LINEAR if tex.filter == "linear" else moderngl.NEAREST
+            gl_tex.filter = (filt, filt)
+            gl_tex.repeat_x = gl_tex.repeat_y = tex.wrap != "clamp_to_edge"
+            self._textures[key] = gl_tex
+        return self._textures[key]
+
+    # --- programs ----------------------------------------------------------------------------
+
+    def build(self, fragment_source: str, vertex_source: str) -> moderngl.Program:
+        """Compile and link; raise :class:`BuildError` with the driver's log on failure."""
+        try:
+            return self.ctx.program(vertex_shader=vertex_source, fragment_shader=fragment_source,
+                                    fragment_outputs={self.spec.render.fragment_output: 0})
+        except moderngl.Error as exc:
+            log = str(exc)
+            kind = "link" if "Linker" in log or "link" in log.split("\n", 1)[0].lower() else "compile"
+            stage = _STAGE_RE.search(log)
+            return_stage = stage.group(1).replace("_shader", "") if stage else None
+            raise BuildError(kind, log, return_stage) from None
+        except KeyError as exc:  # moderngl resolves `#include "x"` itself (Context.includes), and we give it none
+            line = next((k for k, text in enumerate(fragment_source.split("\n"), 1) if _INCLUDE_RE.match(text)), 1)
+            raise BuildError("compile", f"0:{line}(1): error: {exc.args[0] if exc.args else '#include'}: the grader "
+                                        "compiles your one file, so #include is not available", "fragment") from None
+
+    def draw(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
+             region: tuple[slice, slice] | None = None) -> Frame:
+        """Draw one case with ``program`` and read it back (only ``region``, rows and columns
+        counted from the top-left, when given)."""
+        return self.collect(self.submit(program, case, jitter_rad, region))
+
+    def submit(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
+               region: tuple[slice, slice] | None = None, coverage: np.ndarray | None = None) -> "_Pending":
+        """Queue one case's draw and flush, so the driver renders while the caller works;
+        :meth:`collect` reads it back. One pending draw at a time.
+
+        ``coverage`` (the region's coverage, known in advance) says the draw needs no depth
+        buffer: the scene has no self-occlusion (see :func:`grader.scene.occlusion_free`) and
+        the program cannot drop fragments, so the depth test could never reject a fragment and
+        coverage is the geometry's. Only multisampled renderers ignore it."""
+        ctx = self.ctx
+        members = set(program)
+        for name, data in self._case_matrices(case, jitter_rad).items():
+            if name in members:
+                program[name].write(data)
+        # Uniform values persist in a program across draws: a case that does not set one gets the
+        # value the program linked with (its initializer), not the previous case's.
+        initial = self._initial_uniforms.setdefault(program.glo, {
+            name: program[name].value for name in self._case_uniform_names if name in members})
+        for name, value in initial.items():
+            wanted = case.uniforms.get(name, value)
+            if isinstance(wanted, list):
+                wanted = tuple(type(v)(w) for v, w in zip(value, wanted)) if isinstance(value, tuple) else tuple(wanted)
+            elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
+                wanted = type(value)(round(wanted))
+            program[name].value = wanted
+        for tex in self.spec.textures:
+            if tex.sampler in members:
+                program[tex.sampler].value = tex.unit
+                self._texture(tex.sampler, case).use(location=tex.unit)
+        vao = self._vertex_array(program, members)
+        width, height = self.size
+        rows, cols = region or (slice(0, height), slice(0, width))
+        viewport = (int(cols.start), int(height - rows.stop), int(cols.stop - cols.start), int(rows.stop - rows.start))
+        depth = coverage is None or self.samples > 0
+        rs = self.spec.render
+        (self._fbo if depth else self._colour_framebuffer()).use()
+        ctx.viewport = (0, 0, *self.size)
+        ctx.scissor = viewport  # nothing outside the region is read: neither clear nor shade it
+        if depth:
+            ctx.clear(*rs.clear_color, depth=1.0)
+        else:
+            ctx.clear(*rs.clear_color)
+        flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
+        if rs.cull_face != "none":
+            flags |= moderngl.CULL_FACE
+            ctx.cull_face = rs.cull_face
+        if rs.blend == "alpha":
+            flags |= moderngl.BLEND
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.front_face = "ccw"
+        ctx.enable_only(flags)
+        vao.render(moderngl.TRIANGLES)
+        ctx.scissor = None
+        if self._resolve is not None:
+            ctx.copy_framebuffer(self._resolve, self._fbo)
+        _gl_flush()
+        return _Pending(viewport, None if depth else coverage)
+
+    def _case_matrices(self, case: Case, jitter_rad: float) -> dict[str, bytes]:
+        """The case's matrix uniforms as GL bytes, computed once per pose."""
+        key = (case.t, jitter_rad, case.angle_offset_deg, case.tilt_deg)
+        if key not in self._matrices:
+            mats = scene.matrices(self.spec, case.t, self.size, jitter_rad + np.radians(case.angle_offset_deg),
+                                  np.radians(case.tilt_deg))
+            self._matrices[key] = {name: scene.gl_bytes(mats[sem]) for name, sem in self.spec.uniforms.items()}
+        return self._matrices[key]
+
+    def _vertex_array(self, program: moderngl.Program, members: set[str]) -> moderngl.VertexArray:
+        """One vertex array per program, holding only the attributes it uses."""
+        vao = self._vaos.get(program.glo)
+        if vao is None:
+            content = [(self._buffer(sem), "3f" if sem != "texcoord" else "2f", name)
+                       for name, sem in self.spec.mesh.attributes.items() if name in members]
+            vao = self._vaos[program.glo] = self.ctx.vertex_array(program, content, self._index, index_element_size=4)
+        return vao
+
+    def forget(self, program: moderngl.Program) -> None:
+        """Release what the renderer made for a program about to be released."""
+        self._initial_uniforms.pop(program.glo, None)
+        vao = self._vaos.pop(program.glo, None)
+        if vao is not None:
+            vao.release()
+
+    def collect(self, pending: "_Pending") -> Frame:
+        x, y, w, h = pending.viewport
+        if pending.coverage is not None:
+            raw = self._colour_framebuffer().read(pending.viewport, components=4, dtype="f4")
+            return Frame(np.frombuffer(raw, dtype=np.float32).reshape(h, w, 4), pending.coverage)
+        source = self._resolve if self._resolve is not None else self._fbo
+        # RGBA as stored: a straight copy (reading 3 of 4 channels costs a conversion)
+        raw = np.frombuffer(source.read(pending.viewport, components=4, dtype="f4"), dtype=np.float32).reshape(h, w, 4)
+        depth = np.frombuffer(source.read(pending.viewport, attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
+        return Frame(raw, np.ascontiguousarray(depth[::-1] < 1.0))
+
+    def release(self) -> None:
+        for obj in (*self._vaos.values(), *self._buffers.values(), *self._textures.values(), self._index):
+            obj.release()
+        self._vaos.clear()
+        if self._color_only is not None:
+            self._color_only.release()
+        self._fbo.release()
+        if self._resolve is not None:
+            self._resolve.release()
+        for obj in self._attachments:
+            obj.release()
+        self._buffers.clear()
+        self._textures.clear()
+
+
+@dataclass(frozen=True, eq=False)
+class _Pending:
+    viewport: tuple[int, int, int, int]
+    coverage: np.ndarray | None  # known coverage of a depth-free draw
+
+
+_FLUSH = None
+
+
+def _gl_flush() -> None:
+    """glFlush (moderngl has no binding): hands queued work to the driver's threads now."""
+    global _FLUSH
+    if _FLUSH is None:
+        try:
+            egl = ctypes.CDLL("libEGL.so.1")
+            egl.eglGetProcAddress.restype = ctypes.c_void_p
+            egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+            addr = egl.eglGetProcAddress(b"glFlush")
+            _FLUSH = ctypes.CFUNCTYPE(None)(addr) if addr else (lambda: None)
+        except OSError:
+            _FLUSH = lambda: None  # noqa: E731 - no EGL library: reads still synchronise
+    _FLUSH()

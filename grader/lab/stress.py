@@ -1,0 +1,136 @@
+"""``grader stress``: numerical stability on stiff and extreme cases, and score stability.
+
+The extreme cases live in the assignment's ``stress.toml`` (poles facing the camera, grazing and
+back light, bump strength from 0.1 to 1e4, step-edge and noise height maps, shininess 1 to 1e4,
+16x16 to 2048x1536 renders). Each is graded like a normal case against the reference rendered
+under the same case, with non-finite and out-of-range pixels counted. Metric edge cases (a render
+that is all background, constant, or all NaN) and score stability under +-0.5 degree pose jitter
+and +-1 LSB texture noise complete the picture.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections import defaultdict
+from dataclasses import dataclass
+
+from grader.engine import assignment as assignment_mod
+from grader.engine.result import Result, Status
+from grader.sandbox import PoolConfig, WorkerPool
+
+
+@dataclass
+class StressRow:
+    case: str
+    status: str
+    score: float
+    nonfinite_px: int
+    out_of_range_px: int
+    reference_nonfinite_px: int
+    footprint_px: int
+    note: str = ""
+
+    @property
+    def finite(self) -> bool:
+        return math.isfinite(self.score)
+
+
+def load_cases(a: assignment_mod.Assignment) -> list[dict]:
+    path = a.folder / "stress.toml"
+    if not path.is_file():
+        return []
+    with path.open("rb") as fh:
+        return tomllib.load(fh).get("cases", [])
+
+
+def _pool(a: assignment_mod.Assignment, assets: str | None, cases: list[dict], size=None, **over) -> WorkerPool:
+    overrides = {"cases": cases, **over}
+    return WorkerPool(PoolConfig(assignment=a.name, assets=assets, workers=1, size=size, timeout_s=60,
+                                 overrides=json.dumps(overrides)))
+
+
+def extreme_cases(a: assignment_mod.Assignment, shader: bytes, assets: str | None = None) -> list[StressRow]:
+    """Grade ``shader`` on every stress case (grouped by render size, one warm worker each)."""
+    by_size: dict[tuple | None, list[dict]] = defaultdict(list)
+    for c in load_cases(a):
+        by_size[tuple(c["size"]) if "size" in c else None].append(c)
+    rows = []
+    for size, cases in by_size.items():
+        plain = [{k: v for k, v in c.items() if k not in ("size", "replace")} for c in cases]
+        with _pool(a, assets, plain, size=size) as pool:
+            base = pool.grade(shader, range_check=True).result
+            for spec_case, case in zip(cases, plain):
+                r, note = base, ""
+                if spec_case.get("replace"):
+                    data = shader
+                    for old, new in spec_case["replace"]:
+                        if old.encode() in data:
+                            data = data.replace(old.encode(), new.encode())
+                        else:
+                            note = f"'{old}' is not in the shader: left unchanged"
+                    r = pool.grade(data, range_check=True).result
+                rows.append(_row(case["name"], r, note))
+    return rows
+
+
+def _row(name: str, r: Result, note: str) -> StressRow:
+    c = next((c for c in r.cases if c.name == name), None)
+    if c is None:
+        return StressRow(name, r.status.value, r.score, 0, 0, 0, 0, r.message)
+    return StressRow(name, r.status.value, c.score * r.max_score, c.nonfinite_pixels, c.out_of_range_pixels,
+                     c.excluded_px, c.footprint_px, note)
+
+
+EDGE_SHADERS = {
+    "all background (discard)": "#version 410 core\nout vec4 fc;\nvoid main() { discard; }\n",
+    "constant grey": "#version 410 core\nout vec4 fc;\nvoid main() { fc = vec4(0.5); }\n",
+    "all NaN": "#version 410 core\nin vec2 tc;\nout vec4 fc;\nvoid main() { fc = vec4(sqrt(-1.0 - tc.x)); }\n",
+    "all +Inf": "#version 410 core\nin vec2 tc;\nout vec4 fc;\nvoid main() { fc = vec4(1.0 / (tc.x - tc.x + 0.0)) * 1e38 * 1e38; }\n",
+}
+
+
+def metric_edges(a: assignment_mod.Assignment, assets: str | None = None) -> list[tuple[str, Result]]:
+    """Renders the metrics must survive: the score stays finite, in range, and near zero."""
+    with WorkerPool(PoolConfig(assignment=a.name, assets=assets, workers=1)) as pool:
+        return [(name, pool.grade(src.encode()).result) for name, src in EDGE_SHADERS.items()]
+
+
+def stability(a: assignment_mod.Assignment, assets: str | None = None, files: list[str] | None = None,
+              jitter_deg: float = 0.5, noise_lsb: int = 1) -> list[dict]:
+    """Grade change of calibration shaders under pose jitter and texture noise (points)."""
+    files = files or [b.file for b in a.calibration.shaders]
+    subs = {f: (a.folder / "calibration" / f).read_bytes() for f in files}
+    base = [c.model_dump(exclude_defaults=True) for c in a.spec.cases]
+
+    def with_(**kw):
+        out = []
+        for c in base:
+            c = dict(c)
+            if "angle_offset_deg" in kw:
+                c["angle_offset_deg"] = kw["angle_offset_deg"]
+            if "noise_lsb" in kw:
+                tex = {t.sampler: dict(c.get("textures", {}).get(t.sampler, {})) for t in a.spec.textures}
+                for sampler, o in tex.items():
+                    o.update(noise_lsb=kw["noise_lsb"], seed=7)
+                c["textures"] = tex
+            out.append(c)
+        return out
+
+    variants = {"baseline": base, f"+{jitter_deg:g} deg": with_(angle_offset_deg=jitter_deg),
+                f"-{jitter_deg:g} deg": with_(angle_offset_deg=-jitter_deg), f"+-{noise_lsb} LSB texture noise": with_(noise_lsb=noise_lsb)}
+    scores: dict[str, dict[str, float]] = {}
+    for name, cases in variants.items():
+        with _pool(a, assets, cases) as pool:
+            scores[name] = {f: pool.grade(d).result.score for f, d in subs.items()}
+    rows = []
+    for f in files:
+        deltas = {k: abs(scores[k][f] - scores["baseline"][f]) for k in variants if k != "baseline"}
+        worst = max(deltas, key=deltas.get)
+        rows.append({"file": f, "baseline": scores["baseline"][f], "max_delta": deltas[worst], "worst": worst, "deltas": deltas})
+    return rows
+
+
+def finite_and_meaningful(r: Result) -> bool:
+    return r.status == Status.graded and math.isfinite(r.score) and 0.0 <= r.score <= r.max_score

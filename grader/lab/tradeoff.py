@@ -1,0 +1,167 @@
+"""``grader tradeoff``: grading error against run time over the grading configuration.
+
+Each configuration (render scale, MSAA samples, case set, similarity metric) grades the same
+submissions, the calibration set and generated student-like variants, on one warm worker; its
+error is |score - gold score| per submission, where the gold configuration renders at twice the
+resolution with 4x MSAA and many more poses.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from dataclasses import dataclass
+
+from grader.engine import assignment as assignment_mod
+from grader.sandbox import PoolConfig, WorkerPool
+
+EXTRA_POSES = (0.05, 0.25, 0.35, 0.55, 0.75, 0.85)
+
+
+@dataclass(frozen=True)
+class Config:
+    name: str
+    scale: float = 1.0
+    samples: int = 0
+    cases: str = "default"  # "visible", "default" or "many"
+    metric: str = "ssim+low"
+
+
+GOLD = Config("gold: 2x, 4x MSAA, 11 cases", 2.0, 4, "many")
+SWEEP = [
+    Config("0.25x", 0.25), Config("0.5x", 0.5), Config("1x (default)", 1.0), Config("2x", 2.0),
+    Config("0.5x 4xMSAA", 0.5, 4), Config("1x 2xMSAA", 1.0, 2), Config("1x 4xMSAA", 1.0, 4),
+    Config("1x visible cases only (3)", cases="visible"), Config("1x 11 cases", cases="many"),
+    Config("1x SSIM mean only", metric="ssim"), Config("1x FLIP", metric="flip"), Config("0.5x FLIP", 0.5, metric="flip"),
+]
+
+
+def variants(a: assignment_mod.Assignment) -> dict[str, bytes]:
+    """Student-like near misses and partial work, generated from the reference."""
+    ref = (a.folder / a.spec.shaders.reference).read_text()
+    nn = "  vec3 nn = normalize(texture(normal, tc).xyz * 2.0 - 1.0);"
+    assert nn in ref
+    edits = {
+        "bump-30%": ref.replace(nn, nn + "\n  nn = normalize(mix(vec3(0.0, 0.0, 1.0), nn, 0.3));"),
+        "bump-60%": ref.replace(nn, nn + "\n  nn = normalize(mix(vec3(0.0, 0.0, 1.0), nn, 0.6));"),
+        "bump-z-half": ref.replace(nn, nn + "\n  nn = normalize(vec3(nn.xy, nn.z * 0.5));"),
+        "shininess-20": ref.replace("kshi  = 40.0", "kshi  = 20.0"),
+        "shininess-80": ref.replace("kshi  = 40.0", "kshi  = 80.0"),
+        "diffuse-0.7": ref.replace("kdiff  = vec4(0.6, 0.6, 0.6, 1.0)", "kdiff  = vec4(0.7, 0.7, 0.7, 1.0)"),
+        "light-bent": ref.replace("vec3 nl = normalize(l);", "vec3 nl = normalize(l + vec3(0.2, 0.0, 0.0));"),
+        "unnormalized-l-h": ref.replace("vec3 nl = normalize(l);", "vec3 nl = l;").replace("vec3 nh = normalize(h);", "vec3 nh = h;"),
+    }
+    return {k: v.encode() for k, v in edits.items()}
+
+
+def submissions(a: assignment_mod.Assignment) -> dict[str, bytes]:
+    subs = {b.file: (a.folder / "calibration" / b.file).read_bytes() for b in a.calibration.shaders}
+    subs.update(variants(a))
+    return subs
+
+
+def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
+    cases = [c.model_dump(exclude_defaults=True) for c in a.spec.cases]
+    if cfg.cases == "visible":
+        cases = [c for c, full in zip(cases, a.spec.cases) if full.visible]
+    elif cfg.cases == "many":
+        cases += [{"name": f"extra-{t:g}", "t": t, "visible": True} for t in EXTRA_POSES]
+    return {"cases": cases, "scoring": {"metric": cfg.metric}}
+
+
+def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], assets: str | None) -> dict:
+    w, h = a.spec.render.size
+    size = (max(int(w * cfg.scale), 16), max(int(h * cfg.scale), 16))
+    pool_cfg = PoolConfig(assignment=a.name, assets=assets, workers=1, size=size, samples=cfg.samples,
+                          overrides=json.dumps(_overrides(a, cfg)), timeout_s=60)
+    with WorkerPool(pool_cfg) as pool:
+        pool.grade(next(iter(subs.values())))
+        scores, times = {}, []
+        for name, data in subs.items():
+            t0 = time.perf_counter()
+            scores[name] = pool.grade(data).result.score
+            times.append(time.perf_counter() - t0)
+    return {"scores": scores, "median_ms": statistics.median(times) * 1000}
+
+
+def run(assignment: str = "ggsample09", assets: str | None = None, configs=None, echo=print) -> list[dict]:
+    a = assignment_mod.load(assignment)
+    subs = submissions(a)
+    gold = measure(a, GOLD, subs, assets)
+    rows = [{"config": GOLD.name, "median_ms": gold["median_ms"], "mean_err": 0.0, "max_err": 0.0, "worst": ""}]
+    for cfg in configs or SWEEP:
+        m = measure(a, cfg, subs, assets)
+        errs = {k: abs(m["scores"][k] - gold["scores"][k]) for k in subs}
+        worst = max(errs, key=errs.get)
+        rows.append({"config": cfg.name, "median_ms": m["median_ms"], "mean_err": statistics.mean(errs.values()),
+                     "max_err": errs[worst], "worst": worst})
+        echo(f"  {cfg.name:28s} {m['median_ms']:8.1f} ms  mean |d| {rows[-1]['mean_err']:5.2f}  max |d| {errs[worst]:5.2f} ({worst})")
+    front = pareto(rows[1:])
+    for r in rows:
+        r["pareto"] = r["config"] in front
+    return rows
+
+
+def pareto(rows: list[dict]) -> set[str]:
+    """Configurations no other one beats on both time and mean error."""
+    out = set()
+    for r in rows:
+        if not any(o is not r and o["median_ms"] <= r["median_ms"] and o["mean_err"] <= r["mean_err"]
+                   and (o["median_ms"] < r["median_ms"] or o["mean_err"] < r["mean_err"]) for o in rows):
+            out.add(r["config"])
+    return out
+
+
+def plot(rows: list[dict], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5), dpi=120)
+    pts = [r for r in rows if not r["config"].startswith("gold")]
+    for r in pts:
+        ax.scatter(r["median_ms"], r["mean_err"], color="#c62828" if r["pareto"] else "#5b6ee1", zorder=3)
+        ax.annotate(r["config"], (r["median_ms"], r["mean_err"]), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    front = sorted((r for r in pts if r["pareto"]), key=lambda r: r["median_ms"])
+    ax.plot([r["median_ms"] for r in front], [r["mean_err"] for r in front], color="#c62828", lw=1, label="Pareto front")
+    ax.set_xscale("log")
+    ax.set_xlabel("median time per submission, ms (one warm worker, log scale)")
+    ax.set_ylabel("mean |score - gold score|, points of 100")
+    ax.set_title("Grading error against run time (ggsample09, llvmpipe)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def iteration_sweep(a: assignment_mod.Assignment, assets: str | None = None, echo=print) -> list[dict]:
+    """The reference's own cost against accuracy over its iteration count (``[iteration]`` in the
+    spec): the reference with N iterations graded against the reference with the gold count."""
+    import re
+
+    it = a.spec.iteration
+    if it is None:
+        return []
+    ref = (a.folder / a.spec.shaders.reference).read_text()
+    decl = re.compile(rf"uniform\s+int\s+{re.escape(it.uniform)}\s*=\s*\d+\s*;")
+    if not decl.search(ref):
+        raise ValueError(f"{a.name}: the reference declares no 'uniform int {it.uniform} = N;'")
+    cases = [dict(c.model_dump(exclude_defaults=True), uniforms={**c.uniforms, it.uniform: it.gold}) for c in a.spec.cases]
+    pool_cfg = PoolConfig(assignment=a.name, assets=assets, workers=1, timeout_s=120, overrides=json.dumps({"cases": cases}))
+    rows = []
+    with WorkerPool(pool_cfg) as pool:
+        for n in [*it.values, it.gold]:
+            src = decl.sub(f"const int {it.uniform} = {n};", ref).encode()  # the case uniform cannot reach a const
+            pool.grade(src)
+            times, result = [], None
+            for _ in range(5):
+                t0 = time.perf_counter()
+                result = pool.grade(src).result
+                times.append(time.perf_counter() - t0)
+            row = {"iterations": n, "median_ms": statistics.median(times) * 1000, "score": result.score,
+                   "min_ssim": min(c.ssim for c in result.cases if c.ssim is not None)}
+            rows.append(row)
+            echo(f"  {it.uniform} = {n:4d}: {row['median_ms']:7.1f} ms, score {row['score']:6.2f}, min SSIM {row['min_ssim']:.5f}")
+    return rows

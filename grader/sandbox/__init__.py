@@ -1,0 +1,9 @@
+"""Untrusted work in spawned worker processes: CPU-time and memory limits, crash recovery,
+warm state (:mod:`.pool`, :mod:`.worker`), what passes between them (:mod:`.protocol`), and the
+same grading on Celery workers (:mod:`.celery`, imported on demand: it needs the
+``distributed`` extra)."""
+
+from grader.sandbox.pool import DEMOTED_NICE, WorkerPool, cpu_seconds
+from grader.sandbox.protocol import GradingPool, Outcome, PoolConfig, Task, stream
+
+__all__ = ["DEMOTED_NICE", "GradingPool", "Outcome", "PoolConfig", "Task", "WorkerPool", "cpu_seconds", "stream"]

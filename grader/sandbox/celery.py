@@ -1,0 +1,148 @@
+"""Scale-out on Celery + Redis: the same grading, the same JSON, on as many machines as needed.
+
+A Celery worker process (prefork child) starts a warm one-worker :class:`~grader.sandbox.WorkerPool`
+in ``worker_process_init``: GL is set up once per worker process, in a process spawned from it,
+never in Celery's parent. Hostile shaders therefore get the same verdicts as on the local pool
+(``timeout``, ``crashed``) and the Celery task itself always returns a result; the task's hard
+``time_limit`` is only a backstop. Tasks are acknowledged late, so a killed worker's tasks are
+delivered again; a redelivered task computes the same result for the same task id, and the store
+keeps one result per submission.
+
+Run a worker::
+
+    GRADER_BROKER_URL=redis://127.0.0.1:6379/0 grader worker --concurrency 2   (or: celery -A grader.sandbox.celery worker ...)
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import time
+from typing import Iterable, Iterator
+
+from celery import Celery, signals
+from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
+
+from grader.engine.result import Result, Status
+from grader.sandbox import Outcome, PoolConfig, WorkerPool, stream
+
+ENV_VAR = "GRADER_BROKER_URL"
+_TIMEOUT = float(os.environ.get("GRADER_TIMEOUT", 10.0))
+# backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its own
+# wall-clock backstop, PoolConfig.backstop_s) before this
+_TIME_LIMIT = PoolConfig(timeout_s=_TIMEOUT).backstop_s + 30
+
+app = Celery("grader", broker=os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"),
+             backend=os.environ.get("GRADER_RESULT_URL") or os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"))
+app.conf.update(
+    task_serializer="json", result_serializer="json", accept_content=["json"],
+    task_acks_late=True,  # a task is removed from the queue only after it finished
+    task_reject_on_worker_lost=True,  # ... and put back when its worker process died under it
+    worker_prefetch_multiplier=1,
+    worker_max_tasks_per_child=int(os.environ.get("GRADER_MAX_TASKS_PER_CHILD", 1000)),
+    task_time_limit=_TIME_LIMIT,
+    result_expires=24 * 3600,
+    broker_transport_options={
+        # A task a dead worker had taken is handed out again once it has been unacknowledged this
+        # long: more than a reserved task's wait behind a running one plus its own run (two time
+        # limits), so a live worker's task is never delivered twice.
+        "visibility_timeout": int(os.environ.get("GRADER_VISIBILITY_TIMEOUT", 2 * _TIME_LIMIT + 30)),
+        # Every worker looks for such tasks every 5 s (kombu's default looks every 10th sweep of
+        # 10 s: a dead worker's tasks waited up to 100 s more), and a worker killed during that
+        # look holds its Redis lock 30 s at most (default 300 s, during which nobody looks).
+        "unacked_restore_interval": 5,
+        "unacked_restore_throttle": 1,
+        "unacked_mutex_expire": 30,
+    },
+    broker_connection_retry_on_startup=True,
+)
+
+_pool: WorkerPool | None = None
+
+
+@signals.worker_process_init.connect
+def _start_pool(**_) -> None:
+    """Warm state for this Celery worker process: context, textures, prepared references."""
+    global _pool
+    import multiprocessing
+
+    # billiard marks its pool processes daemonic, and multiprocessing refuses children to those;
+    # our grading process exits on its own when this process (its pipe's other end) goes away
+    me = multiprocessing.current_process()
+    me._config["daemon"] = False  # type: ignore[attr-defined]
+    # billiard's own key type cannot be pickled by the stdlib's spawn: give it a stdlib one
+    me._config["authkey"] = multiprocessing.process.AuthenticationString(os.urandom(32))  # type: ignore[attr-defined]
+    _pool = WorkerPool(PoolConfig(assignment=os.environ.get("GRADER_DEFAULT_ASSIGNMENT", "ggsample09"),
+                                  assets=os.environ.get("GRADER_ASSETS") or None, workers=1, timeout_s=_TIMEOUT))
+
+
+@signals.worker_process_shutdown.connect
+def _stop_pool(**_) -> None:
+    if _pool is not None:
+        _pool.close()
+
+
+@app.task(name="grader.grade", bind=True)
+def grade_task(self, source_b64: str, assignment: str, options: dict) -> dict:
+    """Grade one submission; returns ``{"result": <Result JSON>, "images": {...base64...}}``."""
+    if _pool is None:  # a solo or threads pool never ran worker_process_init
+        _start_pool()
+    outcome = _pool.grade(base64.b64decode(source_b64), assignment=assignment, **options)  # type: ignore[union-attr]
+    if outcome.abandoned:  # this worker is shutting down: hand the task back to the queue, give no verdict
+        from celery.exceptions import Reject
+
+        raise Reject("grading pool shut down", requeue=True)
+    images = {case: {k: base64.b64encode(v).decode() for k, v in pics.items()} for case, pics in outcome.images.items()}
+    return {"result": outcome.result.model_dump(mode="json"), "images": images, "worker": self.request.hostname}
+
+
+class CeleryPool:
+    """The :class:`~grader.sandbox.WorkerPool` interface over Celery: same results, same JSON."""
+
+    def __init__(self, broker_url: str, *, assignment: str = "ggsample09", concurrency: int = 16,
+                 timeout_s: float = 10.0, wait_s: float = 600.0):
+        app.conf.broker_url = broker_url
+        app.conf.result_backend = os.environ.get("GRADER_RESULT_URL") or broker_url
+        self.assignment = assignment
+        self.size = concurrency  # how many tasks this client keeps in flight
+        self.timeout_s = timeout_s
+        self.wait_s = wait_s
+
+    def grade(self, data: bytes, *, assignment: str | None = None, task_id: str | None = None, **options) -> Outcome:
+        start = time.perf_counter()
+        name = assignment or self.assignment
+        async_result = grade_task.apply_async((base64.b64encode(data).decode(), name, options), task_id=task_id)
+        try:
+            # poll rather than block in get(): the Redis result consumer is not shared safely by threads
+            deadline = time.monotonic() + self.wait_s
+            while not async_result.ready():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no result in {self.wait_s:g} s")
+                time.sleep(0.005)
+            payload = async_result.get(timeout=5, propagate=True)
+        except Exception as exc:  # the backstop time limit, or the broker gone
+            from grader.engine.assignment import load
+
+            spec = load(name).spec
+            status = Status.timeout if isinstance(exc, (TimeLimitExceeded, SoftTimeLimitExceeded)) else Status.crashed
+            return Outcome(Result(assignment=name, status=status, max_score=spec.assignment.max_score,
+                                  message=f"grading failed in the worker farm: {type(exc).__name__}",
+                                  elapsed_s=round(time.perf_counter() - start, 4)))
+        finally:
+            async_result.forget() if hasattr(async_result, "forget") else None
+        result = Result.model_validate(payload["result"])
+        images = {case: {k: base64.b64decode(v) for k, v in pics.items()} for case, pics in payload["images"].items()}
+        return Outcome(result, images=images)
+
+    def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
+                   **options) -> Iterator[tuple[object, Outcome]]:
+        return stream(self.grade, items, self.size, assignment=assignment, **options)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "CeleryPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,415 @@
+"""Untrusted work in spawned worker processes: limits, timeouts, crash recovery, warm state.
+
+Each worker is a ``spawn``-started process that creates its EGL context once, renders the
+assignment's references once, and then grades submissions sent over a pipe. The parent never
+imports moderngl. A submission is budgeted by the CPU time its worker spends (every thread,
+llvmpipe's rasterizer threads included), so its verdict does not depend on what else the machine
+is doing: one that spends more than its budget gets ``timeout`` and its worker is killed and
+replaced. A wall-clock backstop several times the budget ends a worker that is not scheduled at
+all; that says nothing about the shader, so it gives no verdict (the outcome is ``abandoned`` and
+the caller grades it again later). A worker that dies is replaced and the submission graded once
+more on another worker (a second death gives ``crashed``); workers retire after ``max_tasks``
+submissions so nothing a driver leaks can accumulate. Workers die with the process that started
+them (``PR_SET_PDEATHSIG``), so a ``kill -9`` of a server leaves no looping shader behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import multiprocessing as mp
+import os
+import queue
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Iterable, Iterator
+
+from grader.engine import intake
+from grader.engine.result import Result, Status
+from grader.sandbox import worker as worker_process
+from grader.sandbox.protocol import Outcome, PoolConfig, Task, stream
+
+_CTX = mp.get_context("spawn")
+log = logging.getLogger("grader.sandbox")
+
+
+class _Starter:
+    """The one thread that starts every worker process of a pool.
+
+    ``PR_SET_PDEATHSIG`` fires when the *thread* that forked the child ends, not the process: a
+    worker started from a short-lived thread (the pool's start-up executor, a dispatcher that
+    replaces a dead worker) would be killed when that thread finished. Starting them all here,
+    on a thread that lives as long as the pool, makes the signal mean "the pool's process died"."""
+
+    def __init__(self) -> None:
+        self._jobs: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._loop, name="grader-worker-starter", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            proc, done = job
+            try:
+                proc.start()
+            except BaseException as exc:  # report to the caller, keep serving
+                done.error = exc
+            done.set()
+
+    def start(self, proc) -> None:
+        done = threading.Event()
+        done.error = None  # type: ignore[attr-defined]
+        self._jobs.put((proc, done))
+        done.wait()
+        if done.error is not None:  # type: ignore[attr-defined]
+            raise done.error  # type: ignore[attr-defined]
+
+    def stop(self) -> None:
+        self._jobs.put(None)
+
+
+_CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+DEMOTED_NICE = 10  # yields to every normal-priority process; raised back to 0 well before the backstop
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User plus system CPU time of process ``pid``, all its threads together (``/proc/<pid>/stat``
+    fields 14 and 15), or None where there is no ``/proc``."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(b")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
+
+
+def _may_raise_priority() -> bool:
+    """Whether this process may set a thread's niceness back to 0 (root, CAP_SYS_NICE or an
+    RLIMIT_NICE of 20). Without it a demotion could not be undone, so the pool does not demote."""
+    if os.geteuid() == 0:
+        return True
+    try:
+        import resource
+
+        return resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20
+    except (ImportError, AttributeError, OSError, ValueError):
+        return False
+
+
+def _uses_cpu_clock(config: PoolConfig, renderer: str) -> bool:
+    """Budget by CPU time on a software rasterizer (the shader runs on this machine's cores, so
+    CPU time is what it costs, however busy the machine); by wall clock on a GPU, whose time
+    does not show in the worker's CPU time."""
+    if config.clock != "auto":
+        return config.clock == "cpu"
+    return any(name in renderer.lower() for name in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
+
+
+class _Worker:
+    def __init__(self, config: PoolConfig, starter: _Starter | None = None):
+        self.config = config
+        self.conn, child = _CTX.Pipe()
+        self.proc = _CTX.Process(target=worker_process.main, args=(child, config, os.getpid() if starter else 0), daemon=True)
+        if starter is not None:
+            starter.start(self.proc)
+        else:
+            self.proc.start()
+        child.close()
+        self.tasks = 0
+        self.renderer = ""
+        self.demoted = False
+        self._nice: dict[int, int] = {}
+        self.cpu_clock = False
+        if not self.conn.poll(config.startup_timeout_s):
+            self.kill()
+            raise RuntimeError("grading worker did not start in time")
+        try:
+            msg = self.conn.recv()
+        except EOFError:
+            raise RuntimeError(f"grading worker died while starting (exit code {self.proc.exitcode})") from None
+        if msg[0] != "ready":
+            self.kill()
+            raise RuntimeError(f"grading worker failed to start: {msg[1]}")
+        self.renderer = msg[1]
+        self.cpu_clock = _uses_cpu_clock(config, self.renderer) and cpu_seconds(self.proc.pid) is not None
+
+    def alive(self) -> bool:
+        return self.proc.is_alive() and self.tasks < self.config.max_tasks and not self.demoted
+
+    def _demote(self) -> bool:
+        """Lower every thread of the worker to :data:`DEMOTED_NICE` (Linux niceness is per
+        thread, and a shader loop spins in llvmpipe's rasterizer threads, not the main one),
+        remembering each thread's own value: Mesa runs its shader-cache thread at 19 already."""
+        try:
+            tids = [int(t) for t in os.listdir(f"/proc/{self.proc.pid}/task")]
+            self._nice = {tid: os.getpriority(os.PRIO_PROCESS, tid) for tid in tids}
+            for tid, own in self._nice.items():
+                os.setpriority(os.PRIO_PROCESS, tid, max(own, DEMOTED_NICE))
+        except (OSError, ValueError):
+            return False
+        return True
+
+    def _restore(self) -> bool:
+        """Give every demoted thread its own niceness back."""
+        try:
+            for tid, own in self._nice.items():
+                try:
+                    os.setpriority(os.PRIO_PROCESS, tid, own)
+                except ProcessLookupError:  # a thread that ended meanwhile
+                    pass
+        except OSError:
+            return False
+        return True
+
+    def kill(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(5)
+        self.conn.close()
+
+    def _used(self, cpu0: float, t0: float) -> float:
+        """What the running task has spent of its budget: CPU or wall seconds."""
+        if self.cpu_clock:
+            now = cpu_seconds(self.proc.pid)
+            return (now - cpu0) if now is not None else time.monotonic() - t0
+        return time.monotonic() - t0
+
+    def run(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
+        """("ok", result, extra) or ("timeout"|"starved"|"crashed"|"error", message, None).
+
+        ``timeout_s`` is a budget of CPU seconds (wall seconds on a GPU, see :func:`_uses_cpu_clock`).
+        The pipe is first watched for up to 0.2 s with no other work, so a sound submission costs
+        one ``/proc`` read; after that the budget is checked every 50 ms. A submission that has
+        used ``demote_after_s`` of it yields the CPU (nice :data:`DEMOTED_NICE`) so the rest of the
+        class goes on grading, and gets normal priority back at a quarter of the backstop, so it
+        has its fair share of the machine for the rest: demotion slows a verdict, it never
+        changes it. The wall-clock backstop (``backstop_factor`` times the budget) ends a worker
+        the machine did not schedule enough to use its budget: "starved", no verdict."""
+        self.tasks += 1
+        cfg = self.config
+        backstop = timeout_s * cfg.backstop_factor
+        can_demote = cfg.demote_after_s > 0 and _may_raise_priority()
+        try:
+            self.conn.send(task)
+            t0 = time.monotonic()
+            cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
+            step = min(0.2, timeout_s, cfg.demote_after_s if can_demote else 0.2)
+            while not self.conn.poll(step):
+                used, wall = self._used(cpu0, t0), time.monotonic() - t0
+                if used >= timeout_s:
+                    self.kill()
+                    unit = "CPU seconds" if self.cpu_clock else "seconds"
+                    return "timeout", f"grading used more than {timeout_s:g} {unit} (an endless or very long loop?)", None
+                if wall >= backstop:
+                    self.kill()
+                    return "starved", (f"the grading machine was too busy to grade this submission in {backstop:g} s "
+                                       f"(it had used {used:.1f} of its {timeout_s:g} s); it will be graded again"), None
+                if can_demote and not self.demoted and used >= cfg.demote_after_s and wall < backstop / 4:
+                    self.demoted = self._demote()
+                elif self.demoted and wall >= backstop / 4 and self._restore():
+                    self.demoted = False
+                step = min(0.05, max(backstop - wall, 0.001))
+            msg = self.conn.recv()
+            if self.demoted and self._restore():  # back to normal priority (permitted: see _may_raise_priority)
+                self.demoted = False               # otherwise alive() retires it
+        except (EOFError, OSError, BrokenPipeError):
+            self.proc.join(2)
+            code = self.proc.exitcode
+            why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+            self.kill()
+            return "crashed", f"the shader compiler or driver crashed ({why})", None
+        if msg[0] == "retired":  # should not happen: we count tasks, but stay safe
+            return "crashed", "worker retired unexpectedly", None
+        return msg  # type: ignore[return-value]
+
+
+class WorkerPool:
+    """A fixed number of warm workers; thread-safe :meth:`grade` and streaming :meth:`grade_many`."""
+
+    def __init__(self, config: PoolConfig | None = None):
+        self.config = config or PoolConfig()
+        self._idle: queue.Queue[_Worker | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._closed = False
+        self._workers: set[_Worker] = set()
+        self._specs: dict = {}
+        self._starter = _Starter()
+        n = self.config.worker_count()
+        try:
+            with ThreadPoolExecutor(n) as ex:
+                for w in ex.map(lambda _: self._new_worker(), range(n)):
+                    self._idle.put(w)
+        except BaseException:
+            self.close()
+            raise
+        self.size = n
+        self.renderer = next(iter(self._workers)).renderer
+
+    # --- public API ----------------------------------------------------------------------------
+
+    def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
+              thumbnail: int = 0, flip: bool = False, range_check: bool = False,
+              task_id: str | None = None) -> Outcome:
+        """Grade one submission's bytes. Always returns a verdict; never raises for bad input.
+        ``task_id`` names the grading for pools that deliver tasks more than once (Celery); a
+        local pool runs each call exactly once and needs none."""
+        return self._submit("grade", data, assignment, images=images, image_format=image_format,
+                            thumbnail=thumbnail, flip=flip, range_check=range_check)
+
+    def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
+        """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""
+        return self._submit("render", data, assignment, t=t)
+
+    def references(self, assignment: str | None = None) -> tuple[dict, dict]:
+        """Fresh (uncached) renders of an assignment's reference and starter for every case:
+        ``({"<case>/<role>/<rgb|cov|nonfinite>": array}, {"renderer": ..., "assets": ...})``."""
+        import io
+
+        import numpy as np
+
+        name = assignment or self.config.assignment
+        src = intake.decode(b"// references\n")
+        kind, info, data, _ = self._attempt(Task("references", src, "", name), max(self.config.timeout_s, 120))
+        if kind != "ok":
+            raise RuntimeError(f"rendering the references failed: {info}")
+        with np.load(io.BytesIO(data)) as z:  # type: ignore[arg-type]
+            return {k: z[k] for k in z.files}, info  # type: ignore[return-value]
+
+    def _submit(self, kind: str, data: bytes, assignment: str | None, **options) -> Outcome:
+        start = time.perf_counter()
+        name = assignment or self.config.assignment
+        sha = hashlib.sha256(data).hexdigest()
+        if self._closed:  # never start workers again after close(); answer at once instead of waiting
+            return Outcome(self._verdict(Status.crashed, "the grading pool is shut down", sha, start, name), abandoned=True)
+        try:
+            src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
+        except intake.Rejected as why:
+            return Outcome(self._verdict(Status.rejected, str(why), sha, start, name))
+        return self._run(Task(kind, src, sha, name, **options), start)
+
+    def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
+                   **options) -> Iterator[tuple[object, Outcome]]:
+        """Grade ``(key, bytes)`` pairs on all workers, yielding ``(key, outcome)`` as each finishes."""
+        return stream(self.grade, items, self.size, assignment=assignment, **options)
+
+    def close(self) -> None:
+        """Retire idle workers politely and kill busy ones (their submissions are abandoned)."""
+        self._closed = True
+        while True:
+            try:
+                w = self._idle.get_nowait()
+            except queue.Empty:
+                break
+            if w is not None:
+                try:
+                    w.conn.send(None)
+                    w.proc.join(2)
+                except (OSError, BrokenPipeError):
+                    pass
+                w.kill()
+        with self._lock:
+            busy = list(self._workers)
+        for w in busy:
+            if w.proc.is_alive():
+                w.proc.kill()
+                w.proc.join(5)
+        self._starter.stop()
+
+    def __enter__(self) -> "WorkerPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- internals ---------------------------------------------------------------------------
+
+    def _new_worker(self) -> _Worker:
+        w = _Worker(self.config, self._starter)
+        with self._lock:
+            self._workers.add(w)
+        return w
+
+    def _verdict(self, status: Status, message: str, sha: str, start: float, assignment: str | None = None) -> Result:
+        spec = self._spec(assignment or self.config.assignment)
+        return Result(assignment=spec.assignment.name, status=status, max_score=spec.assignment.max_score,
+                      message=message, assets=self._asset_kind(), source_sha256=sha, renderer=self.renderer,
+                      elapsed_s=round(time.perf_counter() - start, 4))
+
+    def _spec(self, name: str):
+        """An assignment's spec, read once per pool (verdicts that never reach a worker need it)."""
+        if name not in self._specs:
+            from grader.engine.assignment import load
+
+            self._specs[name] = load(name).spec
+        return self._specs[name]
+
+    def _asset_kind(self) -> str:
+        from grader.engine.assets import resolve
+
+        return resolve(self.config.assets).kind
+
+    def _dispatch(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
+        """Run ``task`` on an idle worker; a worker that died, timed out, was demoted for good or
+        is due for recycling leaves its slot empty, and the next task starts its replacement."""
+        worker = self._idle.get()
+        try:
+            if worker is not None and not worker.proc.is_alive():  # died while idle: not this task's doing
+                log.warning("a grading worker died while idle (exit code %s); replacing it", worker.proc.exitcode)
+                self._retire(worker)
+                worker = None
+            if worker is None:  # a slot whose worker died earlier: start its replacement now
+                if self._closed:  # ... unless the pool is shutting down
+                    return "crashed", "the grading pool is shut down", None
+                worker = self._new_worker()
+            return worker.run(task, timeout_s)
+        finally:
+            if worker is not None and not worker.alive():
+                self._retire(worker)
+                worker = None
+            self._idle.put(worker)
+
+    def _retire(self, worker: _Worker) -> None:
+        worker.kill()
+        with self._lock:
+            self._workers.discard(worker)
+
+    def _attempt(self, task: Task, timeout_s: float) -> tuple[str, object, object, int]:
+        """:meth:`_dispatch`, again on another worker when the worker died under the task (up to
+        ``crash_retries`` times): a death may be passing (the kernel's OOM killer, a rare driver
+        race), while a shader that crashes the driver crashes it every time. Returns the last
+        answer and how many retries it took."""
+        kind, payload, extra = self._dispatch(task, timeout_s)
+        retries = 0
+        while kind == "crashed" and not self._closed and retries < self.config.crash_retries:
+            retries += 1
+            log.warning("a grading worker died under task %s %s (%s); running it again", task.kind,
+                        task.sha256[:12] or task.assignment, payload)
+            kind, payload, extra = self._dispatch(task, timeout_s)
+        return kind, payload, extra, retries
+
+    def _run(self, task: Task, start: float) -> Outcome:
+        kind, payload, extra, retries = self._attempt(task, self.config.timeout_s)
+        if kind == "crashed" and self._closed:  # close() killed its worker: not the shader's doing
+            return Outcome(self._verdict(Status.crashed, "the grading pool was shut down while this submission was grading",
+                                         task.sha256, start, task.assignment), abandoned=True)
+        if kind == "starved":  # the machine, not the shader: no verdict; the caller grades it again later
+            log.warning("grading %s starved: %s", task.sha256[:12], payload)
+            return Outcome(self._verdict(Status.crashed, str(payload), task.sha256, start, task.assignment), abandoned=True)
+        if kind == "crashed" and retries:
+            payload = f"{payload}, on {retries + 1} workers"
+        if kind == "ok":
+            result = Result.model_validate(payload)
+            result.elapsed_s = round(time.perf_counter() - start, 4)
+            if retries:
+                result.flags = sorted({*result.flags, "retried_after_crash"})
+            if task.kind == "render":
+                return Outcome(result, png=extra)  # type: ignore[arg-type]
+            return Outcome(result, images=extra or {})  # type: ignore[arg-type]
+        if kind == "error":  # a bug in the grader, not the student's fault: say so plainly
+            return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start, task.assignment))
+        status = Status.timeout if kind == "timeout" else Status.crashed
+        return Outcome(self._verdict(status, str(payload), task.sha256, start, task.assignment))

@@ -1,0 +1,99 @@
+"""What passes between a pool and its workers, and what a pool is: the configuration, a task,
+an outcome, and the :class:`GradingPool` protocol that the local pool and the Celery pool share
+(the service and the instructor tools use any of them the same way)."""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator, Protocol
+
+from grader.engine import intake
+from grader.engine.result import Result
+
+
+@dataclass(frozen=True)
+class PoolConfig:
+    assignment: str = "ggsample09"
+    assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
+    workers: int = 0  # 0: one per core, plus one (see worker_count)
+    timeout_s: float = 10.0  # CPU seconds per submission (all the worker's threads), from when it receives it
+    backstop_factor: float = 8.0  # wall-clock backstop: this many times timeout_s (a worker not scheduled at all)
+    clock: str = "auto"  # "cpu", "wall", or "auto": CPU time for software rasterizers, wall clock for GPUs
+    demote_after_s: float = 1.0  # CPU seconds after which a submission yields the CPU (nice DEMOTED_NICE) for a while
+    startup_timeout_s: float = 120.0
+    memory_mb: int = 2048  # RLIMIT_AS per worker (llvmpipe needs about 1 GB)
+    max_tasks: int = 500  # recycle a worker after this many submissions
+    crash_retries: int = 1  # a submission whose worker dies is graded again on another worker, this often
+    max_bytes: int = intake.DEFAULT_MAX_BYTES
+    precheck: bool = True  # complexity pre-check before the driver sees the text
+    size: tuple[int, int] | None = None
+    samples: int = 0
+    lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: 1 when several workers share the cores
+    overrides: str = ""  # JSON merged into the spec (sweeps and stress runs); "" for none
+
+    @property
+    def backstop_s(self) -> float:
+        return self.timeout_s * self.backstop_factor
+
+    def worker_count(self) -> int:
+        """``workers``, or one per core plus one: a worker whose submission runs past
+        ``demote_after_s`` yields its core (nice 19), and the spare keeps every core grading
+        meanwhile (300-student bulk run on 2 cores: 15.2 s with 2 workers, 14.2 s with 3)."""
+        return self.workers or (os.cpu_count() or 1) + 1
+
+
+@dataclass
+class Task:
+    kind: str  # "grade" or "render"
+    source: intake.Source
+    sha256: str
+    assignment: str
+    images: bool = False
+    image_format: str = "png"
+    thumbnail: int = 0
+    flip: bool = False
+    range_check: bool = False
+    t: float = 0.0  # for "render"
+
+
+@dataclass
+class Outcome:
+    """What came back for one task: a result and, when asked for, PNG bytes."""
+
+    result: Result
+    images: dict[str, dict[str, bytes]] = field(default_factory=dict)
+    png: bytes | None = None
+    abandoned: bool = False  # no verdict (the pool shut down, or the machine starved the worker): grade it later
+
+
+def stream(grade, items: Iterable[tuple[object, bytes]], width: int, **options) -> Iterator[tuple[object, Outcome]]:
+    """Run ``grade(data, **options)`` for ``(key, data)`` pairs, ``width`` at a time, yielding
+    ``(key, outcome)`` as each finishes; on Ctrl-C or an abandoned generator, drop what has not started."""
+    ex = ThreadPoolExecutor(width)
+    try:
+        futures = {ex.submit(grade, data, **options): key for key, data in items}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+    finally:
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
+class GradingPool(Protocol):
+    """A pool of warm graders: :class:`~grader.sandbox.WorkerPool` (spawned processes on this
+    machine) or :class:`~grader.sandbox.celery.CeleryPool` (Celery workers anywhere)."""
+
+    size: int
+
+    def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
+              thumbnail: int = 0, flip: bool = False, range_check: bool = False,
+              task_id: str | None = None) -> Outcome:
+        """Grade one submission's bytes; always a verdict (or an ``abandoned`` outcome), never an exception."""
+
+    def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
+                   **options) -> Iterator[tuple[object, Outcome]]:
+        """Grade ``(key, bytes)`` pairs, yielding ``(key, outcome)`` as each finishes."""
+
+    def close(self) -> None:
+        """Stop grading; what was running is abandoned."""

@@ -1,0 +1,113 @@
+"""The worker process's main loop: one EGL context, warm graders, tasks from a pipe.
+
+Runs only in processes spawned by :class:`~grader.sandbox.pool.WorkerPool`; this is the one
+place outside the engine that imports the GL side of it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import traceback
+
+from grader.sandbox.protocol import PoolConfig, Task
+
+
+def _limit_memory(mb: int) -> None:
+    try:
+        import resource
+
+        limit = mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    except (ImportError, ValueError, OSError):
+        pass
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel to SIGKILL this process when the thread that started it ends (Linux
+    ``prctl(PR_SET_PDEATHSIG)``); the pool starts every worker from one long-lived thread (see
+    :class:`_Starter`), so that is when the pool's process ends, ``kill -9`` included. A parent
+    that died before the call is caught by the ``getppid`` check."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the pipe's EOF still ends an idle worker
+        return
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+
+def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
+    if parent_pid:
+        _die_with_parent(parent_pid)
+    threads = config.lp_threads if config.lp_threads is not None else (1 if config.worker_count() > 1 else None)
+    if threads is not None and "LP_NUM_THREADS" not in os.environ:
+        os.environ["LP_NUM_THREADS"] = str(threads)
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    if threads == 1:  # one worker per core: BLAS must not spin threads of its own (set before numpy loads)
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+    _limit_memory(config.memory_mb)
+    try:
+        from grader.engine import assets, assignment, grading
+
+        if threads == 1:  # workers share the cores: OpenCV's filters stay on the worker's own thread too
+            import cv2
+
+            cv2.setNumThreads(1)
+
+        asset_set = assets.resolve(config.assets)
+        ctx = None
+        graders: dict[str, grading.Grader] = {}
+
+        def grader_for(name: str) -> grading.Grader:
+            nonlocal ctx
+            if name not in graders:  # one context per worker; each assignment's state built once
+                over = json.loads(config.overrides) if config.overrides else None
+                g = grading.Grader(assignment.load(name, over), asset_set, size=config.size, samples=config.samples, ctx=ctx)
+                ctx = g.renderer.ctx
+                graders[name] = g
+            return graders[name]
+
+        first = grader_for(config.assignment)
+        conn.send(("ready", first.renderer.renderer_string))
+    except Exception as exc:  # report start-up failure to the parent instead of dying silently
+        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        return
+    done = 0
+    while done < config.max_tasks:
+        try:
+            task: Task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            break
+        try:
+            grader = grader_for(task.assignment)
+            if task.kind == "render":
+                graded = grader.render_student(task.source, task.t, task.sha256)
+                conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
+            elif task.kind == "references":  # fresh renders of reference and starter, no cache
+                import io
+
+                import numpy as np
+
+                buf = io.BytesIO()
+                np.savez_compressed(buf, **grader._render_references())
+                info = {"renderer": grader.renderer.renderer_string, "assets": grader.asset_set.kind}
+                conn.send(("ok", info, buf.getvalue()))
+            else:
+                options = grading.Options(images=task.images, image_format=task.image_format,
+                                          thumbnail=task.thumbnail, flip=task.flip, range_check=task.range_check)
+                graded = grader.grade(task.source, options, task.sha256)
+                conn.send(("ok", graded.result.model_dump(mode="json"), graded.images))
+        except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
+            conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
+        done += 1
+    for g in graders.values():
+        g.close()

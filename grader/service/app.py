@@ -1,0 +1,44 @@
+"""The FastAPI application: ``create_app(settings)``."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+
+from grader.service import pages as web
+from grader.service import routes
+from grader.service.dispatcher import GradingService
+from grader.service.settings import Settings
+from grader.service.store import DiskFull, Store
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        store = Store(settings.data_dir)
+        service = GradingService(settings, store)
+        app.state.settings, app.state.store, app.state.service = settings, store, service
+        service.start()
+        try:
+            yield
+        finally:
+            service.stop()
+            store.close()
+
+    app = FastAPI(title="Shader grader", version="1", lifespan=lifespan,
+                  description="Grades GLSL fragment shaders against reference renders. Authenticate with "
+                              "`Authorization: Bearer TOKEN`.")
+
+    @app.exception_handler(DiskFull)
+    async def disk_full(request: Request, exc: DiskFull) -> JSONResponse:
+        """An upload the full data directory could not take: 507 Insufficient Storage, not a bare 500."""
+        return JSONResponse({"detail": exc.message}, status_code=507)
+
+    app.include_router(routes.probes)
+    app.include_router(routes.router)
+    app.include_router(web.router)
+    return app

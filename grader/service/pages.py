@@ -1,0 +1,192 @@
+"""Server-rendered pages for students and instructors (no JavaScript, nothing from a CDN)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import anyio
+from fastapi import APIRouter, Depends, Form, HTTPException, Request
+from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi.templating import Jinja2Templates
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from grader.engine import assignment as assignment_mod
+from grader.engine.result import FLAG_TEXT, Result
+from grader.service.deps import (
+    COOKIE,
+    get_service,
+    get_settings,
+    get_store,
+    optional_user,
+)
+from grader.service.dispatcher import GradingService
+from grader.service.routes import (
+    check_rate,
+    known_assignment,
+    owned,
+    rate_info,
+    upload_bytes,
+    view,
+)
+from grader.service.settings import Settings
+from grader.service.store import DiskFull, RateLimited, Store, Submission, User
+
+router = APIRouter(include_in_schema=False)
+templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
+
+
+def _when(ts: float) -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(ts))
+
+
+def _row(s: Submission) -> dict:
+    return {"id": s.id, "assignment": s.assignment, "filename": s.filename, "status": s.status, "state": s.state,
+            "created": _when(s.created_at), "student_id": s.student_id, "name": s.name,
+            "score_text": "" if s.score is None else f"{s.score:g}"}
+
+
+def _assignments() -> list[dict]:
+    return [{"name": n, "title": assignment_mod.load(n).spec.assignment.title} for n in assignment_mod.available()]
+
+
+def _home(request: Request, user: User, store: Store, settings: Settings, assignment: str | None = None,
+          error: str | None = None, status_code: int = 200) -> HTMLResponse:
+    current = assignment or settings.default_assignment
+    rate, _ = rate_info(store, settings, user, current)
+    return templates.TemplateResponse(request, "home.html", {
+        "user": user, "assignments": _assignments(), "current": current, "rate": rate, "error": error,
+        "submissions": [_row(s) for s in store.for_user(user)]}, status_code=status_code)
+
+
+@router.get("/", response_class=HTMLResponse)
+def home(request: Request, user: User | None = Depends(optional_user), store: Store = Depends(get_store),
+         settings: Settings = Depends(get_settings)):
+    if user is None:
+        return templates.TemplateResponse(request, "login.html", {"user": None})
+    return _home(request, user, store, settings)
+
+
+def _origin(url: str) -> tuple[str, str, int] | None:
+    """(scheme, host, port) of a URL, default ports filled in; None for "null" or junk."""
+    try:
+        parts = urlsplit(url.strip())
+        port = parts.port or {"http": 80, "https": 443}.get(parts.scheme.lower())
+    except ValueError:
+        return None
+    if not parts.scheme or not parts.hostname or port is None:
+        return None
+    return parts.scheme.lower(), parts.hostname.lower(), port
+
+
+def same_origin(request: Request) -> None:
+    """CSRF guard for the page's forms. A browser names the page a POST came from in ``Origin``
+    (else ``Referer``); it must be this site as the server sees it (scheme, Host, port; behind
+    a proxy, the scheme uvicorn takes from X-Forwarded-Proto). Without either header the request
+    is not a browser's form (curl, a script) and passes: it carries no victim's cookie. Without
+    this, a foreign page could log a student in as the attacker, or submit in their name."""
+    for header in ("origin", "referer"):
+        claimed = request.headers.get(header)
+        if claimed is None:
+            continue
+        own = str(request.base_url).rstrip("/")
+        if _origin(claimed) != _origin(own):
+            raise HTTPException(403, f"cross-site form refused: the {header.capitalize()} {claimed!r} is not this "
+                                     f"site ({own}); open {own}/ and submit the form there")
+        return
+
+
+def _secure(request: Request) -> bool:
+    """Secure cookies over HTTPS (also behind a proxy that uvicorn trusts for X-Forwarded-Proto)."""
+    return request.url.scheme == "https"
+
+
+@router.post("/login")
+def login(request: Request, token: str = Form(...), store: Store = Depends(get_store),
+          settings: Settings = Depends(get_settings), _: None = Depends(same_origin)):
+    """A valid token opens a page session: the cookie holds a random session id (stored hashed),
+    never the token, so logging out can revoke it on the server."""
+    user = store.user_for_token(token.strip())
+    if user is None:
+        return templates.TemplateResponse(request, "login.html", {"user": None, "error": "unknown token"}, status_code=401)
+    old = request.cookies.get(COOKIE)
+    if old:  # one browser, one session: the one it held before ends
+        store.delete_session(old)
+    ttl = settings.session_days * 24 * 3600
+    resp = RedirectResponse("/", status_code=303)
+    resp.set_cookie(COOKIE, store.create_session(user, ttl), httponly=True, samesite="strict", secure=_secure(request),
+                    max_age=int(ttl), path="/")
+    return resp
+
+
+@router.post("/logout")
+def logout(request: Request, store: Store = Depends(get_store), _: None = Depends(same_origin)):
+    """End the session on the server (a copied cookie stops working) and drop the cookie."""
+    session = request.cookies.get(COOKIE)
+    if session:
+        store.delete_session(session)
+    resp = RedirectResponse("/", status_code=303)
+    resp.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict", secure=_secure(request))
+    return resp
+
+
+def _refused(request: Request, user: User, store: Store, settings: Settings, assignment: str | None, detail: str,
+             status_code: int, retry_after: str | None = None) -> HTMLResponse:
+    resp = _home(request, user, store, settings, assignment, error=detail, status_code=status_code)
+    if retry_after:
+        resp.headers["Retry-After"] = retry_after
+    return resp
+
+
+@router.post("/submit")
+async def submit_page(request: Request, user: User | None = Depends(optional_user), store: Store = Depends(get_store),
+                      service: GradingService = Depends(get_service), settings: Settings = Depends(get_settings),
+                      _: None = Depends(same_origin)):
+    if user is None:
+        return RedirectResponse("/", status_code=303)
+    try:
+        data, filename = await upload_bytes(request, settings, page=True)
+        form = await request.form()
+    except StarletteHTTPException as exc:  # also a malformed multipart body (Starlette's 400)
+        return _refused(request, user, store, settings, None, str(exc.detail), exc.status_code)
+    assignment = str(form.get("assignment") or settings.default_assignment)
+    try:
+        check_rate(store, settings, user, known_assignment(assignment))
+    except HTTPException as exc:
+        known = assignment if exc.status_code != 404 else None
+        return _refused(request, user, store, settings, known, exc.detail, exc.status_code,
+                        (exc.headers or {}).get("Retry-After"))
+    try:
+        sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
+    except RateLimited as exc:  # the cap counted with the INSERT: concurrent uploads cannot pass it
+        return _refused(request, user, store, settings, assignment, exc.message, 429, str(exc.retry_after))
+    except DiskFull as exc:  # nothing was accepted: the student is told so, and to try later
+        return _refused(request, user, store, settings, assignment, exc.message, 507)
+    await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
+    return RedirectResponse(f"/s/{sub.id}", status_code=303)
+
+
+@router.get("/s/{sid}", response_class=HTMLResponse)
+def submission_page(sid: str, request: Request, user: User | None = Depends(optional_user), store: Store = Depends(get_store)):
+    if user is None:
+        return RedirectResponse("/", status_code=303)
+    sub = owned(store, sid, user)
+    out = view(sub, user)
+    result: Result | None = out.result
+    done = sub.state == "done" and result is not None
+    max_score = result.max_score if result else 100
+    return templates.TemplateResponse(request, "submission.html", {
+        "user": user, "sub": sub, "r": result, "done": done, "images": out.images, "created": _when(sub.created_at),
+        "score_text": f"{sub.score:g} / {max_score:g}" if done else "", "flag_text": FLAG_TEXT})
+
+
+@router.get("/instructor", response_class=HTMLResponse)
+def instructor_page(request: Request, assignment: str | None = None, user: User | None = Depends(optional_user),
+                    store: Store = Depends(get_store), settings: Settings = Depends(get_settings)):
+    if user is None or not user.is_instructor:
+        raise HTTPException(404, "not found")
+    current = assignment if assignment in assignment_mod.available() else settings.default_assignment
+    return templates.TemplateResponse(request, "instructor.html", {
+        "user": user, "assignments": _assignments(), "current": current,
+        "latest": [_row(s) for s in store.latest_per_student(current)], "total": len(store.for_assignment(current))})
