@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import io
+import sqlite3
 import time
 
 import pytest
 from PIL import Image
+
+from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import shader, variant
 from .service_helpers import Server, cli
@@ -167,6 +170,15 @@ def test_kill_9_mid_grading_loses_nothing(tmp_path):
     assert [d["status"] for d in done] == ["timeout", "graded", "graded", "timeout", "graded", "graded"]
     assert done[1]["score"] == 100 and done[5]["score"] == 100
     assert sorted(s["id"] for s in listed) == sorted(ids)
+    # each with the score it gets alone, and graded once: only what the kill interrupted on the
+    # two workers was started a second time
+    with WorkerPool(PoolConfig(workers=1, timeout_s=3.0)) as pool:
+        alone = [(r.status.value, r.score) for r in (pool.grade(p).result for p in payloads)]
+    assert [(d["status"], d["score"]) for d in done] == alone
+    db = sqlite3.connect(f"file:{data / 'grader.db'}?mode=ro", uri=True)
+    attempts = dict(db.execute("SELECT id, attempts FROM submissions").fetchall())
+    db.close()
+    assert all(attempts[sid] in (1, 2) for sid in ids) and sum(attempts[sid] - 1 for sid in ids) <= 2
 
 
 def test_pictures_are_stored_once_however_many_submissions_show_them(pool, tmp_path):

@@ -1,0 +1,85 @@
+"""The service in an exam rush: 16 students upload at once while other work saturates the
+machine. Every accepted submission is graded exactly once, with the verdict it gets alone.
+A real `grader serve` on loopback, real workers and GL, real SQLite, real CPU-bound neighbours."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+from grader.lab.samples import BUSY_PROCESSES, saturated
+from grader.sandbox import PoolConfig, WorkerPool
+
+from .conftest import shader, variant
+from .service_helpers import Server, cli
+from .test_load import ENDLESS, SLOW_CORRECT
+
+SUBMIT = "/api/v1/assignments/ggsample09/submissions"
+CLIENTS = 16
+PAYLOADS = {
+    "reference": shader("reference.frag"),
+    "starter": shader("starter.frag"),
+    "flipped_y": shader("calibration/bad/b05_flipped_y.frag"),
+    "no_remap": shader("calibration/bad/b02_no_remap.frag"),
+    "helper": shader("calibration/good/g03_helper.frag"),
+    "slow_correct": SLOW_CORRECT,
+    "endless": ENDLESS,
+    "syntax": variant("vec3 nl = normalize(l);", "vec3 nl = normalize(l)"),
+}
+TIMEOUT = "4"  # CPU seconds: the slow correct shader needs about 2
+
+
+def _alone() -> dict[str, tuple[str, float]]:
+    """Each payload's verdict graded alone, on an idle pool with the service's budget."""
+    with WorkerPool(PoolConfig(workers=1, timeout_s=float(TIMEOUT))) as pool:
+        return {name: (r.status.value, r.score) for name, data in PAYLOADS.items()
+                for r in [pool.grade(data).result]}
+
+
+def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_path):
+    alone = _alone()
+    data = tmp_path / "data"
+    data.mkdir()
+    roster = tmp_path / "roster.csv"
+    roster.write_text("student_id,name,email\n" + "".join(f"r{i},Rush {i},r{i}@example.org\n" for i in range(CLIENTS)))
+    tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
+    server = Server(data, GRADER_TIMEOUT=TIMEOUT).start()
+    names = list(PAYLOADS)
+    plan = {f"r{i}": [names[(i + k) % len(names)] for k in range(3)] for i in range(CLIENTS)}
+    accepted: dict[str, str] = {}  # submission id -> payload name
+    lock = threading.Lock()
+
+    def student(sid: str) -> None:
+        with server.client(tokens[sid]) as c:
+            for name in plan[sid]:
+                r = c.post(SUBMIT, content=PAYLOADS[name])
+                assert r.status_code == 202, r.text
+                with lock:
+                    accepted[r.json()["id"]] = name
+
+    try:
+        with saturated(BUSY_PROCESSES):
+            with ThreadPoolExecutor(CLIENTS) as ex:
+                list(ex.map(student, plan))
+            deadline = time.time() + 240
+            with server.client(tokens["r0"]) as c:
+                while time.time() < deadline and c.get("/readyz").json()["queued"]:
+                    time.sleep(0.5)
+            db = sqlite3.connect(f"file:{data / 'grader.db'}?mode=ro", uri=True)
+            while time.time() < deadline:
+                left = db.execute("SELECT COUNT(*) FROM submissions WHERE state != 'done'").fetchone()[0]
+                if not left:
+                    break
+                time.sleep(0.5)
+        rows = {sid: (state, status, score, attempts) for sid, state, status, score, attempts in
+                db.execute("SELECT id, state, status, score, attempts FROM submissions")}
+        db.close()
+    finally:
+        server.stop()
+    assert len(accepted) == CLIENTS * 3 and set(rows) == set(accepted)
+    got = {sid: (rows[sid][1], rows[sid][2]) for sid in accepted}
+    want = {sid: alone[name] for sid, name in accepted.items()}
+    assert got == want
+    assert all(state == "done" and attempts == 1 for state, _, _, attempts in rows.values())
