@@ -1,25 +1,66 @@
 # The grader image: API, CLI and Celery worker. CPU workers render with Mesa llvmpipe (EGL,
-# surfaceless); the `gpu` build target adds the glvnd EGL vendor file for NVIDIA's EGL, which the
-# NVIDIA container runtime mounts when NVIDIA_DRIVER_CAPABILITIES includes "graphics".
-FROM python:3.11-slim-bookworm AS base
-RUN apt-get update \
- && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libglvnd0 \
- && rm -rf /var/lib/apt/lists/*
-WORKDIR /app
-COPY pyproject.toml setup.py README.md ./
-COPY grader ./grader
-COPY reference_shaders ./reference_shaders
-RUN pip install --no-cache-dir ".[distributed]" && useradd --create-home grader && mkdir -p /data /cache && chown grader /data /cache
-USER grader
+# surfaceless); the `gpu` build target points glvnd at NVIDIA's EGL (docker/10_nvidia.json), which
+# the NVIDIA container runtime mounts when NVIDIA_DRIVER_CAPABILITIES includes "graphics".
+#
+#   docker build -t glsl-grader .                      # online: python:3.11-slim-bookworm, packages from PyPI
+#   docker build --target gpu -t glsl-grader:gpu .     # the GPU worker
+#   # offline (no registry, no package index; docs/DEPLOY.md): a local Debian base and a wheelhouse
+#   docker/local-base.sh && pip wheel ".[distributed]" -w wheelhouse
+#   docker build --network host --build-arg BASE_IMAGE=local/bookworm:base --build-arg WHEELHOUSE=wheelhouse -t glsl-grader .
+#
+# BASE_IMAGE: any Debian bookworm image; where it has no python3 (a plain Debian base), Debian's
+# Python 3.11 is installed. The grader lives in a virtual environment, /opt/venv, on either base.
+# WHEELHOUSE: a folder of wheels inside the build context (`pip wheel ".[distributed]" -w DIR`),
+# installed with --no-index; empty (the default) installs the source from the package index.
+# The runtime image has no compilers, no test dependencies and no build context: the packages are
+# installed in the `build` stage and only /opt/venv is copied out. Few layers (a vfs-backed
+# engine copies the whole file system for each one).
+ARG BASE_IMAGE=python:3.11-slim-bookworm
+
+FROM ${BASE_IMAGE} AS runtime
 # /cache: Mesa's compiled-shader cache and the grader's prepared references; a volume there keeps
 # them across restarts, so a restarted worker does not compile every shader it has seen again.
-ENV GRADER_DATA_DIR=/data EGL_PLATFORM=surfaceless PYTHONUNBUFFERED=1 XDG_CACHE_HOME=/cache GRADER_CACHE=/cache/glsl-grader
+ENV PATH=/opt/venv/bin:$PATH GRADER_DATA_DIR=/data EGL_PLATFORM=surfaceless PYTHONUNBUFFERED=1 \
+    XDG_CACHE_HOME=/cache GRADER_CACHE=/cache/glsl-grader
+RUN set -eux; export DEBIAN_FRONTEND=noninteractive; \
+    pkgs="libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1 libglvnd0"; \
+    command -v python3 >/dev/null || pkgs="$pkgs python3 python3-venv"; \
+    apt-get update; apt-get install -y --no-install-recommends $pkgs; \
+    apt-get clean; rm -rf /var/lib/apt/lists/*; \
+    useradd --create-home --uid 10001 grader; mkdir -p /data /cache; chown grader /data /cache
+# glvnd's vendor file for NVIDIA's EGL, used by the gpu target only (__EGL_VENDOR_LIBRARY_FILENAMES
+# there): outside glvnd's search folder it changes nothing for the CPU image, and here it makes the
+# gpu stage a single instruction
+COPY docker/10_nvidia.json /usr/share/glsl-grader/10_nvidia.json
+# the image's settings come before the big layers: each instruction is a copy of the whole file
+# system on some storage drivers (vfs), and the small stage above is built once and cached
+WORKDIR /home/grader
+USER grader
 EXPOSE 8000
 CMD ["grader", "serve", "--host", "0.0.0.0", "--port", "8000"]
 
-FROM base AS gpu
+FROM runtime AS build
 USER root
-COPY docker/10_nvidia.json /usr/share/glvnd/egl_vendor.d/10_nvidia.json
-ENV NVIDIA_VISIBLE_DEVICES=all NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility __EGL_VENDOR_LIBRARY_FILENAMES=/usr/share/glvnd/egl_vendor.d/10_nvidia.json \
-    __GL_SHADER_DISK_CACHE_PATH=/cache/nvidia
-USER grader
+ARG WHEELHOUSE=
+# the context is what .dockerignore lets through: the package's sources and wheelhouse/
+COPY . /src
+RUN set -eux; python3 -m venv /opt/venv; \
+    if [ -n "$WHEELHOUSE" ]; then \
+      pip install --no-cache-dir --no-index --find-links "/src/$WHEELHOUSE" "glsl-grader[distributed]"; \
+    else \
+      pip install --no-cache-dir "/src[distributed]"; \
+    fi; \
+    grader --help >/dev/null
+
+# The CPU image (also the last stage below, so a plain `docker build .` gives it): the runtime
+# stage (user grader, settings, command) and the virtual environment, nothing of the build.
+FROM runtime AS base
+COPY --from=build /opt/venv /opt/venv
+
+FROM base AS gpu
+ENV NVIDIA_VISIBLE_DEVICES=all NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility \
+    __EGL_VENDOR_LIBRARY_FILENAMES=/usr/share/glsl-grader/10_nvidia.json __GL_SHADER_DISK_CACHE_PATH=/cache/nvidia
+
+# The default target: the CPU image. (The gpu stage makes glvnd use NVIDIA's EGL only, which
+# cannot render where the NVIDIA runtime has mounted no driver.)
+FROM base AS cpu

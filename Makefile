@@ -4,9 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 ASSETS ?= $(wildcard ../shared/ggsample09)
 
-.PHONY: run test bench calibrate clean system-deps runtime-deps
+.PHONY: run test test-fast bench calibrate clean system-deps runtime-deps
 
-# Debian packages (Mesa EGL; Chromium, Redis and docker-compose for the tests), installed when missing.
+# Debian packages (Mesa EGL; Chromium, Redis, docker-compose, docker.io and debootstrap for the tests), installed when missing.
 system-deps:
 	@scripts/system-deps.sh
 runtime-deps:
@@ -25,6 +25,11 @@ run: runtime-deps $(BIN)/grader
 
 test: system-deps $(BIN)/grader
 	GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
+
+# The tests that need no GL, server, browser, Redis, wheel install or Docker (about 20 s on 2 cores).
+FAST := not egl and not server and not browser and not redis and not install and not docker
+test-fast: $(BIN)/grader
+	$(BIN)/python -m pytest -q -m "$(FAST)"
 
 bench: $(BIN)/grader
 	$(BIN)/grader bench

@@ -3,8 +3,11 @@
 #   docker compose up --build                          # api on http://127.0.0.1:8000, one CPU worker
 #   docker compose up --build --scale worker=4         # four CPU workers
 #   docker compose --profile gpu up --build gpu-worker # a worker on an NVIDIA GPU (NVIDIA container runtime)
+#   docker compose -f docker-compose.yml -f docker/compose.offline.yml up --build   # no registry (docs/DEPLOY.md)
 #
 # Course textures: put them in ./assets (never in the image) and set GRADER_ASSETS=/assets.
+# The grader's data (submissions, tokens, results) lives on the grader-data volume: `docker
+# compose down` keeps it, `down -v` deletes it. docs/DEPLOY.md has the whole deployment.
 x-grader-env: &grader-env
   GRADER_BROKER_URL: redis://redis:6379/0
   GRADER_TIMEOUT: "10"
@@ -20,7 +23,8 @@ services:
       interval: 5s
 
   api:
-    build: .
+    image: ${GRADER_IMAGE:-glsl-grader}
+    build: {context: ., target: base}  # the CPU image (a plain `docker build .` gives the same)
     environment:
       <<: *grader-env
       GRADER_DATA_DIR: /data
@@ -33,8 +37,9 @@ services:
       interval: 10s
 
   worker:
-    build: .
-    command: ["celery", "-A", "grader.distributed", "worker", "--concurrency", "2", "--loglevel", "INFO"]
+    image: ${GRADER_IMAGE:-glsl-grader}
+    build: {context: ., target: base}
+    command: ["grader", "worker", "--concurrency", "2"]
     environment:
       <<: *grader-env
       GRADER_MAX_TASKS_PER_CHILD: "1000"
@@ -48,10 +53,11 @@ services:
 
   gpu-worker:
     profiles: ["gpu"]
+    image: ${GRADER_GPU_IMAGE:-glsl-grader:gpu}
     build:
       context: .
       target: gpu
-    command: ["celery", "-A", "grader.distributed", "worker", "--concurrency", "4", "--loglevel", "INFO"]
+    command: ["grader", "worker", "--concurrency", "4"]
     environment:
       <<: *grader-env
       NVIDIA_DRIVER_CAPABILITIES: graphics,compute,utility

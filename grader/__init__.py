@@ -9,9 +9,12 @@ The package is grouped by role, data flowing one way:
 
 - :mod:`grader.engine`: assignment spec, assets, scene, intake, render (GL), metrics, grading, result
 - :mod:`grader.sandbox`: spawned workers with CPU-time and memory limits; the Celery pool
-- :mod:`grader.service`: the FastAPI service, its store and settings (never GL)
+- :mod:`grader.service`: the FastAPI service and its store (never GL)
 - :mod:`grader.instructor`: bulk grading, reports, LMS formats, reference and calibration checks
 - :mod:`grader.lab`: bench, stress and tradeoff measurements
+
+:mod:`grader.settings` holds every ``GRADER_*`` setting in one typed object, a leaf that every
+layer may import.
 """
 
 from __future__ import annotations

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+import typer.core
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from grader.engine import assignment as assignment_mod
@@ -15,6 +18,7 @@ from grader.engine.assets import AssetError, resolve
 from grader.engine.result import Result, Status
 from grader.instructor import calibrate as calibrate_mod
 from grader.sandbox import PoolConfig, WorkerPool
+from grader.settings import DEFAULT_TIMEOUT_S
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Autograder for GLSL shader homework.")
 # in logs and pipes (CI), use a width that keeps tables whole
@@ -26,13 +30,20 @@ AssetsOpt = Annotated[Optional[str], typer.Option("--assets", help="course asset
 TimeoutOpt = Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")]
 
 
-def _pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = 10.0) -> WorkerPool:
+def _load(assignment: str, assets: str | None = None) -> assignment_mod.Assignment:
+    """The assignment, with ``assets`` checked too; a name that is not installed, a spec that does
+    not validate or a missing assets folder is a usage error (exit 2), never a traceback."""
     try:
-        assignment_mod.load(assignment)
+        a = assignment_mod.load(assignment)
         resolve(assets)
-    except (FileNotFoundError, AssetError) as exc:
-        err.print(f"[red]error:[/red] {exc}")
+    except (FileNotFoundError, AssetError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
+        err.print(f"[red]error:[/red] {escape(str(exc))}")
         raise typer.Exit(2)
+    return a
+
+
+def _pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = DEFAULT_TIMEOUT_S) -> WorkerPool:
+    _load(assignment, assets)
     return WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=workers, timeout_s=timeout))
 
 
@@ -49,7 +60,7 @@ def grade(file: Path, assignment: AssignmentOpt = "ggsample09", assets: AssetsOp
           as_json: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
           images: Annotated[Optional[Path], typer.Option("--images", help="write student/reference/diff PNGs of visible cases here")] = None,
           flip: Annotated[bool, typer.Option("--flip", help="also compute NVIDIA FLIP (slower)")] = False,
-          timeout: TimeoutOpt = 10.0) -> None:
+          timeout: TimeoutOpt = DEFAULT_TIMEOUT_S) -> None:
     """Grade one fragment shader."""
     data = _read(file)
     with _pool(assignment, assets, timeout=timeout) as pool:
@@ -76,8 +87,7 @@ def _print_result(file: Path, r: Result) -> None:
     if r.message and r.status != Status.graded:
         console.print(f"  {r.message}")
     for d in r.diagnostics:
-        where = f"line {d.line}: " if d.line else ""
-        console.print(f"  [red]{d.severity}[/red] {where}{d.message}")
+        console.print(f"  [red]{d.severity}[/red] {d.located()}")
     if r.cases:
         table = Table("case", "shown", "score", "SSIM", "SSIM p5", "relief", "FLIP", "NaN px")
         for c in r.cases:
@@ -94,7 +104,7 @@ def _print_result(file: Path, r: Result) -> None:
 @app.command()
 def render(file: Path, t: Annotated[float, typer.Option("--t", help="animation phase in [0, 1)")] = 0.0,
            out: Annotated[Path, typer.Option("--out", help="PNG to write")] = Path("frame.png"),
-           assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None, timeout: TimeoutOpt = 10.0) -> None:
+           assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None, timeout: TimeoutOpt = DEFAULT_TIMEOUT_S) -> None:
     """Render one frame exactly as the course's program shows it at phase t."""
     data = _read(file)
     with _pool(assignment, assets, timeout=timeout) as pool:
@@ -112,7 +122,7 @@ def calibrate(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None
               check: Annotated[bool, typer.Option("--check", help="exit 1 when a band or the margin fails")] = False,
               workers: Annotated[int, typer.Option("--workers", "-j")] = 0) -> None:
     """Grade the calibration set and compare every shader with its expected band."""
-    spec = assignment_mod.load(assignment)
+    spec = _load(assignment, assets)
     with _pool(assignment, assets, workers=workers) as pool:
         report = calibrate_mod.run(spec, pool)
     table = Table("shader", "status", "score", "band", "min case", "mean SSIM", "", title=f"{spec.name} calibration ({resolve(assets).kind} assets)")
@@ -150,9 +160,9 @@ def refs_check(assignment: Annotated[Optional[str], typer.Option("--assignment",
     from grader.instructor import refs
 
     failed = False
+    loaded = {name: _load(name, assets) for name in _assignments_arg(assignment)}
     kind = resolve(assets).kind
-    for name in _assignments_arg(assignment):
-        a = assignment_mod.load(name)
+    for name, a in loaded.items():
         with _pool(name, assets) as pool:
             arrays, info = pool.references(name)
         checks = refs.check(a, arrays, info, kind, out / a.name)
@@ -176,26 +186,103 @@ def refs_update(assignment: Annotated[Optional[str], typer.Option("--assignment"
     """Regenerate goldens and manifest (built-in: PNGs and numbers; course assets: numbers only)."""
     from grader.instructor import refs
 
+    loaded = {name: _load(name, assets) for name in _assignments_arg(assignment)}
     kind = resolve(assets).kind
-    for name in _assignments_arg(assignment):
-        a = assignment_mod.load(name)
+    for name, a in loaded.items():
         with _pool(name, assets) as pool:
             arrays, info = pool.references(name)
         changes = refs.update(a, arrays, info, kind)
         console.print(f"{a.name} ({kind} assets): " + (", ".join(changes) if changes else "no change"))
 
 
-@app.command()
-def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unpacked Moodle folder, or Moodle ZIP")],
+class _FlagHelp(typer.core.TyperCommand):
+    """Help that shows boolean flags as flags (typer prints ``<bool>`` after them)."""
+
+    def get_params(self, ctx):
+        params = super().get_params(ctx)
+        for p in params:
+            if getattr(p, "is_flag", False) and p.metavar is None:
+                p.metavar = ""
+        return params
+
+
+class _LineProgress:
+    """Progress for logs (CI, nohup): a line every ``every`` entries with the count, the rate
+    and the time left; stderr that is a terminal gets a live bar instead."""
+
+    def __init__(self, every: int) -> None:
+        self.every, self.start, self.first, self.last = max(every, 1), time.perf_counter(), None, None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.first is None:
+            self.first = self.last = done
+            print(f"grading {total - done} of {total} entries" + (f" ({done} need no grading)" if done else ""),
+                  file=sys.stderr, flush=True)
+            return
+        if done - self.last < self.every and done < total:
+            return
+        self.last = done
+        elapsed = time.perf_counter() - self.start
+        rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
+        eta = f"{(total - done) / rate:.0f} s" if rate > 0 else "-"
+        print(f"graded {done}/{total} ({rate:.1f} entries/s, ETA {eta})", file=sys.stderr, flush=True)
+
+
+BULK_EPILOG = (
+    "Outputs in OUT: grades.csv (UTF-8 with BOM), json/<id>.json (each entry's grader grade --json), "
+    "report.html, thumbs/; for a Moodle download also <assignment>-moodle-feedback.zip (\"Upload multiple "
+    "feedback files in a zip\") and pictures/; with --worksheet the filled worksheet (same name; upload it "
+    "with \"Upload grading worksheet\"); with --gradescope gradescope/<id>/results.json; manifest.json (what "
+    "the run wrote: a later run into OUT removes what it no longer writes). docs/LMS.md walks through it.\n\n"
+    "Exit codes: 0 done; 1 the worksheet matches none of the submissions (nothing graded); 2 usage error "
+    "(input that is no ZIP or folder, a worksheet Moodle would refuse, unknown assignment or assets); "
+    "130 interrupted (the output holds what was graded: run again with --resume).")
+
+
+@app.command(cls=_FlagHelp, epilog=BULK_EPILOG)
+def bulk(source: Annotated[Path, typer.Argument(help="Moodle \"Download all submissions\" ZIP, the folder it unpacks to, or a folder of .frag files")],
          out: Annotated[Path, typer.Option("--out", help="output folder")],
          assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
          jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core, plus one)")] = 0,
-         worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill")] = None,
-         resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded with the same content")] = False,
+         worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill (Grade, Feedback comments)")] = None,
+         encoding: Annotated[str, typer.Option("--encoding", help="the worksheet's encoding: auto (a BOM, else UTF-8, else cp932), utf-8, cp932, ...")] = "auto",
+         delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="the worksheet's separator: comma, semicolon, tab, colon (default: found from its header)")] = None,
+         overwrite: Annotated[bool, typer.Option("--overwrite", help="replace grades already entered in Moodle (default: keep them)")] = False,
+         missing_as_zero: Annotated[bool, typer.Option("--missing-as-zero", help="0 for a submission with nothing gradable (default: leave the grade blank, the comment says why)")] = False,
+         feedback_zip: Annotated[bool, typer.Option("--feedback-zip/--no-feedback-zip", help="write Moodle's feedback-files ZIP for a Moodle download")] = True,
+         resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded in OUT with the same content")] = False,
          gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = False,
-         timeout: Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")] = 5.0,
+         progress_every: Annotated[int, typer.Option("--progress-every", help="when stderr is not a terminal: a progress line every N entries")] = 25,
+         timeout: TimeoutOpt = DEFAULT_TIMEOUT_S,
          broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = None) -> None:
-    """Grade a whole class into grades.csv, per-student JSON, report.html (and a filled worksheet)."""
+    """Grade a whole class: grades.csv, per-entry JSON, report.html, and the Moodle worksheet and
+    feedback files (or Gradescope results) to upload."""
+    from grader.instructor import bulk as bulk_mod
+    from grader.instructor.lms.archive import SourceError
+    from grader.instructor.lms.moodle import NoRowMatches
+    from grader.instructor.lms.worksheet import WorksheetError
+
+    _load(assignment, assets)
+    opts = bulk_mod.Options(jobs=jobs, worksheet=worksheet, encoding=encoding, delimiter=delimiter, overwrite=overwrite,
+                            missing_as_zero=missing_as_zero, feedback_zip=feedback_zip, resume=resume,
+                            gradescope=gradescope, assets=assets, timeout_s=timeout, broker=broker)
+    try:
+        summary = _bulk_with_progress(bulk_mod, source, assignment, out, opts, progress_every)
+    except NoRowMatches as exc:
+        err.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(1)
+    except (SourceError, WorksheetError) as exc:
+        err.print(f"[red]error:[/red] {escape(str(exc))}")
+        raise typer.Exit(2)
+    _print_bulk(summary, out)
+    if summary.interrupted:
+        err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
+        raise typer.Exit(130)
+
+
+def _bulk_with_progress(bulk_mod, source: Path, assignment: str, out: Path, opts, every: int):
+    if not sys.stderr.isatty():
+        return bulk_mod.run(source, assignment, out, options=opts, progress=_LineProgress(every))
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -205,42 +292,67 @@ def bulk(source: Annotated[Path, typer.Argument(help="folder of .frag files, unp
         TimeRemainingColumn,
     )
 
-    from grader.instructor import bulk as bulk_mod
-
-    if not source.exists():
-        err.print(f"[red]error:[/red] {source} does not exist")
-        raise typer.Exit(2)
-    try:
-        assignment_mod.load(assignment)
-        resolve(assets)
-        if worksheet is not None:
-            from grader.instructor.lms.moodle import read_worksheet
-
-            read_worksheet(worksheet)
-    except (FileNotFoundError, AssetError, ValueError) as exc:
-        err.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2)
     columns = (TextColumn("grading"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn())
     with Progress(*columns, console=err, transient=False) as bar:
         task = bar.add_task("grading", total=None)
-        summary = bulk_mod.run(source, assignment, out, jobs=jobs, worksheet=worksheet, resume=resume,
-                               gradescope_out=gradescope, assets=assets, timeout_s=timeout, broker=broker,
-                               progress=lambda done, total: bar.update(task, completed=done, total=total))
+        return bulk_mod.run(source, assignment, out, options=opts,
+                            progress=lambda done, total: bar.update(task, completed=done, total=total))
+
+
+def _print_bulk(summary, out: Path) -> None:
     graded, errors = summary.graded(), summary.errors()
     median = summary.median()
     reused = sum(r.reused for r in summary.rows)
     console.print(f"{len(summary.rows)} entries: {len(graded)} graded, {len(errors)} with errors"
                   + (f", {reused} reused (--resume)" if reused else "")
-                  + f"; median score {'-' if median is None else f'{median:g}'}; {summary.wall_s:.1f} s")
+                  + f"; median score {'-' if median is None else f'{median:g}'}; {summary.wall_s:.1f} s", markup=False)
     for s in summary.skipped:
-        console.print(f"  skipped {s}")
-    if worksheet is not None:
-        console.print(f"worksheet: {summary.worksheet_filled} rows filled, {len(summary.unmatched)} left unchanged"
-                      + (f" ({', '.join(summary.unmatched[:10])})" if summary.unmatched else ""))
-    console.print(f"wrote {out / 'grades.csv'}, {out / 'report.html'}, {out / 'json'}/")
-    if summary.interrupted:
-        err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
-        raise typer.Exit(130)
+        console.print(f"  skipped {s}", markup=False)
+    ws = summary.worksheet
+    if ws is not None:
+        console.print(f"worksheet: {ws.filled} rows filled, {len(ws.unmatched_rows)} left unchanged"
+                      + (f" ({', '.join(ws.unmatched_rows[:10])})" if ws.unmatched_rows else ""), markup=False)
+        console.print(f"  {ws.blank} left blank (no usable submission; the comment says why; --missing-as-zero writes 0), "
+                      f"{ws.kept} kept (a grade was already entered in Moodle; --overwrite replaces it), "
+                      f"{ws.overwritten} overwritten, {ws.locked} locked in Moodle", markup=False)
+        if ws.unmatched_entries:
+            console.print(f"  no worksheet row for {len(ws.unmatched_entries)} submission(s): {', '.join(ws.unmatched_entries[:10])}", markup=False)
+        console.print(f"  wrote {ws.path}: upload it with \"Upload grading worksheet\" (docs/LMS.md)", markup=False)
+    for line in summary.messages:
+        console.print(line, markup=False)
+    console.print(f"wrote {out / 'grades.csv'}, {out / 'report.html'}, {out / 'json'}/", markup=False)
+
+
+gradescope_app = typer.Typer(help="Gradescope's autograder: package it; run it (inside Gradescope's container).", no_args_is_help=True)
+app.add_typer(gradescope_app, name="gradescope")
+
+
+@gradescope_app.command("package", cls=_FlagHelp, epilog="Exit codes: 0 written; 2 usage error (unknown assignment or assets).")
+def gradescope_package(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+                       out: Annotated[Path, typer.Option("--out", help="the zip to write")] = Path("autograder.zip")) -> None:
+    """Write autograder.zip (setup.sh, run_autograder, the grader, the assignment): upload it as
+    the Gradescope assignment's autograder."""
+    from grader.instructor.lms import gradescope as gs
+
+    _load(assignment, assets)
+    names = gs.package(assignment, out, assets=assets)
+    console.print(f"wrote {out} ({len(names)} files: setup.sh, run_autograder, the grader, {assignment}"
+                  + (", the course textures" if assets else ", built-in textures") + ")", markup=False)
+
+
+@gradescope_app.command("run", cls=_FlagHelp, epilog="Exit codes: 0 results.json written; 2 usage error.")
+def gradescope_run(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
+                   root: Annotated[Optional[Path], typer.Option("--root", help="Gradescope's folder (default: $AUTOGRADER_ROOT, else /autograder)")] = None,
+                   timeout: TimeoutOpt = DEFAULT_TIMEOUT_S) -> None:
+    """Grade ROOT/submission/ and write ROOT/results/results.json (what run_autograder does)."""
+    import os
+
+    from grader.instructor.lms import gradescope as gs
+
+    base = root or Path(os.environ.get("AUTOGRADER_ROOT") or gs.DEFAULT_ROOT)
+    _load(assignment, assets)
+    body = gs.grade_submission(assignment, base, assets=assets, timeout_s=timeout)
+    print(f"{body['extra_data']['status']}: score {body['score']}; wrote {base / 'results' / 'results.json'}")
 
 
 @app.command()
@@ -249,7 +361,7 @@ def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
     from grader.lab import tradeoff as tradeoff_mod
 
-    a = assignment_mod.load(assignment)
+    a = _load(assignment, assets)
     if a.spec.iteration is not None:
         it = tradeoff_mod.iteration_sweep(a, assets, echo=console.print)
         t_it = Table(a.spec.iteration.uniform, "median ms per submission", "score against the gold count", "min case SSIM",
@@ -264,7 +376,7 @@ def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
                       "yes" if r["pareto"] else "")
     console.print(table)
     if plot is not None:
-        tradeoff_mod.plot(rows, plot)
+        tradeoff_mod.plot(rows, plot, a.name)
         console.print(f"wrote {plot}")
 
 
@@ -275,7 +387,7 @@ def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stre
     """Extreme cases (poles, grazing light, bump strength, shininess, sizes), metric edge cases, score stability."""
     from grader.lab import stress as stress_mod
 
-    a = assignment_mod.load(assignment)
+    a = _load(assignment, assets)
     data = _read(shader) if shader else (a.folder / a.spec.shaders.reference).read_bytes()
     rows = stress_mod.extreme_cases(a, data, assets)
     table = Table("case", "status", "score", "NaN/Inf px", "out of [0,1] px", "reference NaN px (excluded)", "footprint px", "note",
@@ -298,7 +410,7 @@ def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stre
         console.print(t3)
         worst = max(st, key=lambda r: r["max_delta"])
         console.print(f"worst change: {worst['max_delta']:.2f} points ({worst['file']}, {worst['worst']})")
-        if worst["max_delta"] > 1.0:
+        if worst["max_delta"] > stress_mod.MAX_STABLE_DELTA:
             bad.append(f"stability {worst['file']}")
     if bad:
         err.print(f"[red]unstable:[/red] {', '.join(bad)}")
@@ -311,7 +423,8 @@ def bench(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
     """Measure cold vs warm latency, throughput, fast SSIM, and a hostile mix (prints a table)."""
     from grader.lab import bench as bench_mod
 
-    n = dict(n_latency=20, n_throughput=40, n_cold=2) if quick else {}
+    _load(assignment, assets)
+    n = bench_mod.QUICK if quick else {}
     out = bench_mod.run(assignment, assets, echo=console.print, **n)
     if out["mix_wrong"] or out["busy_mix_wrong"]:
         raise typer.Exit(1)
@@ -328,7 +441,24 @@ app.add_typer(token_app, name="token")
 def _store(data: Path | None):
     from grader.service.store import Store
 
-    return Store(data)
+    return Store(data)  # None: the settings' data_dir ($GRADER_DATA_DIR, else submissions/)
+
+
+def _settings(**flags):
+    """The ``GRADER_*`` settings with the flags that were given on top; a malformed variable is a
+    usage error (exit 2), not a traceback."""
+    from pydantic import ValidationError
+
+    from grader.settings import Settings
+
+    try:
+        return Settings.with_overrides(**flags)
+    except ValidationError as exc:
+        names = (str(e["loc"][0]) if e["loc"] else "?" for e in exc.errors())
+        problems = "; ".join(f"{n if n.startswith('GRADER_') else 'GRADER_' + n.upper()}: {e['msg']}"
+                             for n, e in zip(names, exc.errors()))
+        err.print(f"[red]error:[/red] invalid setting: {escape(problems)}")
+        raise typer.Exit(2)
 
 
 @roster_app.command("import")
@@ -390,23 +520,107 @@ def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="
     print(store.issue_token(user))
 
 
+lti_app = typer.Typer(help="LTI 1.3: launches from Moodle/Canvas/Blackboard, scores back to their gradebook (docs/LTI.md).",
+                      no_args_is_help=True)
+app.add_typer(lti_app, name="lti")
+
+
+@lti_app.command("add-platform")
+def lti_add_platform(issuer: Annotated[str, typer.Option("--issuer", help="the LMS's issuer (Moodle: Platform ID)")],
+                     client_id: Annotated[str, typer.Option("--client-id", help="the client id the LMS gave this tool")],
+                     deployment_id: Annotated[list[str], typer.Option("--deployment-id", help="a deployment id (repeatable)")],
+                     auth_url: Annotated[str, typer.Option("--auth-url", help="OIDC authentication request URL")],
+                     token_url: Annotated[str, typer.Option("--token-url", help="OAuth2 access token URL")],
+                     jwks_url: Annotated[str, typer.Option("--jwks-url", help="the LMS's public keyset URL")],
+                     audience: Annotated[str, typer.Option("--audience", help="the token URL's audience, if not the token URL")] = "",
+                     data: DataOpt = None) -> None:
+    """Register an LMS (a platform) in the data directory; again with the same issuer and client
+    id, it updates the URLs and adds the deployment ids."""
+    from grader.service.lti.config import Platform, add_platform, tool_keys
+
+    settings = _settings(data_dir=data)
+    for label, url in (("--issuer", issuer), ("--auth-url", auth_url), ("--token-url", token_url), ("--jwks-url", jwks_url)):
+        if not url.startswith(("https://", "http://")):
+            err.print(f"[red]error:[/red] {label} must be an http(s) URL, not {url!r}")
+            raise typer.Exit(2)
+    tool_keys(settings.data_dir)  # the tool's key pair exists from here on
+    platform, created = add_platform(settings.data_dir, Platform(
+        issuer=issuer, client_id=client_id,
+        auth_url=auth_url, token_url=token_url, jwks_url=jwks_url, deployment_ids=list(deployment_id), audience=audience))
+    console.print(f"{'registered' if created else 'updated'} {escape(platform.issuer)} (client id "
+                  f"{escape(platform.client_id)}, deployments {', '.join(platform.deployment_ids)}); "
+                  f"`grader lti show` prints what to paste into the LMS")
+
+
+@lti_app.command("show")
+def lti_show(url: Annotated[Optional[str], typer.Option("--url", help="the grader's public URL (default: $GRADER_PUBLIC_URL)")] = None,
+             data: DataOpt = None) -> None:
+    """The tool's URLs and public key to paste into the LMS (Moodle: Site administration ->
+    Plugins -> External tool -> Manage tools), and the registered platforms."""
+    import json
+
+    from grader.service.lti.config import load_platforms, public_jwk, tool_keys
+
+    settings = _settings(data_dir=data, public_url=url)
+    base = (settings.public_url or "http://127.0.0.1:8000").rstrip("/")
+    _, public_pem = tool_keys(settings.data_dir)
+    if not settings.public_url:
+        err.print("[yellow]note:[/yellow] no --url or GRADER_PUBLIC_URL: showing http://127.0.0.1:8000; the LMS needs "
+                  "the address its users' browsers reach (HTTPS)")
+    rows = [("Tool URL", f"{base}/lti/launch"), ("Initiate login URL", f"{base}/lti/login"),
+            ("Redirection URI(s)", f"{base}/lti/launch"), ("Public key type", "Keyset URL"),
+            ("Public keyset", f"{base}/lti/jwks.json"), ("Content Selection URL (deep linking)", f"{base}/lti/launch")]
+    for label, value in rows:
+        print(f"{label}: {value}")
+    print(f"Key id (kid): {public_jwk(public_pem)['kid']}")
+    print("Public key (PEM, for an LMS that wants the key itself):")
+    print(public_pem.rstrip())
+    platforms = load_platforms(settings.data_dir)
+    print(f"Registered platforms: {len(platforms)}")
+    for p in platforms:
+        print(json.dumps({"issuer": p.issuer, "client_id": p.client_id, "deployment_ids": p.deployment_ids,
+                          "auth_url": p.auth_url, "token_url": p.token_url, "jwks_url": p.jwks_url}))
+    store = _store(settings.data_dir)
+    pending = store.lti_open_scores()
+    if pending:
+        print(f"Score posts the LMS does not have yet: {len(pending)} "
+              f"({sum(p.state == 'failed' for p in pending)} failed); see the instructor page")
+    store.close()
+
+
+@lti_app.command("score-policy")
+def lti_score_policy(assignment: Annotated[str, typer.Argument(help="assignment name")],
+                     policy: Annotated[str, typer.Argument(help="latest or best")], data: DataOpt = None) -> None:
+    """Which of a student's scores goes to the LMS for an assignment: the latest graded one
+    (default) or the best (the instructor page has the same setting)."""
+    if policy not in ("latest", "best"):
+        err.print("[red]error:[/red] the policy is latest or best")
+        raise typer.Exit(2)
+    if assignment not in assignment_mod.available():
+        err.print(f"[red]error:[/red] no assignment {escape(assignment)!r}")
+        raise typer.Exit(2)
+    store = _store(_settings(data_dir=data).data_dir)
+    store.set_lti_policy(assignment, policy)
+    store.close()
+    console.print(f"{assignment}: the {policy} score goes to the LMS (a running service queues changed scores at its next "
+                  "start, or when the instructor page sets it)")
+
+
 @app.command()
 def worker(concurrency: Annotated[int, typer.Option("--concurrency", "-c", help="grading processes on this machine")] = 2,
            loglevel: Annotated[str, typer.Option("--loglevel")] = "INFO",
            assets: AssetsOpt = None) -> None:
     """Run a Celery grading worker (broker: $GRADER_BROKER_URL); each process keeps a warm sandbox."""
-    import os
-
-    if assets is not None:
-        os.environ["GRADER_ASSETS"] = assets
+    settings = _settings(assets=assets)
     try:
-        resolve(os.environ.get("GRADER_ASSETS") or None)
+        resolve(settings.assets)
     except AssetError as exc:
         err.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2)
-    from grader.sandbox.celery import app as celery_app
+    from grader.sandbox import celery as celery_mod
 
-    celery_app.worker_main(["worker", "--concurrency", str(concurrency), "--loglevel", loglevel])
+    celery_mod.configure(settings)  # Celery's prefork children are forked from here: they hold it too
+    celery_mod.app.worker_main(["worker", "--concurrency", str(concurrency), "--loglevel", loglevel])
 
 
 @app.command()
@@ -415,21 +629,12 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
           workers: Annotated[int, typer.Option("--workers", "-j", help="grading workers (0: one per core, plus one)")] = 0,
           demo: Annotated[bool, typer.Option("--demo", help="create a demo roster and print its tokens")] = False) -> None:
     """Run the grading service (FastAPI + uvicorn over the warm worker pool)."""
-    import os
-
     import uvicorn
 
     from grader.service.app import create_app
     from grader.service.server import uvicorn_options
-    from grader.service.settings import Settings
 
-    if data is not None:
-        os.environ["GRADER_DATA_DIR"] = str(data)
-    if assets is not None:
-        os.environ["GRADER_ASSETS"] = assets
-    if workers:
-        os.environ["GRADER_WORKERS"] = str(workers)
-    settings = Settings()
+    settings = _settings(data_dir=data, assets=assets, workers=workers or None)  # -j 0: $GRADER_WORKERS, else per core
     try:
         resolve(settings.assets)
     except AssetError as exc:

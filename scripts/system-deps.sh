@@ -5,8 +5,10 @@
 #   scripts/system-deps.sh runtime  only what grading needs (Mesa EGL)
 set -euo pipefail
 
-runtime=(libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
-tests=(chromium redis-server docker-compose)  # the page test drives Debian's Chromium; Celery tests start their own Redis
+runtime=(libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1)  # libgl1: libGL.so.1, which moderngl's EGL backend loads
+# the page test drives Debian's Chromium; Celery tests start their own Redis; the image tests
+# (tests/test_docker.py) build with the Docker engine on a base made by debootstrap
+tests=(chromium redis-server docker-compose docker.io debootstrap)
 
 need=()
 for pkg in "${runtime[@]}"; do dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg"); done
@@ -15,6 +17,9 @@ if [ "${1:-all}" != runtime ]; then
   command -v chromium >/dev/null 2>&1 || need+=(chromium)
   command -v redis-server >/dev/null 2>&1 || need+=(redis-server)
   command -v docker-compose >/dev/null 2>&1 || need+=(docker-compose)
+  for tool in dockerd:docker.io debootstrap:debootstrap; do  # in /usr/sbin, off a user's PATH
+    command -v "${tool%:*}" >/dev/null 2>&1 || [ -x "/usr/sbin/${tool%:*}" ] || need+=("${tool#*:}")
+  done
 fi
 [ ${#need[@]} -eq 0 ] && exit 0
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from grader.engine import assignment
+from grader.lab import samples
 from grader.sandbox import PoolConfig, WorkerPool
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,13 +28,11 @@ requires_course = pytest.mark.skipif(course_assets() is None, reason="course ass
 
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_cache(tmp_path_factory):
-    os.environ["GRADER_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-    os.environ.pop("GRADER_ASSETS", None)
-
-
-@pytest.fixture(scope="session")
-def spec():
-    return assignment.load("ggsample09")
+    """A fresh reference cache and the built-in textures for the whole run (restored afterwards)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GRADER_CACHE", str(tmp_path_factory.mktemp("cache")))
+        mp.delenv("GRADER_ASSETS", raising=False)
+        yield
 
 
 @pytest.fixture(scope="session")
@@ -59,3 +58,7 @@ def variant(old: str, new: str, base: str = "reference.frag") -> bytes:
     text = (SHADERS / base).read_text()
     assert old in text, old
     return text.replace(old, new, 1).encode()
+
+
+# The endless loop every test uses (a timeout on any pool): the lab's own hostile sample.
+ENDLESS = next(s.data for s in samples.hostile_samples(assignment.load("ggsample09")) if s.name == "endless-loop")

@@ -138,6 +138,7 @@ def sessions_of(server: Server, student_id: str) -> list[tuple[float, float]]:
                           "WHERE u.student_id = ?", (student_id,)).fetchall()
 
 
+@pytest.mark.server
 def test_login_cookie_holds_a_session_id_not_the_token(site):
     """The cookie must not be the token itself: a session id, stored only as a hash, that the
     server can revoke. HttpOnly and SameSite=Strict stay; Secure only over HTTPS."""
@@ -158,6 +159,7 @@ def test_login_cookie_holds_a_session_id_not_the_token(site):
         assert c.get("/api/v1/submissions").status_code == 401
 
 
+@pytest.mark.server
 def test_logout_revokes_the_session_so_a_copied_cookie_stops_working(site):
     """Logging out on a shared lab PC must end that session on the server: a copy of the cookie
     taken before is refused afterwards. The student's API token is unaffected."""
@@ -177,6 +179,7 @@ def test_logout_revokes_the_session_so_a_copied_cookie_stops_working(site):
         assert api.get("/api/v1/submissions").status_code == 200
 
 
+@pytest.mark.server
 def test_cookie_is_secure_behind_an_https_proxy(site):
     """Behind a TLS-terminating proxy on this host (uvicorn trusts X-Forwarded-Proto from
     127.0.0.1), the request's scheme is https and the cookie gets Secure."""
@@ -186,6 +189,7 @@ def test_cookie_is_secure_behind_an_https_proxy(site):
     assert session_cookie(r)["secure"] is True
 
 
+@pytest.mark.server
 def test_forms_posted_from_another_site_are_refused(site):
     """Login CSRF: a foreign page could log a victim in as the attacker (and then read what the
     victim submits). Every page form checks Origin, else Referer, against the server's own

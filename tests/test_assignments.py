@@ -15,6 +15,8 @@ from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import ROOT, course_assets, requires_course
 
+pytestmark = pytest.mark.egl
+
 NAMES = assignment.available()
 
 
@@ -36,20 +38,10 @@ def test_reference_max_starter_low_bands_hold(any_pool, name):
     starter = any_pool.grade((a.folder / a.spec.shaders.starter).read_bytes(), assignment=name).result
     assert starter.score <= 0.05 * starter.max_score
     assert sum(not c.visible for c in a.spec.cases) >= 2 and sum(c.visible for c in a.spec.cases) >= 3
-    report = calibrate.run(a, _Bound(any_pool, name))
+    report = calibrate.run(a, any_pool)  # grades for `a`, not the pool's default assignment
     assert len([r for r in report.rows if r.good]) >= 3 and len([r for r in report.rows if not r.good]) >= 3
     assert all(r.inside for r in report.rows), [(r.file, r.result.score, r.low, r.high) for r in report.rows if not r.inside]
     assert report.gap >= report.margin
-
-
-class _Bound:
-    """A pool view that grades for one assignment (calibrate.run's pool interface)."""
-
-    def __init__(self, pool, name):
-        self.pool, self.name = pool, name
-
-    def grade_many(self, items, **kw):
-        return self.pool.grade_many(items, assignment=self.name, **kw)
 
 
 @requires_course
@@ -106,3 +98,43 @@ def test_scaffold_edit_data_only_and_grade(tmp_path):
     assert starter["score"] < 100
     assert grader("calibrate", "--check", "-a", "toon").returncode == 0  # an empty calibration set passes
     assert grader("assignment", "new", "toon", "--root", str(root)).returncode == 2  # never overwrites
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_hostile_samples_get_their_verdicts_on_every_assignment(name):
+    """The hostile kinds are built from any assignment's reference (code at the end of main that
+    feeds the spec's fragment output), not from one line of ggsample09's."""
+    from grader.lab import samples
+
+    a = assignment.load(name)
+    hostile = [h for h in samples.hostile_samples(a) if h.name != "1e8-iterations"]  # one timeout is enough
+    with WorkerPool(PoolConfig(assignment=name, workers=1, timeout_s=2.0)) as pool:
+        got = {h.name: pool.grade(h.data).result for h in hostile}
+    wrong = {n: (r.status.value, r.message) for n, r in got.items() if r.status != next(h.expect for h in hostile if h.name == n)}
+    assert not wrong, wrong
+    assert "nonfinite" in got["nan-factory"].flags  # the added code runs: it reaches the output
+    syntax = next(h for h in hostile if h.name == "syntax-error").data.decode().split("\n")
+    out = a.spec.render.fragment_output
+    assert got["syntax-error"].diagnostics[0].line == syntax.index(f"  {out} = {out}") + 1
+
+
+def test_tradeoff_variants_for_every_assignment():
+    for name in NAMES:
+        a = assignment.load(name)
+        ref = (a.folder / a.spec.shaders.reference).read_bytes()
+        v = tradeoff.variants(a)
+        assert len(v) >= 4 and ref not in v.values(), name
+    # a reference without the lecture's template lines gets near misses of its output
+    plain = "#version 410 core\nout vec4 colour;\nvoid main()\n{\n  colour = vec4(0.5);\n}\n"
+    misses = tradeoff.near_misses(plain, "colour")
+    assert set(misses) == set(tradeoff.OUTPUT_EDITS)
+    assert misses["darker-10%"] == "#version 410 core\nout vec4 colour;\nvoid main()\n{\n  colour = vec4(0.5);\n  colour.rgb *= 0.9;\n}\n"
+
+
+def test_tradeoff_runs_on_another_assignment():
+    """``grader tradeoff -a phong`` on a tiny configuration: the real sweep, gold included."""
+    rows = tradeoff.run("phong", configs=[tradeoff.Config("0.25x", 0.25)], echo=lambda *_: None,
+                        gold_config=tradeoff.Config("gold: 0.5x", 0.5))
+    assert [r["config"] for r in rows] == ["gold: 0.5x", "0.25x"]
+    assert rows[0]["mean_err"] == 0.0 and rows[1]["max_err"] >= rows[1]["mean_err"] >= 0.0 and rows[1]["worst"]
+    assert all(r["median_ms"] > 0 for r in rows) and rows[1]["pareto"]

@@ -15,10 +15,12 @@ import pytest
 
 from grader.instructor.lms import moodle
 
-from .conftest import ROOT, shader, variant
+from .conftest import ENDLESS, ROOT, shader, variant
+
+pytestmark = pytest.mark.egl
 
 REF = shader("reference.frag")
-LOOP = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; }\n  fc = x * texture(color, tc)")
+LOOP = ENDLESS
 COPY = REF.replace(b"// tangent-space normal from the normal map", b"// my own words here")
 
 # (entry name, {file: bytes} or None for an empty folder, expected status)
@@ -120,8 +122,11 @@ def test_per_student_json_is_the_grade_json(graded):
     assert {"assignment", "status", "score", "max_score", "flags", "diagnostics", "cases", "elapsed_s"} <= set(alice)
     assert json.loads((out / "json" / "109.json").read_text())["status"] == "timeout"
     gs = json.loads((out / "gradescope" / "102" / "results.json").read_text())
-    assert 0 < gs["score"] < 100 and len(gs["tests"]) == len(alice["cases"])
-    assert {t["visibility"] for t in gs["tests"]} == {"visible", "after_published"}
+    cases = [t for t in gs["tests"] if t["name"] != "Compiles and links"]
+    assert 0 < gs["score"] < 100 and len(cases) == len(alice["cases"])
+    assert {t["visibility"] for t in gs["tests"]} == {"visible", "hidden"}  # hidden cases are never shown
+    hidden = [c["name"] for c in alice["cases"] if not c["visible"]]
+    assert not any(name in json.dumps(gs) for name in hidden)
 
 
 def test_worksheet_filled_keeping_columns_rows_and_header(graded):
@@ -197,10 +202,13 @@ def test_japanese_worksheet_header(tmp_path):
               "最終更新日時 (提出)", "最終更新日時 (評点)", "フィードバックコメント"]
     build_worksheet(tmp_path / "ws.csv", header)
     ws = moodle.read_worksheet(tmp_path / "ws.csv")
-    filled, unmatched = moodle.fill_worksheet(ws, {"101": (87.5, "よくできました")})
-    moodle.write_worksheet(ws, tmp_path / "out.csv")
+    assert {"identifier", "grade", "maxgrade", "modified", "feedback"} <= set(ws.roles)
+    assert [ws.participant(i) for i in range(len(ws.rows))] == ["101", "102", "104", "109", "199"]
+    ws.set(0, "grade", "87.50")
+    ws.set(0, "feedback", "よくできました")
+    (tmp_path / "out.csv").write_bytes(ws.render())
     rows = list(csv.reader(io.StringIO((tmp_path / "out.csv").read_text(encoding="utf-8-sig"))))
-    assert rows[0] == header and filled == 1 and len(unmatched) == 4
+    assert rows[0] == header
     assert rows[1][4] == "87.50" and rows[1][9] == "よくできました"
 
 

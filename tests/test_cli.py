@@ -4,7 +4,11 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from .conftest import ROOT, SHADERS
+
+pytestmark = pytest.mark.egl
 
 
 def run(*args, **kw):
@@ -41,3 +45,10 @@ def test_calibrate_check_passes():
     proc = run("calibrate", "--check")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "gap between worst known-good" in proc.stdout
+
+
+@pytest.mark.parametrize("command", [["calibrate"], ["tradeoff"], ["stress"], ["bench", "--quick"], ["refs", "check"]])
+def test_unknown_assignment_is_a_clear_error_for_every_command(command):
+    proc = run(*command, "-a", "nope")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "error: no assignment 'nope' (installed: " in proc.stderr and "Traceback" not in proc.stderr

@@ -19,7 +19,8 @@ from grader.lab import samples
 from .conftest import ROOT, shader
 
 REDIS = shutil.which("redis-server")
-pytestmark = pytest.mark.skipif(REDIS is None, reason="redis-server is not installed (.ci/run installs it)")
+pytestmark = [pytest.mark.redis,
+              pytest.mark.skipif(REDIS is None, reason="redis-server is not installed (.ci/run installs it)")]
 
 
 def _port() -> int:
@@ -110,7 +111,7 @@ def test_200_submissions_two_workers_one_killed(redis_url, tmp_path):
             assert r.status == exp.value, (key, r.status)
         else:
             src_name = good[int(key[1:]) % len(good)].name
-            assert r.status == "graded" and r.score == expected_score[src_name], (key, r.score)  # one result, the first
+            assert r.status == "graded" and r.score == expected_score[src_name], (key, r.score, r.result_json[:400])  # one result, the first
     counts = store._query("SELECT COUNT(*) AS n, COUNT(DISTINCT id) AS d FROM submissions")[0]
     assert counts["n"] == counts["d"] == 200  # nothing duplicated
 

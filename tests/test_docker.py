@@ -6,10 +6,10 @@ on a Debian base made here (docker/local-base.sh: debootstrap, cached under
 stack runs on the same local images, Redis being Debian's redis-server (docker/redis/Dockerfile).
 
 The test needs root, the Docker engine (docker.io), debootstrap and docker-compose; make test
-installs them (scripts/system-deps.sh). Where no engine answers, it starts its own dockerd (vfs
-storage, no bridge, no iptables rules: every container here runs with --network none or on the
-host's loopback), with its data under /var/lib/glsl-grader-docker so the build cache outlives the
-run, and stops it at the end. Without root, a docker binary or a daemon, it is skipped, saying why.
+installs them (scripts/system-deps.sh). Where no engine answers, it starts its own dockerd (overlay2
+storage where the kernel allows, else vfs; no bridge and no iptables rules: every container here
+runs with --network none or on the host's loopback), with its data under /var/lib/glsl-grader-docker
+so the build cache outlives the run, and stops it at the end. Without root, a docker binary or a daemon, it is skipped, saying why.
 Timings of the expensive steps go to ~/.cache/glsl-grader-docker/timings.json.
 """
 
@@ -39,7 +39,7 @@ GPU_IMAGE = "glsl-grader:docker-test-gpu"
 MAX_IMAGE_BYTES = 1_100_000_000  # measured 948 MB on the Debian base: Mesa/LLVM 270 MB, the venv 560 MB
 
 pytestmark = pytest.mark.docker
-TIMINGS: dict[str, float] = {}
+TIMINGS: dict[str, float | str] = {}
 
 
 def _run(cmd: list, env: dict, *, timeout: float = 600, check: bool = True, what: str = "") -> subprocess.CompletedProcess:
@@ -94,10 +94,13 @@ def docker_env():
     DATA_ROOT.mkdir(parents=True, exist_ok=True)
     log_path = DATA_ROOT / "dockerd.log"
     start = time.monotonic()
+    # dockerd picks overlay2 where the kernel and file system allow it, else vfs (slow, but anywhere);
+    # a data root keeps the driver it was made with
+    driver = os.environ.get("GRADER_DOCKER_STORAGE_DRIVER")
     with log_path.open("w") as log:
         proc = subprocess.Popen(
             ["dockerd", "--host", f"unix://{sock}", "--data-root", DATA_ROOT / "root", "--exec-root", RUN_DIR / "exec",
-             "--pidfile", RUN_DIR / "dockerd.pid", "--storage-driver", "vfs",
+             "--pidfile", RUN_DIR / "dockerd.pid", *(["--storage-driver", driver] if driver else []),
              # containers run with --network none or on the host's loopback: no bridge, no NAT rules
              "--bridge", "none", "--iptables=false", "--ip-forward=false", "--ip-masq=false"],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
@@ -105,15 +108,19 @@ def docker_env():
         deadline = time.monotonic() + 60
         while not _engine_answers(env):
             if proc.poll() is not None or time.monotonic() > deadline:
-                tail = log_path.read_text(errors="replace")[-2000:]
-                pytest.skip(f"dockerd could not be started (exit {proc.poll()}); {log_path}:\n{tail}")
+                lines = log_path.read_text(errors="replace").splitlines()
+                why = [l for l in lines if "level=error" in l or "level=fatal" in l or l.startswith("failed")][-3:] or lines[-3:]
+                pytest.skip(f"dockerd could not be started (exit {proc.poll()}; log {log_path}): " + " | ".join(why))
             time.sleep(0.5)
         TIMINGS["dockerd start"] = round(time.monotonic() - start, 1)
+        TIMINGS["storage driver"] = _run(["docker", "info", "--format", "{{.Driver}}"], env).stdout.strip()
         yield env
     finally:
+        stop = time.monotonic()
         proc.terminate()
         try:
             proc.wait(60)
+            TIMINGS["dockerd stop"] = round(time.monotonic() - stop, 1)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(10)
@@ -129,8 +136,12 @@ def base_image(docker_env):
 @pytest.fixture(scope="module")
 def wheelhouse(docker_env):
     """A fresh wheelhouse inside the build context (wheelhouse/ is in .dockerignore's allowlist)."""
-    if not Path("/usr/bin/python3").is_file():
-        pytest.skip("no /usr/bin/python3: the wheelhouse is built with the Python of the Debian base")
+    # the wheels must suit the image's Python to its patch release (environment markers): on a
+    # Debian bookworm host, /usr/bin/python3 is the base's own Python 3.11.2
+    version = subprocess.run(["/usr/bin/python3", "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
+                             capture_output=True, text=True).stdout.strip() if Path("/usr/bin/python3").is_file() else ""
+    if version != "3.11":
+        pytest.skip(f"the wheelhouse is built with Debian bookworm's /usr/bin/python3 (3.11); this host's is {version or 'missing'}")
     for stale in (ROOT / "wheelhouse").glob("docker-test-*"):
         shutil.rmtree(stale, ignore_errors=True)
     folder = ROOT / "wheelhouse" / f"docker-test-{uuid.uuid4().hex[:8]}"
@@ -144,18 +155,23 @@ def wheelhouse(docker_env):
 
 
 def _build(target: str, tag: str, base: str, wheels: Path, env: dict) -> str:
-    _timed(f"image build ({target})",
-           ["docker", "build", "--network", "host", "--build-arg", f"BASE_IMAGE={base}", "--build-arg", f"WHEELHOUSE={wheels}",
-            "--target", target, "-t", tag, ROOT], env, timeout=1800)
-    if env.get("DOCKER_HOST", "").endswith("/glsl-grader-docker/docker.sock"):
-        # our own engine: drop the untagged build stages of this and earlier runs (vfs keeps full copies)
-        _run(["docker", "image", "prune", "-f"], env, check=False)
+    proc = _timed(f"image build ({target})",
+                  ["docker", "build", "--network", "host", "--build-arg", f"BASE_IMAGE={base}",
+                   "--build-arg", f"WHEELHOUSE={wheels}", "--target", target, "-t", tag, ROOT], env, timeout=1800)
+    CACHE.mkdir(parents=True, exist_ok=True)
+    (CACHE / f"build-{target}.log").write_text(proc.stdout + proc.stderr)
     return tag
 
 
 @pytest.fixture(scope="module")
 def image(docker_env, base_image, wheelhouse):
-    return _build("base", IMAGE, base_image, wheelhouse, docker_env)
+    yield _build("base", IMAGE, base_image, wheelhouse, docker_env)
+    if docker_env.get("DOCKER_HOST") == f"unix://{RUN_DIR / 'docker.sock'}":
+        # our own engine: drop the untagged build stages (vfs keeps a full copy of each layer); the
+        # next run's build stage cannot reuse them anyway, its wheelhouse is new
+        start = time.monotonic()
+        _run(["docker", "image", "prune", "-f"], docker_env, check=False)
+        TIMINGS["prune build stages"] = round(time.monotonic() - start, 1)
 
 
 @pytest.fixture(scope="module")
@@ -200,6 +216,7 @@ def test_the_image_is_small_and_runs_as_a_user(docker_env, image):
     assert info["Config"]["User"] == "grader"
     assert info["Size"] < MAX_IMAGE_BYTES, f"image is {info['Size'] / 1e6:.0f} MB"
     assert "/opt/venv/bin" in next(e for e in info["Config"]["Env"] if e.startswith("PATH="))
+    assert not any(e.startswith(("__EGL_VENDOR", "NVIDIA_")) for e in info["Config"]["Env"])  # Mesa's EGL: renders on any CPU
     probe = ("id -u; for t in gcc cc c++ make ld; do command -v $t && echo HAS:$t; done; "
              "python -c 'import pytest' 2>/dev/null && echo HAS:pytest; python -c 'import playwright' 2>/dev/null && echo HAS:playwright; "
              "test -e /src && echo HAS:/src; python -c 'import celery, grader; print(grader.__file__)'")
@@ -212,7 +229,7 @@ def test_the_image_is_small_and_runs_as_a_user(docker_env, image):
 def test_the_gpu_target_builds(docker_env, gpu_image):
     info = json.loads(_run(["docker", "image", "inspect", gpu_image], docker_env).stdout)[0]
     env = dict(e.split("=", 1) for e in info["Config"]["Env"])
-    assert env["__EGL_VENDOR_LIBRARY_FILENAMES"] == "/usr/share/glvnd/egl_vendor.d/10_nvidia.json"
+    assert env["__EGL_VENDOR_LIBRARY_FILENAMES"].endswith("/10_nvidia.json")  # NVIDIA's EGL only, no silent llvmpipe
     assert "graphics" in env["NVIDIA_DRIVER_CAPABILITIES"] and info["Config"]["User"] == "grader"
     vendor = _in_image(docker_env, gpu_image, "cat", env["__EGL_VENDOR_LIBRARY_FILENAMES"]).stdout
     assert json.loads(vendor)["ICD"]["library_path"].startswith("libEGL_nvidia")
@@ -269,6 +286,8 @@ def _hostnet_override(redis_port: int, api_port: int, assets: Path, course: bool
     network_mode: host
     environment:
 {env}    volumes: ["{assets}:/assets:ro"]
+networks:
+  default: {{external: true, name: host}}  # compose makes no bridge network of its own
 """
 
 
@@ -371,12 +390,15 @@ def test_the_compose_stack_grades_survives_a_killed_worker_and_keeps_its_data(do
     start = time.monotonic()
     try:
         stack.up("compose up (first)")
+        workers = stack.workers()
+        assert len(workers) == 2
         token = stack("exec", "-T", "api", "grader", "token", "create", "--instructor", "--data", "/data").stdout.strip().splitlines()[-1]
         with httpx.Client(base_url=stack.url, headers={"Authorization": f"Bearer {token}"}, timeout=60) as c:
             # an upload through the API, graded by a worker
             r = c.post("/api/v1/assignments/ggsample09/submissions?wait=true", content=REFERENCE.read_bytes())
             assert r.status_code in (200, 202), r.text
             first = _wait_done(c, r.json()["id"], 240)
+            TIMINGS["token and first grade"] = round(time.monotonic() - start - TIMINGS["compose up (first)"], 1)
             assert (first["status"], first["score"]) == ("graded", 100.0), first
 
             # a worker killed while it grades: the submission still finishes, once, with its score
@@ -387,7 +409,7 @@ def test_the_compose_stack_grades_survives_a_killed_worker_and_keeps_its_data(do
             deadline = time.monotonic() + 120
             victim = None
             while victim is None:
-                victim = next((w for w in stack.workers() if received in stack.logs(w)), None)
+                victim = next((w for w in workers if received in stack.logs(w)), None)
                 assert time.monotonic() < deadline, "no worker took the slow submission"
                 time.sleep(0.2)
             time.sleep(1.0)  # it is shading now (about 3 CPU s)
@@ -397,7 +419,7 @@ def test_the_compose_stack_grades_survives_a_killed_worker_and_keeps_its_data(do
             slow = _wait_done(c, sid, 180)
             TIMINGS["redelivery after the kill"] = round(time.monotonic() - killed_at, 1)
             assert (slow["status"], slow["score"]) == ("graded", 100.0), slow
-            survivor = next(w for w in stack.workers() if w != victim)
+            (survivor,) = [w for w in workers if w != victim]
             assert not _finished(stack.logs(victim), received)
             assert len(_finished(stack.logs(survivor), received)) == 1, stack.logs(survivor)[-3000:]  # graded once, there
             time.sleep(3)
@@ -406,8 +428,13 @@ def test_the_compose_stack_grades_survives_a_killed_worker_and_keeps_its_data(do
             listed = [s["id"] for s in c.get("/api/v1/assignments/ggsample09/submissions").json()["submissions"]]
             assert sorted(listed) == sorted([first["id"], sid])
 
+        for w in workers:  # every Celery process started its warm pool, on the one shared /cache volume
+            assert "Traceback" not in stack.logs(w), stack.logs(w)[-4000:]
+
         # down keeps the data volume; the next up serves the earlier results
+        down = time.monotonic()
         stack("down")
+        TIMINGS["compose down"] = round(time.monotonic() - down, 1)
         volumes = _run(["docker", "volume", "ls", "--format", "{{.Name}}"], env).stdout.split()
         assert f"{stack.project}_grader-data" in volumes
         stack.up("compose up (second)")
@@ -416,5 +443,7 @@ def test_the_compose_stack_grades_survives_a_killed_worker_and_keeps_its_data(do
                 body = c.get(f"/api/v1/submissions/{earlier['id']}").json()
                 assert (body["state"], body["score"], body["finished_at"]) == ("done", 100.0, earlier["finished_at"]), body
     finally:
+        down = time.monotonic()
         stack("down", "-v", "--remove-orphans", check=False)
+        TIMINGS["compose down -v"] = round(time.monotonic() - down, 1)
         TIMINGS["compose test"] = round(time.monotonic() - start, 1)

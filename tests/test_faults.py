@@ -23,11 +23,10 @@ from PIL import Image
 from grader.service.dispatcher import STORE_RETRY
 from grader.service.store import DISK_FULL, Store
 
-from .conftest import shader, variant
+from .conftest import ENDLESS, shader
 from .service_helpers import Server, cli
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
-ENDLESS = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; }\n  fc = x * texture(color, tc)")
 
 
 def attempts(data: Path, sid: str) -> int:
@@ -119,6 +118,7 @@ def pair(tmp_path_factory):
     server.stop()
 
 
+@pytest.mark.server
 def test_two_quick_regrades_grade_once(pair):
     """Two regrades in a row (a double click) used to grade twice: the second put the row back
     to queued while the first grading ran, and a second dispatcher graded it again. A regrade
@@ -138,6 +138,7 @@ def test_two_quick_regrades_grade_once(pair):
         assert t.get(f"/api/v1/submissions/{sid}").json()["state"] == "done"
 
 
+@pytest.mark.server
 def test_upload_while_the_server_starts_is_graded_once(tmp_path):
     """The API accepts uploads while the workers start; start-up then queued every unfinished
     row, including those uploads, which were queued already, and both dispatchers graded it."""
@@ -179,6 +180,7 @@ def busy(tmp_path_factory):
     server.stop()
 
 
+@pytest.mark.server
 def test_healthz_answers_at_once_while_44_requests_wait(busy, capsys):
     """44 uploads with ?wait=true on one worker, each an endless loop that holds the worker for
     its whole time limit. The waiting requests used to hold the thread pool's threads, and the
@@ -218,6 +220,7 @@ def test_healthz_answers_at_once_while_44_requests_wait(busy, capsys):
     assert min(took for _, took in results) > 2.0
 
 
+@pytest.mark.server
 def test_partial_request_head_is_closed(busy, capsys):
     """A client that sends part of a request head and then nothing used to hold its connection
     for ever (uvicorn's keep-alive timer starts only after a response). It is closed after
@@ -286,6 +289,7 @@ def readyz(server: Server) -> tuple[int, dict]:
     return r.status_code, r.json()
 
 
+@pytest.mark.server
 def test_full_disk_is_reported_retried_and_graded_once_there_is_room(small_disk):
     """The disk fills while a result's pictures are written. The submission used to stay
     `running` until a restart, its page refreshed for ever, `?wait=true` hung for 30 s, new

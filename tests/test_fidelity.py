@@ -9,6 +9,8 @@ from PIL import Image
 
 from .conftest import ROOT, SHADERS, course_assets, requires_course
 
+pytestmark = pytest.mark.egl
+
 
 @requires_course
 @pytest.mark.parametrize("frag,t,frame", [("starter.frag", 0.0, "starter_t0.0.png"), ("reference.frag", 0.1, "ref_t0.1.png")])

@@ -7,7 +7,9 @@ from grader.engine.result import Status
 from grader.instructor import calibrate
 from grader.sandbox import PoolConfig, WorkerPool
 
-from .conftest import requires_course, shader, variant
+from .conftest import ENDLESS, requires_course, shader, variant
+
+pytestmark = pytest.mark.egl
 
 
 def test_reference_scores_max_and_starter_at_most_5_percent(pool):
@@ -50,7 +52,7 @@ def test_nan_shader_is_flagged(pool):
 
 def test_infinite_loop_times_out_and_pool_recovers(pool):
     # the loop's result feeds the output, so no compiler may remove it
-    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+    loop = ENDLESS
     r = pool.grade(loop).result
     assert r.status == Status.timeout
     assert r.elapsed_s < pool.config.timeout_s + 3
@@ -223,7 +225,7 @@ def test_closing_a_busy_pool_abandons_its_task_and_starts_no_worker():
     import threading
     import time
 
-    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+    loop = ENDLESS
     before = set(multiprocessing.active_children())  # other tests' pools
     p = WorkerPool(PoolConfig(workers=1, timeout_s=60))
     box = {}
@@ -288,3 +290,21 @@ def test_commented_out_code_does_not_refuse_a_correct_shader(pool):
     assert len(data) > 18_000
     r = pool.grade(data).result
     assert r.status == Status.graded and r.score == 100, r.message
+
+
+def test_flag_wording_is_one_table():
+    """The result message, the feedback line and the page say what each flag means from one
+    table (grader.engine.result.FLAGS), in the words they always used."""
+    from grader.engine.result import FLAG_TEXT, FLAGS, Result, summary_text
+    from grader.instructor.feedback import feedback
+    from grader.instructor.lms.moodle import Entry
+
+    flags = {"empty_render", "nonfinite", "missing_object"}
+    assert summary_text(41.04, 100, flags) == ("41.0 / 100; some pixels are NaN or infinite (check normalize() of zero "
+                                               "vectors and divisions); nothing was drawn")
+    assert summary_text(100, 100, set()) == "100.0 / 100"
+    r = Result(assignment="ggsample09", status=Status.graded, score=41, flags=sorted(flags))
+    assert feedback(r, Entry("s1", "S", "file")) == "41/100; some pixels are NaN/Inf; nothing was drawn"
+    assert set(FLAG_TEXT) == set(FLAGS) >= {"nonfinite", "empty_render", "missing_object", "reference_nonfinite",
+                                            "retried_after_crash"}
+    assert FLAG_TEXT["missing_object"] == "Less than half of the object was drawn."

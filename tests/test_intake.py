@@ -137,3 +137,34 @@ def test_a_syntax_error_past_the_last_line_does_not_crash_the_mapping():
     log = "0:1004(3): error: syntax error, unexpected BASIC_TYPE_TOK, expecting ',' or ';'\n"
     d = intake.parse_log(log, 0, text)[0]
     assert d.line == 3 and "missing ';'" in d.message
+
+
+@pytest.mark.parametrize("data,message", [
+    (b"", "file is empty"), (b"\xef\xbb\xbf \n\t", "file is empty"),
+    (b"#version 410 core\x00", "file contains NUL bytes: this looks like a binary file, not GLSL source"),
+    (b"\xef\xbb\xbf#version\x1b[2J\x07", "file contains 2 control byte(s): this looks like a binary file, not GLSL source"),
+])
+def test_the_service_door_and_decode_screen_bytes_alike(data, message):
+    for check in (intake.decode, intake.check_text):
+        with pytest.raises(intake.Rejected) as why:
+            check(data)
+        assert str(why.value) == message, check
+
+
+def test_the_door_refuses_what_no_course_encoding_decodes():
+    junk = b"void main() {}\n\x81\x20\x81\x20"  # a Shift_JIS lead byte before a space: no encoding takes it
+    with pytest.raises(intake.Rejected, match=r"not UTF-8 \(or Shift_JIS / EUC-JP\) text"):
+        intake.check_text(junk)
+    assert intake.decode(junk, precheck=False).encoding == "latin-1"  # grading still shows it (as Latin-1)
+    sjis = "\ufeff#version 410 core\n// 法線\nvoid main(){}\n".encode("utf-8")
+    intake.check_text(sjis)
+    intake.check_text("// 法線\nvoid main(){}\n".encode("cp932"))
+
+
+def test_line_prefix_is_written_once():
+    from grader.engine.result import Diagnostic, line_prefix
+
+    assert str(intake.Diagnostic(4, "error", "'nm' undeclared")) == "line 4: 'nm' undeclared"
+    assert str(intake.Diagnostic(None, "error", "no main")) == "no main"
+    assert Diagnostic(line=4, message="x").located() == "line 4: x" and Diagnostic(message="x").located() == "x"
+    assert line_prefix(0) == ""

@@ -15,18 +15,22 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from grader.engine.result import Status
 from grader.lab.samples import BUSY_PROCESSES, saturated
 from grader.sandbox import PoolConfig, WorkerPool
 
-from .conftest import ROOT, variant
+from .conftest import ENDLESS, ROOT, variant
+
+pytestmark = pytest.mark.egl
 
 # About 2 CPU seconds of shading on llvmpipe, and correct: 1e-6 * x never shows in 8 bits.
 SLOW_CORRECT = variant("  fc = texture(color, tc)",
                        "  float x = tc.x;\n  for (int i = 0; i < 2500; ++i) x = fract(x * 1.0001 + 0.1);\n"
                        "  fc = (1.0 + 1e-6 * x) * texture(color, tc)")
-ENDLESS = variant("  fc = texture(color, tc)",
-                  "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+
+
 def _grade_cli(path: Path, timeout: float) -> dict:
     proc = subprocess.run([sys.executable, "-m", "grader.cli", "grade", str(path), "--json", "--timeout", str(timeout)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)

@@ -62,6 +62,7 @@ def error_text(r: httpx.Response) -> str:
     return r.text[start:r.text.index("</p>", start)]
 
 
+@pytest.mark.server
 def test_urlencoded_form_with_pasted_source_is_graded(site, page):
     """A form without an enctype is sent urlencoded; that used to end in a 500 ("Stream
     consumed"). Its pasted `source` and `assignment` fields are what the page needs."""
@@ -74,6 +75,7 @@ def test_urlencoded_form_with_pasted_source_is_graded(site, page):
                                                                                "compile_error")
 
 
+@pytest.mark.server
 @pytest.mark.parametrize("send,code,message", [
     (dict(data={"assignment": "ggsample09"}), 422,
      "the form has no &#39;source&#39; field: paste the shader, or upload the file as multipart/form-data"),
@@ -101,6 +103,7 @@ def test_odd_bodies_on_the_page_get_a_4xx_page_with_a_message(site, page, send, 
         assert len(api.get("/api/v1/submissions").json()["submissions"]) == before
 
 
+@pytest.mark.server
 def test_grades_csv_neutralises_formulas_and_has_a_bom(site):
     """Roster names come from students; one that begins with = + - @ would be a formula in the
     instructor's spreadsheet. Such cells get a leading ' (OWASP), numbers stay numbers, and a
@@ -125,6 +128,7 @@ def test_grades_csv_neutralises_formulas_and_has_a_bom(site):
     }
 
 
+@pytest.mark.egl
 def test_bulk_grades_csv_neutralises_formulas_and_has_a_bom(tmp_path):
     """`grader bulk` writes names from Moodle's folder names: the same rule and the BOM apply."""
     src = tmp_path / "class"

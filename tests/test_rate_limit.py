@@ -53,6 +53,7 @@ def together(n: int, send) -> list:
     return out
 
 
+@pytest.mark.server
 def test_concurrent_uploads_cannot_pass_the_hourly_limit(env):
     """Limit 10: nine uploads, then sixteen at once. Exactly one of the sixteen gets in; the
     other fifteen get 429 with Retry-After, and the store holds exactly ten rows."""
@@ -70,6 +71,7 @@ def test_concurrent_uploads_cannot_pass_the_hourly_limit(env):
     assert rows_of(server, "r1") == {"ggsample09": 10}
 
 
+@pytest.mark.server
 def test_the_total_across_assignments_is_capped_too(env):
     """Per assignment alone, eight assignments would allow 240 an hour; GRADER_RATE_LIMIT_TOTAL
     (12 here) caps a student's submissions across all assignments, in the same transaction."""
@@ -88,6 +90,7 @@ def test_the_total_across_assignments_is_capped_too(env):
     assert rows_of(server, "r2") == {"ggsample09": 10, "phong": 2}
 
 
+@pytest.mark.server
 def test_the_page_shows_the_limit_when_concurrent_uploads_race(env):
     """The page goes through the same transaction: of sixteen simultaneous form posts after
     nine uploads, one is graded (a redirect to its result) and fifteen get the page back with
@@ -110,6 +113,7 @@ def test_the_page_shows_the_limit_when_concurrent_uploads_race(env):
     assert rows_of(server, "r3") == {"ggsample09": 10}
 
 
+@pytest.mark.server
 def test_instructors_have_no_limit(env):
     server, _, teacher = env
     with server.client(teacher) as c:

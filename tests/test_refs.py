@@ -17,6 +17,7 @@ def grader(*args, env=None):
                           text=True, env={**os.environ, **(env or {})})
 
 
+@pytest.mark.egl
 def test_refs_check_passes_on_builtin_assets(tmp_path):
     proc = grader("refs", "check", "--out", tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -24,6 +25,7 @@ def test_refs_check_passes_on_builtin_assets(tmp_path):
     assert not any(tmp_path.rglob("*.png"))
 
 
+@pytest.mark.egl
 @requires_course
 def test_refs_check_passes_on_course_assets(tmp_path):
     proc = grader("refs", "check", "--assets", course_assets(), "--out", tmp_path)
@@ -37,6 +39,7 @@ def copy(tmp_path):
     return root
 
 
+@pytest.mark.egl
 @pytest.mark.parametrize("breakage", ["drop remap", "flip texture rows"])
 def test_deliberate_breakage_fails_with_a_diff_image(copy, tmp_path, breakage):
     folder = copy / "ggsample09"
@@ -59,6 +62,7 @@ def test_deliberate_breakage_fails_with_a_diff_image(copy, tmp_path, breakage):
         assert any("-starter-" in d for d in diffs)
 
 
+@pytest.mark.egl
 def test_calibration_gate_fails_when_a_band_is_left(copy):
     cal = copy / "ggsample09" / "calibration" / "calibration.toml"
     text = cal.read_text()
@@ -67,6 +71,7 @@ def test_calibration_gate_fails_when_a_band_is_left(copy):
     assert proc.returncode == 1 and "OUT" in proc.stdout and "calibration check failed" in proc.stderr
 
 
+@pytest.mark.egl
 def test_calibration_gate_fails_when_the_margin_is_too_small(copy):
     cal = copy / "ggsample09" / "calibration" / "calibration.toml"
     cal.write_text(cal.read_text().replace("margin = 5.0", "margin = 40.0"))

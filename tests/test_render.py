@@ -15,7 +15,7 @@ from grader.engine.result import Status
 from grader.lab import samples
 from grader.sandbox import DEMOTED_NICE, PoolConfig, WorkerPool
 
-from .conftest import shader, variant
+from .conftest import ENDLESS, shader
 
 
 def _slow_8bit(rgb: np.ndarray) -> np.ndarray:
@@ -65,6 +65,7 @@ def test_shaders_that_may_drop_fragments_are_spotted(text, drops):
     assert src.may_drop_fragments is drops
 
 
+@pytest.mark.egl
 def test_depth_free_draws_grade_exactly_like_depth_tested_ones(pool):
     """A discard that never fires sends the same shader down the depth-buffer path: same render
     hash, same coverage, same scores as the depth-free draw of the plain shader."""
@@ -79,6 +80,7 @@ def test_depth_free_draws_grade_exactly_like_depth_tested_ones(pool):
         assert [c.model_dump() for c in plain.cases] == [c.model_dump() for c in depth.cases]
 
 
+@pytest.mark.egl
 def test_never_seen_copies_grade_like_their_originals(pool):
     for name in ("reference.frag", "calibration/bad/b03_no_spec_gating.frag"):
         base = samples.Sample(name, shader(name))
@@ -101,8 +103,9 @@ def _nice_by_thread(pid: int) -> dict[int, int]:
     return out
 
 
+@pytest.mark.egl
 def test_a_slow_submission_yields_the_cpu_then_gets_its_priority_back():
-    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)")
+    loop = ENDLESS
     with WorkerPool(PoolConfig(workers=1, timeout_s=3.0, demote_after_s=0.3)) as pool:
         (worker,) = pool._workers
         seen: list[list[int]] = []
@@ -138,3 +141,38 @@ def test_a_slow_submission_yields_the_cpu_then_gets_its_priority_back():
         else:  # ... or retired, and a fresh worker takes the next submission
             assert first not in pool._workers
         assert pool.grade(shader("reference.frag")).result.score == 100
+
+
+def test_only_a_missing_builtin_is_an_unknown_texture(monkeypatch):
+    from grader.engine import assets
+
+    with pytest.raises(assets.AssetError, match="unknown built-in texture 'nope'"):
+        assets.builtin("nope")
+
+    def broken():
+        return {}["inner"]  # a bug inside a builder
+
+    monkeypatch.setitem(assets._BUILTINS, "broken", broken)
+    with pytest.raises(KeyError, match="inner"):
+        assets.builtin("broken")
+
+
+@pytest.mark.egl
+def test_mirrored_repeat_mirrors():
+    """``wrap = "mirrored_repeat"`` is GL_MIRRORED_REPEAT, not repeat: sampling the colour map at
+    -s shows what s shows (nearest filtering, so exactly), and 1 - s does not."""
+    import json
+
+    from grader.engine import assignment
+
+    a = assignment.load("ggsample09")
+    textures = [t.model_dump(exclude_defaults=True) for t in a.spec.textures]
+    textures[0].update(wrap="mirrored_repeat", filter="nearest")
+    ref = (a.folder / a.spec.shaders.reference).read_text()
+    line = "  fc = texture(color, tc)"
+    assert line in ref and textures[0]["sampler"] == "color"
+    with WorkerPool(PoolConfig(workers=1, timeout_s=10.0, overrides=json.dumps({"textures": textures}))) as pool:
+        plain, mirrored, shifted = (pool.grade(ref.replace(line, f"  fc = texture(color, {tc})").encode()).result
+                                    for tc in ("tc", "vec2(-tc.x, tc.y)", "vec2(1.0 - tc.x, tc.y)"))
+    assert plain.score == 100 and mirrored.render_sha256 == plain.render_sha256
+    assert shifted.render_sha256 != plain.render_sha256 and shifted.score < 90

@@ -76,3 +76,55 @@ def test_points_mapping():
 def test_low_percentile_equals_numpy(n, q):
     v = np.random.RandomState(n).random_sample(n).astype(np.float32)
     assert score.low_percentile(v, q) == pytest.approx(float(np.percentile(v, q)), abs=1e-7)
+
+
+def _cm(ssim: float, ssim_low: float, flip: float | None = None) -> score.CaseMetrics:
+    return score.CaseMetrics(ssim, ssim_low, None, None, flip, False, 1.0, 100, 0)
+
+
+def test_similarity_metrics_are_a_registry_the_spec_validates_against():
+    from pydantic import ValidationError
+
+    from grader.engine import similarity
+    from grader.engine.assignment import Scoring
+
+    assert {"ssim+low", "ssim", "flip"} <= set(similarity.METRICS)
+    for m in similarity.METRICS.values():
+        assert "20" in m.doc and ("Wang" in m.doc or "Andersson" in m.doc), m.name  # the paper in the docstring
+    assert [n for n, m in similarity.METRICS.items() if m.needs_flip] == ["flip"]
+    student, starter = _cm(0.9, 0.6, 0.2), _cm(0.5, 0.2, 0.4)
+    # the formulas of the if/elif the registry replaced, bit for bit
+    assert score.similarity(student, starter) == float(np.clip(1.0 - max((1.0 - 0.9) / max(1.0 - 0.5, 1e-6),
+                                                                           (1.0 - 0.6) / max(1.0 - 0.2, 1e-6)), 0.0, 1.0))
+    assert score.similarity(student, starter, "ssim") == float(np.clip(1.0 - (1.0 - 0.9) / max(1.0 - 0.5, 1e-6), 0.0, 1.0))
+    assert score.similarity(student, starter, "flip") == float(np.clip(1.0 - 0.2 / max(0.4, 1e-6), 0.0, 1.0))
+    with pytest.raises(ValueError, match="needs FLIP values"):
+        score.similarity(_cm(0.9, 0.6), starter, "flip")
+    with pytest.raises(ValidationError, match=r"unknown metric 'nope'; known: ssim\+low, ssim, flip"):
+        Scoring(metric="nope")
+    with pytest.raises(ValueError, match="unknown metric"):
+        score.similarity(student, starter, "nope")
+
+
+def test_a_new_metric_is_one_registration():
+    from grader.engine import similarity
+    from grader.engine.assignment import Scoring
+
+    @similarity.register("ssim-low-only")
+    def ssim_low_only(metrics, starter):
+        """The low percentile of the SSIM map alone (Wang et al., IEEE TIP 13(4), 2004)."""
+        return similarity.relative(1.0 - metrics.ssim_low, 1.0 - starter.ssim_low)
+
+    try:
+        assert Scoring(metric="ssim-low-only").metric == "ssim-low-only"
+        assert score.similarity(_cm(0.9, 0.6), _cm(0.5, 0.2), "ssim-low-only") == pytest.approx(0.5)
+        with pytest.raises(ValueError, match="registered already"):
+            similarity.register("ssim-low-only")(ssim_low_only)
+    finally:
+        del similarity.METRICS["ssim-low-only"]
+
+
+def test_ssim_constants_are_wangs():
+    c1, c2 = score.ssim_constants(1.0)
+    assert (c1, c2) == (np.float32(0.01 ** 2), np.float32(0.03 ** 2))
+    assert score.kernel_radius(1.5) == 5 and score.gaussian_kernel(1.5).size == 11

@@ -11,7 +11,7 @@ from PIL import Image
 
 from grader.sandbox import PoolConfig, WorkerPool
 
-from .conftest import shader, variant
+from .conftest import ENDLESS, shader, variant
 from .service_helpers import Server, cli
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
@@ -40,6 +40,7 @@ def wait_done(c, sid: str, timeout: float = 60) -> dict:
     raise AssertionError(f"{sid} not graded in {timeout} s")
 
 
+@pytest.mark.server
 def test_roster_tokens_are_one_per_student_and_hashed(env):
     server, tokens, teacher = env
     assert len(tokens) == 6 and len(set(tokens.values())) == 6
@@ -48,6 +49,7 @@ def test_roster_tokens_are_one_per_student_and_hashed(env):
         assert t.encode() not in db
 
 
+@pytest.mark.server
 def test_upload_multipart_wait_returns_the_result(env):
     server, tokens, _ = env
     with server.client(tokens["s0"]) as c:
@@ -71,6 +73,7 @@ def test_upload_multipart_wait_returns_the_result(env):
         assert c.get(f"/api/v1/submissions/{body['id']}/images/{hidden[0]['name']}/student").status_code == 404
 
 
+@pytest.mark.server
 def test_raw_body_answers_202_then_grades(env):
     server, tokens, _ = env
     with server.client(tokens["s1"]) as c:
@@ -82,9 +85,10 @@ def test_raw_body_answers_202_then_grades(env):
         assert "missing ';'" in body["result"]["diagnostics"][0]["message"]
 
 
+@pytest.mark.server
 def test_hostile_shader_gets_timeout_and_service_keeps_going(env):
     server, tokens, _ = env
-    loop = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; }\n  fc = x * texture(color, tc)")
+    loop = ENDLESS
     with server.client(tokens["s2"]) as c:
         r = c.post(SUBMIT + "?wait=true", content=loop)
         assert r.status_code == 200 and r.json()["status"] == "timeout"
@@ -92,30 +96,7 @@ def test_hostile_shader_gets_timeout_and_service_keeps_going(env):
         assert r.json()["status"] == "graded" and r.json()["score"] <= 5
 
 
-@pytest.mark.parametrize("data,code", [
-    (b"// x\n" * 14000, 413), (b"#version 410 core\x00", 422), (b"\xff\xfe\x80\x81 not text \xfd", 422), (b"", 422),
-])
-def test_limits_answer_4xx_and_store_nothing(env, data, code):
-    server, tokens, _ = env
-    with server.client(tokens["s3"]) as c:
-        before = len(c.get("/api/v1/submissions").json()["submissions"])
-        r = c.post(SUBMIT, content=data)
-        assert r.status_code == code, r.text
-        assert r.json()["detail"]
-        assert len(c.get("/api/v1/submissions").json()["submissions"]) == before
-
-
-def test_rate_limit_429_with_retry_after(env):
-    server, tokens, _ = env
-    with server.client(tokens["s4"]) as c:
-        for i in range(4):
-            assert c.post(SUBMIT, content=shader("starter.frag")).status_code == 202
-        assert c.get("/api/v1/assignments/ggsample09/rate").json()["remaining"] == 0
-        r = c.post(SUBMIT, content=shader("starter.frag"))
-        assert r.status_code == 429
-        assert int(r.headers["retry-after"]) > 3000
-
-
+@pytest.mark.server
 def test_students_are_isolated_and_instructor_sees_all(env):
     server, tokens, teacher = env
     with server.client(tokens["s5"]) as a, server.client(tokens["s0"]) as b, server.client(teacher) as t, server.client() as anon:
@@ -139,6 +120,7 @@ def test_students_are_isolated_and_instructor_sees_all(env):
         assert wait_done(t, sid)["score"] == full["score"]
 
 
+@pytest.mark.server
 def test_probes_and_openapi(env):
     server, _, _ = env
     with server.client() as c:
@@ -149,12 +131,13 @@ def test_probes_and_openapi(env):
         assert "/api/v1/assignments/{assignment}/submissions" in paths and "/api/v1/submissions/{sid}" in paths
 
 
+@pytest.mark.server
 def test_kill_9_mid_grading_loses_nothing(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
     token = cli("token", "create", "--student", "k1", data=data).strip().splitlines()[-1]
     server = Server(data).start()
-    slow = variant("  fc = texture(color, tc)", "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; }\n  fc = x * texture(color, tc)")
+    slow = ENDLESS
     payloads = [slow, shader("reference.frag"), shader("starter.frag"), slow,
                 shader("calibration/bad/b05_flipped_y.frag"), shader("calibration/good/g03_helper.frag")]
     with server.client(token) as c:
@@ -181,6 +164,7 @@ def test_kill_9_mid_grading_loses_nothing(tmp_path):
     assert all(attempts[sid] in (1, 2) for sid in ids) and sum(attempts[sid] - 1 for sid in ids) <= 2
 
 
+@pytest.mark.egl
 def test_pictures_are_stored_once_however_many_submissions_show_them(pool, tmp_path):
     """Real grading pictures through the real store: the reference's pictures, and a perfect
     render (byte-identical to the reference's), are one file on disk, hard-linked."""

@@ -9,12 +9,16 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
+import pytest
+
 from grader.lab.samples import BUSY_PROCESSES, saturated
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import shader, variant
 from .service_helpers import Server, cli
 from .test_load import ENDLESS, SLOW_CORRECT
+
+pytestmark = pytest.mark.server
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 CLIENTS = 16

@@ -5,11 +5,15 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from grader.engine import assignment
 from grader.lab import stress
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import SHADERS, shader
+
+pytestmark = pytest.mark.egl
 
 
 def _grade_on(cases: list[dict], data: bytes, size=None):
@@ -30,9 +34,8 @@ def test_pole_views_and_back_light_stay_finite():
     assert all(c.identical for c in r.cases)
 
 
-def test_reference_nonfinite_pixels_are_excluded_and_reported(tmp_path):
+def test_reference_nonfinite_pixels_are_excluded_and_reported(tmp_path, monkeypatch):
     """Where the reference itself is NaN, pixels are left out of scoring and reported, never counted."""
-    import os
     import shutil
 
     root = tmp_path / "shaders"
@@ -40,13 +43,10 @@ def test_reference_nonfinite_pixels_are_excluded_and_reported(tmp_path):
     ref = root / "ggsample09" / "reference.frag"
     text = ref.read_text()
     ref.write_text(text.replace("  fc = texture(color, tc)", "  if (tc.x < 0.15) { fc = vec4(sqrt(-1.0 - tc.x)); return; }\n  fc = texture(color, tc)", 1))
-    os.environ["GRADER_ASSIGNMENTS"] = str(root)
-    try:
-        with WorkerPool(PoolConfig(workers=1, timeout_s=30)) as p:
-            clean = p.grade(shader("reference.frag")).result  # the finite original against the NaN reference
-            itself = p.grade(ref.read_bytes()).result
-    finally:
-        del os.environ["GRADER_ASSIGNMENTS"]
+    monkeypatch.setenv("GRADER_ASSIGNMENTS", str(root))  # the workers spawned below inherit it
+    with WorkerPool(PoolConfig(workers=1, timeout_s=30)) as p:
+        clean = p.grade(shader("reference.frag")).result  # the finite original against the NaN reference
+        itself = p.grade(ref.read_bytes()).result
     assert "reference_nonfinite" in clean.flags
     assert sum(c.excluded_px for c in clean.cases) > 1000
     assert all(math.isfinite(c.score) for c in clean.cases)

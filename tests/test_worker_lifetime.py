@@ -10,12 +10,13 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from grader.engine.result import Status
 from grader.sandbox import PoolConfig, WorkerPool
 
-from .conftest import shader
+from .conftest import ENDLESS, shader
 from .service_helpers import Server, cli
-from .test_load import ENDLESS
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -42,6 +43,7 @@ def _alive(pid: int) -> bool:
     return stat[stat.rindex(")") + 2] != "Z"
 
 
+@pytest.mark.server
 def test_kill_9_of_the_server_alone_ends_its_workers(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
@@ -66,6 +68,7 @@ def test_kill_9_of_the_server_alone_ends_its_workers(tmp_path):
         server.stop()
 
 
+@pytest.mark.egl
 def test_a_worker_started_from_a_thread_that_ends_keeps_serving():
     """``PR_SET_PDEATHSIG`` fires when the forking *thread* ends: the pool starts every worker
     from its own long-lived thread, so a replacement made by a passing thread is not killed."""

@@ -33,9 +33,6 @@ class AssetSet:
     kind: str
     folder: Path | None = None
 
-    def describe(self) -> str:
-        return f"course ({self.folder})" if self.folder else "builtin (procedural)"
-
 
 def resolve(folder: str | os.PathLike | None = None) -> AssetSet:
     """Pick the asset set: an explicit folder, else ``$GRADER_ASSETS``, else built-in."""
@@ -240,7 +237,7 @@ _BUILTINS = {
 
 def builtin(name: str) -> np.ndarray:
     """A named built-in procedural texture (deterministic across runs and machines)."""
-    try:
-        return _BUILTINS[name]()
-    except KeyError:
-        raise AssetError(f"unknown built-in texture {name!r} (known: {', '.join(sorted(_BUILTINS))})") from None
+    make = _BUILTINS.get(name)
+    if make is None:  # only a missing name: an error inside a builder is the builder's own
+        raise AssetError(f"unknown built-in texture {name!r} (known: {', '.join(sorted(_BUILTINS))})")
+    return make()

@@ -15,6 +15,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from grader.engine import similarity
+
 Vec3 = tuple[float, float, float]
 
 
@@ -27,7 +29,6 @@ class Info(_Model):
     title: str = ""
     student_file: str
     max_score: float = 100.0
-    glsl_version: int = 410
 
 
 class Shaders(_Model):
@@ -100,12 +101,19 @@ class Case(_Model):
 
 
 class Scoring(_Model):
-    metric: Literal["ssim+low", "ssim", "flip"] = "ssim+low"  # the similarity behind a case's score
+    metric: str = "ssim+low"  # the similarity behind a case's score: a name in grader.engine.similarity
     ssim_sigma: float = 1.5
     ssim_percentile: float = 5.0
     highpass_sigma: float = 2.0
     relief_credit: float = Field(0.6, ge=0, le=1)
     flip: bool = True  # FLIP mean for visible cases when a report asks for it (it is slow)
+
+    @field_validator("metric")
+    @classmethod
+    def _registered(cls, v: str) -> str:
+        if v not in similarity.METRICS:
+            raise ValueError(f"unknown metric {v!r}; known: {', '.join(similarity.names())}")
+        return v
 
 
 class Grading(_Model):
@@ -170,10 +178,12 @@ class Spec(_Model):
 class Assignment:
     """A loaded assignment: its spec plus the folder it came from."""
 
-    def __init__(self, folder: Path, spec: Spec, calibration: Calibration):
+    def __init__(self, folder: Path, spec: Spec, calibration: Calibration, loaded_as: str | None = None):
         self.folder = folder
         self.spec = spec
         self.calibration = calibration
+        # the name or folder :func:`load` was given: what a pool's task names to grade for it
+        self.loaded_as = loaded_as or spec.assignment.name
 
     @property
     def name(self) -> str:
@@ -259,4 +269,4 @@ def load(name_or_folder: str | Path, overrides: dict | None = None) -> Assignmen
     if cal_file.is_file():
         with cal_file.open("rb") as fh:
             calibration = Calibration.model_validate(tomllib.load(fh))
-    return Assignment(folder.resolve(), spec, calibration)
+    return Assignment(folder.resolve(), spec, calibration, str(name_or_folder))

@@ -18,14 +18,20 @@ import numpy as np
 from PIL import Image
 
 from grader.engine import assets as assets_mod
-from grader.engine import intake, scene
+from grader.engine import intake, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
 from grader.engine.render import BuildError, Frame, Renderer
-from grader.engine.result import CaseResult, Diagnostic, Result, Status
+from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
+from grader.fileio import atomic_write
 
 _ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py")
-_COVER_ALL = "#version 410 core\nout vec4 fc;\nvoid main() { fc = vec4(1.0); }\n"
+_COVER_ALL = "#version 410 core\nout vec4 {out};\nvoid main() {{ {out} = vec4(1.0); }}\n"  # {out}: the fragment output
+
+JPEG_QUALITY = 92  # the service's previews, with 4:4:4 chroma (no subsampling): 2 ms a picture
+THUMBNAIL_JPEG_QUALITY = 85  # bulk reports' thumbnails
+PNG_COMPRESS_LEVEL = 1  # zlib level of PNG pictures: fast, and difference maps are small anyway
+DIFF_GAIN = 4.0  # the luma difference picture magnifies differences this many times
 
 
 @dataclass
@@ -91,7 +97,7 @@ def thumbnail(rgb8: np.ndarray, width: int) -> bytes:
     im = Image.fromarray(rgb8)
     im.thumbnail((width, width), Image.Resampling.LANCZOS)
     buf = io.BytesIO()
-    im.save(buf, format="JPEG", quality=85)
+    im.save(buf, format="JPEG", quality=THUMBNAIL_JPEG_QUALITY)
     return buf.getvalue()
 
 
@@ -100,16 +106,16 @@ def palette_png(index8: np.ndarray, palette: np.ndarray) -> bytes:
     im = Image.fromarray(np.ascontiguousarray(index8), mode="L")
     im.putpalette(palette.astype(np.uint8).ravel().tobytes())
     buf = io.BytesIO()
-    im.save(buf, format="PNG", compress_level=1)
+    im.save(buf, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
     return buf.getvalue()
 
 
 def encode(rgb8: np.ndarray, fmt: str) -> bytes:
     buf = io.BytesIO()
     if fmt == "jpeg":
-        Image.fromarray(rgb8).save(buf, format="JPEG", quality=92, subsampling=0)
+        Image.fromarray(rgb8).save(buf, format="JPEG", quality=JPEG_QUALITY, subsampling=0)
     else:
-        Image.fromarray(rgb8).save(buf, format="PNG", compress_level=1)
+        Image.fromarray(rgb8).save(buf, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
     return buf.getvalue()
 
 
@@ -151,11 +157,11 @@ class Grader:
             arrays = self._render_references()
             if use_cache:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-                np.savez_compressed(tmp, **arrays)
-                os.replace(tmp, path)
+                buf = io.BytesIO()
+                np.savez_compressed(buf, **arrays)
+                atomic_write(path, buf.getvalue())
         sc = self.spec.scoring
-        pad = int(3.5 * max(sc.ssim_sigma, sc.highpass_sigma) + 0.5) + 1
+        pad = score.kernel_radius(max(sc.ssim_sigma, sc.highpass_sigma)) + 1  # the widest filter's reach
         refs = []
         for case in self.spec.cases:
             a = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith(case.name + "/")}
@@ -164,7 +170,7 @@ class Grader:
             prep = score.prepare(a["ref/rgb"][region], a["starter/rgb"][region], a["ref/cov"][region],
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
                                  sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma,
-                                 with_flip=sc.metric == "flip")
+                                 with_flip=similarity.lookup(sc.metric).needs_flip)
             refs.append(Reference(case, region, prep, np.ascontiguousarray(a["geometry"][region])))
         return refs
 
@@ -173,7 +179,8 @@ class Grader:
         for case in self.spec.cases:
             # Every fragment a student can write lies inside the geometry the vertex shader
             # rasterises; a fragment shader that writes everything marks it.
-            arrays[f"{case.name}/geometry"] = self.render_source(_COVER_ALL, case).coverage
+            cover_all = _COVER_ALL.format(out=self.spec.render.fragment_output)
+            arrays[f"{case.name}/geometry"] = self.render_source(cover_all, case).coverage
             for role, frag in (("ref", self.spec.shaders.reference), ("starter", self.spec.shaders.starter)):
                 frame = self.render_source(self.assignment.read(frag), case)
                 arrays[f"{case.name}/{role}/rgb"] = frame.to_8bit()
@@ -262,6 +269,8 @@ class Grader:
         cases, scores, flags, images = [], [], set(), {}
         render_hash = hashlib.sha256()
         refs = self.references
+        metric_flip = similarity.lookup(sc.metric).needs_flip
+
         def submit(ref: Reference):
             return self.renderer.submit(programs[self.vertex[ref.case.name]], ref.case, region=ref.region,
                                         coverage=ref.geometry if known_coverage else None)
@@ -275,7 +284,7 @@ class Grader:
             rgb8 = frame.to_8bit()
             render_hash.update(rgb8.tobytes())
             render_hash.update(np.packbits(frame.coverage).tobytes())
-            with_flip = sc.metric == "flip" or (options.flip and sc.flip and ref.case.visible)
+            with_flip = metric_flip or (options.flip and sc.flip and ref.case.visible)
             picture = options.images and ref.case.visible
             flip_error = None
             if with_flip or (picture and options.flip):  # one FLIP map serves the metric and the picture
@@ -286,7 +295,7 @@ class Grader:
                 flags.add("nonfinite")
             if m.footprint_px == 0 or not frame.coverage.any():
                 flags.add("empty_render")
-            elif m.coverage < 0.5:
+            elif m.coverage < score.MIN_COVERAGE:
                 flags.add("missing_object")
             if m.excluded_px:
                 flags.add("reference_nonfinite")
@@ -308,7 +317,7 @@ class Grader:
         g = self.spec.grading
         pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
-                        message=_summary(pts, self.spec.assignment.max_score, flags))
+                        message=summary_text(pts, self.spec.assignment.max_score, flags))
         graded.result.render_sha256 = render_hash.hexdigest()
         graded.images = images
         return graded
@@ -327,7 +336,7 @@ class Grader:
         else:
             prep = ref.prepared
             d = score.luma8(crop8) - np.float32(prep.data_range / 2) - prep.reference_lum
-            diff = palette_png(cv2.convertScaleAbs(d, alpha=4.0 * 255.0), _MAGMA)
+            diff = palette_png(cv2.convertScaleAbs(d, alpha=DIFF_GAIN * 255.0), _MAGMA)
         return {"student": encode(crop8, fmt), "reference": ref.reference_pictures[fmt], "diff": diff}
 
     def close(self) -> None:
@@ -341,11 +350,3 @@ def _r(v: float | None) -> float | None:
 def _diag(d: intake.Diagnostic) -> Diagnostic:
     return Diagnostic(line=d.line, severity=d.severity, message=d.message)
 
-
-def _summary(pts: float, max_score: float, flags: set[str]) -> str:
-    text = f"{pts:.1f} / {max_score:g}"
-    if "nonfinite" in flags:
-        text += "; some pixels are NaN or infinite (check normalize() of zero vectors and divisions)"
-    if "empty_render" in flags:
-        text += "; nothing was drawn"
-    return text

@@ -7,11 +7,14 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from grader.engine.result import line_prefix
+
 DEFAULT_MAX_BYTES = 64 * 1024
 MAX_NESTING = 200  # parenthesis depth; Mesa's recursive-descent compiler overflows its stack far above
 MAX_STATEMENT = 16 * 1024  # characters in one statement; chained expressions of ~40 KB crash Mesa
 MAX_MACROS = 2000
 MAX_MACRO_TOKENS = 100_000  # estimated tokens one macro expands to; nested doubling crashes Mesa's preprocessor
+MAX_EXPANDED_TOKENS = 10 * MAX_MACRO_TOKENS  # estimated tokens the whole shader expands to
 # Elements in one array: a sound shader uses a few dozen; on llvmpipe 16,384 floats cost ~5 CPU s
 # to compile, 65,536 more than 10 s, and `float big[100000000]` segfaults the code generator.
 MAX_ARRAY_ELEMENTS = 4096
@@ -28,8 +31,7 @@ class Diagnostic:
     message: str
 
     def __str__(self) -> str:
-        where = f"line {self.line}: " if self.line else ""
-        return f"{where}{self.message}"
+        return f"{line_prefix(self.line)}{self.message}"
 
 
 @dataclass
@@ -54,8 +56,8 @@ class Source:
 _DROPS_FRAGMENTS = re.compile(r"discard|gl_FragDepth|gl_SampleMask|##")
 
 
-_CONTROL = set(range(0, 32)) - {9, 10, 12, 13}
-_CONTROL_RE = re.compile(rb"[\x00-\x08\x0b\x0e-\x1f]")
+_BOM = b"\xef\xbb\xbf"
+_CONTROL_RE = re.compile(rb"[\x00-\x08\x0b\x0e-\x1f]")  # C0 controls but tab, newline, form feed, CR
 _NON_ASCII = re.compile(r"[^\x00-\x7f]")
 
 
@@ -67,18 +69,8 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     """
     if len(data) > max_bytes:
         raise Rejected(f"file is {len(data):,} bytes; the limit is {max_bytes:,} bytes")
-    notes: list[str] = []
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
-        notes.append("removed a UTF-8 byte-order mark")
-    if not data.strip():
-        raise Rejected("file is empty")
-    if b"\x00" in data:
-        raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
-    controls = len(_CONTROL_RE.findall(data))
-    if controls:
-        raise Rejected(f"file contains {controls} control byte(s): this looks like a binary file, not GLSL source")
-    text, encoding = _decode_text(data)
+    data, notes = _screen(data)
+    text, encoding = _decode_text(data) or (data.decode("latin-1"), "latin-1")
     if encoding != "utf-8":
         notes.append(f"decoded as {encoding}")
     text = text.replace("\r\n", "\n").replace("\r", "\n")
@@ -102,32 +94,39 @@ _LINE_DIRECTIVE = re.compile(r"^[ \t]*#[ \t]*line\b[^\n]*", re.M)
 TEXT_ENCODINGS = ("utf-8", "cp932", "euc_jp")  # UTF-8, and the Japanese encodings the course's files use
 
 
-def _decode_text(data: bytes) -> tuple[str, str]:
+def _screen(data: bytes) -> tuple[bytes, list[str]]:
+    """The bytes without a UTF-8 byte-order mark (and a note saying so), or :class:`Rejected`
+    for an empty file, NUL bytes or control bytes."""
+    notes: list[str] = []
+    if data.startswith(_BOM):
+        data = data[len(_BOM):]
+        notes.append("removed a UTF-8 byte-order mark")
+    if not data.strip():
+        raise Rejected("file is empty")
+    if b"\x00" in data:
+        raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
+    controls = len(_CONTROL_RE.findall(data))
+    if controls:
+        raise Rejected(f"file contains {controls} control byte(s): this looks like a binary file, not GLSL source")
+    return data, notes
+
+
+def _decode_text(data: bytes) -> tuple[str, str] | None:
+    """``(text, encoding)`` in the first of :data:`TEXT_ENCODINGS` that decodes ``data``, or None."""
     for enc in TEXT_ENCODINGS:
         try:
             return data.decode(enc), enc
         except UnicodeDecodeError:
             continue
-    return data.decode("latin-1"), "latin-1"
+    return None
 
 
 def check_text(data: bytes) -> None:
     """Raise :class:`Rejected` unless ``data`` is non-empty text in UTF-8 or a course encoding,
     without NUL or control bytes: the service's test at the door (it answers 422)."""
-    body = data[3:] if data.startswith(b"\xef\xbb\xbf") else data
-    if not body.strip():
-        raise Rejected("file is empty")
-    if b"\x00" in body:
-        raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
-    if _CONTROL_RE.search(body):
-        raise Rejected("file contains control bytes: this looks like a binary file, not GLSL source")
-    for enc in TEXT_ENCODINGS:
-        try:
-            body.decode(enc)
-            return
-        except UnicodeDecodeError:
-            continue
-    raise Rejected("file is not UTF-8 (or Shift_JIS / EUC-JP) text")
+    body, _ = _screen(data)
+    if _decode_text(body) is None:
+        raise Rejected("file is not UTF-8 (or Shift_JIS / EUC-JP) text")
 
 
 def _complexity(src: Source) -> None:
@@ -180,9 +179,9 @@ def _macro_sizes(code: str) -> None:
     if sizes:
         body = "\n".join(ln for ln in code.split("\n") if not ln.lstrip().startswith("#"))
         total, _ = _expansion(_TOKEN.findall(body), sizes, set())
-        if total > 10 * MAX_MACRO_TOKENS:
+        if total > MAX_EXPANDED_TOKENS:
             raise Rejected(f"the shader's macros expand to about {total:,} tokens; "
-                           f"the grader accepts at most {10 * MAX_MACRO_TOKENS:,}")
+                           f"the grader accepts at most {MAX_EXPANDED_TOKENS:,}")
 
 
 def _expansion(tokens: list[str], sizes: dict[str, tuple[int, int, bool]], params: set[str]) -> tuple[int, int]:
@@ -253,23 +252,30 @@ def _array_sizes(code: str) -> None:
             count *= max(value, 1)
         if count > MAX_ARRAY_ELEMENTS:
             line = code.count("\n", 0, m.start()) + 1
-            raise Rejected(f"line {line}: an array of {count:,} elements; the grader accepts at most {MAX_ARRAY_ELEMENTS:,}")
+            raise Rejected(f"{line_prefix(line)}an array of {count:,} elements; the grader accepts at most {MAX_ARRAY_ELEMENTS:,}")
 
 
 _INT_LITERAL = re.compile(r"0[xX][0-9a-fA-F]+|\d+")
 _NAME = re.compile(r"[A-Za-z_]\w*")
+_NAME_DEPTH = 8  # array sizes may name constants defined through other names, this deep
+_MAX_SIZE_TOKENS = 200  # a longer size expression is left to the driver
+
+
+def _substitute(expr: str, known: dict[str, str]) -> str:
+    """``expr`` with the names in ``known`` replaced by their (parenthesised) definitions."""
+    for _ in range(_NAME_DEPTH):
+        replaced = _NAME.sub(lambda m: f"({known[m.group(0)]})" if m.group(0) in known else m.group(0), expr)
+        if replaced == expr:
+            break
+        expr = replaced
+    return expr
 
 
 def _int_value(expr: str, known: dict[str, str]) -> int | None:
     """The value of a constant integer expression (literals, known names, ``+ - * / %`` and
     parentheses), or None when it is anything else. A small parser, not ``eval``."""
-    for _ in range(8):  # names defined through other names
-        replaced = _NAME.sub(lambda m: f"({known[m.group(0)]})" if m.group(0) in known else m.group(0), expr)
-        if replaced == expr:
-            break
-        expr = replaced
-    tokens = re.findall(r"0[xX][0-9a-fA-F]+[uU]?|\d+[uU]?|[A-Za-z_]\w*|\S", expr)
-    if len(tokens) > 200:
+    tokens = re.findall(r"0[xX][0-9a-fA-F]+[uU]?|\d+[uU]?|[A-Za-z_]\w*|\S", _substitute(expr, known))
+    if len(tokens) > _MAX_SIZE_TOKENS:
         return None
     pos = 0
 

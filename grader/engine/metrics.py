@@ -11,13 +11,27 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-K1, K2 = 0.01, 0.03
+from grader.engine import similarity as _similarity
+
+K1, K2 = 0.01, 0.03  # Wang et al.'s stabilising constants: C1 = (K1 * L)^2, C2 = (K2 * L)^2
+TRUNCATE = 3.5  # Gaussian windows reach this many sigmas (11 taps at sigma 1.5)
+MIN_COVERAGE = 0.5  # a render covering less of the reference's footprint scores 0 (flag missing_object)
 _LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 
 
-def gaussian_kernel(sigma: float, truncate: float = 3.5) -> np.ndarray:
+def kernel_radius(sigma: float, truncate: float = TRUNCATE) -> int:
+    """Taps either side of the centre of :func:`gaussian_kernel`: ``int(truncate * sigma + 0.5)``."""
+    return int(truncate * sigma + 0.5)
+
+
+def ssim_constants(data_range: float) -> tuple[np.float32, np.float32]:
+    """SSIM's C1 and C2 for images spanning ``data_range``."""
+    return np.float32((K1 * data_range) ** 2), np.float32((K2 * data_range) ** 2)
+
+
+def gaussian_kernel(sigma: float, truncate: float = TRUNCATE) -> np.ndarray:
     """1-D normalised Gaussian taps, radius ``int(truncate * sigma + 0.5)`` as in scipy.ndimage."""
-    radius = int(truncate * sigma + 0.5)
+    radius = kernel_radius(sigma, truncate)
     x = np.arange(-radius, radius + 1, dtype=np.float64)
     k = np.exp(-0.5 * (x / sigma) ** 2)
     return (k / k.sum()).astype(np.float32)
@@ -62,16 +76,14 @@ class Moments:
         mean = _blur(centred, kernel)
         var = _blur(centred * centred, kernel) - mean * mean
         uy = mean + mid
-        c1 = np.float32((K1 * data_range) ** 2)
-        c2 = np.float32((K2 * data_range) ** 2)
+        c1, c2 = ssim_constants(data_range)
         return cls(centred, mean, 2 * uy, uy * uy + c1, var + c2, kernel, data_range)
 
     def ssim_map(self, s: np.ndarray) -> np.ndarray:
         """SSIM map of ``s`` against this image, in place where it can be (the hot path)."""
         k = self.kernel
         mid = np.float32(self.data_range / 2)
-        c1 = np.float32((K1 * self.data_range) ** 2)
-        c2 = np.float32((K2 * self.data_range) ** 2)
+        c1, c2 = ssim_constants(self.data_range)
         s0 = s - mid
         mu = _blur(s0, k)
         mu2 = mu * mu
@@ -301,33 +313,20 @@ def case_metrics(student: np.ndarray, reference: np.ndarray, starter: np.ndarray
 
 
 def similarity(metrics: CaseMetrics, starter: CaseMetrics, metric: str = "ssim+low") -> float:
-    """Similarity normalised so the starter scores 0 and the reference 1.
-
-    ``"ssim+low"`` (default): the SSIM error (1 - SSIM) of the mean and of the low percentile are
-    each divided by the starter's; the worse of the two counts, so a local error the mean hides
-    still costs. ``"ssim"``: the mean alone. ``"flip"``: the mean FLIP error divided by the
-    starter's (needs FLIP computed for both).
+    """Similarity normalised so the starter scores 0 and the reference 1: one minus the error of
+    the registered ``metric`` (:mod:`grader.engine.similarity`: ``"ssim+low"``, the default,
+    ``"ssim"``, ``"flip"``), clipped to [0, 1]. An identical render scores 1.
     """
     if metrics.identical:
         return 1.0
-
-    def norm(err: float, err0: float) -> float:
-        return err / max(err0, 1e-6)
-    if metric == "flip":
-        if metrics.flip is None or starter.flip is None:
-            raise ValueError("the flip metric needs FLIP values")
-        err = norm(metrics.flip, starter.flip)
-    elif metric == "ssim":
-        err = norm(1.0 - metrics.ssim, 1.0 - starter.ssim)
-    else:
-        err = max(norm(1.0 - metrics.ssim, 1.0 - starter.ssim), norm(1.0 - metrics.ssim_low, 1.0 - starter.ssim_low))
+    err = _similarity.lookup(metric).error(metrics, starter)
     return float(np.clip(1.0 - err, 0.0, 1.0))
 
 
 MIN_CORRELATION = 0.3  # relief credit needs a render that still looks like the object
 
 
-def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float, min_coverage: float = 0.5,
+def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float, min_coverage: float = MIN_COVERAGE,
                metric: str = "ssim+low") -> float:
     """Score of one case in [0, 1]: similarity, or partial credit for visible relief progress.
 

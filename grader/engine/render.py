@@ -83,9 +83,12 @@ class Frame:
         return np.rint(rgb * np.float32(255.0)).astype(np.uint8)
 
 
+GL_VERSION = 410  # OpenGL 4.1 core profile, the version the course's shaders declare (#version 410 core)
+
+
 def create_context() -> moderngl.Context:
     """A headless EGL context (Mesa llvmpipe on CPU hosts, the vendor's EGL on GPU hosts)."""
-    return moderngl.create_context(standalone=True, backend="egl", require=410)
+    return moderngl.create_context(standalone=True, backend="egl", require=GL_VERSION)
 
 
 class Renderer:
@@ -156,6 +159,9 @@ class Renderer:
             filt = moderngl.LINEAR if tex.filter == "linear" else moderngl.NEAREST
             gl_tex.filter = (filt, filt)
             gl_tex.repeat_x = gl_tex.repeat_y = tex.wrap != "clamp_to_edge"
+            if tex.wrap == "mirrored_repeat":  # moderngl knows repeat and clamp only
+                gl_tex.use(location=tex.unit)
+                _mirror_bound_texture()
             self._textures[key] = gl_tex
         return self._textures[key]
 
@@ -298,6 +304,18 @@ class _Pending:
     coverage: np.ndarray | None  # known coverage of a depth-free draw
 
 
+def _gl_function(name: bytes, *argtypes):
+    """A GL entry point moderngl does not bind, from ``eglGetProcAddress``; None without one."""
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return None
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    addr = egl.eglGetProcAddress(name)
+    return ctypes.CFUNCTYPE(None, *argtypes)(addr) if addr else None
+
+
 _FLUSH = None
 
 
@@ -305,12 +323,21 @@ def _gl_flush() -> None:
     """glFlush (moderngl has no binding): hands queued work to the driver's threads now."""
     global _FLUSH
     if _FLUSH is None:
-        try:
-            egl = ctypes.CDLL("libEGL.so.1")
-            egl.eglGetProcAddress.restype = ctypes.c_void_p
-            egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
-            addr = egl.eglGetProcAddress(b"glFlush")
-            _FLUSH = ctypes.CFUNCTYPE(None)(addr) if addr else (lambda: None)
-        except OSError:
-            _FLUSH = lambda: None  # noqa: E731 - no EGL library: reads still synchronise
+        _FLUSH = _gl_function(b"glFlush") or (lambda: None)  # without it, reads still synchronise
     _FLUSH()
+
+
+GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_MIRRORED_REPEAT = 0x0DE1, 0x2802, 0x2803, 0x8370
+_TEX_PARAMETER_I = None
+
+
+def _mirror_bound_texture() -> None:
+    """``wrap = "mirrored_repeat"`` for the 2-D texture bound to the active unit (moderngl sets
+    repeat or clamp only): glTexParameteri on both axes."""
+    global _TEX_PARAMETER_I
+    if _TEX_PARAMETER_I is None:
+        _TEX_PARAMETER_I = _gl_function(b"glTexParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
+        if _TEX_PARAMETER_I is None:
+            raise RuntimeError('wrap = "mirrored_repeat" needs glTexParameteri, which this EGL does not provide')
+    for axis in (GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T):
+        _TEX_PARAMETER_I(GL_TEXTURE_2D, axis, GL_MIRRORED_REPEAT)

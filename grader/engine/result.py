@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import Enum
 
 from pydantic import BaseModel, Field
@@ -16,23 +17,55 @@ class Status(str, Enum):
     crashed = "crashed"
 
 
-# Every flag a result can carry, and what it means in the student's terms (the page shows these;
-# the JSON keeps the short names).
-FLAG_TEXT = {
-    "nonfinite": "Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
-                 "zero vector, or sqrt() / pow() of a negative number.",
-    "empty_render": "Nothing was drawn where the object is: every fragment was discarded or left out.",
-    "missing_object": "Less than half of the object was drawn.",
-    "reference_nonfinite": "The reference itself is undefined at a few pixels; they were left out of the score.",
-    "retried_after_crash": "The grader's worker failed once while grading this and graded it again; "
-                           "this says nothing about your shader.",
+@dataclass(frozen=True)
+class Flag:
+    """What a flag says, in each place a student reads it."""
+
+    text: str  # the page's explanation
+    message: str | None = None  # a clause of the result's message, after the score
+    feedback: str | None = None  # a clause of the one-line feedback (grades.csv, Moodle, Gradescope)
+
+
+# Every flag a result can carry, and what it means in the student's terms (the JSON keeps the
+# short names). Clauses appear in this order.
+FLAGS = {
+    "nonfinite": Flag("Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
+                      "zero vector, or sqrt() / pow() of a negative number.",
+                      "some pixels are NaN or infinite (check normalize() of zero vectors and divisions)",
+                      "some pixels are NaN/Inf"),
+    "empty_render": Flag("Nothing was drawn where the object is: every fragment was discarded or left out.",
+                         "nothing was drawn", "nothing was drawn"),
+    "missing_object": Flag("Less than half of the object was drawn."),
+    "reference_nonfinite": Flag("The reference itself is undefined at a few pixels; they were left out of the score."),
+    "retried_after_crash": Flag("The grader's worker failed once while grading this and graded it again; "
+                                "this says nothing about your shader."),
 }
+FLAG_TEXT = {name: flag.text for name, flag in FLAGS.items()}  # what the page shows
+
+
+def summary_text(points: float, max_score: float, flags) -> str:
+    """A graded result's message: the score, then a clause for each flag that has one."""
+    return "; ".join([f"{points:.1f} / {max_score:g}", *(f.message for n, f in FLAGS.items() if n in flags and f.message)])
+
+
+def feedback_clauses(flags) -> list[str]:
+    """The feedback line's clauses for ``flags``, in :data:`FLAGS` order."""
+    return [f.feedback for n, f in FLAGS.items() if n in flags and f.feedback]
+
+
+def line_prefix(line: int | None) -> str:
+    """``"line N: "`` before a message about the student's line N; nothing without a line."""
+    return f"line {line}: " if line else ""
 
 
 class Diagnostic(BaseModel):
     line: int | None = Field(None, description="line in the student's own file, 1-based")
     severity: str = "error"
     message: str
+
+    def located(self) -> str:
+        """The message after ``line N: `` (see :func:`line_prefix`)."""
+        return line_prefix(self.line) + self.message
 
 
 class CaseResult(BaseModel):

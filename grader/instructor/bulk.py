@@ -1,34 +1,65 @@
 """``grader bulk``: grade a whole class from a folder or a Moodle download, write grades and a report.
 
 Outputs in ``OUT``: ``grades.csv``, ``json/<identifier>.json`` (the ``grader grade --json``
-object of each entry), ``report.html``, optionally the filled Moodle worksheet and Gradescope
-``results.json`` files. Each entry's JSON is written as soon as it is graded (atomically), so an
-interrupted run leaves a consistent partial output that ``--resume`` continues.
+object of each entry), ``thumbs/`` (the report's pictures), ``report.html``, and with a Moodle
+download ``pictures/`` and ``<assignment>-moodle-feedback.zip`` (Moodle's feedback files);
+optionally the filled Moodle worksheet and Gradescope ``results.json`` files. Each entry's JSON
+is written as soon as it is graded (atomically), so an interrupted run leaves a consistent
+partial output that ``--resume`` continues. ``manifest.json`` lists what the run wrote; the next
+run into the same folder removes what it no longer writes (a student who left the class).
+
+The run, step by step (:func:`run`): read and check the worksheet, collect the entries with the
+first collector that accepts the source, check that the worksheet matches them, plan (reuse
+``--resume`` results, grade byte-identical files once), grade on the pool, then hand the graded
+run to every exporter (:mod:`grader.instructor.lms.exporters`) and tidy the output folder.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
 import statistics
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Callable
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result, Status
-from grader.instructor import csvsafe, report
-from grader.instructor.feedback import feedback
-from grader.instructor.lms import gradescope, moodle
+from grader.fileio import atomic_write
+from grader.instructor.lms import moodle
+from grader.instructor.lms.base import Entry, ExportContext, collect
+from grader.instructor.lms.exporters import exporters
+from grader.instructor.lms.worksheet import Worksheet
 from grader.sandbox import PoolConfig, WorkerPool
+from grader.settings import DEFAULT_TIMEOUT_S
+
+THUMBNAIL_PX = 160
+OUR_FOLDERS = ("json", "thumbs", "pictures", "gradescope")  # per-entry files live here
+MANIFEST = "manifest.json"
+
+
+@dataclass
+class Options:
+    jobs: int = 0
+    worksheet: Path | None = None
+    encoding: str = "auto"  # the worksheet's
+    delimiter: str | None = None  # the worksheet's; None: found from its header
+    overwrite: bool = False  # replace grades already entered in Moodle
+    missing_as_zero: bool = False  # 0.00 instead of a blank grade for an entry with nothing usable
+    resume: bool = False
+    gradescope: bool = False
+    feedback_zip: bool = True  # Moodle's feedback-files ZIP, for a Moodle download
+    assets: str | None = None
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    broker: str | None = None
 
 
 @dataclass
 class Row:
-    entry: moodle.Entry
+    entry: Entry
     result: Result | None = None
     thumbnail: bytes | None = None
     reused: bool = False
@@ -42,11 +73,21 @@ class Row:
 class Summary:
     rows: list[Row]
     skipped: list[str]
-    unmatched: list[str] = field(default_factory=list)
-    worksheet_filled: int = 0
+    format: str = ""
     wall_s: float = 0.0
     interrupted: bool = False
     reference_thumbnail: bytes | None = None
+    worksheet: moodle.WorksheetReport | None = None
+    messages: list[str] = field(default_factory=list)
+    written: list[Path] = field(default_factory=list)
+
+    @property
+    def unmatched(self) -> list[str]:
+        return self.worksheet.unmatched_rows if self.worksheet else []
+
+    @property
+    def worksheet_filled(self) -> int:
+        return self.worksheet.filled if self.worksheet else 0
 
     def graded(self) -> list[Row]:
         return [r for r in self.rows if r.result and r.result.status == Status.graded]
@@ -58,10 +99,65 @@ class Summary:
         scores = [r.result.score for r in self.graded()]  # type: ignore[union-attr]
         return statistics.median(scores) if scores else None
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+
+@dataclass
+class Plan:
+    todo: dict[str, bytes]  # sha256 -> bytes still to grade
+    rows_by_sha: dict[str, list[Row]]  # byte-identical files share one grading: the grader is deterministic
+    done: int  # entries already with a result (reused, or nothing to grade)
+
+
+_OPTION_NAMES = {"gradescope_out": "gradescope"}
+
+
+def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, int], None] | None = None,
+        options: Options | None = None, **kw: Any) -> Summary:
+    """Grade every entry of ``source`` into ``out``. ``progress(done, total)`` is called as
+    entries finish. Options come as an :class:`Options` or as its fields by keyword."""
+    opts = options or Options(**{_OPTION_NAMES.get(k, k): v for k, v in kw.items()})
+    start = time.perf_counter()
+    a = assignment_mod.load(assignment)
+    ws = _read_worksheet(opts)
+    collected = collect(source, a.spec.assignment.student_file)
+    rows = _rows(collected.entries)
+    if ws is not None:
+        moodle.check_worksheet_matches(ws, [r.entry for r in rows])
+    for folder in ("", *OUR_FOLDERS[:3]):
+        (out / folder).mkdir(parents=True, exist_ok=True)
+    summary = Summary(rows, collected.skipped, collected.format)
+    plan = _plan(rows, a, out, opts.resume)
+    try:
+        _grade(plan, a, out, opts, summary, progress, pictures=opts.feedback_zip and _has_moodle(rows))
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    finally:
+        _write_missing_json(rows, out)
+        summary.wall_s = time.perf_counter() - start
+        _export(summary, a, out, opts, ws)
+        _tidy(out, summary)
+    return summary
+
+
+def _read_worksheet(opts: Options) -> Worksheet | None:
+    """The worksheet, read and checked before anything is graded (a :class:`WorksheetError` says why not)."""
+    if opts.worksheet is None:
+        return None
+    return moodle.read_worksheet(opts.worksheet, encoding=opts.encoding, delimiter=opts.delimiter)
+
+
+def _has_moodle(rows: list[Row]) -> bool:
+    return any(r.entry.moodle_id for r in rows)
+
+
+def _rows(entries: list[Entry]) -> list[Row]:
+    rows = [Row(e) for e in entries]
+    seen: dict[str, int] = {}
+    for row in rows:  # two entries with one identifier (a folder and a file of that name) get distinct keys
+        k = row.key
+        seen[k] = seen.get(k, 0) + 1
+        if seen[k] > 1:
+            row.entry.identifier = f"{row.entry.identifier}-{seen[k]}"
+    return rows
 
 
 def _previous(out: Path) -> dict[str, Result]:
@@ -79,17 +175,9 @@ def _rejected(a: assignment_mod.Assignment, message: str, data: bytes | None) ->
                   source_sha256=hashlib.sha256(data).hexdigest() if data is not None else "")
 
 
-def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: Path | None = None,
-        resume: bool = False, gradescope_out: bool = False, assets: str | None = None, timeout_s: float = 5.0,
-        progress=None, broker: str | None = None) -> Summary:
-    """Grade every entry of ``source`` into ``out``. ``progress(done, total)`` is called as entries finish."""
-    start = time.perf_counter()
-    a = assignment_mod.load(assignment)
-    collected = moodle.collect(source, a.spec.assignment.student_file)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "json").mkdir(exist_ok=True)
-    rows = [Row(e) for e in collected.entries]
-    _unique_keys(rows)
+def _plan(rows: list[Row], a: assignment_mod.Assignment, out: Path, resume: bool) -> Plan:
+    """What is left to grade: entries with nothing to grade are judged at once, ``--resume``
+    keeps results whose source is unchanged, byte-identical files are graded once."""
     previous = _previous(out) if resume else {}
     by_sha: dict[str, list[Row]] = defaultdict(list)
     for row in rows:
@@ -105,99 +193,148 @@ def run(source: Path, assignment: str, out: Path, *, jobs: int = 0, worksheet: P
             row.thumbnail = thumb.read_bytes() if thumb.is_file() else None
             continue
         by_sha[sha].append(row)
-    summary = Summary(rows, collected.skipped)
     todo = {sha: rs[0].entry.data for sha, rs in by_sha.items()}
-    done = sum(1 for r in rows if r.result is not None)
-    if progress:
-        progress(done, len(rows))
-    (out / "thumbs").mkdir(exist_ok=True)
-    if broker:  # fan out to Celery workers (they bring their own assets configuration)
+    return Plan(todo, by_sha, sum(1 for r in rows if r.result is not None))  # type: ignore[misc]
+
+
+def _open_pool(assignment: str, opts: Options):
+    if opts.broker:  # fan out to Celery workers (they bring their own assets configuration)
         from grader.sandbox.celery import CeleryPool
 
-        pool = CeleryPool(broker, assignment=assignment, concurrency=max(jobs, 16), timeout_s=timeout_s)
-    else:
-        pool = WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=jobs, timeout_s=timeout_s))
-    try:
-        ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), thumbnail=160)
-        summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")
-        def record(sha: str, outcome) -> int:
-            thumb = outcome.images.get("_thumbnail", {}).get("student")
-            for row in by_sha[sha]:  # byte-identical files share one grading: the grader is deterministic
-                row.result = outcome.result.model_copy(update={"notes": outcome.result.notes + row.entry.notes})
-                row.thumbnail = thumb
-                _atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
-                if thumb:
-                    _atomic_write(out / "thumbs" / f"{row.key}.jpg", thumb)
-            return len(by_sha[sha])
+        return CeleryPool(opts.broker, assignment=assignment, concurrency=max(opts.jobs, 16), timeout_s=opts.timeout_s)
+    return WorkerPool(PoolConfig(assignment=assignment, assets=opts.assets, workers=opts.jobs, timeout_s=opts.timeout_s))
 
-        later = []  # no verdict (the machine starved a worker): graded again once the rest is done
-        for sha, outcome in pool.grade_many(todo.items(), thumbnail=160):
+
+def _grade(plan: Plan, a: assignment_mod.Assignment, out: Path, opts: Options, summary: Summary,
+           progress: Callable[[int, int], None] | None, *, pictures: bool) -> None:
+    """Grade what the plan left on the pool, recording each result as it comes; entries the
+    machine starved (no verdict) are graded again once the rest is done."""
+    total, done = len(summary.rows), plan.done
+    if progress:
+        progress(done, total)
+    grade_options: dict[str, Any] = {"thumbnail": THUMBNAIL_PX}
+    if pictures:  # each visible case's render, reference and difference, for the feedback pages
+        grade_options.update(images=True, image_format="jpeg")
+    pool = _open_pool(a.name, opts)
+    try:
+        ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), **grade_options)
+        summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")
+        if pictures:
+            _save_reference_pictures(out, ref.images)
+        later = []
+        for sha, outcome in pool.grade_many(plan.todo.items(), **grade_options):
             if outcome.abandoned:
                 later.append(sha)
                 continue
-            done += record(sha, outcome)
+            done += _record(out, plan.rows_by_sha[sha], outcome)
             if progress:
-                progress(done, len(rows))
+                progress(done, total)
         for sha in later:
-            done += record(sha, pool.grade(todo[sha], thumbnail=160))
+            done += _record(out, plan.rows_by_sha[sha], pool.grade(plan.todo[sha], **grade_options))
             if progress:
-                progress(done, len(rows))
-    except KeyboardInterrupt:
-        summary.interrupted = True
+                progress(done, total)
     finally:
         pool.close()
-        for row in rows:
-            if row.result is not None and not (out / "json" / f"{row.key}.json").is_file():
-                _atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
-        summary.wall_s = time.perf_counter() - start
-        write_outputs(summary, a, out, worksheet, gradescope_out)
-    return summary
 
 
-def _unique_keys(rows: list[Row]) -> None:
-    seen: dict[str, int] = {}
+def _record(out: Path, rows: list[Row], outcome) -> int:
+    """Keep one grading's result for every entry with that file: its JSON, thumbnail and pictures."""
+    thumb = outcome.images.get("_thumbnail", {}).get("student")
     for row in rows:
-        k = row.key
-        if k in seen:
-            seen[k] += 1
-            row.entry.identifier = f"{row.entry.identifier}-{seen[k]}"
-        else:
-            seen[k] = 1
+        row.result = outcome.result.model_copy(update={"notes": outcome.result.notes + row.entry.notes})
+        row.thumbnail = thumb
+        atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
+        if thumb:
+            atomic_write(out / "thumbs" / f"{row.key}.jpg", thumb)
+        for case, pics in outcome.images.items():
+            if case.startswith("_"):
+                continue
+            folder = out / "pictures" / row.key
+            folder.mkdir(parents=True, exist_ok=True)
+            for kind in ("student", "diff"):
+                if kind in pics:
+                    atomic_write(folder / f"{case}.{kind}{_suffix(pics[kind])}", pics[kind])
+    return len(rows)
 
 
-def write_outputs(summary: Summary, a: assignment_mod.Assignment, out: Path, worksheet: Path | None,
-                  gradescope_out: bool) -> None:
+def _suffix(data: bytes) -> str:
+    return ".png" if data[:4] == b"\x89PNG" else ".jpg"
 
-    cases = [c.name for c in a.spec.cases]
-    buf = [["identifier", "full_name", "score", "max_score", "status", "flags",
-            *[f"{c}_score" for c in cases], *[f"{c}_ssim" for c in cases], "feedback", "file", "source_sha256"]]
+
+def _save_reference_pictures(out: Path, images: dict[str, dict[str, bytes]]) -> None:
+    folder = out / "pictures" / "_reference"
+    folder.mkdir(parents=True, exist_ok=True)
+    for case, pics in images.items():
+        if not case.startswith("_") and "reference" in pics:
+            atomic_write(folder / f"{case}{_suffix(pics['reference'])}", pics["reference"])
+
+
+def pictures_of(out: Path, key: str) -> dict[str, dict[str, bytes]]:
+    """An entry's pictures as :func:`_record` kept them: ``{case: {"student", "reference", "diff"}}``."""
+    got: dict[str, dict[str, bytes]] = defaultdict(dict)
+    for path in sorted((out / "pictures" / key).glob("*.*.*")):
+        case, kind = path.name.split(".")[:2]
+        got[case][kind] = path.read_bytes()
+    for case in list(got):
+        ref = next((out / "pictures" / "_reference").glob(f"{case}.*"), None)
+        if ref is not None:
+            got[case]["reference"] = ref.read_bytes()
+    return dict(got)
+
+
+def _write_missing_json(rows: list[Row], out: Path) -> None:
+    for row in rows:
+        if row.result is not None and not (out / "json" / f"{row.key}.json").is_file():
+            atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
+
+
+def _export(summary: Summary, a: assignment_mod.Assignment, out: Path, opts: Options, ws: Worksheet | None) -> None:
+    """Hand the graded run to every enabled exporter, in order."""
+    ctx = ExportContext(summary, a, out, options={"worksheet": ws, "overwrite": opts.overwrite,
+                                                  "missing_as_zero": opts.missing_as_zero, "gradescope": opts.gradescope,
+                                                  "feedback_zip": opts.feedback_zip})
+    ctx.shared["pictures_of"] = lambda key: pictures_of(out, key)
+    for exporter in exporters():
+        if exporter.enabled(ctx):
+            exporter.write(ctx)
+    summary.worksheet = ctx.shared.get("worksheet")
+    summary.messages += ctx.messages
+    summary.written += ctx.written
+
+
+def _produced(out: Path, summary: Summary) -> set[str]:
+    """Every file of ``out`` this run stands behind (relative paths)."""
+    files = {p.relative_to(out).as_posix() for p in summary.written}
     for row in summary.rows:
-        r = row.result
-        if r is None:
-            buf.append([row.entry.identifier, row.entry.full_name, "", f"{a.spec.assignment.max_score:g}", "not graded (interrupted)",
-                        "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
+        if row.result is None:
             continue
-        by_name = {c.name: c for c in r.cases}
-        buf.append([row.entry.identifier, row.entry.full_name, f"{r.score:g}", f"{r.max_score:g}", r.status.value,
-                    " ".join(r.flags),
-                    *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
-                    *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
-                    feedback(r, row.entry), row.entry.chosen or "", r.source_sha256])
-    # utf-8-sig: a BOM so that Excel reads UTF-8; csvsafe: names and feedback never run as formulas
-    with (out / "grades.csv.tmp").open("w", newline="", encoding="utf-8-sig") as fh:
-        csvsafe.writer(fh).writerows(buf)
-    os.replace(out / "grades.csv.tmp", out / "grades.csv")
-    if worksheet is not None:
-        ws = moodle.read_worksheet(worksheet)
-        grades = {row.entry.identifier: (row.result.score, feedback(row.result, row.entry))
-                  for row in summary.rows if row.result is not None and row.entry.kind != "file"}
-        summary.worksheet_filled, summary.unmatched = moodle.fill_worksheet(ws, grades)
-        moodle.write_worksheet(ws, out / worksheet.name)
-    if gradescope_out:
-        for row in summary.rows:
-            if row.result is not None:
-                folder = out / "gradescope" / row.key
-                folder.mkdir(parents=True, exist_ok=True)
-                _atomic_write(folder / "results.json",
-                              json.dumps(gradescope.results_json(row.result, feedback(row.result, row.entry)), indent=2).encode())
-    _atomic_write(out / "report.html", report.render_html(summary, a).encode("utf-8"))
+        files.add(f"json/{row.key}.json")
+        for path in [out / "thumbs" / f"{row.key}.jpg", *(out / "pictures" / row.key).glob("*")]:
+            if path.is_file():
+                files.add(path.relative_to(out).as_posix())
+    files |= {p.relative_to(out).as_posix() for p in (out / "pictures" / "_reference").glob("*") if p.is_file()}
+    return files
+
+
+def _tidy(out: Path, summary: Summary) -> None:
+    """Remove what an earlier run into ``out`` wrote and this one no longer does (listed in the
+    manifest, never anything else), then write this run's manifest. An interrupted run removes
+    nothing: ``--resume`` may still reuse it."""
+    try:
+        old = set(json.loads((out / MANIFEST).read_text(encoding="utf-8")).get("files", []))
+    except (OSError, ValueError, AttributeError):
+        old = set()
+    produced = _produced(out, summary)
+    if summary.interrupted:
+        produced |= old
+    else:
+        for rel in sorted(old - produced):
+            path = out / rel
+            if ".." not in Path(rel).parts and path.is_file():
+                path.unlink()
+        for folder in OUR_FOLDERS:  # and the per-entry folders left empty
+            for d in sorted((out / folder).glob("**/"), key=lambda p: -len(p.parts)):
+                if d != out / folder and d.is_dir() and not any(d.iterdir()):
+                    d.rmdir()
+    body = {"files": sorted(produced | {MANIFEST})}
+    atomic_write(out / MANIFEST, json.dumps(body, indent=1).encode())

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from grader.engine.assignment import Assignment
 from grader.engine.result import Result
-from grader.sandbox import WorkerPool
+from grader.sandbox import GradingPool
 
 
 @dataclass
@@ -44,9 +44,11 @@ class Report:
         return all(r.inside for r in self.rows) and (gap is None or gap >= self.margin)
 
 
-def run(assignment: Assignment, pool: WorkerPool) -> Report:
+def run(assignment: Assignment, pool: GradingPool) -> Report:
+    """Grade ``assignment``'s calibration shaders on ``pool`` (for that assignment, whatever the
+    pool's default) and compare each score with its band."""
     bands = assignment.calibration.shaders
     items = [(b, (assignment.folder / "calibration" / b.file).read_bytes()) for b in bands]
-    results = {b.file: o.result for b, o in pool.grade_many(items)}
+    results = {b.file: o.result for b, o in pool.grade_many(items, assignment=assignment.loaded_as)}
     rows = [Row(b.file, b.low, b.high, b.why, results[b.file]) for b in bands]
     return Report(rows, assignment.calibration.margin)

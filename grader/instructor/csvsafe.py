@@ -8,7 +8,7 @@ gets a leading single quote, which spreadsheets read as "this is text". Numbers 
 
 Every CSV the project writes for people goes through :func:`writer` (the API's grades.csv and
 ``grader bulk``'s grades.csv). Moodle's worksheet is the exception: it is written back with
-Moodle's own bytes by ``grader.lms.moodle``.
+Moodle's own bytes by ``grader.instructor.lms.worksheet``.
 """
 
 from __future__ import annotations

@@ -103,10 +103,17 @@ def render_html(summary, a: Assignment) -> str:
     for g in same_render:
         out.append("<p class='group'>" + ", ".join(f"{e(r.entry.full_name)} ({e(r.entry.identifier)})" for r in g) + "</p>")
     out.append("</section>")
-    if summary.skipped or summary.unmatched:
+    ws = getattr(summary, "worksheet", None)
+    unmatched_entries = ws.unmatched_entries if ws else []
+    if summary.skipped or summary.unmatched or unmatched_entries:
         out.append("<section id='skipped'><h2>Not used</h2><ul>")
         out += [f"<li>skipped {e(s)}</li>" for s in summary.skipped]
-        out += [f"<li>worksheet row left unchanged: {e(u)}</li>" for u in summary.unmatched]
+        out += [f"<li>worksheet row left unchanged (no submission): {e(u)}</li>" for u in summary.unmatched]
+        out += [f"<li>submission with no worksheet row: {e(u)}</li>" for u in unmatched_entries]
         out.append("</ul></section>")
+    if ws is not None:
+        out.append(f"<section id='worksheet'><h2>Moodle worksheet</h2><p>{ws.filled} grades filled, {ws.blank} left blank "
+                   f"(no usable submission; the comment says why), {ws.kept} already entered in Moodle and kept, "
+                   f"{ws.overwritten} overwritten, {ws.locked} locked in Moodle.</p></section>")
     out.append(f"<script>{_SORT}</script></body></html>")
     return "\n".join(out)

@@ -25,6 +25,11 @@ from grader.lab.samples import (
 )
 from grader.sandbox import PoolConfig, WorkerPool
 
+MIX_SIZE = 100  # submissions in the hostile mix, the hostile ones among them
+MIX_SPACING = 8  # a hostile submission every this many, from the MIX_OFFSET-th on
+MIX_OFFSET = 5
+QUICK = dict(n_latency=20, n_throughput=40, n_cold=2)  # ``grader bench --quick``
+
 
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
@@ -34,22 +39,40 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
         n_cold: int = 5, timeout_s: float = 3.0, echo=print) -> dict:
     a = assignment_mod.load(assignment)
     samples = calibration_samples(a)
-    output = a.spec.render.fragment_output
     stamp = int(time.time() * 1000) % 10_000_000 * 1000  # "never seen" shaders differ from every earlier run's
     cores = os.cpu_count() or 1
     out: dict = {"machine": f"{platform.node()} {platform.machine()}, {cores} cores", "date": time.strftime("%Y-%m-%d")}
+    cold = _cold(a, assets, samples, n_cold)
+    out.update(_warm(a, assets, samples, n_latency, stamp, cold))
+    stamp += n_latency
+    out.update(_throughput(a, assets, samples, n_throughput, cores, stamp))
+    out.update(ssim_check())  # fast SSIM against scikit-image on a real render-sized crop
+    # a hostile mix: MIX_SIZE submissions, some hostile, on all cores; then again while the machine
+    # is saturated by other work (a grade is a fact about the shader, not the machine's load)
+    for key, busy in (("mix", 0), ("busy_mix", BUSY_PROCESSES)):
+        with saturated(busy):
+            out.update({f"{key}_{k}": v for k, v in hostile_mix(a, samples, assets, cores, timeout_s).items()})
+    _report(out, cores, echo)
+    return out
 
-    # cold: a fresh process (context, textures, references from the disk cache) per submission
+
+def _cold(a: assignment_mod.Assignment, assets: str | None, samples: list[Sample], n_cold: int) -> list[float]:
+    """Seconds per submission with a fresh process (context, textures, references from the disk cache) each."""
     cold = []
     for i in range(n_cold):
         t0 = time.perf_counter()
-        with WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=1)) as pool:
+        with WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=1)) as pool:
             pool.grade(samples[i % len(samples)].data)
         cold.append(time.perf_counter() - t0)
+    return cold
 
-    # warm: one worker, sequential submissions
-    with WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=1)) as pool:
-        out["renderer"] = pool.renderer
+
+def _warm(a: assignment_mod.Assignment, assets: str | None, samples: list[Sample], n_latency: int, stamp: int,
+          cold: list[float]) -> dict:
+    """One warm worker, sequential submissions: shaders seen before, and never-seen copies of them."""
+    output = a.spec.render.fragment_output
+    with WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=1)) as pool:
+        renderer = pool.renderer
         for s in samples:  # every calibration shader once: the "seen before" rows hit the driver's cache
             pool.grade(s.data)
         warm, fresh, mismatched = [], [], []
@@ -63,50 +86,44 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
             fresh.append(time.perf_counter() - t0)
             if (r.status, r.score) != (seen.status, seen.score):
                 mismatched.append(new.name)
-    out["cold_median_ms"] = statistics.median(cold) * 1000
-    out["warm_median_ms"] = statistics.median(warm) * 1000
-    out["warm_p95_ms"] = _pct(warm, 95) * 1000
-    out["warm_speedup"] = statistics.median(cold) / statistics.median(warm)
-    out["fresh_median_ms"] = statistics.median(fresh) * 1000
-    out["fresh_p95_ms"] = _pct(fresh, 95) * 1000
-    out["fresh_speedup"] = statistics.median(cold) / statistics.median(fresh)
-    out["fresh_mismatched"] = mismatched
+    c = statistics.median(cold)
+    return {"renderer": renderer, "cold_median_ms": c * 1000,
+            "warm_median_ms": statistics.median(warm) * 1000, "warm_p95_ms": _pct(warm, 95) * 1000,
+            "warm_speedup": c / statistics.median(warm),
+            "fresh_median_ms": statistics.median(fresh) * 1000, "fresh_p95_ms": _pct(fresh, 95) * 1000,
+            "fresh_speedup": c / statistics.median(fresh), "fresh_mismatched": mismatched}
 
-    # throughput with 1 worker and with one per core, for shaders seen before and never seen
+
+def _throughput(a: assignment_mod.Assignment, assets: str | None, samples: list[Sample], n_throughput: int,
+                cores: int, stamp: int) -> dict:
+    """Submissions a second with 1 worker and with one per core, for shaders seen before and never seen."""
+    output = a.spec.render.fragment_output
+    out = {}
     items = [(i, samples[i % len(samples)].data) for i in range(n_throughput)]
     for workers in sorted({1, cores}):
         lp = 1 if workers > 1 else None
-        with WorkerPool(PoolConfig(assignment=assignment, assets=assets, workers=workers, lp_threads=lp)) as pool:
+        with WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=workers, lp_threads=lp)) as pool:
             list(pool.grade_many(items[:workers * 2]))
             t0 = time.perf_counter()
             n = sum(1 for _ in pool.grade_many(items))
             out[f"throughput_{workers}"] = n / (time.perf_counter() - t0)
-            stamp += n_latency + n_throughput
+            stamp += n_throughput
             new = [(i, never_seen(samples[i % len(samples)], stamp + i, output).data) for i in range(n_throughput)]
             t0 = time.perf_counter()
             n = sum(1 for _ in pool.grade_many(new))
             out[f"fresh_throughput_{workers}"] = n / (time.perf_counter() - t0)
-
-    # fast SSIM against scikit-image on a real render-sized crop
-    out.update(ssim_check())
-
-    # a hostile mix: 100 submissions, 10 hostile, on all cores; then again while the machine is
-    # saturated by other work (a grade is a fact about the shader, not the machine's load)
-    for key, busy in (("mix", 0), ("busy_mix", BUSY_PROCESSES)):
-        with saturated(busy):
-            out.update({f"{key}_{k}": v for k, v in hostile_mix(a, samples, assets, cores, timeout_s).items()})
-    _report(out, cores, echo)
     return out
+
 
 def hostile_mix(a: assignment_mod.Assignment, samples: list[Sample], assets: str | None, cores: int,
                 timeout_s: float) -> dict:
-    """100 submissions, the hostile ones among them, on all cores: wall time, and every verdict
-    that differs from what the submission gets alone on a fresh pool."""
+    """:data:`MIX_SIZE` submissions, the hostile ones among them, on all cores: wall time, and every
+    verdict that differs from what the submission gets alone on a fresh pool."""
     hostile = hostile_samples(a)
-    mix = [(("good", i), samples[i % len(samples)].data) for i in range(100 - len(hostile))]
+    mix = [(("good", i), samples[i % len(samples)].data) for i in range(MIX_SIZE - len(hostile))]
     for k, h in enumerate(hostile):
-        mix.insert(k * 8 + 5, (("hostile", k), h.data))
-    with WorkerPool(PoolConfig(assignment=a.name, assets=assets, workers=cores, timeout_s=timeout_s,
+        mix.insert(k * MIX_SPACING + MIX_OFFSET, (("hostile", k), h.data))
+    with WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=cores, timeout_s=timeout_s,
                                lp_threads=1 if cores > 1 else None)) as pool:
         expected = {s.name: pool.grade(s.data).result.score for s in samples}  # verdicts alone on a fresh pool
         t0 = time.perf_counter()

@@ -4,12 +4,14 @@ the machine while grading them."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 from grader.engine import assignment as assignment_mod
+from grader.engine.intake import strip_comments
 from grader.engine.result import Status
 
 
@@ -25,20 +27,63 @@ def calibration_samples(a: assignment_mod.Assignment) -> list[Sample]:
     return [Sample(f.name, f.read_bytes()) for f in files]
 
 
+_MAIN = re.compile(r"\bvoid\s+main\s*\(\s*(?:void\s*)?\)\s*\{")
+
+
+def _main_body(text: str) -> tuple[int, int] | None:
+    """Where ``void main`` starts and where its closing ``}`` is (braces in comments do not
+    count), or None when the text has no main."""
+    code = strip_comments(text)  # same length and offsets as ``text``
+    m = _MAIN.search(code)
+    if m is None:
+        return None
+    depth = 0
+    for i in range(m.end() - 1, len(code)):
+        if code[i] == "{":
+            depth += 1
+        elif code[i] == "}":
+            depth -= 1
+            if depth == 0:
+                return m.start(), i
+    return None
+
+
+def at_end_of_main(text: str, code: str) -> str:
+    """``text`` with ``code`` (whole lines) inserted before the ``}`` that closes ``main``
+    (the last ``}`` of the file where no main is found)."""
+    span = _main_body(text)
+    end = span[1] if span else text.rstrip().rfind("}")
+    return text[:end] + code + text[end:]
+
+
+def before_main(text: str, code: str) -> str:
+    """``text`` with ``code`` (whole lines) inserted before ``void main``."""
+    span = _main_body(text)
+    start = span[0] if span else len(text)
+    return text[:start] + code + text[start:]
+
+
 def hostile_samples(a: assignment_mod.Assignment) -> list[Sample]:
-    """The kinds of hostile input the service sees every week."""
+    """The kinds of hostile input the service sees every week, built from any assignment's
+    reference: code added at the end of ``main`` feeds the fragment output (the spec's
+    ``render.fragment_output``), so the driver cannot drop it, and helpers go before ``main``."""
     ref = (a.folder / a.spec.shaders.reference).read_text()
-    fc = "  fc = texture(color, tc)"
-    assert fc in ref
-    endless = ref.replace(fc, "  float x = tc.x;\n  while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n  fc = x * texture(color, tc)", 1)
-    long_loop = ref.replace(fc, "  float x = tc.x;\n  for (int i = 0; i < 100000000; ++i) x = fract(x * 1.0001 + 0.1);\n  fc = x * texture(color, tc)", 1)
-    chain = ref.replace("void main(void)", "float f(float x) { return " + " + ".join(["x * 1.0001"] * 3400) + "; }\nvoid main(void)")
+    out = a.spec.render.fragment_output
+
+    def feeding(lines: str, factor: str) -> str:  # a block of its own: its names shadow nothing of main's
+        return at_end_of_main(ref, f"  {{\n{lines}  {out} = {factor} * {out};\n  }}\n")
+
+    endless = feeding("    float x = gl_FragCoord.x;\n    while (x >= 0.0) { x += 1.0; if (x > 1e30) x = 0.0; }\n", "x")
+    long_loop = feeding("    float x = fract(gl_FragCoord.x * 0.001);\n"
+                        "    for (int i = 0; i < 100000000; ++i) x = fract(x * 1.0001 + 0.1);\n", "x")
+    nan = feeding("", "sqrt(fract(gl_FragCoord.x / 64.0) - 0.5)")  # NaN in every other 32-pixel stripe
+    array = feeding("    float big[100000000];\n    big[int(gl_FragCoord.x)] = 1.0;\n", "big[0]")
+    syntax = at_end_of_main(ref, f"  {out} = {out}\n")  # no ';' before main's '}'
+    chain = before_main(ref, "float hostile_chain(float x) { return " + " + ".join(["x * 1.0001"] * 3400) + "; }\n")
+    fbomb = before_main(ref, "#define D1(x) x x\n" + "".join(f"#define D{k}(x) D{k-1}(D{k-1}(x))\n" for k in range(2, 7))
+                        + "float hostile_bomb(float x) { return D6(D6(x)); }\n")
     bomb = "#version 410 core\n" + "".join(f"#define A{i} A{i-1} A{i-1}\n" for i in range(1, 40)).replace("A0 A0", "x x")
-    bomb += "out vec4 fc;\nvoid main() { float x = 1.0; fc = vec4(A39); }\n"
-    nan = ref.replace(fc, "  fc = sqrt(tc.x - 0.5) * texture(color, tc)", 1)
-    fbomb = ref.replace("void main(void)", "#define D1(x) x x\n" + "".join(
-        f"#define D{k}(x) D{k-1}(D{k-1}(x))\n" for k in range(2, 7)) + "float f(float x) { return D6(D6(x)); }\nvoid main(void)")
-    array = ref.replace(fc, "  float big[100000000];\n  big[int(tc.x)] = 1.0;\n  fc = big[0] * texture(color, tc)", 1)
+    bomb += f"out vec4 {out};\nvoid main() {{ float x = 1.0; {out} = vec4(A39); }}\n"
     return [
         Sample("endless-loop", endless.encode(), Status.timeout),
         Sample("1e8-iterations", long_loop.encode(), Status.timeout),
@@ -49,7 +94,7 @@ def hostile_samples(a: assignment_mod.Assignment) -> list[Sample]:
         Sample("binary-junk", bytes(range(256)) * 64, Status.rejected),
         Sample("empty", b"", Status.rejected),
         Sample("control-bytes", b"#version 410 core\n\x1b[2J\x07void main(){}", Status.rejected),
-        Sample("syntax-error", ref.replace("normalize(l);", "normalize(l)").encode(), Status.compile_error),
+        Sample("syntax-error", syntax.encode(), Status.compile_error),
         Sample("function-macro-bomb", fbomb.encode(), Status.rejected),
         Sample("1e8-element-array", array.encode(), Status.rejected),
     ]
@@ -64,9 +109,8 @@ def never_seen(sample: Sample, k: int, output: str = "fc") -> Sample:
     unique without changing any displayed pixel (values below 0 show black either way).
     """
     text = sample.data.decode("utf-8", "surrogateescape")  # one calibration shader is Shift_JIS
-    end = text.rstrip().rfind("}")
     line = f"  {output} = max({output}, vec4(-1000.0 - {k}.0));  // bench: unique per submission\n"
-    return Sample(f"{sample.name}#{k}", (text[:end] + line + text[end:]).encode("utf-8", "surrogateescape"), sample.expect)
+    return Sample(f"{sample.name}#{k}", at_end_of_main(text, line).encode("utf-8", "surrogateescape"), sample.expect)
 
 
 BUSY_PROCESSES = 6  # CPU-bound processes beside the saturated mix: three per core here

@@ -20,6 +20,9 @@ from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result, Status
 from grader.sandbox import PoolConfig, WorkerPool
 
+STRESS_TIMEOUT_S = 60.0  # CPU seconds per submission: extreme cases (2048x1536, 1e4 shininess) are slow by design
+MAX_STABLE_DELTA = 1.0  # points a calibration shader's grade may move under jitter and noise
+
 
 @dataclass
 class StressRow:
@@ -47,7 +50,7 @@ def load_cases(a: assignment_mod.Assignment) -> list[dict]:
 
 def _pool(a: assignment_mod.Assignment, assets: str | None, cases: list[dict], size=None, **over) -> WorkerPool:
     overrides = {"cases": cases, **over}
-    return WorkerPool(PoolConfig(assignment=a.name, assets=assets, workers=1, size=size, timeout_s=60,
+    return WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=size, timeout_s=STRESS_TIMEOUT_S,
                                  overrides=json.dumps(overrides)))
 
 
@@ -83,18 +86,25 @@ def _row(name: str, r: Result, note: str) -> StressRow:
                      c.excluded_px, c.footprint_px, note)
 
 
+# Bodies of main() writing the fragment output ({out}); they read nothing from the vertex shader,
+# so they link with every assignment's.
 EDGE_SHADERS = {
-    "all background (discard)": "#version 410 core\nout vec4 fc;\nvoid main() { discard; }\n",
-    "constant grey": "#version 410 core\nout vec4 fc;\nvoid main() { fc = vec4(0.5); }\n",
-    "all NaN": "#version 410 core\nin vec2 tc;\nout vec4 fc;\nvoid main() { fc = vec4(sqrt(-1.0 - tc.x)); }\n",
-    "all +Inf": "#version 410 core\nin vec2 tc;\nout vec4 fc;\nvoid main() { fc = vec4(1.0 / (tc.x - tc.x + 0.0)) * 1e38 * 1e38; }\n",
+    "all background (discard)": "discard;",
+    "constant grey": "{out} = vec4(0.5);",
+    "all NaN": "{out} = vec4(sqrt(-1.0 - gl_FragCoord.x));",
+    "all +Inf": "{out} = vec4(1.0 / (gl_FragCoord.x - gl_FragCoord.x + 0.0)) * 1e38 * 1e38;",
 }
+
+
+def edge_shader(body: str, output: str = "fc") -> str:
+    return f"#version 410 core\nout vec4 {output};\nvoid main() {{ {body.format(out=output)} }}\n"
 
 
 def metric_edges(a: assignment_mod.Assignment, assets: str | None = None) -> list[tuple[str, Result]]:
     """Renders the metrics must survive: the score stays finite, in range, and near zero."""
-    with WorkerPool(PoolConfig(assignment=a.name, assets=assets, workers=1)) as pool:
-        return [(name, pool.grade(src.encode()).result) for name, src in EDGE_SHADERS.items()]
+    output = a.spec.render.fragment_output
+    with WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=1)) as pool:
+        return [(name, pool.grade(edge_shader(body, output).encode()).result) for name, body in EDGE_SHADERS.items()]
 
 
 def stability(a: assignment_mod.Assignment, assets: str | None = None, files: list[str] | None = None,

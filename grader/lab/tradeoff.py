@@ -14,9 +14,13 @@ import time
 from dataclasses import dataclass
 
 from grader.engine import assignment as assignment_mod
+from grader.lab.samples import at_end_of_main
 from grader.sandbox import PoolConfig, WorkerPool
 
 EXTRA_POSES = (0.05, 0.25, 0.35, 0.55, 0.75, 0.85)
+TIMEOUT_S = 60.0  # CPU seconds per submission: the gold configuration renders 2x with 4x MSAA
+ITERATION_TIMEOUT_S = 120.0  # the iteration sweep's largest counts are slow by design
+ITERATION_REPEATS = 5  # timed grades per iteration count (after one untimed)
 
 
 @dataclass(frozen=True)
@@ -37,22 +41,48 @@ SWEEP = [
 ]
 
 
+_NN = "  vec3 nn = normalize(texture(normal, tc).xyz * 2.0 - 1.0);"
+# Near misses as edits of the lecture's Blinn-Phong template: name -> (line, replacement) pairs,
+# every line of which the reference must have for the edit to apply.
+TEXT_EDITS = {
+    "bump-30%": [(_NN, _NN + "\n  nn = normalize(mix(vec3(0.0, 0.0, 1.0), nn, 0.3));")],
+    "bump-60%": [(_NN, _NN + "\n  nn = normalize(mix(vec3(0.0, 0.0, 1.0), nn, 0.6));")],
+    "bump-z-half": [(_NN, _NN + "\n  nn = normalize(vec3(nn.xy, nn.z * 0.5));")],
+    "shininess-20": [("kshi  = 40.0", "kshi  = 20.0")],
+    "shininess-80": [("kshi  = 40.0", "kshi  = 80.0")],
+    "diffuse-0.7": [("kdiff  = vec4(0.6, 0.6, 0.6, 1.0)", "kdiff  = vec4(0.7, 0.7, 0.7, 1.0)")],
+    "light-bent": [("vec3 nl = normalize(l);", "vec3 nl = normalize(l + vec3(0.2, 0.0, 0.0));")],
+    "unnormalized-l-h": [("vec3 nl = normalize(l);", "vec3 nl = l;"), ("vec3 nh = normalize(h);", "vec3 nh = h;")],
+}
+# Near misses of the output itself, added at the end of main ({out}: the fragment output), for a
+# reference that has none of the template's lines.
+OUTPUT_EDITS = {
+    "darker-10%": "  {out}.rgb *= 0.9;\n",
+    "gamma-1.2": "  {out}.rgb = pow(max({out}.rgb, vec3(0.0)), vec3(1.2));\n",
+    "desaturated-30%": "  {out}.rgb = mix({out}.rgb, vec3(dot({out}.rgb, vec3(0.2126, 0.7152, 0.0722))), 0.3);\n",
+    "red-tint": "  {out}.r += 0.05;\n",
+}
+
+
+def near_misses(ref: str, output: str = "fc") -> dict[str, str]:
+    """Student-like near misses of the reference text ``ref``: each of :data:`TEXT_EDITS` whose
+    lines it has, else (none applies) :data:`OUTPUT_EDITS` on the fragment output ``output``."""
+    edits = {}
+    for name, pairs in TEXT_EDITS.items():
+        if all(old in ref for old, _ in pairs):
+            text = ref
+            for old, new in pairs:
+                text = text.replace(old, new)
+            edits[name] = text
+    if not edits:
+        edits = {name: at_end_of_main(ref, line.format(out=output)) for name, line in OUTPUT_EDITS.items()}
+    return edits
+
+
 def variants(a: assignment_mod.Assignment) -> dict[str, bytes]:
     """Student-like near misses and partial work, generated from the reference."""
     ref = (a.folder / a.spec.shaders.reference).read_text()
-    nn = "  vec3 nn = normalize(texture(normal, tc).xyz * 2.0 - 1.0);"
-    assert nn in ref
-    edits = {
-        "bump-30%": ref.replace(nn, nn + "\n  nn = normalize(mix(vec3(0.0, 0.0, 1.0), nn, 0.3));"),
-        "bump-60%": ref.replace(nn, nn + "\n  nn = normalize(mix(vec3(0.0, 0.0, 1.0), nn, 0.6));"),
-        "bump-z-half": ref.replace(nn, nn + "\n  nn = normalize(vec3(nn.xy, nn.z * 0.5));"),
-        "shininess-20": ref.replace("kshi  = 40.0", "kshi  = 20.0"),
-        "shininess-80": ref.replace("kshi  = 40.0", "kshi  = 80.0"),
-        "diffuse-0.7": ref.replace("kdiff  = vec4(0.6, 0.6, 0.6, 1.0)", "kdiff  = vec4(0.7, 0.7, 0.7, 1.0)"),
-        "light-bent": ref.replace("vec3 nl = normalize(l);", "vec3 nl = normalize(l + vec3(0.2, 0.0, 0.0));"),
-        "unnormalized-l-h": ref.replace("vec3 nl = normalize(l);", "vec3 nl = l;").replace("vec3 nh = normalize(h);", "vec3 nh = h;"),
-    }
-    return {k: v.encode() for k, v in edits.items()}
+    return {k: v.encode() for k, v in near_misses(ref, a.spec.render.fragment_output).items()}
 
 
 def submissions(a: assignment_mod.Assignment) -> dict[str, bytes]:
@@ -73,8 +103,8 @@ def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
 def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], assets: str | None) -> dict:
     w, h = a.spec.render.size
     size = (max(int(w * cfg.scale), 16), max(int(h * cfg.scale), 16))
-    pool_cfg = PoolConfig(assignment=a.name, assets=assets, workers=1, size=size, samples=cfg.samples,
-                          overrides=json.dumps(_overrides(a, cfg)), timeout_s=60)
+    pool_cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=size, samples=cfg.samples,
+                          overrides=json.dumps(_overrides(a, cfg)), timeout_s=TIMEOUT_S)
     with WorkerPool(pool_cfg) as pool:
         pool.grade(next(iter(subs.values())))
         scores, times = {}, []
@@ -85,11 +115,14 @@ def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], a
     return {"scores": scores, "median_ms": statistics.median(times) * 1000}
 
 
-def run(assignment: str = "ggsample09", assets: str | None = None, configs=None, echo=print) -> list[dict]:
+def run(assignment: str = "ggsample09", assets: str | None = None, configs=None, echo=print,
+        gold_config: Config = GOLD) -> list[dict]:
+    """Grade :func:`submissions` under ``gold_config`` and each of ``configs`` (default
+    :data:`SWEEP`): a row per configuration with its median time and its error against the gold."""
     a = assignment_mod.load(assignment)
     subs = submissions(a)
-    gold = measure(a, GOLD, subs, assets)
-    rows = [{"config": GOLD.name, "median_ms": gold["median_ms"], "mean_err": 0.0, "max_err": 0.0, "worst": ""}]
+    gold = measure(a, gold_config, subs, assets)
+    rows = [{"config": gold_config.name, "median_ms": gold["median_ms"], "mean_err": 0.0, "max_err": 0.0, "worst": ""}]
     for cfg in configs or SWEEP:
         m = measure(a, cfg, subs, assets)
         errs = {k: abs(m["scores"][k] - gold["scores"][k]) for k in subs}
@@ -113,14 +146,14 @@ def pareto(rows: list[dict]) -> set[str]:
     return out
 
 
-def plot(rows: list[dict], path) -> None:
+def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 5), dpi=120)
-    pts = [r for r in rows if not r["config"].startswith("gold")]
+    pts = rows[1:]  # the first row is the gold configuration
     for r in pts:
         ax.scatter(r["median_ms"], r["mean_err"], color="#c62828" if r["pareto"] else "#5b6ee1", zorder=3)
         ax.annotate(r["config"], (r["median_ms"], r["mean_err"]), textcoords="offset points", xytext=(5, 4), fontsize=8)
@@ -129,7 +162,7 @@ def plot(rows: list[dict], path) -> None:
     ax.set_xscale("log")
     ax.set_xlabel("median time per submission, ms (one warm worker, log scale)")
     ax.set_ylabel("mean |score - gold score|, points of 100")
-    ax.set_title("Grading error against run time (ggsample09, llvmpipe)")
+    ax.set_title(f"Grading error against run time ({assignment}, llvmpipe)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -149,14 +182,15 @@ def iteration_sweep(a: assignment_mod.Assignment, assets: str | None = None, ech
     if not decl.search(ref):
         raise ValueError(f"{a.name}: the reference declares no 'uniform int {it.uniform} = N;'")
     cases = [dict(c.model_dump(exclude_defaults=True), uniforms={**c.uniforms, it.uniform: it.gold}) for c in a.spec.cases]
-    pool_cfg = PoolConfig(assignment=a.name, assets=assets, workers=1, timeout_s=120, overrides=json.dumps({"cases": cases}))
+    pool_cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, timeout_s=ITERATION_TIMEOUT_S,
+                          overrides=json.dumps({"cases": cases}))
     rows = []
     with WorkerPool(pool_cfg) as pool:
         for n in [*it.values, it.gold]:
             src = decl.sub(f"const int {it.uniform} = {n};", ref).encode()  # the case uniform cannot reach a const
             pool.grade(src)
             times, result = [], None
-            for _ in range(5):
+            for _ in range(ITERATION_REPEATS):
                 t0 = time.perf_counter()
                 result = pool.grade(src).result
                 times.append(time.perf_counter() - t0)

@@ -11,6 +11,12 @@ keeps one result per submission.
 Run a worker::
 
     GRADER_BROKER_URL=redis://127.0.0.1:6379/0 grader worker --concurrency 2   (or: celery -A grader.sandbox.celery worker ...)
+
+Settings: at import, the app is configured from the environment (:class:`grader.settings.Settings`),
+which is all that ``celery -A grader.sandbox.celery worker`` and a client (``CeleryPool``) have.
+``grader worker`` builds a Settings from its flags and calls :func:`configure` before it starts
+Celery: the prefork children are forked from that process, so they hold the same object and
+start their sandbox from it (no environment variable is written).
 """
 
 from __future__ import annotations
@@ -25,37 +31,55 @@ from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
 
 from grader.engine.result import Result, Status
 from grader.sandbox import Outcome, PoolConfig, WorkerPool, stream
+from grader.settings import DEFAULT_BROKER_URL, DEFAULT_TIMEOUT_S, Settings
 
-ENV_VAR = "GRADER_BROKER_URL"
-_TIMEOUT = float(os.environ.get("GRADER_TIMEOUT", 10.0))
-# backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its own
-# wall-clock backstop, PoolConfig.backstop_s) before this
-_TIME_LIMIT = PoolConfig(timeout_s=_TIMEOUT).backstop_s + 30
-
-app = Celery("grader", broker=os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"),
-             backend=os.environ.get("GRADER_RESULT_URL") or os.environ.get(ENV_VAR, "redis://127.0.0.1:6379/0"))
+app = Celery("grader")
 app.conf.update(
     task_serializer="json", result_serializer="json", accept_content=["json"],
     task_acks_late=True,  # a task is removed from the queue only after it finished
     task_reject_on_worker_lost=True,  # ... and put back when its worker process died under it
     worker_prefetch_multiplier=1,
-    worker_max_tasks_per_child=int(os.environ.get("GRADER_MAX_TASKS_PER_CHILD", 1000)),
-    task_time_limit=_TIME_LIMIT,
     result_expires=24 * 3600,
-    broker_transport_options={
-        # A task a dead worker had taken is handed out again once it has been unacknowledged this
-        # long: more than a reserved task's wait behind a running one plus its own run (two time
-        # limits), so a live worker's task is never delivered twice.
-        "visibility_timeout": int(os.environ.get("GRADER_VISIBILITY_TIMEOUT", 2 * _TIME_LIMIT + 30)),
-        # Every worker looks for such tasks every 5 s (kombu's default looks every 10th sweep of
-        # 10 s: a dead worker's tasks waited up to 100 s more), and a worker killed during that
-        # look holds its Redis lock 30 s at most (default 300 s, during which nobody looks).
-        "unacked_restore_interval": 5,
-        "unacked_restore_throttle": 1,
-        "unacked_mutex_expire": 30,
-    },
     broker_connection_retry_on_startup=True,
 )
+_settings: Settings  # what this process grades with (configure)
+
+
+def task_time_limit(timeout_s: float) -> float:
+    """Backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its
+    own wall-clock backstop, PoolConfig.backstop_s) before this."""
+    return PoolConfig(timeout_s=timeout_s).backstop_s + 30
+
+
+def configure(settings: Settings) -> None:
+    """Point the Celery app at ``settings`` (broker, result backend, limits) and make it the
+    settings this process's sandbox starts with."""
+    global _settings
+    _settings = settings
+    broker = settings.broker_url or DEFAULT_BROKER_URL
+    time_limit = task_time_limit(settings.timeout_s)
+    # A task a dead worker had taken is handed out again once it has been unacknowledged this
+    # long: more than a reserved task's wait behind a running one plus its own run (two time
+    # limits), so a live worker's task is never delivered twice.
+    visibility = settings.visibility_timeout if settings.visibility_timeout is not None else int(2 * time_limit + 30)
+    app.conf.update(
+        broker_url=broker,
+        result_backend=settings.result_url or broker,
+        worker_max_tasks_per_child=settings.max_tasks_per_child,
+        task_time_limit=time_limit,
+        broker_transport_options={
+            "visibility_timeout": visibility,
+            # Every worker looks for such tasks every 5 s (kombu's default looks every 10th sweep of
+            # 10 s: a dead worker's tasks waited up to 100 s more), and a worker killed during that
+            # look holds its Redis lock 30 s at most (default 300 s, during which nobody looks).
+            "unacked_restore_interval": 5,
+            "unacked_restore_throttle": 1,
+            "unacked_mutex_expire": 30,
+        },
+    )
+
+
+configure(Settings())
 
 _pool: WorkerPool | None = None
 
@@ -72,8 +96,8 @@ def _start_pool(**_) -> None:
     me._config["daemon"] = False  # type: ignore[attr-defined]
     # billiard's own key type cannot be pickled by the stdlib's spawn: give it a stdlib one
     me._config["authkey"] = multiprocessing.process.AuthenticationString(os.urandom(32))  # type: ignore[attr-defined]
-    _pool = WorkerPool(PoolConfig(assignment=os.environ.get("GRADER_DEFAULT_ASSIGNMENT", "ggsample09"),
-                                  assets=os.environ.get("GRADER_ASSETS") or None, workers=1, timeout_s=_TIMEOUT))
+    _pool = WorkerPool(PoolConfig(assignment=_settings.default_assignment, assets=_settings.assets, workers=1,
+                                  timeout_s=_settings.timeout_s))
 
 
 @signals.worker_process_shutdown.connect
@@ -100,9 +124,10 @@ class CeleryPool:
     """The :class:`~grader.sandbox.WorkerPool` interface over Celery: same results, same JSON."""
 
     def __init__(self, broker_url: str, *, assignment: str = "ggsample09", concurrency: int = 16,
-                 timeout_s: float = 10.0, wait_s: float = 600.0):
+                 timeout_s: float = DEFAULT_TIMEOUT_S, wait_s: float = 600.0, result_url: str | None = None):
+        """``result_url``: Celery's result backend; None: GRADER_RESULT_URL, else the broker."""
         app.conf.broker_url = broker_url
-        app.conf.result_backend = os.environ.get("GRADER_RESULT_URL") or broker_url
+        app.conf.result_backend = result_url or _settings.result_url or broker_url
         self.assignment = assignment
         self.size = concurrency  # how many tasks this client keeps in flight
         self.timeout_s = timeout_s

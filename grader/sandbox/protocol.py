@@ -11,6 +11,7 @@ from typing import Iterable, Iterator, Protocol
 
 from grader.engine import intake
 from grader.engine.result import Result
+from grader.settings import DEFAULT_TIMEOUT_S
 
 
 @dataclass(frozen=True)
@@ -18,7 +19,7 @@ class PoolConfig:
     assignment: str = "ggsample09"
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
     workers: int = 0  # 0: one per core, plus one (see worker_count)
-    timeout_s: float = 10.0  # CPU seconds per submission (all the worker's threads), from when it receives it
+    timeout_s: float = DEFAULT_TIMEOUT_S  # CPU seconds per submission (all the worker's threads), from when it receives it
     backstop_factor: float = 8.0  # wall-clock backstop: this many times timeout_s (a worker not scheduled at all)
     clock: str = "auto"  # "cpu", "wall", or "auto": CPU time for software rasterizers, wall clock for GPUs
     demote_after_s: float = 1.0  # CPU seconds after which a submission yields the CPU (nice DEMOTED_NICE) for a while

@@ -43,8 +43,26 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
+    """The worker: limits, then warm state for the pool's assignment ("ready"), then tasks until
+    ``None``, a closed pipe or ``max_tasks``."""
     if parent_pid:
         _die_with_parent(parent_pid)
+    threads = _configure(config)
+    try:
+        graders = _Graders(config, threads)
+        conn.send(("ready", graders.get(config.assignment).renderer.renderer_string))
+    except Exception as exc:  # report start-up failure to the parent instead of dying silently
+        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        return
+    try:
+        _serve(conn, config, graders)
+    finally:
+        graders.close()
+
+
+def _configure(config: PoolConfig) -> int | None:
+    """Environment and limits, before numpy, OpenCV or the GL driver load; the llvmpipe thread
+    count (None: the driver's default)."""
     threads = config.lp_threads if config.lp_threads is not None else (1 if config.worker_count() > 1 else None)
     if threads is not None and "LP_NUM_THREADS" not in os.environ:
         os.environ["LP_NUM_THREADS"] = str(threads)
@@ -53,32 +71,42 @@ def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
             os.environ.setdefault(var, "1")
     _limit_memory(config.memory_mb)
-    try:
-        from grader.engine import assets, assignment, grading
+    return threads
+
+
+class _Graders:
+    """One EGL context for the worker, and one warm grader per assignment, built on first use."""
+
+    def __init__(self, config: PoolConfig, threads: int | None):
+        from grader.engine import assets
 
         if threads == 1:  # workers share the cores: OpenCV's filters stay on the worker's own thread too
             import cv2
 
             cv2.setNumThreads(1)
+        self.config = config
+        self.asset_set = assets.resolve(config.assets)
+        self.ctx = None
+        self.graders: dict = {}
 
-        asset_set = assets.resolve(config.assets)
-        ctx = None
-        graders: dict[str, grading.Grader] = {}
+    def get(self, name: str):
+        from grader.engine import assignment, grading
 
-        def grader_for(name: str) -> grading.Grader:
-            nonlocal ctx
-            if name not in graders:  # one context per worker; each assignment's state built once
-                over = json.loads(config.overrides) if config.overrides else None
-                g = grading.Grader(assignment.load(name, over), asset_set, size=config.size, samples=config.samples, ctx=ctx)
-                ctx = g.renderer.ctx
-                graders[name] = g
-            return graders[name]
+        if name not in self.graders:
+            over = json.loads(self.config.overrides) if self.config.overrides else None
+            g = grading.Grader(assignment.load(name, over), self.asset_set, size=self.config.size,
+                               samples=self.config.samples, ctx=self.ctx)
+            self.ctx = g.renderer.ctx
+            self.graders[name] = g
+        return self.graders[name]
 
-        first = grader_for(config.assignment)
-        conn.send(("ready", first.renderer.renderer_string))
-    except Exception as exc:  # report start-up failure to the parent instead of dying silently
-        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
-        return
+    def close(self) -> None:
+        for g in self.graders.values():
+            g.close()
+
+
+def _serve(conn, config: PoolConfig, graders: _Graders) -> None:
+    """Answer tasks from the pipe, one message each, until told to stop."""
     done = 0
     while done < config.max_tasks:
         try:
@@ -88,26 +116,28 @@ def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
         if task is None:
             break
         try:
-            grader = grader_for(task.assignment)
-            if task.kind == "render":
-                graded = grader.render_student(task.source, task.t, task.sha256)
-                conn.send(("ok", graded.result.model_dump(mode="json"), graded.png))
-            elif task.kind == "references":  # fresh renders of reference and starter, no cache
-                import io
-
-                import numpy as np
-
-                buf = io.BytesIO()
-                np.savez_compressed(buf, **grader._render_references())
-                info = {"renderer": grader.renderer.renderer_string, "assets": grader.asset_set.kind}
-                conn.send(("ok", info, buf.getvalue()))
-            else:
-                options = grading.Options(images=task.images, image_format=task.image_format,
-                                          thumbnail=task.thumbnail, flip=task.flip, range_check=task.range_check)
-                graded = grader.grade(task.source, options, task.sha256)
-                conn.send(("ok", graded.result.model_dump(mode="json"), graded.images))
+            conn.send(_handle(task, graders.get(task.assignment)))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
         done += 1
-    for g in graders.values():
-        g.close()
+
+
+def _handle(task: Task, grader) -> tuple:
+    """The answer to one task: ``("ok", result or info, pictures)``."""
+    from grader.engine import grading
+
+    if task.kind == "render":
+        graded = grader.render_student(task.source, task.t, task.sha256)
+        return ("ok", graded.result.model_dump(mode="json"), graded.png)
+    if task.kind == "references":  # fresh renders of reference and starter, no cache
+        import io
+
+        import numpy as np
+
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **grader._render_references())
+        return ("ok", {"renderer": grader.renderer.renderer_string, "assets": grader.asset_set.kind}, buf.getvalue())
+    options = grading.Options(images=task.images, image_format=task.image_format,
+                              thumbnail=task.thumbnail, flip=task.flip, range_check=task.range_check)
+    graded = grader.grade(task.source, options, task.sha256)
+    return ("ok", graded.result.model_dump(mode="json"), graded.images)

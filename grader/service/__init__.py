@@ -1,2 +1,3 @@
-"""The grading service: FastAPI app, settings, dependencies, JSON routes and pages, the
-dispatcher over a grading pool, and the store. It never touches GL."""
+"""The grading service: FastAPI app, dependencies, JSON routes and pages (and the upload and
+view helpers both use), the dispatcher over a grading pool, and the store. Its settings are
+:class:`grader.settings.Settings`. It never touches GL."""

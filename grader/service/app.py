@@ -10,8 +10,10 @@ from fastapi.responses import JSONResponse
 from grader.service import pages as web
 from grader.service import routes
 from grader.service.dispatcher import GradingService
-from grader.service.settings import Settings
+from grader.service.lti import routes as lti_routes
+from grader.service.lti.tool import LtiTool
 from grader.service.store import DiskFull, Store
+from grader.settings import Settings
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -21,12 +23,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI):
         store = Store(settings.data_dir)
         service = GradingService(settings, store)
-        app.state.settings, app.state.store, app.state.service = settings, store, service
+        lti = LtiTool(settings, store)  # LTI 1.3: launches from an LMS, scores back to its gradebook
+        service.finished_hooks.append(lti.poster.submission_finished)
+        app.state.settings, app.state.store, app.state.service, app.state.lti = settings, store, service, lti
         service.start()
+        lti.start()
         try:
             yield
         finally:
             service.stop()
+            lti.stop()
             store.close()
 
     app = FastAPI(title="Shader grader", version="1", lifespan=lifespan,
@@ -41,4 +47,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes.probes)
     app.include_router(routes.router)
     app.include_router(web.router)
+    app.include_router(lti_routes.router)
     return app

@@ -22,13 +22,14 @@ import queue
 import sqlite3
 import threading
 import time
+from typing import Callable
 
 import anyio
 
 from grader.engine.result import Result
 from grader.sandbox import GradingPool, PoolConfig, WorkerPool
-from grader.service.settings import Settings
 from grader.service.store import DiskFull, Store, Submission, User, is_disk_full
+from grader.settings import Settings
 
 log = logging.getLogger("grader.service")
 
@@ -59,6 +60,9 @@ class GradingService:
         self._disk_lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._stopping = False
+        # called with a submission's id after its result is stored (the LMS score poster's queue);
+        # on the dispatcher thread, so each must be quick and must not raise
+        self.finished_hooks: list[Callable[[str], None]] = []
 
     # --- life cycle ----------------------------------------------------------------------------
 
@@ -73,7 +77,7 @@ class GradingService:
                 from grader.sandbox.celery import CeleryPool
 
                 self.pool = CeleryPool(s.broker_url, assignment=s.default_assignment, concurrency=s.inflight,
-                                       timeout_s=s.timeout_s)
+                                       timeout_s=s.timeout_s, result_url=s.result_url)
             else:
                 self.pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=s.workers,
                                                   timeout_s=s.timeout_s, max_bytes=s.max_bytes))
@@ -210,14 +214,19 @@ class GradingService:
                     self._retry_later(sid, Starved(outcome.result.message))
                     continue
                 r: Result = outcome.result
-                self.store.finish(sid, r.model_dump_json(), r.status.value, r.score, time.perf_counter() - started,
-                                  outcome.images, attempt=attempt)
+                stored = self.store.finish(sid, r.model_dump_json(), r.status.value, r.score,
+                                           time.perf_counter() - started, outcome.images, attempt=attempt)
             except Exception as exc:  # keep serving; the submission is tried again shortly
                 self._retry_later(sid, exc)
                 continue
             with self._lock:
                 self._failures.pop(sid, None)
             self._settle(sid)
+            for hook in self.finished_hooks if stored else ():
+                try:
+                    hook(sid)
+                except Exception:  # grading goes on whatever a hook does
+                    log.exception("a finished-submission hook failed for %s", sid)
 
     def _retry_later(self, sid: str, exc: Exception) -> None:
         """The submission goes back to the queue, with a note for the student, and is tried

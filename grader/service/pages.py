@@ -16,22 +16,17 @@ from grader.engine import assignment as assignment_mod
 from grader.engine.result import FLAG_TEXT, Result
 from grader.service.deps import (
     COOKIE,
-    get_service,
-    get_settings,
-    get_store,
-    optional_user,
+    InstructorUser,
+    OptionalUser,
+    ServiceDep,
+    SettingsDep,
+    StoreDep,
 )
-from grader.service.dispatcher import GradingService
-from grader.service.routes import (
-    check_rate,
-    known_assignment,
-    owned,
-    rate_info,
-    upload_bytes,
-    view,
-)
-from grader.service.settings import Settings
+from grader.service.lti.scores import open_posts
 from grader.service.store import DiskFull, RateLimited, Store, Submission, User
+from grader.service.uploads import upload_bytes
+from grader.service.views import check_rate, known_assignment, owned, rate_info, view
+from grader.settings import Settings
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
@@ -61,11 +56,11 @@ def _home(request: Request, user: User, store: Store, settings: Settings, assign
 
 
 @router.get("/", response_class=HTMLResponse)
-def home(request: Request, user: User | None = Depends(optional_user), store: Store = Depends(get_store),
-         settings: Settings = Depends(get_settings)):
+def home(request: Request, user: OptionalUser, store: StoreDep, settings: SettingsDep, assignment: str | None = None):
     if user is None:
         return templates.TemplateResponse(request, "login.html", {"user": None})
-    return _home(request, user, store, settings)
+    # ?assignment= preselects one (an LMS launch lands here with its activity's assignment)
+    return _home(request, user, store, settings, assignment if assignment in assignment_mod.available() else None)
 
 
 def _origin(url: str) -> tuple[str, str, int] | None:
@@ -103,8 +98,8 @@ def _secure(request: Request) -> bool:
 
 
 @router.post("/login")
-def login(request: Request, token: str = Form(...), store: Store = Depends(get_store),
-          settings: Settings = Depends(get_settings), _: None = Depends(same_origin)):
+def login(request: Request, store: StoreDep, settings: SettingsDep, token: str = Form(...),
+          _: None = Depends(same_origin)):
     """A valid token opens a page session: the cookie holds a random session id (stored hashed),
     never the token, so logging out can revoke it on the server."""
     user = store.user_for_token(token.strip())
@@ -121,7 +116,7 @@ def login(request: Request, token: str = Form(...), store: Store = Depends(get_s
 
 
 @router.post("/logout")
-def logout(request: Request, store: Store = Depends(get_store), _: None = Depends(same_origin)):
+def logout(request: Request, store: StoreDep, _: None = Depends(same_origin)):
     """End the session on the server (a copied cookie stops working) and drop the cookie."""
     session = request.cookies.get(COOKIE)
     if session:
@@ -140,9 +135,8 @@ def _refused(request: Request, user: User, store: Store, settings: Settings, ass
 
 
 @router.post("/submit")
-async def submit_page(request: Request, user: User | None = Depends(optional_user), store: Store = Depends(get_store),
-                      service: GradingService = Depends(get_service), settings: Settings = Depends(get_settings),
-                      _: None = Depends(same_origin)):
+async def submit_page(request: Request, user: OptionalUser, store: StoreDep, service: ServiceDep,
+                      settings: SettingsDep, _: None = Depends(same_origin)):
     if user is None:
         return RedirectResponse("/", status_code=303)
     try:
@@ -168,7 +162,7 @@ async def submit_page(request: Request, user: User | None = Depends(optional_use
 
 
 @router.get("/s/{sid}", response_class=HTMLResponse)
-def submission_page(sid: str, request: Request, user: User | None = Depends(optional_user), store: Store = Depends(get_store)):
+def submission_page(sid: str, request: Request, user: OptionalUser, store: StoreDep):
     if user is None:
         return RedirectResponse("/", status_code=303)
     sub = owned(store, sid, user)
@@ -182,11 +176,11 @@ def submission_page(sid: str, request: Request, user: User | None = Depends(opti
 
 
 @router.get("/instructor", response_class=HTMLResponse)
-def instructor_page(request: Request, assignment: str | None = None, user: User | None = Depends(optional_user),
-                    store: Store = Depends(get_store), settings: Settings = Depends(get_settings)):
-    if user is None or not user.is_instructor:
-        raise HTTPException(404, "not found")
+def instructor_page(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                    assignment: str | None = None):
     current = assignment if assignment in assignment_mod.available() else settings.default_assignment
     return templates.TemplateResponse(request, "instructor.html", {
         "user": user, "assignments": _assignments(), "current": current,
-        "latest": [_row(s) for s in store.latest_per_student(current)], "total": len(store.for_assignment(current))})
+        "latest": [_row(s) for s in store.latest_per_student(current)], "total": len(store.for_assignment(current)),
+        "lti_policy": store.lti_policy(current), "lti_posts": open_posts(store, current),
+        "lti_links": len(store.lti_links(assignment=current))})

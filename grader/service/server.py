@@ -17,7 +17,7 @@ from typing import Any
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from grader.service.settings import Settings
+from grader.settings import Settings
 
 KEEP_ALIVE_S = 5  # an idle kept-alive connection is closed after this (uvicorn's own timer)
 MAX_HEAD_BYTES = 16 * 1024  # a request head larger than this is refused (h11's incomplete-event cap)

@@ -1,6 +1,6 @@
 """The service's data directory: SQLite (WAL) plus content-addressed files.
 
-Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``)::
+Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``: :class:`grader.settings.Settings`)::
 
     grader.db                 accounts (token and session hashes only), submissions, results, timings
     sources/ab/abcdef...      every submitted source, named by its SHA-256
@@ -27,8 +27,9 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import urlsplit
 
-ENV_VAR = "GRADER_DATA_DIR"
+from grader.settings import Settings
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS users (
@@ -72,9 +73,61 @@ CREATE INDEX IF NOT EXISTS submissions_by_user ON submissions (user_id, assignme
 CREATE INDEX IF NOT EXISTS submissions_by_state ON submissions (state, created_at);
 """
 
-
-def default_dir() -> Path:
-    return Path(os.environ.get(ENV_VAR) or "submissions")
+# LTI 1.3 (grader/service/lti): who an LMS's user is here, where their scores go, and the queue of
+# score posts. CREATE ... IF NOT EXISTS: a data directory from before gets them at its next start.
+_LTI_SCHEMA = """
+CREATE TABLE IF NOT EXISTS lti_users (          -- an LMS user (issuer, sub) is one store user
+    iss TEXT NOT NULL,
+    sub TEXT NOT NULL,
+    user_id INTEGER NOT NULL REFERENCES users(id),
+    created_at REAL NOT NULL,
+    PRIMARY KEY (iss, sub)
+);
+CREATE TABLE IF NOT EXISTS lti_links (          -- a user launched an assignment from a resource link
+    id INTEGER PRIMARY KEY,
+    user_id INTEGER NOT NULL REFERENCES users(id),
+    assignment TEXT NOT NULL,
+    iss TEXT NOT NULL,
+    client_id TEXT NOT NULL,
+    deployment_id TEXT NOT NULL,
+    sub TEXT NOT NULL,
+    resource_link_id TEXT NOT NULL,
+    context_title TEXT NOT NULL DEFAULT '',
+    lineitem TEXT NOT NULL DEFAULT '',          -- the AGS claim: the line item scores go to,
+    lineitems TEXT NOT NULL DEFAULT '',         -- the context's line items,
+    scopes TEXT NOT NULL DEFAULT '',            -- and the scopes granted (space-separated)
+    launched_at REAL NOT NULL,
+    UNIQUE (user_id, assignment, iss, client_id, resource_link_id)
+);
+CREATE TABLE IF NOT EXISTS lti_scores (         -- score posts: pending ones are retried, across restarts
+    id INTEGER PRIMARY KEY,
+    link_id INTEGER NOT NULL REFERENCES lti_links(id),
+    submission_id TEXT NOT NULL,
+    score_given REAL NOT NULL,
+    score_maximum REAL NOT NULL,
+    comment TEXT NOT NULL DEFAULT '',
+    timestamp TEXT NOT NULL,
+    state TEXT NOT NULL CHECK (state IN ('pending', 'posted', 'failed')),
+    rev INTEGER NOT NULL DEFAULT 0,             -- bumped when a newer score replaces a pending one
+    attempts INTEGER NOT NULL DEFAULT 0,
+    next_try_at REAL NOT NULL,
+    last_error TEXT,
+    created_at REAL NOT NULL,
+    posted_at REAL
+);
+CREATE INDEX IF NOT EXISTS lti_scores_due ON lti_scores (state, next_try_at);
+CREATE INDEX IF NOT EXISTS lti_scores_by_link ON lti_scores (link_id, id);
+CREATE TABLE IF NOT EXISTS lti_policies (       -- which score counts, per assignment (default: latest)
+    assignment TEXT PRIMARY KEY,
+    policy TEXT NOT NULL CHECK (policy IN ('latest', 'best'))
+);
+CREATE TABLE IF NOT EXISTS lti_kv (             -- short-lived: issued nonces, used nonces, launches, entry codes
+    key TEXT PRIMARY KEY,
+    value TEXT NOT NULL,
+    expires_at REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS lti_kv_expiry ON lti_kv (expires_at);
+"""
 
 
 def hash_token(token: str) -> str:
@@ -116,6 +169,54 @@ class Submission:
     detail: str | None = None  # why it is still unfinished, e.g. the result could not be stored
 
 
+@dataclass(frozen=True)
+class LtiLink:
+    """A user's launch of an assignment from an LMS resource link: where their scores go."""
+
+    id: int
+    user_id: int
+    assignment: str
+    iss: str
+    client_id: str
+    deployment_id: str
+    sub: str
+    resource_link_id: str
+    context_title: str
+    lineitem: str
+    lineitems: str
+    scopes: str
+    launched_at: float
+
+
+@dataclass(frozen=True)
+class ScorePost:
+    """A score queued for (or sent to) a link's line item, with its link and student."""
+
+    id: int
+    link_id: int
+    submission_id: str
+    score_given: float
+    score_maximum: float
+    comment: str
+    timestamp: str
+    state: str
+    rev: int
+    attempts: int
+    next_try_at: float
+    last_error: str | None
+    created_at: float
+    posted_at: float | None
+    assignment: str = ""
+    iss: str = ""
+    client_id: str = ""
+    sub: str = ""
+    lineitem: str = ""
+    lineitems: str = ""
+    scopes: str = ""
+    student_id: str = ""
+    name: str = ""
+
+
 def _write_once(path: Path, data: bytes, *, durable: bool) -> bool:
     """Write a content-addressed file unless it is already there: through a temporary name and
     an atomic rename, fsynced (file and folder) when ``durable``. True if this call wrote it.
@@ -151,7 +252,7 @@ class Store:
     """Thread-safe access to one data directory."""
 
     def __init__(self, root: str | os.PathLike | None = None):
-        self.root = Path(root) if root is not None else default_dir()
+        self.root = Path(root) if root is not None else Settings().data_dir
         self.root.mkdir(parents=True, exist_ok=True)
         (self.root / "sources").mkdir(exist_ok=True)
         (self.root / "images").mkdir(exist_ok=True)
@@ -162,6 +263,7 @@ class Store:
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.executescript(_SCHEMA)
+        self._db.executescript(_LTI_SCHEMA)
         if "detail" not in {r["name"] for r in self._db.execute("PRAGMA table_info(submissions)")}:
             self._db.execute("ALTER TABLE submissions ADD COLUMN detail TEXT")  # a data directory from before
         # sid -> detail for submissions whose note the disk would not take (a full disk refuses even
@@ -201,11 +303,11 @@ class Store:
                      "role=excluded.role",
                      (student_id, name, email, role, time.time()))
             row = self._query("SELECT * FROM users WHERE student_id = ?", (student_id,))[0]
-        return User(row["id"], row["student_id"], row["name"], row["email"], row["role"])
+        return _user(row)
 
     def user(self, student_id: str) -> User | None:
         rows = self._query("SELECT * FROM users WHERE student_id = ?", (student_id,))
-        return User(*(rows[0][k] for k in ("id", "student_id", "name", "email", "role"))) if rows else None
+        return _user(rows[0]) if rows else None
 
     def has_token(self, user: User) -> bool:
         return bool(self._query("SELECT 1 FROM tokens WHERE user_id = ? LIMIT 1", (user.id,)))
@@ -248,10 +350,7 @@ class Store:
     def user_for_session(self, session: str) -> User | None:
         rows = self._query("SELECT u.* FROM sessions x JOIN users u ON u.id = x.user_id "
                            "WHERE x.session_hash = ? AND x.expires_at > ?", (hash_token(session), time.time()))
-        if not rows:
-            return None
-        r = rows[0]
-        return User(r["id"], r["student_id"], r["name"], r["email"], r["role"])
+        return _user(rows[0]) if rows else None
 
     def delete_session(self, session: str) -> None:
         """Log out: the session is revoked on the server, so a copy of the cookie is worthless."""
@@ -260,14 +359,11 @@ class Store:
     def user_for_token(self, token: str) -> User | None:
         rows = self._query("SELECT u.* FROM tokens t JOIN users u ON u.id = t.user_id WHERE t.token_hash = ?",
                            (hash_token(token),))
-        if not rows:
-            return None
-        r = rows[0]
-        return User(r["id"], r["student_id"], r["name"], r["email"], r["role"])
+        return _user(rows[0]) if rows else None
 
     def users(self, role: str | None = None) -> list[User]:
         sql = "SELECT * FROM users" + (" WHERE role = ?" if role else "") + " ORDER BY student_id"
-        return [User(r["id"], r["student_id"], r["name"], r["email"], r["role"]) for r in self._query(sql, (role,) if role else ())]
+        return [_user(r) for r in self._query(sql, (role,) if role else ())]
 
     # --- sources -----------------------------------------------------------------------------
 
@@ -367,8 +463,13 @@ class Store:
             raise RateLimited(f"{text}; try again in {seconds} s", seconds, cap, scope)
 
     def get(self, sid: str) -> Submission | None:
-        rows = self._query("SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id WHERE s.id = ?", (sid,))
-        return self._row(rows[0]) if rows else None
+        rows = self._submissions("WHERE s.id = ?", (sid,))
+        return rows[0] if rows else None
+
+    def _submissions(self, where: str, args: tuple = ()) -> list[Submission]:
+        """Submissions with their student's id and name: ``where`` (and any ORDER BY or LIMIT)
+        is appended to the one query that joins them."""
+        return [self._row(r) for r in self._query(f"{_SUBMISSIONS} {where}", args)]
 
     def _row(self, r: sqlite3.Row) -> Submission:
         sub = _submission(r)
@@ -482,29 +583,23 @@ class Store:
 
     def unfinished(self) -> list[Submission]:
         """Submissions a previous run accepted but did not finish, oldest first."""
-        rows = self._query("SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id "
-                           "WHERE s.state != 'done' ORDER BY s.created_at")
-        return [self._row(r) for r in rows]
+        return self._submissions("WHERE s.state != 'done' ORDER BY s.created_at")
 
     def for_user(self, user: User, assignment: str | None = None, limit: int = 100) -> list[Submission]:
-        sql = "SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id WHERE s.user_id = ?"
+        where = "WHERE s.user_id = ?"
         args: tuple = (user.id,)
         if assignment:
-            sql += " AND s.assignment = ?"
+            where += " AND s.assignment = ?"
             args += (assignment,)
-        return [self._row(r) for r in self._query(sql + " ORDER BY s.created_at DESC LIMIT ?", args + (limit,))]
+        return self._submissions(where + " ORDER BY s.created_at DESC LIMIT ?", args + (limit,))
 
     def for_assignment(self, assignment: str) -> list[Submission]:
-        rows = self._query("SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id "
-                           "WHERE s.assignment = ? ORDER BY s.created_at DESC", (assignment,))
-        return [self._row(r) for r in rows]
+        return self._submissions("WHERE s.assignment = ? ORDER BY s.created_at DESC", (assignment,))
 
     def latest_per_student(self, assignment: str) -> list[Submission]:
-        rows = self._query(
-            "SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id "
+        return self._submissions(
             "WHERE s.assignment = ? AND s.created_at = (SELECT MAX(created_at) FROM submissions s2 "
             "WHERE s2.user_id = s.user_id AND s2.assignment = s.assignment) ORDER BY u.student_id", (assignment,))
-        return [self._row(r) for r in rows]
 
     def recent_times(self, user: User, assignment: str | None, since: float) -> list[float]:
         """Creation times of the user's submissions since ``since``, oldest first (of one
@@ -520,6 +615,230 @@ class Store:
         base = self.root / "images" / sid / f"{_safe(case)}-{_safe(kind)}"
         png = base.with_name(base.name + ".png")
         return png if png.is_file() else base.with_name(base.name + ".jpg")
+
+    # --- LTI 1.3: LMS users, resource links, the score-post queue, short-lived launch state -----
+
+    def lti_user(self, iss: str, sub: str) -> User | None:
+        rows = self._query("SELECT u.* FROM lti_users l JOIN users u ON u.id = l.user_id WHERE l.iss = ? AND l.sub = ?",
+                           (iss, sub))
+        return _user(rows[0]) if rows else None
+
+    def lti_upsert_user(self, iss: str, sub: str, *, hint: str, name: str, email: str, role: str) -> User:
+        """The store user of the LMS user (``iss``, ``sub``), created at their first launch with the
+        LMS's name, email and role, which later launches update (an empty name or email keeps the
+        stored one). A new user's student id is ``hint`` (the LMS's person id or user name) when no
+        one has it yet, else ``hint@host`` of the issuer, else ``lti-`` and a hash of (iss, sub):
+        a launch never takes over an account it did not create (a roster student with the same id
+        keeps theirs)."""
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                row = self._db.execute("SELECT user_id FROM lti_users WHERE iss = ? AND sub = ?", (iss, sub)).fetchone()
+                now = time.time()
+                if row is not None:
+                    uid = row["user_id"]
+                    self._db.execute("UPDATE users SET name=CASE WHEN ? != '' THEN ? ELSE name END, "
+                                     "email=CASE WHEN ? != '' THEN ? ELSE email END, role=? WHERE id=?",
+                                     (name, name, email, email, role, uid))
+                else:
+                    host = urlsplit(iss).hostname or "lms"
+                    digest = hashlib.sha256(f"{iss}\0{sub}".encode()).hexdigest()[:12]
+                    hint = "".join(ch for ch in hint.strip() if ch.isprintable())[:64]
+                    candidates = ([hint, f"{hint}@{host}"] if hint else []) + [f"lti-{digest}"]
+                    candidates += [f"lti-{digest}-{i}" for i in range(2, 10)]
+                    taken = {r["student_id"] for r in self._db.execute(
+                        f"SELECT student_id FROM users WHERE student_id IN ({','.join('?' * len(candidates))})",
+                        candidates)}
+                    student_id = next(c for c in candidates if c not in taken)
+                    uid = self._db.execute("INSERT INTO users (student_id, name, email, role, created_at) "
+                                           "VALUES (?, ?, ?, ?, ?)", (student_id, name, email, role, now)).lastrowid
+                    self._db.execute("INSERT INTO lti_users (iss, sub, user_id, created_at) VALUES (?, ?, ?, ?)",
+                                     (iss, sub, uid, now))
+                user = _user(self._db.execute("SELECT * FROM users WHERE id = ?", (uid,)).fetchone())
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        return user
+
+    def lti_upsert_link(self, user: User, assignment: str, *, iss: str, client_id: str, deployment_id: str, sub: str,
+                        resource_link_id: str, context_title: str = "", lineitem: str = "", lineitems: str = "",
+                        scopes: str = "") -> LtiLink:
+        """Record (or refresh: the AGS endpoint may change) that ``user`` launched ``assignment`` from
+        a resource link; its scores go to the link's line item."""
+        with self._lock:
+            self._tx("INSERT INTO lti_links (user_id, assignment, iss, client_id, deployment_id, sub, resource_link_id, "
+                     "context_title, lineitem, lineitems, scopes, launched_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
+                     "ON CONFLICT(user_id, assignment, iss, client_id, resource_link_id) DO UPDATE SET "
+                     "deployment_id=excluded.deployment_id, sub=excluded.sub, context_title=excluded.context_title, "
+                     "lineitem=excluded.lineitem, lineitems=excluded.lineitems, scopes=excluded.scopes, "
+                     "launched_at=excluded.launched_at",
+                     (user.id, assignment, iss, client_id, deployment_id, sub, resource_link_id, context_title, lineitem,
+                      lineitems, scopes, time.time()))
+            return self.lti_links(user.id, assignment, resource_link_id=resource_link_id, iss=iss, client_id=client_id)[0]
+
+    def lti_links(self, user_id: int | None = None, assignment: str | None = None, **match: str) -> list[LtiLink]:
+        """Resource links, of one user and/or assignment; ``match`` narrows by column (iss=...)."""
+        where, args = [], []
+        for col, val in (("user_id", user_id), ("assignment", assignment), *match.items()):
+            if val is not None:
+                where.append(f"{col} = ?")
+                args.append(val)
+        sql = "SELECT * FROM lti_links" + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY id"
+        return [LtiLink(**{k: r[k] for k in r.keys()}) for r in self._query(sql, tuple(args))]
+
+    def lti_policy(self, assignment: str) -> str:
+        """Which of a student's scores goes to the LMS for ``assignment``: ``latest`` (default) or ``best``."""
+        rows = self._query("SELECT policy FROM lti_policies WHERE assignment = ?", (assignment,))
+        return rows[0]["policy"] if rows else "latest"
+
+    def set_lti_policy(self, assignment: str, policy: str) -> None:
+        if policy not in ("latest", "best"):
+            raise ValueError(f"score policy must be latest or best, not {policy!r}")
+        self._tx("INSERT INTO lti_policies (assignment, policy) VALUES (?, ?) "
+                 "ON CONFLICT(assignment) DO UPDATE SET policy=excluded.policy", (assignment, policy))
+
+    def lti_counting(self, user_id: int, assignment: str, policy: str) -> Submission | None:
+        """The graded submission whose score counts: the newest finished one (``latest``), or the
+        highest-scoring (``best``; the newer of equals)."""
+        order = "s.created_at DESC" if policy == "latest" else "s.score DESC, s.created_at DESC"
+        rows = self._submissions("WHERE s.user_id = ? AND s.assignment = ? AND s.state = 'done' AND s.score IS NOT NULL "
+                                 f"ORDER BY {order} LIMIT 1", (user_id, assignment))
+        return rows[0] if rows else None
+
+    def lti_last_score(self, link_id: int) -> ScorePost | None:
+        rows = self._query(f"{_SCORES} WHERE p.link_id = ? ORDER BY p.id DESC LIMIT 1", (link_id,))
+        return _score_post(rows[0]) if rows else None
+
+    def lti_queue_score(self, link_id: int, submission_id: str, score_given: float, score_maximum: float,
+                        comment: str, timestamp: str) -> int:
+        """Queue a score for a link's line item, due now. A pending post for the same link is
+        replaced (its revision bumped, so a poster that is sending the older one does not mark the
+        newer one posted): the LMS gets the newest score, once."""
+        now = time.time()
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                row = self._db.execute("SELECT id FROM lti_scores WHERE link_id = ? AND state = 'pending' "
+                                       "ORDER BY id DESC LIMIT 1", (link_id,)).fetchone()
+                if row is not None:
+                    pid = row["id"]
+                    self._db.execute("UPDATE lti_scores SET submission_id=?, score_given=?, score_maximum=?, comment=?, "
+                                     "timestamp=?, rev=rev+1, next_try_at=?, attempts=0, last_error=NULL WHERE id=?",
+                                     (submission_id, score_given, score_maximum, comment, timestamp, now, pid))
+                else:
+                    pid = self._db.execute(
+                        "INSERT INTO lti_scores (link_id, submission_id, score_given, score_maximum, comment, timestamp, "
+                        "state, next_try_at, created_at) VALUES (?, ?, ?, ?, ?, ?, 'pending', ?, ?)",
+                        (link_id, submission_id, score_given, score_maximum, comment, timestamp, now, now)).lastrowid
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        return pid
+
+    def lti_due_scores(self, now: float | None = None, limit: int = 50) -> list[ScorePost]:
+        rows = self._query(f"{_SCORES} WHERE p.state = 'pending' AND p.next_try_at <= ? ORDER BY p.next_try_at, p.id "
+                           "LIMIT ?", (time.time() if now is None else now, limit))
+        return [_score_post(r) for r in rows]
+
+    def lti_next_due(self) -> float | None:
+        """When the next pending score post is due (None: nothing pending)."""
+        rows = self._query("SELECT MIN(next_try_at) AS t FROM lti_scores WHERE state = 'pending'")
+        return rows[0]["t"]
+
+    def lti_score_done(self, post: ScorePost, *, error: str | None = None, retry_at: float | None = None) -> bool:
+        """After a try: posted (no ``error``), to be retried at ``retry_at``, or failed for good
+        (an error and no ``retry_at``). False if a newer score replaced the post meanwhile: it
+        stays pending, with the newer score, and is sent next."""
+        now = time.time()
+        if error is None:
+            sql, args = "state='posted', posted_at=?, last_error=NULL", (now,)
+        elif retry_at is not None:
+            sql, args = "next_try_at=?, last_error=?", (retry_at, error[:1000])
+        else:
+            sql, args = "state='failed', last_error=?", (error[:1000],)
+        cur = self._tx(f"UPDATE lti_scores SET {sql}, attempts=attempts+1 WHERE id=? AND rev=? AND state='pending'",
+                       (*args, post.id, post.rev))
+        return cur.rowcount == 1
+
+    def lti_open_scores(self, assignment: str | None = None) -> list[ScorePost]:
+        """Score posts the LMS does not have: pending ones, and failed ones that no later post of
+        their link replaced; oldest first."""
+        where = ("WHERE (p.state = 'pending' OR (p.state = 'failed' AND p.id = "
+                 "(SELECT MAX(id) FROM lti_scores q WHERE q.link_id = p.link_id)))")
+        args: tuple = ()
+        if assignment is not None:
+            where, args = where + " AND l.assignment = ?", (assignment,)
+        return [_score_post(r) for r in self._query(f"{_SCORES} {where} ORDER BY p.created_at, p.id", args)]
+
+    def lti_due_now(self) -> int:
+        """Make every pending post due now (at start-up: whatever kept the LMS away may be over)."""
+        return self._tx("UPDATE lti_scores SET next_try_at=? WHERE state='pending' AND next_try_at > ?",
+                        (time.time(), time.time())).rowcount
+
+    def lti_retry_failed(self, assignment: str) -> int:
+        """Queue again, due now, the assignment's failed posts that no later post replaced."""
+        return self._tx("UPDATE lti_scores SET state='pending', next_try_at=?, attempts=0, rev=rev+1 WHERE state='failed' "
+                        "AND id = (SELECT MAX(id) FROM lti_scores q WHERE q.link_id = lti_scores.link_id) "
+                        "AND link_id IN (SELECT id FROM lti_links WHERE assignment = ?)", (time.time(), assignment)).rowcount
+
+    def lti_score_posts(self, link_id: int) -> list[ScorePost]:
+        return [_score_post(r) for r in self._query(f"{_SCORES} WHERE p.link_id = ? ORDER BY p.id", (link_id,))]
+
+    # short-lived values (the LTI library's launch data, issued and used nonces, entry codes)
+
+    def kv_put(self, key: str, value: str, ttl_s: float) -> None:
+        now = time.time()
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                self._db.execute("DELETE FROM lti_kv WHERE expires_at <= ?", (now,))
+                self._db.execute("INSERT INTO lti_kv (key, value, expires_at) VALUES (?, ?, ?) ON CONFLICT(key) DO UPDATE "
+                                 "SET value=excluded.value, expires_at=excluded.expires_at", (key, value, now + ttl_s))
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+
+    def kv_add(self, key: str, value: str, ttl_s: float) -> bool:
+        """Store ``key`` only if it is not there (unexpired): True if this call stored it. Atomic,
+        so of two concurrent calls exactly one wins (a nonce is used once)."""
+        now = time.time()
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                self._db.execute("DELETE FROM lti_kv WHERE expires_at <= ?", (now,))
+                cur = self._db.execute("INSERT OR IGNORE INTO lti_kv (key, value, expires_at) VALUES (?, ?, ?)",
+                                       (key, value, now + ttl_s))
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        return cur.rowcount == 1
+
+    def kv_get(self, key: str) -> str | None:
+        rows = self._query("SELECT value FROM lti_kv WHERE key = ? AND expires_at > ?", (key, time.time()))
+        return rows[0]["value"] if rows else None
+
+    def kv_pop(self, key: str) -> str | None:
+        """Take ``key`` away and return its value (None if absent or expired): one caller gets it."""
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                row = self._db.execute("SELECT value FROM lti_kv WHERE key = ? AND expires_at > ?",
+                                       (key, time.time())).fetchone()
+                self._db.execute("DELETE FROM lti_kv WHERE key = ?", (key,))
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        return row["value"] if row else None
 
 
 class RateLimited(Exception):
@@ -560,6 +879,22 @@ def is_disk_full(exc: BaseException | None) -> bool:
         exc, seen = exc.__cause__ or exc.__context__, seen + 1
     return False
 
+
+# every read of submissions: the row and its student's id and name
+_SUBMISSIONS = "SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u ON u.id = s.user_id"
+
+
+# every read of score posts: the post, its link and its student
+_SCORES = ("SELECT p.*, l.assignment, l.iss, l.client_id, l.sub, l.lineitem, l.lineitems, l.scopes, u.student_id, u.name "
+           "FROM lti_scores p JOIN lti_links l ON l.id = p.link_id JOIN users u ON u.id = l.user_id")
+
+
+def _score_post(r: sqlite3.Row) -> ScorePost:
+    return ScorePost(**{k: r[k] for k in r.keys()})
+
+
+def _user(r: sqlite3.Row) -> User:
+    return User(r["id"], r["student_id"], r["name"], r["email"], r["role"])
 
 
 def _safe(name: str) -> str:

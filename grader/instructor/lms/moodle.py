@@ -1,244 +1,380 @@
-"""Moodle: "download all submissions" (ZIP or unpacked folder) in, offline grading worksheet out.
+"""Moodle: "Download all submissions" (ZIP or unpacked folder) in; the offline grading worksheet
+filled and a feedback-files ZIP out.
 
-Moodle names each student's entry ``<Full Name>_<participant id>_assignsubmission_file`` and then
-``/`` and the files (Moodle 4.1+), ``..._assignsubmission_file_/`` (older Moodle), or flat
-``..._assignsubmission_file_<filename>``. Blind marking writes ``Participant_<id>``; group
-submissions ``<group name>_<group id>``. ZIP members are read in memory with per-file, total and
-count caps; nothing is ever extracted, and names with ``..``, absolute paths or symlinks are
-skipped and reported.
+Entry names follow Moodle's own code (moodle/moodle):
+
+- mod/assign/classes/downloader.php (4.1+), ``get_student_prefix``: a student's prefix is
+  ``clean_filename(str_replace('_', ' ', fullname) . '_' . uniqueid)``, with the word
+  "Participant" for the name under blind marking; with group submissions it is one prefix per
+  group, ``clean_filename(str_replace('_', ' ', groupname) . '_' . groupid)``, or
+  "Default group" with no id for students in no group. Files go to
+  ``<prefix>_assignsubmission_file<filepath><name>`` (a folder per entry, "Download
+  submissions in folders") or ``<prefix>_assignsubmission_file_<name>`` (flat);
+  online text is ``<prefix>_assignsubmission_onlinetext/onlinetext.html``.
+- mod/assign/locallib.php ``download_submissions`` (3.1 to 4.0): the prefix is
+  ``clean_filename(str_replace('_', ' ', groupname . fullname) . '_' . uniqueid)`` with
+  ``groupname`` "<group name>-" (or "Default group-") in group mode, so each member has an entry
+  of their own, and folders end in ``_assignsubmission_file_/``.
+- ``clean_filename`` is ``clean_param(…, PARAM_FILE)`` (lib/classes/param.php): control
+  characters and ``& < > " ` | ' : \\ /`` are removed, so a name with quotes loses them.
+
+Names never hold ``_`` (replaced by a space), which is how Moodle's own feedback importer reads
+them back (mod/assign/feedback/file/importziplib.php, ``is_valid_filename_for_import``: each path
+part is ``explode('_', part, 5)``, ``[1]`` the number, ``[2]`` the plugin type, ``[3]`` the
+plugin, ``[4]`` the rest). This module reads them the same way.
+
+Which worksheet row a download entry fills: the identifier's number for a student; with the
+worksheet's Group column (group submissions), every row whose group is the entry's group
+(4.1+, where the number is the group's id, not a participant's; "Default group" has none), or
+the member's own row for a pre-4.1 ``<group>-<full name>_<id>`` entry.
 """
 
 from __future__ import annotations
 
-import csv
 import io
 import re
-import stat
 import zipfile
+from collections import defaultdict
 from dataclasses import dataclass, field
+from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path, PurePosixPath
 
-_ENTRY = re.compile(r"^(?P<name>.+?)_(?P<id>\d+)_assignsubmission_(?P<plugin>[a-z]+)(?:_(?P<rest>.*))?$")
-SHADER_SUFFIXES = (".frag", ".glsl", ".fs", ".fsh")
+from grader.instructor.lms import worksheet as ws_mod
+from grader.instructor.lms.archive import MAX_MEMBER_BYTES, Files
+from grader.instructor.lms.base import (
+    Collected,
+    Collector,
+    Entry,
+    ExportContext,
+    Exporter,
+)
+from grader.instructor.lms.base import collect as _collect
+from grader.instructor.lms.worksheet import Worksheet, WorksheetError, unformat_float
 
-MAX_MEMBERS = 20_000
-MAX_MEMBER_BYTES = 4 * 1024 * 1024  # read at most this much of one file (the grader's own limit is smaller)
-MAX_TOTAL_BYTES = 512 * 1024 * 1024
+__all__ = ["MoodleCollector", "MoodleWorksheetExporter", "MoodleFeedbackZipExporter", "Entry", "Collected",
+           "collect", "parse_name", "clean_filename", "read_worksheet", "match_rows", "MAX_MEMBER_BYTES"]
+
+PARTICIPANT = "Participant"  # get_string('participant', 'assign')
+DEFAULT_GROUP = "Default group"  # get_string('defaultteam', 'assign')
+_PARAM_FILE = re.compile(r"[\x00-\x1f\x7f]|[&<>\"`|':\\/]")  # clean_param_value_file, lib/classes/param.php
+
+
+def clean_filename(name: str) -> str:
+    """Moodle's ``clean_filename``: PARAM_FILE's characters removed."""
+    return _PARAM_FILE.sub("", name)
+
+
+def prefix_name(name: str) -> str:
+    """A name as it appears in a download's prefix: ``_`` made a space, then cleaned."""
+    return clean_filename(name.replace("_", " "))
 
 
 @dataclass
-class Entry:
-    """One student's (or group's) submission."""
-
-    identifier: str  # Moodle participant id, or the file's stem for a plain folder
-    full_name: str
-    kind: str  # "participant" (a student or a group), "blind" or "file"
-    files: dict[str, bytes] = field(default_factory=dict)  # name inside the entry -> bytes (capped)
-    chosen: str | None = None
-    data: bytes | None = None
-    problem: str | None = None  # why nothing could be chosen
-    notes: list[str] = field(default_factory=list)
+class NameParts:
+    name: str  # full name, "Participant", a group's name, "<group>-<full name>"
+    number: str | None  # participant or group id; None for "Default group"
+    plugin: str  # "file", "onlinetext", ...
+    rest: str | None  # None: "<…>_file" (4.1+ folder); "": "<…>_file_" (pre-4.1 folder); text: a flat file's name
 
 
-@dataclass
-class Collected:
-    entries: list[Entry]
-    skipped: list[str]  # unsafe or oversize members, with the reason
+def parse_name(top: str) -> NameParts | None:
+    """A download's top-level name split as importziplib.php does (``explode('_', …, 5)``)."""
+    parts = top.split("_", 4)
+    if len(parts) >= 4 and parts[1].isdigit() and parts[2] == "assignsubmission" and parts[3]:
+        return NameParts(parts[0], parts[1], parts[3], parts[4] if len(parts) == 5 else None)
+    parts = top.split("_", 3)  # downloader.php: "Default group" has no id
+    if len(parts) >= 3 and parts[1] == "assignsubmission" and parts[2] and not parts[0].isdigit():
+        return NameParts(parts[0], None, parts[2], parts[3] if len(parts) == 4 else None)
+    return None
 
 
-def parse_name(top: str) -> tuple[str, str, str, str | None] | None:
-    """(identifier, full name, kind, flat file name or None) of a Moodle entry name."""
-    m = _ENTRY.match(top)
-    if not m:
-        return None
-    name, pid, rest = m.group("name"), m.group("id"), m.group("rest")
-    kind = "blind" if name == "Participant" else "participant"  # a group entry looks like a participant's
-    return pid, name.replace("_", " ") if kind != "blind" else f"Participant {pid}", kind, rest or None
+class MoodleCollector(Collector):
+    name = "moodle"
 
+    def is_entry(self, top: str) -> bool:
+        return parse_name(top) is not None
 
-def _safe(name: str) -> bool:
-    p = PurePosixPath(name.replace("\\", "/"))
-    return not (p.is_absolute() or ".." in p.parts or re.match(r"^[A-Za-z]:", name))
+    def accepts(self, files: Files) -> bool:
+        return any(parse_name(f.split("/", 1)[0]) for f, _ in files)
 
-
-def _read_zip(path: Path) -> tuple[list[tuple[str, bytes]], list[str]]:
-    files, skipped = [], []
-    total = 0
-    with zipfile.ZipFile(path) as zf:
-        infos = zf.infolist()
-        if len(infos) > MAX_MEMBERS:
-            raise ValueError(f"{path.name} has {len(infos):,} entries; at most {MAX_MEMBERS:,} are read")
-        for info in infos:
-            if info.is_dir():  # kept: an empty student folder still is a submission
-                if _safe(info.filename):
-                    files.append((info.filename.replace("\\", "/"), b""))
+    def entries(self, files: Files, skipped: list[str], student_file: str) -> list[Entry]:
+        entries: dict[tuple[str, str], Entry] = {}
+        strangers: set[str] = set()
+        for path, data in files:
+            top, _, inner = path.partition("/")
+            parts = parse_name(top)
+            if parts is None:
+                strangers.add(top)
                 continue
-            mode = info.external_attr >> 16
-            if stat.S_ISLNK(mode):
-                skipped.append(f"{info.filename}: symbolic link")
+            entry = self._entry(entries, parts)
+            if parts.rest:  # flat: "<prefix>_assignsubmission_file_<name>"
+                entry.form = entry.form or "flat"
+                inner = inner or parts.rest
+            else:
+                entry.form = "pre-4.1" if parts.rest == "" else "4.1"
+            if not inner or inner.endswith("/"):
                 continue
-            if not _safe(info.filename):
-                skipped.append(f"{info.filename}: unsafe path")
-                continue
-            with zf.open(info) as fh:
-                data = fh.read(MAX_MEMBER_BYTES + 1)  # bounded whatever the header claims
-            if len(data) > MAX_MEMBER_BYTES:
-                skipped.append(f"{info.filename}: over {MAX_MEMBER_BYTES // (1024 * 1024)} MiB uncompressed")
-                continue
-            total += len(data)
-            if total > MAX_TOTAL_BYTES:
-                raise ValueError(f"{path.name} unpacks to more than {MAX_TOTAL_BYTES // (1024 * 1024)} MiB")
-            files.append((info.filename.replace("\\", "/"), data))
-    return files, skipped
+            if parts.plugin == "onlinetext":  # onlinetext.html; files embedded in the text are not the shader
+                if PurePosixPath(inner).name == "onlinetext.html":
+                    entry.onlinetext = data
+            elif parts.plugin == "file":
+                entry.files[inner] = data
+        skipped += [f"{s}: not a Moodle submission (no <name>_<id>_assignsubmission_<plugin>)" for s in sorted(strangers)]
+        for entry in entries.values():
+            entry.choose(student_file)
+        return list(entries.values())
 
-
-def _read_folder(root: Path) -> tuple[list[tuple[str, bytes]], list[str]]:
-    files, skipped = [], []
-    for path in sorted(root.rglob("*")):
-        rel = path.relative_to(root).as_posix()
-        if path.is_symlink():
-            skipped.append(f"{rel}: symbolic link")
-            continue
-        if path.is_file():
-            with path.open("rb") as fh:
-                data = fh.read(MAX_MEMBER_BYTES + 1)
-            if len(data) > MAX_MEMBER_BYTES:
-                skipped.append(f"{rel}: over {MAX_MEMBER_BYTES // (1024 * 1024)} MiB")
-                continue
-            files.append((rel, data))
-        elif path.is_dir() and not any(path.iterdir()):
-            files.append((rel + "/", b""))  # an empty student folder still is a submission
-    return files, skipped
+    @staticmethod
+    def _entry(entries: dict[tuple[str, str], Entry], p: NameParts) -> Entry:
+        if p.number is None:
+            key, make = ("group", p.name), lambda: Entry(p.name, p.name, "group")
+        elif p.name == PARTICIPANT or p.name.endswith("-" + PARTICIPANT):
+            full = f"{PARTICIPANT} {p.number}" if p.name == PARTICIPANT else f"{p.name} {p.number}"
+            key, make = ("blind", p.number), lambda: Entry(p.number, full, "blind")  # type: ignore[arg-type]
+        else:
+            key, make = ("participant", p.number), lambda: Entry(p.number, p.name, "participant")  # type: ignore[arg-type]
+        if key not in entries:
+            entries[key] = make()
+            entries[key].moodle_name, entries[key].moodle_id = p.name, p.number or ""
+        return entries[key]
 
 
 def collect(source: Path, student_file: str) -> Collected:
-    """Entries from a Moodle ZIP, an unpacked Moodle folder, or a folder of shader files."""
-    if source.is_file():
-        files, skipped = _read_zip(source)
-    else:
-        files, skipped = _read_folder(source)
-    # an unpacked download may sit inside one wrapper folder
-    tops = {f.split("/", 1)[0] for f, _ in files}
-    if len(tops) == 1 and not parse_name(next(iter(tops))) and all("/" in f for f, _ in files):
-        wrapper = next(iter(tops)) + "/"
-        files = [(f[len(wrapper):], d) for f, d in files if f != wrapper]
-    files = [(f, d) for f, d in files if not (f.endswith("/") and any(g.startswith(f) and g != f for g, _ in files))]
-    entries: dict[str, Entry] = {}
-    for name, data in files:
-        top, _, inner = name.partition("/")
-        parsed = parse_name(top)
-        if parsed is None:
-            if inner:  # a file in a folder that is not a Moodle entry: the folder is the student
-                key = top
-                entry = entries.setdefault(key, Entry(top, top, "file"))
-            else:
-                stem = PurePosixPath(top).stem
-                entry = entries.setdefault(stem, Entry(stem, stem, "file"))
-                inner = top
-        else:
-            pid, full, kind, flat = parsed
-            entry = entries.setdefault(f"{kind}:{pid}", Entry(pid, full, kind))
-            if flat and not inner:
-                inner = flat
-        if inner and not inner.endswith("/"):
-            entry.files[inner] = data
-    for entry in entries.values():
-        choose(entry, student_file)
-    return Collected(sorted(entries.values(), key=lambda e: (e.full_name.lower(), e.identifier)), skipped)
+    """Entries of a Moodle download (or of a folder of shader files)."""
+    return _collect(source, student_file)
 
 
-def choose(entry: Entry, student_file: str) -> None:
-    """Pick the file to grade: the assignment's file name, else the only shader file."""
-    if not entry.files:
-        entry.problem = "no files were submitted"
-        return
-    by_base = {PurePosixPath(k).name.lower(): k for k in entry.files}
-    if student_file.lower() in by_base:
-        entry.chosen = by_base[student_file.lower()]
-    else:
-        shaders = [k for k in entry.files if PurePosixPath(k).suffix.lower() in SHADER_SUFFIXES]
-        if len(shaders) == 1:
-            entry.chosen = shaders[0]
-        elif len(entry.files) == 1:
-            entry.chosen = next(iter(entry.files))
-        elif not shaders:
-            entry.problem = f"no shader file among {', '.join(sorted(entry.files))}"
-            return
-        else:
-            entry.problem = f"several shader files ({', '.join(sorted(shaders))}) and none named {student_file}"
-            return
-    entry.data = entry.files[entry.chosen]
-    if len(entry.files) > 1 or (entry.kind != "file" and PurePosixPath(entry.chosen).name != student_file):
-        entry.notes.append(f"graded {entry.chosen} (of {len(entry.files)} file(s))")
+# --- the worksheet -------------------------------------------------------------------------------
 
-
-# --- the offline grading worksheet -------------------------------------------------------------
-
-GRADE_HEADERS = {"grade", "評点", "note", "bewertung", "calificación", "valutazione", "cijfer", "nota", "оценка", "成绩", "점수"}
-FEEDBACK_HEADERS = {"feedback comments", "フィードバックコメント", "commentaires de feedback", "feedback als kommentar",
-                    "comentarios de retroalimentación", "commenti di feedback", "feedback opmerkingen", "反馈评语", "피드백 코멘트"}
-_PARTICIPANT = re.compile(r"(\d+)\s*$")
+def read_worksheet(path: Path, *, encoding: str = "auto", delimiter: str | None = None) -> Worksheet:
+    return ws_mod.read(path, encoding=encoding, delimiter=delimiter)
 
 
 @dataclass
-class Worksheet:
-    header: list[str]
-    rows: list[list[str]]
-    grade_col: int
-    feedback_col: int | None
-    bom: bool
-    dialect: type[csv.Dialect] = csv.excel
-
-    def participant(self, row: list[str]) -> str | None:
-        m = _PARTICIPANT.search(row[0]) if row else None
-        return m.group(1) if m else None
+class Matches:
+    rows: dict[int, Entry] = field(default_factory=dict)  # worksheet row -> the entry that grades it
+    unmatched: list[Entry] = field(default_factory=list)  # Moodle entries no row takes
 
 
-def read_worksheet(path: Path) -> Worksheet:
-    raw = path.read_bytes()
-    bom = raw.startswith(b"\xef\xbb\xbf")
-    text = raw.decode("utf-8-sig")
-    try:
-        dialect = csv.Sniffer().sniff(text.split("\n", 1)[0], delimiters=",;\t")
-    except csv.Error:
-        dialect = csv.excel
-    rows = list(csv.reader(io.StringIO(text), dialect))
-    if not rows:
-        raise ValueError(f"{path.name} is empty")
-    header = rows[0]
-    lower = [h.strip().lower() for h in header]
-    grade_col = next((i for i, h in enumerate(lower) if h in GRADE_HEADERS), None)
-    if grade_col is None:
-        raise ValueError(f"{path.name}: no grade column (looked for {', '.join(sorted(GRADE_HEADERS))})")
-    feedback_col = next((i for i, h in enumerate(lower) if h in FEEDBACK_HEADERS), None)
-    return Worksheet(header, rows[1:], grade_col, feedback_col, bom, dialect)
+def _key(name: str) -> str:
+    return prefix_name(name).strip().casefold()
 
 
-def fill_worksheet(ws: Worksheet, grades: dict[str, tuple[float, str]]) -> tuple[int, list[str]]:
-    """Fill grade and feedback for participants in ``grades`` (id -> (points, feedback)).
-
-    Returns the number of rows filled and the identifiers of rows left as they were.
-    """
-    filled, unmatched = 0, []
-    for row in ws.rows:
-        pid = ws.participant(row)
-        if pid is None or pid not in grades:
-            if row and any(cell.strip() for cell in row):
-                unmatched.append(row[0])
+def match_rows(ws: Worksheet, entries: list[Entry]) -> Matches:
+    """Which entry grades which worksheet row (see the module's docstring)."""
+    got = Matches()
+    by_number = {ws.participant(i): i for i in range(len(ws.rows))}
+    teams = "group" in ws.roles
+    groups: dict[str, list[int]] = defaultdict(list)
+    for i in range(len(ws.rows)):
+        if teams and (ws.cell(i, "group") or "").strip():
+            groups[_key(ws.cell(i, "group") or "")].append(i)
+    for entry in entries:
+        if entry.kind == "file":
             continue
-        while len(row) < len(ws.header):
-            row.append("")
-        points, feedback = grades[pid]
-        row[ws.grade_col] = f"{points:.2f}"
-        if ws.feedback_col is not None:
-            row[ws.feedback_col] = feedback
-        filled += 1
-    return filled, unmatched
+        rows = _rows_for(ws, entry, by_number, groups, teams)
+        if not rows:
+            got.unmatched.append(entry)
+        for i in rows:
+            got.rows.setdefault(i, entry)
+    return got
 
 
-def write_worksheet(ws: Worksheet, path: Path) -> None:
-    buf = io.StringIO()
-    writer = csv.writer(buf, dialect=ws.dialect, lineterminator="\n")
-    writer.writerow(ws.header)
-    writer.writerows(ws.rows)
-    path.write_bytes((b"\xef\xbb\xbf" if ws.bom else b"") + buf.getvalue().encode("utf-8"))
+def _rows_for(ws: Worksheet, entry: Entry, by_number: dict, groups: dict[str, list[int]], teams: bool) -> list[int]:
+    name = _key(entry.moodle_name)
+    if not entry.moodle_id:  # "Default group": its members are the rows of that group
+        rows = groups.get(name, [])
+        if rows:
+            entry.group = ws.cell(rows[0], "group") or ""
+        return rows
+    row = by_number.get(entry.moodle_id)
+    if not teams:
+        return [row] if row is not None else []
+    if row is not None:  # a member's own entry (pre-4.1: "<group>-<full name>", or "<group>-Participant")
+        full, grp = _key(ws.cell(row, "fullname") or ""), _key(ws.cell(row, "group") or "")
+        blind = _key(PARTICIPANT)
+        if name in {full, f"{grp}-{full}", blind, f"{grp}-{blind}"}:
+            entry.group = ws.cell(row, "group") or ""
+            return [row]
+    if name in groups and entry.form != "pre-4.1":  # 4.1+: the number is the group's id
+        rows = groups[name]
+        entry.kind, entry.group = "group", ws.cell(rows[0], "group") or ""
+        return rows
+    if row is not None and entry.form == "pre-4.1":  # before 4.1 the number is always a participant's
+        return [row]
+    return []
+
+
+def points(score: float, max_score: float, worksheet_max: str | None) -> tuple[str, str | None]:
+    """The grade to write, on the worksheet's scale, and the maximum as shown ("8.50", "10.00").
+
+    Moodle's importer skips a grade above the assignment's maximum and takes a lower one at face
+    value (feedback/offline/locallib.php ``process_import_grades``), so a 0-100 score is
+    converted to the worksheet's ``Maximum Grade``, rounded to the decimals Moodle shows it with
+    (gradingtable.php ``col_grademax``: ``format_float(grade, decimals)``), never above it, in its
+    decimal separator. Without the column the grader's own scale is written."""
+    if worksheet_max is None or unformat_float(worksheet_max) is None:
+        return f"{score:.2f}", None
+    shown = worksheet_max.strip()
+    maximum = unformat_float(shown) or 0.0
+    sep = "," if "," in shown and "." not in shown else "."
+    decimals = len(re.split(r"[.,]", shown, maxsplit=1)[1]) if re.search(r"[.,]", shown) else 0
+    value = Decimal(repr(score / max_score * maximum)) if max_score else Decimal(0)
+    value = min(max(value, Decimal(0)), Decimal(repr(maximum)))
+    q = value.quantize(Decimal(1).scaleb(-decimals), rounding=ROUND_HALF_UP)
+    return f"{q:.{decimals}f}".replace(".", sep), shown
+
+
+@dataclass
+class WorksheetReport:
+    path: Path | None = None
+    filled: int = 0
+    blank: int = 0  # no usable submission: grade left empty, the comment says why
+    kept: int = 0  # a grade was already entered in Moodle (kept; --overwrite replaces it)
+    overwritten: int = 0
+    locked: int = 0  # "Grade can be changed: No"
+    not_graded: int = 0  # the run was interrupted before this entry
+    unmatched_rows: list[str] = field(default_factory=list)  # rows no submission fills (left as they were)
+    unmatched_entries: list[str] = field(default_factory=list)  # submissions no row takes
+
+
+class MoodleWorksheetExporter(Exporter):
+    """The offline grading worksheet with Grade and Feedback comments filled (see :mod:`.worksheet`)."""
+
+    name = "moodle-worksheet"
+
+    def enabled(self, ctx: ExportContext) -> bool:
+        return ctx.options.get("worksheet") is not None
+
+    def write(self, ctx: ExportContext) -> None:
+        from grader.fileio import atomic_write
+
+        ws: Worksheet = ctx.options["worksheet"]
+        report = WorksheetReport()
+        result_of = {id(row.entry): row.result for row in ctx.summary.rows}
+        matches = match_rows(ws, [row.entry for row in ctx.summary.rows])
+        grades: dict[int, str] = {}  # id(entry) -> "8.50 / 10.00", for the feedback pages
+        for i in range(len(ws.rows)):
+            entry = matches.rows.get(i)
+            if entry is None:
+                if any(v.strip() for v in ws.rows[i].values()):
+                    report.unmatched_rows.append(ws.cell(i, "identifier") or f"row {i + 2}")
+                continue
+            shown = self._fill(ws, i, entry, result_of.get(id(entry)), ctx.options, report)
+            if shown:
+                grades[id(entry)] = shown
+        report.unmatched_entries = [f"{e.moodle_name} ({e.moodle_id or 'no id'})" for e in matches.unmatched]
+        target = ctx.out / ws.path.name
+        if target.resolve() == ws.path.resolve():  # never write over the worksheet that was read
+            target = ctx.out / f"{ws.path.stem}-filled{ws.path.suffix}"
+        atomic_write(ctx.wrote(target), ws.render())
+        report.path = target
+        ctx.shared["worksheet"] = report
+        ctx.shared["grades"] = grades
+
+    @staticmethod
+    def _fill(ws: Worksheet, i: int, entry: Entry, result, options: dict, report: WorksheetReport) -> str | None:
+        """Fill row ``i`` from ``entry``'s result, by the rules above; returns the grade as shown
+        against the worksheet's maximum ("8.50 / 10.00") when one was written."""
+        from grader.instructor.feedback import feedback_html, unusable
+
+        if result is None:
+            report.not_graded += 1
+            return None
+        if (ws.cell(i, "canchange") or "").strip().lower() in ws_mod.NO_ANSWERS:
+            report.locked += 1  # Moodle would skip it (grading_disabled)
+            return None
+        why = unusable(result, entry)
+        zero = bool(why) and options.get("missing_as_zero", False)
+        text, shown_max = points(0.0 if why else result.score, result.max_score, ws.cell(i, "maxgrade"))
+        if why and not zero:
+            text = ""
+        existing = (ws.cell(i, "grade") or "").strip()
+        if existing not in ("", "-"):
+            if not options.get("overwrite") or not text:
+                report.kept += 1  # a grade entered in Moodle stays, and the row with it
+                return None
+            report.overwritten += unformat_float(existing) != unformat_float(text)
+        shown = f"{text} / {shown_max}" if shown_max is not None and text else None
+        ws.set(i, "grade", text)
+        ws.set(i, "feedback", feedback_html(result, entry, grade=shown, zero=zero))
+        if text:
+            report.filled += 1
+        else:
+            report.blank += 1
+        return shown
+
+
+# --- feedback files --------------------------------------------------------------------------------
+
+def feedback_folder(entry: Entry) -> str | None:
+    """The folder Moodle's "Upload multiple feedback files in a zip" gives to this entry's
+    participant (or group): ``<name>_<number>_assignfeedback_file_``.
+
+    importziplib.php splits each path part with ``explode('_', part, 5)``: ``[1]`` must be a
+    number it knows (a participant's unique id; under 4.1+ group submissions a group's id), and
+    ``[2]``/``[3]`` name the feedback plugin (``assignfeedback``, ``file``); what follows the
+    fourth ``_`` and the rest of the path is the file's name. The trailing ``_`` is the form both
+    the 4.1+ importer and older ones take. None for an entry with no number (Default group)."""
+    if not entry.moodle_id:
+        return None
+    name = prefix_name(entry.moodle_name) or PARTICIPANT
+    return f"{name}_{entry.moodle_id}_assignfeedback_file_"
+
+
+class MoodleFeedbackZipExporter(Exporter):
+    """A ZIP for "Upload multiple feedback files in a zip": one self-contained HTML page per
+    entry (grade, summary, each visible case's pictures, the compiler's messages)."""
+
+    name = "moodle-feedback-zip"
+
+    def enabled(self, ctx: ExportContext) -> bool:
+        return ctx.options.get("feedback_zip", True) and any(row.entry.moodle_id for row in ctx.summary.rows)
+
+    def write(self, ctx: ExportContext) -> None:
+        from grader.fileio import atomic_write
+        from grader.instructor.feedback import feedback_page
+
+        a = ctx.assignment.name
+        grades = ctx.shared.get("grades", {})
+        pictures_of = ctx.shared.get("pictures_of", lambda key: {})
+        buf = io.BytesIO()
+        written, without = 0, []
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+            for row in ctx.summary.rows:
+                folder = feedback_folder(row.entry)
+                if row.result is None:
+                    continue
+                if folder is None:
+                    without.append(row.entry.full_name)
+                    continue
+                page = feedback_page(row.result, row.entry, title=f"{a}: {row.entry.full_name}",
+                                     grade=grades.get(id(row.entry)), pictures=pictures_of(row.key))
+                zf.writestr(f"{folder}/{a}-feedback.html", page.encode("utf-8"))
+                written += 1
+        path = ctx.wrote(ctx.out / f"{a}-moodle-feedback.zip")
+        atomic_write(path, buf.getvalue())
+        ctx.shared["feedback_zip"] = path
+        ctx.messages.append(f"feedback files: {path} ({written} entries; upload with \"Upload multiple feedback files in a zip\")")
+        if without:
+            ctx.messages.append(f"  no feedback file for {', '.join(without)}: Moodle's importer needs a number in the "
+                                "folder's name (the members' feedback is in the worksheet's comments)")
+
+
+class NoRowMatches(WorksheetError):
+    """The worksheet and the download have no participant in common."""
+
+
+def check_worksheet_matches(ws: Worksheet, entries: list[Entry]) -> Matches:
+    """The matches, or a :class:`WorksheetError` when a Moodle download fills no row at all
+    (the worksheet of another assignment or course, or a worksheet for a folder of files)."""
+    m = match_rows(ws, entries)
+    if not m.rows:
+        moodle_entries = [e for e in entries if e.kind != "file"]
+        if not moodle_entries:
+            raise NoRowMatches("the worksheet needs a Moodle download (\"Download all submissions\"): "
+                                 "the entries of this source carry no participant numbers")
+        raise NoRowMatches(f"no row of {ws.path.name} matches any of the {len(moodle_entries)} submissions "
+                             "(is it the worksheet of this assignment? Download both from the same assignment's "
+                             "Submissions page)")
+    return m

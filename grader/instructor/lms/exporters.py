@@ -1,0 +1,60 @@
+"""The exporters ``grader bulk`` runs, in order: grades.csv, the Moodle worksheet (before the
+feedback files, which show its grades), Moodle's feedback-files ZIP, Gradescope results, and the
+class report last (it lists what the others left unmatched)."""
+
+from __future__ import annotations
+
+from grader.instructor.lms.base import ExportContext, Exporter
+from grader.instructor.lms.gradescope import GradescopeExporter
+from grader.instructor.lms.moodle import (
+    MoodleFeedbackZipExporter,
+    MoodleWorksheetExporter,
+)
+
+
+class GradesCsvExporter(Exporter):
+    """``grades.csv``: one row per entry; UTF-8 with a BOM (Excel shows Japanese names), and no
+    cell a spreadsheet would run as a formula (:mod:`grader.instructor.csvsafe`)."""
+
+    name = "grades-csv"
+
+    def write(self, ctx: ExportContext) -> None:
+        from grader.fileio import atomic_open
+        from grader.instructor import csvsafe
+        from grader.instructor.feedback import feedback
+
+        a = ctx.assignment
+        cases = [c.name for c in a.spec.cases]
+        buf = [["identifier", "full_name", "score", "max_score", "status", "flags",
+                *[f"{c}_score" for c in cases], *[f"{c}_ssim" for c in cases], "feedback", "file", "source_sha256"]]
+        for row in ctx.summary.rows:
+            r = row.result
+            if r is None:
+                buf.append([row.entry.identifier, row.entry.full_name, "", f"{a.spec.assignment.max_score:g}",
+                            "not graded (interrupted)", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
+                continue
+            by_name = {c.name: c for c in r.cases}
+            buf.append([row.entry.identifier, row.entry.full_name, f"{r.score:g}", f"{r.max_score:g}", r.status.value,
+                        " ".join(r.flags),
+                        *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
+                        *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
+                        feedback(r, row.entry), row.entry.chosen or "", r.source_sha256])
+        with atomic_open(ctx.wrote(ctx.out / "grades.csv"), "w", newline="", encoding="utf-8-sig") as fh:
+            csvsafe.writer(fh).writerows(buf)
+
+
+class ReportExporter(Exporter):
+    """``report.html``: the class at a glance (:mod:`grader.instructor.report`)."""
+
+    name = "report"
+
+    def write(self, ctx: ExportContext) -> None:
+        from grader.fileio import atomic_write
+        from grader.instructor import report
+
+        atomic_write(ctx.wrote(ctx.out / "report.html"), report.render_html(ctx.summary, ctx.assignment).encode("utf-8"))
+
+
+def exporters() -> list[Exporter]:
+    return [GradesCsvExporter(), MoodleWorksheetExporter(), MoodleFeedbackZipExporter(), GradescopeExporter(),
+            ReportExporter()]

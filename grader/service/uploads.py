@@ -1,0 +1,64 @@
+"""Reading an uploaded shader, for the JSON API and the pages alike: the body capped at the
+size limit (413), a multipart field, the page's pasted text or a raw body, and the text checks
+(422) before anything is stored."""
+
+from __future__ import annotations
+
+from fastapi import HTTPException, Request, status
+
+from grader.engine import intake
+from grader.settings import Settings
+
+
+async def read_capped(request: Request, cap: int) -> bytes:
+    """The request body, refusing (413) anything over ``cap`` bytes without reading it all."""
+    length = request.headers.get("content-length")
+    if length and length.isdigit() and int(length) > cap:
+        raise HTTPException(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, f"upload is over the {cap:,}-byte limit")
+    chunks, n = [], 0
+    async for chunk in request.stream():
+        n += len(chunk)
+        if n > cap:
+            raise HTTPException(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, f"upload is over the {cap:,}-byte limit")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+async def upload_bytes(request: Request, settings: Settings, field: str = "file", page: bool = False) -> tuple[bytes, str]:
+    """The shader from a multipart field ``file`` (or ``source`` text) or a raw body.
+
+    The page (``page``) takes forms only: multipart, or urlencoded with the pasted ``source``
+    field (what a browser sends for a form without an enctype); any other body is 415. The API
+    reads an urlencoded body as the raw text, as before: `curl --data-binary @x.frag` labels its
+    body that way."""
+    cap = settings.max_bytes
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    urlencoded = ctype == "application/x-www-form-urlencoded"
+    if ctype == "multipart/form-data" or (page and urlencoded):
+        # room for the multipart envelope; urlencoding writes a non-ASCII byte as three
+        request._body = await read_capped(request, (3 * cap if urlencoded else cap) + 16 * 1024)
+        form = await request.form()
+        upload = form.get(field)
+        pasted = form.get("source")
+        data = await upload.read() if upload is not None and hasattr(upload, "read") else b""
+        name = (getattr(upload, "filename", "") or "") if data else ""
+        if not data and isinstance(pasted, str) and pasted.strip():  # the page's paste box
+            data, name = pasted.encode("utf-8"), "pasted.frag"
+        if not data and urlencoded and pasted is None:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
+                                "the form has no 'source' field: paste the shader, or upload the file as multipart/form-data")
+        if not data and upload is None and not urlencoded:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, f"multipart upload needs a '{field}' file field")
+    elif page:
+        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                            f"the page takes a form (multipart/form-data or application/x-www-form-urlencoded), "
+                            f"not {ctype or 'a body without a Content-Type'}; send raw shader text to the API instead")
+    else:
+        data, name = await read_capped(request, cap), ""
+    if len(data) > cap:
+        raise HTTPException(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, f"file is {len(data):,} bytes; the limit is {cap:,}")
+    try:
+        intake.check_text(data)
+    except intake.Rejected as why:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, str(why)) from None
+    return data, name

@@ -1,0 +1,79 @@
+"""What the JSON API and the pages both show and check: a submission as the caller may see it,
+ownership (another student's submission is 404), known assignments, and the hourly limits."""
+
+from __future__ import annotations
+
+import time
+
+from fastapi import HTTPException, status
+
+from grader.engine import assignment as assignment_mod
+from grader.engine.result import Result
+from grader.service.models import RateInfo, SubmissionOut
+from grader.service.store import RateLimited, Store, Submission, User, retry_after
+from grader.settings import Settings
+
+IMAGE_KINDS = ("student", "reference", "diff")
+
+
+def rate_info(store: Store, settings: Settings, user: User, assignment: str) -> tuple[RateInfo, float]:
+    """Remaining submissions in the window (the lower of the per-assignment and the total cap),
+    and seconds until the next one is allowed. Informative only: the cap that counts is checked
+    with the INSERT (store.create_submission)."""
+    now = time.time()
+    since = now - settings.rate_window_s
+    times = store.recent_times(user, assignment, since)
+    remaining = max(settings.rate_limit - len(times), 0)
+    retry = retry_after(times, settings.rate_limit, settings.rate_window_s, now)
+    total, total_remaining = settings.rate_limit_total, None
+    if total > 0:
+        every = store.recent_times(user, None, since)
+        total_remaining = max(total - len(every), 0)
+        remaining = min(remaining, total_remaining)
+        retry = max(retry, retry_after(every, total, settings.rate_window_s, now))
+    return RateInfo(limit=settings.rate_limit, remaining=remaining, window_s=settings.rate_window_s,
+                    total_limit=total, total_remaining=total_remaining), retry
+
+
+def too_many(exc: RateLimited) -> HTTPException:
+    return HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, exc.message, headers={"Retry-After": str(exc.retry_after)})
+
+
+def check_rate(store: Store, settings: Settings, user: User, assignment: str) -> RateInfo:
+    """The caller's rate information, or 429 with Retry-After when a student's limit is reached:
+    a quick answer before the body is read (the check that holds is the INSERT's)."""
+    if not user.is_instructor:
+        try:
+            store.check_limits(user, assignment, limit=settings.rate_limit, total_limit=settings.rate_limit_total,
+                               window_s=settings.rate_window_s)
+        except RateLimited as exc:
+            raise too_many(exc) from None
+    return rate_info(store, settings, user, assignment)[0]
+
+
+def known_assignment(name: str) -> str:
+    if name not in assignment_mod.available():
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no assignment {name!r}")
+    return name
+
+
+def view(sub: Submission, user: User) -> SubmissionOut:
+    result = None
+    images: dict[str, dict[str, str]] = {}
+    if sub.result_json:
+        full = Result.model_validate_json(sub.result_json)
+        result = full if user.is_instructor else full.for_student()
+        if full.status.value == "graded":
+            images = {c.name: {k: f"/api/v1/submissions/{sub.id}/images/{c.name}/{k}" for k in IMAGE_KINDS}
+                      for c in full.cases if c.visible}
+    return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
+                         filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
+                         grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images,
+                         detail=sub.detail if sub.state != "done" else None)
+
+
+def owned(store: Store, sid: str, user: User) -> Submission:
+    sub = store.get(sid)
+    if sub is None or (sub.user_id != user.id and not user.is_instructor):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such submission")  # the same answer for "not yours"
+    return sub

@@ -1,0 +1,95 @@
+"""The grader's settings: one typed object for the service, the Celery worker and the CLI.
+
+A leaf: it imports nothing of ``grader`` but one constant of the engine, so every layer (engine,
+sandbox, service, instructor, cli) may import it without bending the one-way flow. The README's
+settings table lists every variable.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, ClassVar
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+from grader.engine.intake import DEFAULT_MAX_BYTES
+
+DEFAULT_TIMEOUT_S = 10.0  # CPU seconds a submission may use (wall seconds on a GPU): every pool and command
+DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"  # where a Celery worker looks when GRADER_BROKER_URL is unset
+
+
+class Settings(BaseSettings):
+    """Every ``GRADER_*`` setting, read from the environment once (an empty value counts as
+    unset); keyword arguments, by field name, override it.
+
+    Who builds one: ``grader serve`` and ``grader worker`` build ``Settings(data_dir=...,
+    assets=..., workers=...)`` from their flags (:meth:`with_overrides`) and hand that object
+    down instead of writing ``os.environ``: to the FastAPI app (``create_app(settings)``, the
+    ``get_settings`` dependency), the dispatcher, the local pool (what spawned sandbox workers
+    need travels in :class:`~grader.sandbox.PoolConfig`) and the Celery app
+    (:func:`grader.sandbox.celery.configure`; Celery's prefork children are forked from the
+    process that configured it, so they hold the same object). ``celery -A grader.sandbox.celery
+    worker``, started without our CLI, and a bare ``CeleryPool`` client have only the
+    environment: the Celery module builds ``Settings()`` at import for them.
+
+    What stays with the engine: ``GRADER_ASSIGNMENTS`` (:func:`grader.engine.assignment.shaders_roots`),
+    ``GRADER_CACHE`` (:func:`grader.engine.grading.cache_dir`) and the ``GRADER_ASSETS`` fallback
+    of :func:`grader.engine.assets.resolve` (used only when a caller passes no folder) are read
+    by the engine itself, when it needs them. Importing this object there would make the engine,
+    a library that runs without the service (``grader.grade``, the lab tools, spawned workers, an
+    installed wheel), depend on a front end's configuration, and each process must see the value
+    its environment has now (tests point ``GRADER_ASSIGNMENTS`` at a folder for one pool).
+    """
+
+    model_config = SettingsConfigDict(env_prefix="GRADER_", env_ignore_empty=True, populate_by_name=True, frozen=True)
+
+    # --- the service ---------------------------------------------------------------------------
+    data_dir: Path = Path("submissions")  # GRADER_DATA_DIR: SQLite, sources, pictures
+    assets: str | None = None  # GRADER_ASSETS: the course's texture folder; None: built-in textures
+    workers: int = 0  # GRADER_WORKERS: local grading workers; 0: one per core, plus one
+    timeout_s: float = Field(DEFAULT_TIMEOUT_S, validation_alias="GRADER_TIMEOUT")  # budget per submission
+    max_bytes: int = DEFAULT_MAX_BYTES  # GRADER_MAX_BYTES: upload limit (413 above it)
+    rate_limit: int = 30  # GRADER_RATE_LIMIT: per student, assignment and hour (0: no cap)
+    # GRADER_RATE_LIMIT_TOTAL: per student across all assignments and hour (0: no such cap); 8 x 30 would be 240
+    rate_limit_total: int = 60
+    rate_window_s: ClassVar[float] = 3600.0  # the rate limits' window (not a setting)
+    session_days: float = 30  # GRADER_SESSION_DAYS: how long a page log-in lasts
+    wait_s: float = Field(30.0, validation_alias="GRADER_WAIT")  # how long ?wait=true and the page wait for a verdict
+    default_assignment: str = "ggsample09"  # GRADER_DEFAULT_ASSIGNMENT: the page's first choice, the pools' default
+    # readiness needs this much free space in data_dir (and a write there to succeed)
+    min_free_mb: int = 64  # GRADER_MIN_FREE_MB
+    # seconds between tries to store a result the disk refused; the last one repeats while it lasts
+    store_retry_s: Annotated[tuple[float, ...], NoDecode] = Field((1.0, 5.0, 30.0, 60.0), validation_alias="GRADER_STORE_RETRY")
+    # a connection must send a whole request head within this many seconds (slow or stuck clients)
+    header_timeout_s: float = Field(10.0, validation_alias="GRADER_HEADER_TIMEOUT")
+
+    # --- LTI 1.3 (docs/LTI.md) -----------------------------------------------------------------
+    # GRADER_PUBLIC_URL: the service's address as browsers and the LMS see it (https://grader.example.org):
+    # the LTI URLs (login, launch, keys, deep linking) are built on it; None: each request's own scheme and Host
+    public_url: str | None = None
+    # seconds between tries to post a score the LMS did not take (comma-separated; the last one repeats)
+    lti_retry_s: Annotated[tuple[float, ...], NoDecode] = Field((10.0, 60.0, 300.0, 1800.0), validation_alias="GRADER_LTI_RETRY")
+
+    # --- scale-out on Celery -------------------------------------------------------------------
+    broker_url: str | None = None  # GRADER_BROKER_URL: the service grades on Celery workers when set
+    result_url: str | None = None  # GRADER_RESULT_URL: Celery's result backend; None: the broker
+    inflight: int = 32  # GRADER_INFLIGHT: tasks the service keeps in flight on Celery
+    max_tasks_per_child: int = 1000  # GRADER_MAX_TASKS_PER_CHILD: a Celery worker process is replaced after this many
+    # GRADER_VISIBILITY_TIMEOUT: seconds before a dead worker's unacknowledged task is handed out
+    # again; None: two task time limits plus 30 s (grader.sandbox.celery)
+    visibility_timeout: int | None = None
+
+    @field_validator("store_retry_s", "lti_retry_s", mode="before")
+    @classmethod
+    def _seconds_list(cls, value: Any) -> Any:
+        """``"1,5,30,60"``: a comma-separated list; one with no number in it is ``(60,)``."""
+        if isinstance(value, str):
+            return tuple(float(x) for x in value.split(",") if x.strip()) or (60.0,)
+        return value
+
+    @classmethod
+    def with_overrides(cls, **overrides: Any) -> "Settings":
+        """The environment's settings with ``overrides`` on top, leaving out those that are None
+        (a command-line flag that was not given)."""
+        return cls(**{k: v for k, v in overrides.items() if v is not None})

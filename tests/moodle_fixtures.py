@@ -1,0 +1,354 @@
+"""Moodle's downloads and worksheets for tests, built by Moodle's own rules and read back by a
+model of Moodle's own importers, never by the grader's reader.
+
+Each function names the Moodle source it follows (moodle/moodle):
+
+- ``download_41``: mod/assign/classes/downloader.php (``get_student_prefix``,
+  ``load_submissionplugin_filelist``), Moodle 4.1+.
+- ``download_40``: mod/assign/locallib.php ``download_submissions`` (3.1 to 4.0).
+- ``onlinetext_html``: mod/assign/submission/onlinetext/locallib.php ``get_files``.
+- ``clean_filename``: lib/classes/param.php ``clean_param_value_file`` (PARAM_FILE).
+- ``worksheet``: mod/assign/gradingtable.php (columns and cells when downloading) written the way
+  the CSV dataformat does (lib/classes/dataformat/spout_base.php -> Spout's CSV writer: a UTF-8
+  BOM, then ``fputcsv`` with ``,`` and ``"``); ``php_fputcsv`` follows PHP's
+  ext/standard/file.c ``php_fputcsv``. ``excel_resave`` models Excel saving the sheet again
+  (CR LF, quotes only where needed, no BOM in a legacy code page such as cp932).
+- ``moodle_import``: lib/csvlib.class.php ``csv_import_reader::load_csv_content`` (convert,
+  trim the BOM, CR LF -> LF, trim, PHP ``fgetcsv``), mod/assign/feedback/offline/
+  importgradeslib.php (``init``: the Identifier, Grade and Last modified (grade) columns by
+  name; ``next``: the number after "Participant ") and feedback/offline/locallib.php
+  ``process_import_grades`` (which grades are skipped). ``php_fgetcsv`` follows PHP's
+  ``php_fgetcsv``.
+- ``moodle_import_feedback_zip``: mod/assign/feedback/file/importziplib.php
+  (``is_valid_filename_for_import``, ``get_participant_mapping``).
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import zipfile
+from dataclasses import dataclass, field
+
+PARAM_FILE = re.compile(r"[\x00-\x1f\x7f]|[&<>\"`|':\\/]")
+HIDDENUSER = "Participant "  # get_string('hiddenuser', 'assign')
+PARTICIPANT = "Participant"  # get_string('participant', 'assign')
+DEFAULTTEAM = "Default group"  # get_string('defaultteam', 'assign')
+ONLINETEXT_FILE = "onlinetext.html"  # get_string('onlinetextfilename', 'assignsubmission_onlinetext')
+USERDATE = "Monday, 1 January 2024, 10:00 AM"  # userdate() with strftimedatetime: commas and spaces
+
+
+def clean_filename(name: str) -> str:
+    return PARAM_FILE.sub("", name)
+
+
+def clean_path(path: str) -> str:
+    """PARAM_PATH: backslashes made slashes, suspicious characters removed, // collapsed."""
+    path = path.replace("\\", "/")
+    path = re.sub(r"[\x00-\x1f\x7f]|[&<>\"`|':]", "", path)
+    path = re.sub(r"\.\.+", "", path)
+    return re.sub(r"//+", "/", path)
+
+
+@dataclass
+class Student:
+    uid: int  # get_uniqueid_for_user: the participant number
+    fullname: str
+    files: dict[str, bytes] = field(default_factory=dict)  # filepath + filename ("/ggsample09.frag") -> bytes
+    onlinetext: str | None = None  # the editor's HTML, as stored
+    group: str | None = None  # team submission: the group's name (None: Default group)
+    groupid: int | None = None
+    grade: str = ""  # the grade already entered, as the worksheet shows it
+    canchange: str = "Yes"
+    email: str = ""
+
+
+def onlinetext_html(editor_html: str) -> bytes:
+    # get_files: format_text(FORMAT_HTML) of the stored text (unchanged for these tests), in a page
+    return ('<!DOCTYPE html><html><head><meta charset="UTF-8"></head><body>' + editor_html + "</body></html>").encode()
+
+
+def _team_files(students: list[Student], st: Student) -> Student:
+    """The group submission: every member sees the files of the group's (first) submitter."""
+    for other in students:
+        if other.group == st.group and (other.files or other.onlinetext):
+            return other
+    return st
+
+
+def _plugin_files(st: Student) -> list[tuple[str, str, bytes]]:
+    """(plugin type, name inside the plugin, bytes) of a submission."""
+    got = [("file", path, data) for path, data in st.files.items()]
+    if st.onlinetext is not None:
+        got.append(("onlinetext", ONLINETEXT_FILE, onlinetext_html(st.onlinetext)))
+    return got
+
+
+def download_41(students: list[Student], *, blind: bool = False, team: bool = False, folders: bool = True) -> dict[str, bytes]:
+    out: dict[str, bytes] = {}
+    prefixes: set[str] = set()
+    for st in students:
+        if team:
+            if st.group:
+                prefix = clean_filename(st.group.replace("_", " ") + "_" + str(st.groupid))
+            else:
+                prefix = clean_filename(DEFAULTTEAM.replace("_", " "))
+            source = _team_files(students, st)
+        else:
+            name = PARTICIPANT if blind else st.fullname
+            prefix = clean_filename(name.replace("_", " ") + "_" + str(st.uid))
+            source = st
+        if prefix in prefixes:  # "We already send that file (in group mode)"
+            continue
+        prefixes.add(prefix)
+        for ptype, path, data in _plugin_files(source):
+            if folders:
+                prefixed = clean_filename(f"{prefix}_assignsubmission_{ptype}")
+                name = prefixed + path if ptype == "file" else prefixed + "/" + path
+                out[clean_path(name)] = data
+            else:
+                out[clean_filename(f"{prefix}_assignsubmission_{ptype}_{path.rsplit('/', 1)[-1]}")] = data
+    return out
+
+
+def download_40(students: list[Student], *, blind: bool = False, team: bool = False, folders: bool = True) -> dict[str, bytes]:
+    out: dict[str, bytes] = {}
+    for st in students:
+        groupname = ((st.group or DEFAULTTEAM) + "-") if team else ""
+        name = PARTICIPANT if blind else st.fullname
+        prefix = clean_filename((groupname + name).replace("_", " ") + "_" + str(st.uid))
+        source = _team_files(students, st) if team else st
+        for ptype, path, data in _plugin_files(source):
+            if folders:
+                prefixed = clean_filename(f"{prefix}_assignsubmission_{ptype}_")
+                full = prefixed + path if ptype == "file" else prefixed + "/" + path
+                out[clean_path(full)] = data
+            else:
+                out[clean_filename(f"{prefix}_assignsubmission_{ptype}_{path.rsplit('/', 1)[-1]}")] = data
+    return out
+
+
+def zip_bytes(files: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in files.items():
+            zf.writestr(name, data)
+    return buf.getvalue()
+
+
+def macos_rezip(files: dict[str, bytes], wrapper: str) -> dict[str, bytes]:
+    """What Finder's "Compress" makes of the unpacked download: a wrapper folder, AppleDouble
+    files under __MACOSX/, and .DS_Store."""
+    out = {f"{wrapper}/.DS_Store": b"\0\0\0\1Bud1"}
+    for name, data in files.items():
+        out[f"{wrapper}/{name}"] = data
+        head, _, base = name.rpartition("/")
+        out[f"__MACOSX/{wrapper}/{head + '/' if head else ''}._{base}"] = b"\0\5\26\7\0\2\0\0Mac OS X"
+    return out
+
+
+# --- the worksheet ----------------------------------------------------------------------------------
+
+def php_fputcsv(fields: list[str], delimiter: str = ",", enclosure: str = '"', escape: str = "\\", eol: str = "\n") -> str:
+    out = []
+    for value in fields:
+        if any(ch in value for ch in (delimiter, enclosure, escape, "\n", "\r", "\t", " ")):
+            s, escaped = [enclosure], False
+            for ch in value:
+                if ch == escape:
+                    escaped = True
+                elif not escaped and ch == enclosure:
+                    s.append(enclosure)
+                else:
+                    escaped = False
+                s.append(ch)
+            s.append(enclosure)
+            out.append("".join(s))
+        else:
+            out.append(value)
+    return delimiter.join(out) + eol
+
+
+def worksheet_rows(students: list[Student], *, blind: bool = False, team: bool = False, onlinetext: bool = False,
+                   maxgrade: str = "100.00", scale: list[str] | None = None) -> list[list[str]]:
+    header = ["Identifier"] + ([] if blind else ["Full name", "Email address"]) + ["Status"]
+    header += ["Group"] if team else []
+    header += ["Grade", "Maximum Grade" if scale is None else "Scale", "Grade can be changed", "Last modified (submission)"]
+    header += ["Online text"] if onlinetext else []
+    header += ["Last modified (grade)", "Feedback comments"]
+    rows = [header]
+    for st in students:
+        row = [HIDDENUSER + str(st.uid)] + ([] if blind else [st.fullname, st.email or f"s{st.uid}@example.org"])
+        row.append("Submitted for grading" + (" - Graded" if st.grade else ""))
+        if team:
+            row.append(st.group or DEFAULTTEAM)
+        row += [st.grade, maxgrade if scale is None else "\n".join(scale), st.canchange, USERDATE]
+        if onlinetext:
+            src = _team_files(students, st) if team else st
+            row.append(src.onlinetext or "")
+        row += [USERDATE if st.grade else "-", ""]
+        rows.append(row)
+    return rows
+
+
+def worksheet(students: list[Student], **kw) -> bytes:
+    """The CSV Moodle's "Download grading worksheet" sends: BOM, fputcsv lines."""
+    return b"\xef\xbb\xbf" + "".join(php_fputcsv(r) for r in worksheet_rows(students, **kw)).encode("utf-8")
+
+
+def excel_resave(data: bytes, *, encoding: str = "cp932", delimiter: str = ",", bom: bool = False) -> bytes:
+    """The worksheet opened in Excel and saved as CSV: CR LF, a field quoted only when it holds
+    the delimiter, a quote or a line break, in ``encoding``."""
+    rows = php_fgetcsv_all(data.decode("utf-8-sig").replace("\r\n", "\n").strip("\n"), ",")
+    lines = []
+    for row in rows:
+        cells = ['"' + v.replace('"', '""') + '"' if any(c in v for c in (delimiter, '"', "\n", "\r")) else v for v in row]
+        lines.append(delimiter.join(cells) + "\r\n")
+    return (b"\xef\xbb\xbf" if bom else b"") + "".join(lines).encode(encoding)
+
+
+def php_fgetcsv_all(content: str, delimiter: str, enclosure: str = '"', escape: str = "\\") -> list[list[str]]:
+    """Every record of ``content`` (LF line ends) as repeated PHP fgetcsv calls read them."""
+    rows, i, n = [], 0, len(content)
+    while i < n:
+        row = []
+        while True:
+            j = i
+            while j < n and content[j] in " \t" and content[j] != delimiter:  # leading space before an enclosure
+                j += 1
+            if j < n and content[j] == enclosure:
+                j += 1
+                buf, state = [], 0
+                while j < n:
+                    ch = content[j]
+                    if state == 1:  # escaped: kept as is
+                        buf.append(ch)
+                        state = 0
+                    elif ch == enclosure:
+                        if j + 1 < n and content[j + 1] == enclosure:
+                            buf.append(enclosure)
+                            j += 1
+                        else:
+                            j += 1
+                            break
+                    else:
+                        if ch == escape:
+                            state = 1
+                        buf.append(ch)
+                    j += 1
+                while j < n and content[j] not in (delimiter, "\n"):
+                    buf.append(content[j])
+                    j += 1
+                value = "".join(buf)
+            else:
+                start = j = i
+                while j < n and content[j] not in (delimiter, "\n"):
+                    j += 1
+                value = content[start:j]
+            row.append(value)
+            if j < n and content[j] == delimiter:
+                i = j + 1
+                continue
+            i = j + 1
+            break
+        rows.append(row)
+    return rows
+
+
+class CsvWeirdColumns(Exception):
+    pass
+
+
+@dataclass
+class Imported:
+    grades: dict[int, float]  # participant -> the grade Moodle stores now
+    updated: set[int]  # participants whose grade the import changed
+    feedback: dict[int, str]  # participant -> the comment the import stored
+
+
+def unformat_float(text: str) -> float | None:
+    t = text.strip()
+    if t == "":
+        return None
+    t = t.replace(",", ".")
+    try:
+        return float(t)
+    except ValueError:
+        return None
+
+
+def moodle_import(data: bytes, *, maxgrade: float, grades_now: dict[int, float] | None = None, encoding: str = "utf-8",
+                  separator: str = ",", participants: set[int] | None = None, locked: set[int] = frozenset(),
+                  columns: tuple[str, str, str, str] = ("Identifier", "Grade", "Last modified (grade)", "Feedback comments")) -> Imported:
+    """What "Upload grading worksheet" stores (modification dates never stale here)."""
+    content = data.decode(encoding)
+    if content.startswith("\ufeff"):
+        content = content[1:]
+    content = re.sub(r"\r\n?", "\n", content).strip(" \t\n\r\0\x0b")
+    records = [r for r in php_fgetcsv_all(content, separator) if r != [""]]  # fgetcsv's [null] for an empty line
+    header = records[0]
+    if any(len(r) != len(header) for r in records):
+        raise CsvWeirdColumns()
+    col_id, col_grade, col_mod, col_fb = columns
+    if col_id not in header or col_grade not in header or col_mod not in header:
+        raise ValueError("invalidgradeimport")
+    idindex, gradeindex = header.index(col_id), header.index(col_grade)
+    fbindex = header.index(col_fb) if col_fb in header else None
+    now = dict(grades_now or {})
+    got = Imported(dict(now), set(), {})
+    for record in records[1:]:
+        idstr = record[idindex]
+        uid_text = idstr.encode()[len(HIDDENUSER.encode()):].decode()  # substr(idstr, strlen(hiddenuser)): bytes
+        if not uid_text.isdigit():
+            continue
+        uid = int(uid_text)
+        if participants is not None and uid not in participants:
+            continue
+        grade = unformat_float(record[gradeindex])
+        skip = (uid in now and now[uid] == grade) or grade is None or grade < 0 or uid in locked or grade > maxgrade
+        if not skip:
+            got.grades[uid] = grade  # type: ignore[assignment]
+            got.updated.add(uid)
+        if fbindex:  # "if (!empty($details['index']))": a feedback column at index 0 is never read
+            got.feedback[uid] = record[fbindex]
+    return got
+
+
+def _php_is_numeric(s: str) -> bool:
+    return bool(re.fullmatch(r"[ \t\n\r\v\f]*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?[ \t\n\r\v\f]*", s))
+
+
+def moodle_import_feedback_zip(data: bytes, participants: dict[int, list[str]],
+                               plugins: frozenset = frozenset({("assignfeedback", "file"), ("assignsubmission", "file"),
+                                                               ("assignsubmission", "onlinetext")})) -> dict[str, list[str]]:
+    """Which user gets which feedback file from "Upload multiple feedback files in a zip":
+    ``participants`` maps a number in folder names (a participant's, or under 4.1+ group
+    submissions a group's) to its users."""
+    got: dict[str, list[str]] = {}
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for info in zf.infolist():
+            if info.is_dir():
+                continue
+            full = "/import/" + info.filename
+            filepath, filename = full.rsplit("/", 1)[0] + "/", full.rsplit("/", 1)[1]
+            if filename.startswith(".") or filename.startswith("~"):
+                continue
+            pathparts = (filepath + filename).split("/")
+            while pathparts:
+                part = pathparts.pop(0)
+                info_parts = part.split("_", 4)
+                if len(info_parts) < 4 or not _php_is_numeric(info_parts[1]):
+                    continue
+                number = int(float(info_parts[1]))
+                if number not in participants:
+                    continue
+                if (info_parts[2], info_parts[3]) not in plugins:
+                    continue
+                if len(info_parts) == 4:
+                    info_parts.append("")
+                pathparts.insert(0, info_parts[4])
+                name = "/".join(pathparts)
+                for user in participants[number]:
+                    got.setdefault(user, []).append(name)
+                break
+    return got

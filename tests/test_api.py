@@ -1,0 +1,158 @@
+"""The API's status codes, in process: FastAPI's TestClient on the real app, routes, store and
+dependencies, with ``app.dependency_overrides`` supplying the settings, a store on a temporary
+data directory and a grading service that is never started (no route here grades, so no worker
+and no GL; the client is not entered, so the lifespan that would start workers does not run).
+What needs a real server (kill -9, load, a browser, request-head timeouts) stays in the
+real-server tests."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+
+from grader.service.app import create_app
+from grader.service.deps import get_service, get_settings, get_store
+from grader.service.dispatcher import GradingService
+from grader.service.store import Store
+from grader.settings import Settings
+
+from .conftest import shader
+
+SUBMIT = "/api/v1/assignments/{}/submissions"
+NO_TOKEN = {"detail": "a valid token is required (Authorization: Bearer TOKEN)"}
+
+
+class Api:
+    def __init__(self, tmp_path):
+        self.settings = Settings(data_dir=tmp_path / "data", rate_limit=3, rate_limit_total=5)
+        self.store = Store(self.settings.data_dir)
+        self.service = GradingService(self.settings, self.store)  # accepts and queues; nothing grades
+        self.app = create_app(self.settings)
+        self.app.dependency_overrides.update({get_settings: lambda: self.settings, get_store: lambda: self.store,
+                                              get_service: lambda: self.service})
+        self.http = TestClient(self.app)
+        self.tokens = {}
+        for sid, role in (("s1", "student"), ("s2", "student"), ("teacher", "instructor")):
+            self.tokens[sid] = self.store.issue_token(self.store.upsert_user(sid, f"Name {sid}", role=role))
+
+    def as_(self, who: str | None) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.tokens[who]}"} if who else {}
+
+    def get(self, url: str, who: str | None = None, **kw):
+        return self.http.get(url, headers=self.as_(who), **kw)
+
+    def post(self, url: str, who: str | None = None, **kw):
+        return self.http.post(url, headers={**self.as_(who), **kw.pop("headers", {})}, **kw)
+
+    def submit(self, who: str, data: bytes = b"", assignment: str = "ggsample09", **kw):
+        return self.post(SUBMIT.format(assignment), who, content=data or shader("starter.frag"), **kw)
+
+    def stored(self) -> int:
+        return len(self.store.for_assignment("ggsample09"))
+
+
+@pytest.fixture
+def api(tmp_path):
+    a = Api(tmp_path)
+    yield a
+    a.store.close()
+
+
+def test_healthz_is_200_and_readyz_503_until_workers_start(api):
+    assert (api.get("/healthz").status_code, api.get("/healthz").json()) == (200, {"status": "ok"})
+    r = api.get("/readyz")
+    assert r.status_code == 503 and r.json() == {"ready": False, "workers": 0, "queued": 0, "detail": "workers starting"}
+
+
+def test_without_a_valid_token_every_api_call_is_401(api):
+    sid = api.submit("s1").json()["id"]
+    calls = [("get", "/api/v1/submissions"), ("get", f"/api/v1/submissions/{sid}"),
+             ("get", f"/api/v1/submissions/{sid}/images/front/student"), ("post", SUBMIT.format("ggsample09")),
+             ("get", "/api/v1/assignments/ggsample09/rate"), ("get", SUBMIT.format("ggsample09")),
+             ("get", "/api/v1/assignments/ggsample09/grades.csv"), ("post", f"/api/v1/submissions/{sid}/regrade")]
+    for method, url in calls:
+        for headers in ({}, {"Authorization": "Bearer not-a-token"}, {"Authorization": "Basic czE6eA=="}):
+            r = getattr(api.http, method)(url, headers=headers)
+            assert (r.status_code, r.json()) == (401, NO_TOKEN), (method, url, headers)
+            assert r.headers["www-authenticate"] == "Bearer"
+    assert api.stored() == 1
+
+
+def test_another_students_submission_is_404_like_one_that_does_not_exist(api):
+    r = api.submit("s1", shader("reference.frag"))
+    assert r.status_code == 202 and r.headers["location"] == f"/api/v1/submissions/{r.json()['id']}"
+    sid = r.json()["id"]
+    mine = api.get(f"/api/v1/submissions/{sid}", "s1")
+    assert mine.status_code == 200 and mine.json()["state"] == "queued" and mine.json()["student_id"] == "s1"
+    for url in (f"/api/v1/submissions/{sid}", "/api/v1/submissions/not-a-real-id"):
+        r = api.get(url, "s2")
+        assert (r.status_code, r.json()) == (404, {"detail": "no such submission"}), url
+    assert api.get(f"/api/v1/submissions/{sid}/images/front/student", "s2").status_code == 404
+    assert api.get("/api/v1/submissions", "s2").json() == {"submissions": []}
+    assert api.get(f"/api/v1/submissions/{sid}", "teacher").status_code == 200  # instructors see everyone's
+
+
+def test_unknown_assignment_is_404(api):
+    for who in ("s1", "teacher"):
+        r = api.submit(who, assignment="nope")
+        assert (r.status_code, r.json()) == (404, {"detail": "no assignment 'nope'"})
+        assert api.get("/api/v1/assignments/nope/rate", who).status_code == 404
+    for url in (SUBMIT.format("nope"), "/api/v1/assignments/nope/grades.csv"):
+        assert api.get(url, "teacher").status_code == 404
+    assert api.stored() == 0 and len(api.store.for_assignment("nope")) == 0
+
+
+def test_a_body_over_the_limit_is_413_and_nothing_is_kept(api):
+    big = b"// x\n" * 14000  # 70,000 bytes; the limit is 65,536
+    r = api.submit("s1", big)
+    assert (r.status_code, r.json()) == (413, {"detail": "upload is over the 65,536-byte limit"})
+    r = api.post(SUBMIT.format("ggsample09"), "s1", files={"file": ("ggsample09.frag", big)})
+    assert r.status_code == 413 and "limit" in r.json()["detail"]
+    assert api.stored() == 0 and not any((api.settings.data_dir / "sources").iterdir())
+
+
+@pytest.mark.parametrize("send,detail", [
+    ({"content": b"#version 410 core\x00"}, "NUL"),
+    ({"content": b"\xff\xfe\x80\x81 not text \xfd"}, "not UTF-8"),
+    ({"content": b"", "headers": {"Content-Type": "text/plain"}}, ""),
+    ({"files": {"file": ("x.frag", bytes(range(256)) * 4)}}, ""),
+    ({"files": {"other": ("x.frag", b"void main() {}")}}, "multipart upload needs a 'file' file field"),
+])
+def test_binary_or_empty_uploads_are_422_and_nothing_is_kept(api, send, detail):
+    r = api.post(SUBMIT.format("ggsample09"), "s1", **send)
+    assert r.status_code == 422, r.text
+    assert detail in r.json()["detail"] and r.json()["detail"]
+    assert api.stored() == 0
+
+
+def test_over_the_hourly_limit_is_429_with_retry_after(api):
+    for left in (2, 1, 0):  # rate_limit 3 per assignment
+        r = api.submit("s1")
+        assert r.status_code == 202 and r.headers["x-ratelimit-remaining"] == str(left)
+    assert api.get("/api/v1/assignments/ggsample09/rate", "s1").json()["remaining"] == 0
+    r = api.submit("s1")
+    assert r.status_code == 429 and 3000 < int(r.headers["retry-after"]) <= 3600
+    assert r.json()["detail"].startswith("limit of 3 submissions per hour reached; try again in ")
+    # the total across assignments (5): two more elsewhere, then that cap answers
+    assert [api.submit("s1", assignment="phong").status_code for _ in range(2)] == [202, 202]
+    r = api.submit("s1", assignment="decal")
+    assert r.status_code == 429 and "across all assignments" in r.json()["detail"] and int(r.headers["retry-after"]) > 3000
+    assert api.submit("s2").status_code == 202  # another student has their own count
+    assert all(api.submit("teacher").status_code == 202 for _ in range(6))  # instructors have no cap
+
+
+def test_students_get_404_on_instructor_endpoints(api):
+    sid = api.submit("s1").json()["id"]
+    for method, url in (("get", SUBMIT.format("ggsample09")), ("get", "/api/v1/assignments/ggsample09/grades.csv"),
+                        ("post", f"/api/v1/submissions/{sid}/regrade")):
+        r = getattr(api, method)(url, "s1")
+        assert (r.status_code, r.json()) == (404, {"detail": "not found"}), url
+    page = api.http.get("/instructor", headers=api.as_("s1"))  # the page uses the same dependency
+    assert page.status_code == 404
+    assert api.http.get("/instructor").status_code == 401
+    listed = api.get(SUBMIT.format("ggsample09"), "teacher")
+    assert listed.status_code == 200 and [s["id"] for s in listed.json()["submissions"]] == [sid]
+    csv = api.get("/api/v1/assignments/ggsample09/grades.csv", "teacher")
+    assert csv.status_code == 200 and csv.text.startswith("\ufeffstudent_id,name,")
+    assert api.post(f"/api/v1/submissions/{sid}/regrade", "teacher").status_code == 202
+    assert api.http.get("/instructor", headers=api.as_("teacher")).status_code == 200

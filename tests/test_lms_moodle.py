@@ -1,0 +1,305 @@
+"""The Moodle round trip through the real `grader bulk`: downloads and worksheets built by
+Moodle's own rules (tests/moodle_fixtures.py), and the filled worksheet and the feedback ZIP read
+back by models of Moodle's own importers. Every grade is checked in the row Moodle would put it."""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import subprocess
+import sys
+import zipfile
+from decimal import ROUND_HALF_UP, Decimal
+
+import pytest
+
+from . import moodle_fixtures as mf
+from .conftest import ROOT, shader, variant
+
+REF = shader("reference.frag")
+STARTER = shader("starter.frag")
+FLIPPED = shader("calibration/bad/b05_flipped_y.frag")
+BROKEN = variant("normalize(h);", "normalize(nm);")  # a compile error on line 31
+HIDDEN = ("hidden-variant", "hidden-glossy")
+
+
+def bulk(*args, expect: int = 0) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "bulk", *map(str, args), "--timeout", "5"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == expect, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc
+
+
+def scores(out) -> dict[str, dict]:
+    with (out / "grades.csv").open(encoding="utf-8-sig") as fh:
+        return {r["identifier"]: r for r in csv.DictReader(fh)}
+
+
+def on_scale(score: str, maximum: float) -> float:
+    """A 0-100 score on the worksheet's scale, rounded as Moodle shows it (2 decimals)."""
+    return float((Decimal(repr(float(score) / 100 * maximum))).quantize(Decimal("0.01"), rounding=ROUND_HALF_UP))
+
+
+def atto(source: bytes) -> str:
+    """Source pasted into Moodle's Atto editor: one paragraph, a <br> per line, &nbsp; indentation."""
+    lines = []
+    for line in source.decode().splitlines():
+        stripped = line.lstrip(" ")
+        lines.append("&nbsp;" * (len(line) - len(stripped)) + html.escape(stripped, quote=False))
+    return '<p dir="ltr" style="text-align: left;">' + "<br>".join(lines) + "</p>"
+
+
+def nested_zip(members: dict[str, bytes]) -> bytes:
+    return mf.zip_bytes(members)
+
+
+# --- Moodle 4.1+, one folder per student, a macOS re-zip --------------------------------------------
+
+CLASS_41 = [
+    mf.Student(101, "Alice Smith", {"/ggsample09.frag": REF}),
+    mf.Student(102, 'Ann "Nan" O\'Neil', {"/ggsample09.frag": REF, "/README.txt": b"my notes: void main() is below"}),
+    mf.Student(103, "Bob Jones", onlinetext=atto(REF)),
+    mf.Student(104, "Carol King", {"/work.zip": nested_zip({"work/ggsample09.frag": REF, "__MACOSX/work/._ggsample09.frag": b"\0\5"})}),
+    mf.Student(105, "Dan Brown", {"/work.zip": nested_zip({"notes.txt": b"I forgot"})}),
+    mf.Student(106, "Eve Adams", {"/a.frag": REF, "/b.frag": STARTER}),
+    mf.Student(107, "Frank Moore", {"/ggsample09.frag": REF}, grade="7.50"),  # graded by hand in Moodle
+    mf.Student(108, "Gina Lee", {"/ggsample09.frag": STARTER}),
+    mf.Student(109, "Hank Hill", {"/ggsample09.frag": BROKEN}),
+    mf.Student(110, "Jo_Ann Li", {"/GGSample09.FRAG": REF}),
+    mf.Student(199, "Zed Absent"),  # in the worksheet, nothing in the download
+]
+
+
+@pytest.fixture(scope="module")
+def moodle41(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("moodle41")
+    download = mf.download_41(CLASS_41)
+    (tmp / "download.zip").write_bytes(mf.zip_bytes(mf.macos_rezip(download, "ggsample09-Assignment 9-42")))
+    (tmp / "worksheet.csv").write_bytes(mf.worksheet(CLASS_41, onlinetext=True, maxgrade="10.00"))
+    out = tmp / "out"
+    proc = bulk(tmp / "download.zip", "--out", out, "--worksheet", tmp / "worksheet.csv")
+    return tmp, out, proc
+
+
+@pytest.mark.egl
+def test_41_grades_land_in_their_rows_on_the_worksheets_scale(moodle41):
+    tmp, out, proc = moodle41
+    got = scores(out)
+    assert set(got) == {str(s.uid) for s in CLASS_41 if s.uid != 199}  # the macOS wrapper is no student
+    imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=10.0, grades_now={107: 7.5},
+                                participants={s.uid for s in CLASS_41})
+    expect = {101: 10.0, 102: 10.0, 103: 10.0, 104: 10.0, 108: on_scale(got["108"]["score"], 10), 109: 0.0, 110: 10.0}
+    assert {uid: imported.grades[uid] for uid in expect} == expect
+    assert imported.updated == set(expect)  # 105, 106: blank, not 0; 107: kept; 199: untouched
+    assert imported.grades[107] == 7.5 and 105 not in imported.grades and 106 not in imported.grades
+    assert float(got["108"]["score"]) <= 5 < 100 == float(got["103"]["score"])  # the online text was GLSL
+    assert "1 kept" in proc.stdout and "2 left blank" in proc.stdout and "1 left unchanged (Participant 199)" in proc.stdout
+
+
+@pytest.mark.egl
+def test_41_feedback_comments_say_what_was_wrong(moodle41):
+    _, out, _ = moodle41
+    imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=10.0, grades_now={107: 7.5})
+    fb = imported.feedback
+    assert "you submitted a ZIP (work.zip) without ggsample09.frag" in fb[105] and "No grade" in fb[105]
+    assert "several shader files" in fb[106]
+    assert "line 31: 'nm' undeclared" in fb[109] and fb[109].count("'nm' undeclared") == 1  # once, not per case
+    assert "Grade: 10.00 / 10.00" in fb[101] and "front:" in fb[101] and "hidden cases:" in fb[101]
+    assert not any(h in fb[uid] for uid in fb for h in HIDDEN)  # hidden cases are never named
+    assert "from inside work.zip" in fb[104] and "online text" in fb[103]
+    assert fb[107] == ""  # a row whose grade was kept is left as it was
+    assert all(v.startswith("<p>") for uid, v in fb.items() if v)  # HTML, as the comments editor stores it
+
+
+@pytest.mark.egl
+def test_41_every_other_byte_of_the_worksheet_is_kept(moodle41):
+    tmp, out, _ = moodle41
+    before, after = (tmp / "worksheet.csv").read_bytes(), (out / "worksheet.csv").read_bytes()
+    rows_in = mf.php_fgetcsv_all(before.decode("utf-8-sig").strip(), ",")
+    rows_out = mf.php_fgetcsv_all(after.decode("utf-8-sig").strip(), ",")
+    header = rows_in[0]
+    filled = {header.index("Grade"), header.index("Feedback comments")}
+    assert after.startswith(b"\xef\xbb\xbf") and rows_out[0] == header and len(rows_out) == len(rows_in)
+    for a, b in zip(rows_in, rows_out):
+        assert len(a) == len(b) and [v for i, v in enumerate(a) if i not in filled] == [v for i, v in enumerate(b) if i not in filled]
+    assert 'Ann "Nan" O\'Neil' in [r[1] for r in rows_out] and atto(REF) in [r[header.index("Online text")] for r in rows_out]
+    untouched = [ln for ln in before.split(b"\n") if b"Participant 199" in ln or b"Participant 107" in ln]
+    assert all(ln in after.split(b"\n") for ln in untouched)
+
+
+@pytest.mark.egl
+def test_41_feedback_zip_is_what_moodles_importer_reads(moodle41):
+    _, out, proc = moodle41
+    data = (out / "ggsample09-moodle-feedback.zip").read_bytes()
+    got = mf.moodle_import_feedback_zip(data, {s.uid: [s.fullname] for s in CLASS_41})
+    graded = [s for s in CLASS_41 if s.uid != 199]
+    assert got == {s.fullname: ["/ggsample09-feedback.html"] for s in graded}
+    with zipfile.ZipFile(out / "ggsample09-moodle-feedback.zip") as zf:
+        alice = zf.read("Alice Smith_101_assignfeedback_file_/ggsample09-feedback.html").decode()
+        dan = zf.read("Dan Brown_105_assignfeedback_file_/ggsample09-feedback.html").decode()
+        ann = [n for n in zf.namelist() if "_102_" in n][0]
+    assert alice.count("data:image/jpeg;base64,") >= 6 and "data:image/png;base64," in alice  # render, reference, diff
+    assert "http://" not in alice and "https://" not in alice and not any(h in alice for h in HIDDEN)
+    assert "No grade" in dan and "without ggsample09.frag" in dan
+    assert ann.startswith("Ann Nan ONeil_102_")  # clean_filename took the quotes out, as in the download
+    assert "Upload multiple feedback files in a zip" in proc.stdout
+
+
+@pytest.mark.egl
+def test_41_overwrite_and_missing_as_zero(moodle41):
+    tmp, out, _ = moodle41
+    proc = bulk(tmp / "download.zip", "--out", out, "--worksheet", tmp / "worksheet.csv", "--overwrite", "--missing-as-zero",
+                "--resume")
+    assert "1 overwritten" in proc.stdout and "0 left blank" in proc.stdout and "reused (--resume)" in proc.stdout
+    imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=10.0, grades_now={107: 7.5})
+    assert imported.grades[107] == 10.0 and 107 in imported.updated
+    assert imported.grades[105] == 0.0 and imported.grades[106] == 0.0  # the course asked for zeros
+    assert "without ggsample09.frag" in imported.feedback[105]
+
+
+# --- Moodle 4.1+ group submissions, the worksheet saved again by Excel in cp932 -----------------------
+
+TEAMS_41 = [
+    mf.Student(5, "山田 太郎", {"/ggsample09.frag": REF}, group="Team A", groupid=7),
+    mf.Student(6, "佐藤 花子", group="Team A", groupid=7),
+    mf.Student(7, "鈴木 一郎", {"/ggsample09.frag": STARTER}, group="チーム_B", groupid=8),  # participant 7 is not group 7
+    mf.Student(9, "田中 次郎", group="チーム_B", groupid=8),
+    mf.Student(10, "高橋 三郎", {"/ggsample09.frag": FLIPPED}),  # in no group: "Default group"
+    mf.Student(11, "伊藤 四郎"),
+]
+
+
+@pytest.mark.egl
+def test_41_groups_give_every_member_the_groups_grade(tmp_path):
+    download = mf.download_41(TEAMS_41, team=True)
+    assert set(download) == {"Team A_7_assignsubmission_file/ggsample09.frag", "チーム B_8_assignsubmission_file/ggsample09.frag",
+                             "Default group_assignsubmission_file/ggsample09.frag"}
+    (tmp_path / "download.zip").write_bytes(mf.zip_bytes(download))
+    sheet = mf.excel_resave(mf.worksheet(TEAMS_41, team=True), encoding="cp932")
+    (tmp_path / "worksheet.csv").write_bytes(sheet)
+    out = tmp_path / "out"
+    proc = bulk(tmp_path / "download.zip", "--out", out, "--worksheet", tmp_path / "worksheet.csv", "--encoding", "cp932")
+    got = scores(out)
+    assert set(got) == {"7", "8", "Default group"}
+    written = (out / "worksheet.csv").read_bytes()
+    assert b"\r\n" in written and not written.startswith(b"\xef\xbb\xbf")  # still Excel's cp932 file
+    imported = mf.moodle_import(written, maxgrade=100.0, encoding="cp932")
+    team_a, team_b, default = float(got["7"]["score"]), float(got["8"]["score"]), float(got["Default group"]["score"])
+    assert team_a == 100 and team_b <= 5 < default < 100
+    assert imported.grades == {5: team_a, 6: team_a, 7: team_b, 9: team_b, 10: default, 11: default}
+    assert "鈴木 一郎" in written.decode("cp932")
+    feedback = mf.moodle_import_feedback_zip((out / "ggsample09-moodle-feedback.zip").read_bytes(),
+                                             {7: ["山田 太郎", "佐藤 花子"], 8: ["鈴木 一郎", "田中 次郎"]})
+    assert set(feedback) == {"山田 太郎", "佐藤 花子", "鈴木 一郎", "田中 次郎"}
+    assert "no feedback file for Default group" in proc.stdout
+
+
+# --- before 4.1: a folder per member ("<group>-<name>_<id>_assignsubmission_file_/"), ";" and "10,00" ---
+
+TEAMS_40 = [
+    mf.Student(21, "Ana_Maria Diaz", {"/ggsample09.frag": REF}, group="Grupo 1", groupid=3),
+    mf.Student(22, "Luis Perez", group="Grupo 1", groupid=3),
+    mf.Student(23, "Mia Roth", {"/ggsample09.frag": STARTER}, group="Grupo 2", groupid=4),
+    mf.Student(24, "Noah Weber", {"/ggsample09.frag": FLIPPED, "/README.txt": b"read me"}),
+]
+
+
+@pytest.mark.egl
+def test_pre41_group_members_and_a_semicolon_worksheet(tmp_path):
+    download = mf.download_40(TEAMS_40, team=True)
+    assert "Grupo 1-Ana Maria Diaz_21_assignsubmission_file_/ggsample09.frag" in download
+    assert "Default group-Noah Weber_24_assignsubmission_file_/README.txt" in download
+    (tmp_path / "download.zip").write_bytes(mf.zip_bytes(download))
+    sheet = mf.excel_resave(mf.worksheet(TEAMS_40, team=True, maxgrade="10,00"), encoding="utf-8", delimiter=";", bom=True)
+    (tmp_path / "worksheet.csv").write_bytes(sheet)
+    out = tmp_path / "out"
+    bulk(tmp_path / "download.zip", "--out", out, "--worksheet", tmp_path / "worksheet.csv")
+    got = scores(out)
+    assert set(got) == {"21", "22", "23", "24"}
+    imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=10.0, separator=";")
+    assert imported.grades == {21: 10.0, 22: 10.0, 23: on_scale(got["23"]["score"], 10), 24: on_scale(got["24"]["score"], 10)}
+    rows = mf.php_fgetcsv_all((out / "worksheet.csv").read_bytes().decode("utf-8-sig").strip(), ";")
+    assert rows[1][rows[0].index("Grade")] == "10,00"  # the worksheet's own decimal comma
+    report = (out / "report.html").read_text(encoding="utf-8")
+    copies = report[report.index("id='duplicates'"):].split("<h3>")[1]
+    assert "Ana_Maria" not in copies and "Luis Perez" not in copies  # a group's shared files are no copies
+
+
+# --- blind marking, flat files ("Download submissions in folders" off), and a second run ---------------
+
+BLIND = [
+    mf.Student(31, "Secret One", {"/ggsample09.frag": REF}),
+    mf.Student(32, "Secret Two", {"/ggsample09.frag": STARTER, "/readme.txt": b"notes"}),
+    mf.Student(33, "Secret Three", {"/ggsample09.frag": FLIPPED}),
+]
+
+
+@pytest.mark.egl
+def test_blind_flat_download_then_a_rerun_removes_what_is_gone(tmp_path):
+    download = mf.download_41(BLIND, blind=True, folders=False)
+    assert "Participant_32_assignsubmission_file_readme.txt" in download
+    (tmp_path / "download.zip").write_bytes(mf.zip_bytes(download))
+    (tmp_path / "worksheet.csv").write_bytes(mf.worksheet(BLIND, blind=True))
+    out = tmp_path / "out"
+    proc = bulk(tmp_path / "download.zip", "--out", out, "--worksheet", tmp_path / "worksheet.csv", "--progress-every", "1")
+    assert "graded 3/3" in proc.stderr and "entries/s" in proc.stderr  # progress lines for logs
+    got = scores(out)
+    imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=100.0)
+    assert imported.grades == {31: 100.0, 32: float(got["32"]["score"]), 33: float(got["33"]["score"])}
+    assert got["31"]["full_name"] == "Participant 31" and "Secret" not in (out / "report.html").read_text()
+    assert (out / "json" / "33.json").is_file() and any((out / "pictures" / "33").iterdir())
+    manifest = json.loads((out / "manifest.json").read_text())["files"]
+    assert "json/33.json" in manifest and "grades.csv" in manifest
+
+    (tmp_path / "download2.zip").write_bytes(mf.zip_bytes(mf.download_41(BLIND[:2], blind=True, folders=False)))
+    bulk(tmp_path / "download2.zip", "--out", out, "--worksheet", tmp_path / "worksheet.csv", "--resume")
+    assert not (out / "json" / "33.json").exists() and not (out / "pictures" / "33").exists()
+    assert not (out / "thumbs" / "33.jpg").exists() and (out / "json" / "32.json").is_file()
+    assert set(scores(out)) == {"31", "32"}
+    with zipfile.ZipFile(out / "ggsample09-moodle-feedback.zip") as zf:
+        assert not any("_33_" in n for n in zf.namelist())
+
+
+# --- refusals, before anything is graded ---------------------------------------------------------------
+
+def _small_download(tmp_path):
+    (tmp_path / "download.zip").write_bytes(mf.zip_bytes(mf.download_41(CLASS_41[:2])))
+    return tmp_path / "download.zip"
+
+
+def test_worksheet_without_moodles_columns_is_refused(tmp_path):
+    rows = mf.worksheet_rows(CLASS_41[:2])
+    col = rows[0].index("Last modified (grade)")
+    (tmp_path / "ws.csv").write_bytes("".join(mf.php_fputcsv(r[:col] + r[col + 1:]) for r in rows).encode())
+    proc = bulk(_small_download(tmp_path), "--out", tmp_path / "out", "--worksheet", tmp_path / "ws.csv", expect=2)
+    assert "Last modified (grade)" in proc.stderr and not (tmp_path / "out" / "grades.csv").exists()
+
+
+def test_scale_worksheet_is_refused_with_a_way_out(tmp_path):
+    (tmp_path / "ws.csv").write_bytes(mf.worksheet(CLASS_41[:2], scale=["Poor", "Good", "Excellent"]))
+    proc = bulk(_small_download(tmp_path), "--out", tmp_path / "out", "--worksheet", tmp_path / "ws.csv", expect=2)
+    assert "scale" in proc.stderr and "Point" in proc.stderr
+
+
+def test_worksheet_of_another_class_exits_1(tmp_path):
+    (tmp_path / "ws.csv").write_bytes(mf.worksheet([mf.Student(900, "Someone Else")]))
+    proc = bulk(_small_download(tmp_path), "--out", tmp_path / "out", "--worksheet", tmp_path / "ws.csv", expect=1)
+    assert "no row of ws.csv matches" in proc.stderr
+
+
+def test_a_file_that_is_no_zip_gets_a_message(tmp_path):
+    (tmp_path / "grades.xlsx").write_bytes(b"not a zip at all")
+    proc = bulk(tmp_path / "grades.xlsx", "--out", tmp_path / "out", expect=2)
+    assert "is not a ZIP file or a folder" in proc.stderr
+
+
+def test_help_shows_flags_outputs_and_exit_codes():
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "bulk", "--help"], cwd=ROOT, capture_output=True, text=True,
+                          env={**__import__("os").environ, "COLUMNS": "200"})
+    assert proc.returncode == 0
+    assert "<bool>" not in proc.stdout
+    for word in ("--resume", "--overwrite", "--missing-as-zero", "--encoding", "grades.csv", "feedback.zip", "manifest.json",
+                 "Exit codes", "130"):
+        assert word in proc.stdout, word

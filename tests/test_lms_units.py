@@ -1,0 +1,147 @@
+"""The LMS pieces on their own (no rendering): the worksheet's CSV against PHP's fputcsv and
+fgetcsv as tests/moodle_fixtures.py models them, online text, choosing the file, entry names,
+feedback-folder names against Moodle's importer, and the results.json fields."""
+
+from __future__ import annotations
+
+import pytest
+
+from grader.engine.result import CaseResult, Diagnostic, Result, Status
+from grader.instructor.lms import gradescope, moodle, worksheet
+from grader.instructor.lms.base import Entry
+from grader.instructor.lms.onlinetext import html_to_text
+from grader.instructor.lms.pick import pick
+
+from . import moodle_fixtures as mf
+
+TRICKY = ["plain", "with space", 'say "hi"', "a,b", "semi;colon", "tab\there", "two\nlines", "back\\slash",
+          'esc\\"aped', "", "Participant 101", '<p dir="ltr" style="text-align: left;">x&nbsp;&lt; 1</p>', "日本語 テスト"]
+
+
+@pytest.mark.parametrize("delimiter", [",", ";", "\t"])
+def test_cells_are_written_as_fputcsv_writes_them(delimiter):
+    for value in TRICKY:
+        assert worksheet.encode_cell(value, delimiter) == mf.php_fputcsv([value], delimiter, eol="")
+
+
+@pytest.mark.parametrize("delimiter", [",", ";"])
+def test_the_tokenizer_reads_what_fgetcsv_reads(delimiter):
+    text = "".join(mf.php_fputcsv(row, delimiter) for row in [TRICKY, list(reversed(TRICKY)), ["", "", "x"]])
+    ours = [r.values() for r in worksheet.tokenize(text, delimiter)]
+    assert ours == mf.php_fgetcsv_all(text.strip("\n"), delimiter)
+    # odd quoting Excel and hand edits produce: text after a closing quote, space before an opening one
+    odd = 'a, "b c"  ,"d"e,"f""g"\n'
+    assert [r.values() for r in worksheet.tokenize(odd, ",")] == mf.php_fgetcsv_all(odd.strip("\n"), ",")
+
+
+def test_render_changes_only_the_filled_cells(tmp_path):
+    students = [mf.Student(1, 'Quote "Q" Person', onlinetext='<p dir="ltr">void main() {}</p>'), mf.Student(2, "Two")]
+    raw = mf.worksheet(students, onlinetext=True)
+    (tmp_path / "w.csv").write_bytes(raw)
+    ws = worksheet.read(tmp_path / "w.csv")
+    ws.set(0, "grade", "12.50")
+    ws.set(0, "feedback", "<p>a \"quoted\" comment, with a comma</p>")
+    out = ws.render()
+    rows_in, rows_out = (mf.php_fgetcsv_all(b.decode("utf-8-sig").strip(), ",") for b in (raw, out))
+    g, f = rows_in[0].index("Grade"), rows_in[0].index("Feedback comments")
+    assert rows_out[1][g] == "12.50" and rows_out[1][f] == "<p>a \"quoted\" comment, with a comma</p>"
+    assert [r[:g] + r[g + 1:f] + r[f + 1:] for r in rows_in] == [r[:g] + r[g + 1:f] + r[f + 1:] for r in rows_out]
+    assert raw.split(b"\n")[2] == out.split(b"\n")[2]  # the row not filled, byte for byte
+
+
+@pytest.mark.parametrize("encoding,bom", [("utf-8", True), ("utf-8", False), ("cp932", False)])
+def test_worksheet_encodings_round_trip(tmp_path, encoding, bom):
+    students = [mf.Student(1, "山田 太郎"), mf.Student(2, "Ann O'Neil")]
+    data = mf.excel_resave(mf.worksheet(students), encoding=encoding, bom=bom)
+    (tmp_path / "w.csv").write_bytes(data)
+    ws = worksheet.read(tmp_path / "w.csv")
+    assert ws.cell(0, "fullname") == "山田 太郎" and ws.participant(1) == "2"
+    ws.set(0, "feedback", "<p>よくできました — ok</p>")
+    out = ws.render()
+    assert out.startswith(b"\xef\xbb\xbf") == bom and out.count(b"\r\n") == data.count(b"\r\n")
+    text = out.decode(encoding)
+    assert "よくできました" in text and ("—" in text or "&#8212;" in text)
+
+
+def test_required_columns_and_scales(tmp_path):
+    rows = mf.worksheet_rows([mf.Student(1, "A")])
+    (tmp_path / "no_id.csv").write_text("".join(mf.php_fputcsv(r[1:]) for r in rows))
+    with pytest.raises(worksheet.WorksheetError, match="Identifier"):
+        worksheet.read(tmp_path / "no_id.csv")
+    (tmp_path / "scale.csv").write_bytes(mf.worksheet([mf.Student(1, "A")], scale=["No", "Yes"]))
+    with pytest.raises(worksheet.WorksheetError, match="scale"):
+        worksheet.read(tmp_path / "scale.csv")
+    bad = rows + [["Participant 2", "B"]]
+    (tmp_path / "ragged.csv").write_text("".join(mf.php_fputcsv(r) for r in bad))
+    with pytest.raises(worksheet.WorksheetError, match="csvweirdcolumns"):
+        worksheet.read(tmp_path / "ragged.csv")
+
+
+def test_points_on_the_worksheets_scale():
+    assert moodle.points(85.0, 100, "10.00") == ("8.50", "10.00")
+    assert moodle.points(66.666, 100, "10.00") == ("6.67", "10.00")
+    assert moodle.points(100.0, 100, "10,00") == ("10,00", "10,00")
+    assert moodle.points(100.0, 100, "20") == ("20", "20")
+    assert moodle.points(42.0, 100, None) == ("42.00", None)
+
+
+def test_online_text_as_the_browser_shows_it():
+    src = "uniform sampler2D color;\n\nvoid main() {\n  if (a < b && c > d) fc = vec4(1.0);\n}\n"
+    atto = '<p dir="ltr" style="text-align: left;">uniform sampler2D color;<br><br>void main() {<br>&nbsp;&nbsp;if (a &lt; b &amp;&amp; c &gt; d) fc = vec4(1.0);<br>}<br></p>'
+    assert html_to_text(atto) == src
+    tiny = "<p>uniform sampler2D color;</p>\n<p>&nbsp;</p>\n<p>void main() {</p>\n<p>&nbsp; if (a &lt; b &amp;&amp; c &gt; d) fc = vec4(1.0);</p>\n<p>}</p>"
+    assert [ln.strip() for ln in html_to_text(tiny).splitlines()] == [ln.strip() for ln in src.splitlines()]
+    plain = "uniform sampler2D color;<br />\n<br />\nvoid main() {<br />\n  x;<br />\n}"
+    assert html_to_text(plain).count("\n") == 5
+    assert html_to_text("<pre>a\n\nb</pre>") == "a\n\nb\n"
+
+
+def test_choosing_the_file():
+    frag = b"void main() { }\n"
+    assert pick({"ggsample09.frag": frag, "README.txt": b"void main() in prose"}, "ggsample09.frag").chosen == "ggsample09.frag"
+    assert pick({"GGSample09.FRAG": frag}, "ggsample09.frag").chosen == "GGSample09.FRAG"
+    assert pick({"ggsample09.frag.txt": frag}, "ggsample09.frag").chosen == "ggsample09.frag.txt"
+    assert pick({"mine.glsl": frag, "README.txt": b"hello"}, "ggsample09.frag").chosen == "mine.glsl"
+    assert pick({"README.txt": b"hello"}, "ggsample09.frag").problem.startswith("no shader file among README.txt")
+    inner = mf.zip_bytes({"hw/ggsample09.frag": frag, "__MACOSX/hw/._ggsample09.frag": b"\0"})
+    got = pick({"hw.zip": inner}, "ggsample09.frag")
+    assert got.chosen == "hw.zip/hw/ggsample09.frag" and got.data == frag
+    assert pick({"hw.zip": mf.zip_bytes({"a.txt": b"x"})}, "ggsample09.frag").problem == \
+        "you submitted a ZIP (hw.zip) without ggsample09.frag"
+    assert "several shader files" in pick({"a.frag": frag, "b.frag": frag}, "ggsample09.frag").problem
+    online = mf.onlinetext_html("<p>void main() {<br>}</p>")
+    assert pick({}, "ggsample09.frag", onlinetext=online).data == b"void main() {\n}\n"
+
+
+def test_entry_names_as_importziplib_splits_them():
+    assert moodle.parse_name("Alice Smith_101_assignsubmission_file") == moodle.NameParts("Alice Smith", "101", "file", None)
+    assert moodle.parse_name("Alice Smith_101_assignsubmission_file_").rest == ""
+    assert moodle.parse_name("Alice Smith_101_assignsubmission_file_my_file.frag").rest == "my_file.frag"
+    assert moodle.parse_name("Default group_assignsubmission_onlinetext") == moodle.NameParts("Default group", None, "onlinetext", None)
+    assert moodle.parse_name("ggsample09-Assignment 9-42") is None and moodle.parse_name("__MACOSX") is None
+
+
+def test_feedback_folders_are_what_the_importer_takes():
+    entries = [Entry("101", "Alice", "participant", moodle_name="Alice Smith", moodle_id="101"),
+               Entry("7", "Team A", "group", moodle_name="Team A", moodle_id="7"),
+               Entry("104", "Participant 104", "blind", moodle_name="Participant", moodle_id="104")]
+    files = {f"{moodle.feedback_folder(e)}/fb.html": b"x" for e in entries}
+    got = mf.moodle_import_feedback_zip(mf.zip_bytes(files), {101: ["alice"], 7: ["a1", "a2"], 104: ["p"]})
+    assert got == {"alice": ["/fb.html"], "a1": ["/fb.html"], "a2": ["/fb.html"], "p": ["/fb.html"]}
+    assert moodle.feedback_folder(Entry("Default group", "Default group", "group", moodle_name="Default group")) is None
+
+
+def test_results_json_has_the_specs_fields_and_hides_hidden_cases():
+    graded = Result(assignment="a", status=Status.graded, score=80, max_score=100,
+                    cases=[CaseResult(name="front", visible=True, score=1.0, ssim=0.99),
+                           CaseResult(name="secret-case", visible=False, score=0.6, ssim=0.7)])
+    body = gradescope.results_json(graded, "80/100", execution_time=1.234)
+    assert body["score"] == 80 and body["execution_time"] == 1.23 and body["output"] == "80/100"
+    for t in body["tests"]:
+        assert {"name", "score", "max_score", "status", "output", "visibility"} <= set(t)
+        assert t["status"] in ("passed", "failed") and t["visibility"] in ("visible", "hidden")
+    assert "secret-case" not in str(body) and sum(t["max_score"] for t in body["tests"]) == 100
+    broken = Result(assignment="a", status=Status.compile_error, max_score=100,
+                    diagnostics=[Diagnostic(line=31, message="'nm' undeclared")])
+    body = gradescope.results_json(broken, "compile error")
+    assert body["score"] == 0 and str(body).count("line 31") == 1 and body["tests"][0]["status"] == "failed"
