@@ -29,6 +29,9 @@ class Info(_Model):
     title: str = ""
     student_file: str
     max_score: float = 100.0
+    # Read by nothing (the shaders' own #version line rules), kept only so that assignments
+    # written before it was dropped still load.
+    glsl_version: int | None = Field(None, deprecated=True)
 
 
 class Shaders(_Model):
