@@ -57,6 +57,8 @@ def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_pa
     assert page.inner_text("#status").startswith("graded")
     images = page.locator("img")
     assert images.count() == 9  # three visible cases x (yours, reference, difference)
+    # the score shows before every picture has arrived: wait (bounded) until all have loaded
+    page.wait_for_function("() => [...document.images].every(e => e.complete)", timeout=30_000)
     widths = page.eval_on_selector_all("img", "els => els.map(e => e.complete ? e.naturalWidth : 0)")
     assert all(w > 100 for w in widths), widths
     page.screenshot(path=str(tmp_path / "result.png"), full_page=True)
