@@ -74,3 +74,15 @@ class Server:
     def client(self, token: str | None = None) -> httpx.Client:
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         return httpx.Client(base_url=self.url, headers=headers, timeout=60)
+
+
+def wait_done(c: httpx.Client, sid: str, timeout: float = 90) -> dict:
+    """Poll a submission until it is graded; fail with its last state after ``timeout`` s."""
+    deadline = time.time() + timeout
+    body: dict = {}
+    while time.time() < deadline:
+        body = c.get(f"/api/v1/submissions/{sid}").json()
+        if body["state"] == "done":
+            return body
+        time.sleep(0.1)
+    raise AssertionError(f"{sid} not graded in {timeout} s: {body}")

@@ -24,7 +24,7 @@ from grader.service.dispatcher import STORE_RETRY
 from grader.service.store import DISK_FULL, Store
 
 from .conftest import ENDLESS, shader
-from .service_helpers import Server, cli
+from .service_helpers import Server, cli, wait_done
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -36,16 +36,6 @@ def attempts(data: Path, sid: str) -> int:
         return db.execute("SELECT attempts FROM submissions WHERE id = ?", (sid,)).fetchone()[0]
     finally:
         db.close()
-
-
-def wait_done(c: httpx.Client, sid: str, timeout: float = 90) -> dict:
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        body = c.get(f"/api/v1/submissions/{sid}").json()
-        if body["state"] == "done":
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"{sid} not graded in {timeout} s: {body}")
 
 
 def settle(server: Server, seconds: float = 1.5) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import sqlite3
-import time
 
 import pytest
 from PIL import Image
@@ -12,7 +11,7 @@ from PIL import Image
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import ENDLESS, shader, variant
-from .service_helpers import Server, cli
+from .service_helpers import Server, cli, wait_done
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -28,16 +27,6 @@ def env(tmp_path_factory):
     server = Server(data, GRADER_RATE_LIMIT="4").start()
     yield server, tokens, teacher
     server.stop()
-
-
-def wait_done(c, sid: str, timeout: float = 60) -> dict:
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        body = c.get(f"/api/v1/submissions/{sid}").json()
-        if body["state"] == "done":
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"{sid} not graded in {timeout} s")
 
 
 @pytest.mark.server

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit
 
+from grader.fileio import atomic_write
 from grader.settings import Settings
 
 _SCHEMA = """
@@ -218,34 +219,13 @@ class ScorePost:
 
 
 def _write_once(path: Path, data: bytes, *, durable: bool) -> bool:
-    """Write a content-addressed file unless it is already there: through a temporary name and
-    an atomic rename, fsynced (file and folder) when ``durable``. True if this call wrote it.
-    A failed write (a full disk) leaves no temporary file behind."""
+    """Write a content-addressed file unless it is already there (atomically, fsynced with its
+    folder when ``durable``; a failed write leaves no temporary file). True if this call wrote it."""
     if path.is_file() and path.stat().st_size == len(data):
         return False
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            if durable:
-                fh.flush()
-                os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    if durable:
-        _fsync_dir(path.parent)
+    atomic_write(path, data, durable=durable)
     return True
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class Store:
