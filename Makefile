@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 ASSETS ?= $(wildcard ../shared/ggsample09)
 
-.PHONY: run test test-fast bench calibrate clean system-deps runtime-deps
+.PHONY: run test test-fast bench calibrate clean system-deps runtime-deps messages
 
 # Debian packages (Mesa EGL; Chromium, Redis, docker-compose, docker.io and debootstrap for the tests), installed when missing.
 system-deps:
@@ -37,6 +37,14 @@ bench: $(BIN)/grader
 calibrate: $(BIN)/grader
 	$(BIN)/grader calibrate --check
 	$(if $(ASSETS),$(BIN)/grader calibrate --check --assets $(ASSETS))
+
+# The translations: extract every marked string (babel.cfg) into grader/locale/messages.pot and
+# merge it into each language's messages.po (new strings arrive empty; tests/test_i18n.py fails
+# until they are translated). The .po files are read at run time: there is nothing to compile.
+LOCALE := grader/locale
+messages: $(BIN)/grader
+	$(BIN)/pybabel extract -F babel.cfg -o $(LOCALE)/messages.pot --project glsl-grader --no-wrap --sort-by-file .
+	$(BIN)/pybabel update -i $(LOCALE)/messages.pot -d $(LOCALE) --no-wrap --no-fuzzy-matching --ignore-obsolete
 
 clean:
 	rm -rf $(VENV) .pytest_cache

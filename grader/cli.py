@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from grader import i18n
 from grader.engine import assignment as assignment_mod
 from grader.engine.assets import AssetError, resolve
 from grader.engine.result import Result, Status
@@ -60,12 +61,16 @@ def grade(file: Path, assignment: AssignmentOpt = "ggsample09", assets: AssetsOp
           as_json: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
           images: Annotated[Optional[Path], typer.Option("--images", help="write student/reference/diff PNGs of visible cases here")] = None,
           flip: Annotated[bool, typer.Option("--flip", help="also compute NVIDIA FLIP (slower)")] = False,
-          timeout: TimeoutOpt = DEFAULT_TIMEOUT_S) -> None:
+          timeout: TimeoutOpt = DEFAULT_TIMEOUT_S,
+          lang: Annotated[str, typer.Option("--lang", help="language of the messages: en (default) or ja")] = "en") -> None:
     """Grade one fragment shader."""
+    if i18n.normalize(lang) is None:
+        err.print(f"[red]unknown language {lang!r}[/red]: use one of {', '.join(i18n.LANGUAGES)}")
+        raise typer.Exit(2)
     data = _read(file)
     with _pool(assignment, assets, timeout=timeout) as pool:
         outcome = pool.grade(data, images=images is not None, flip=flip or images is not None)
-    result = outcome.result
+    result = outcome.result.localized(lang)
     if outcome.abandoned:  # no verdict: the machine did not run the worker enough to reach its budget
         err.print(f"[red]no verdict:[/red] {result.message}")
         raise typer.Exit(3)
@@ -97,6 +102,8 @@ def _print_result(file: Path, r: Result) -> None:
         console.print(table)
     for flag in r.flags:
         console.print(f"  [yellow]flag[/yellow] {flag}")
+    for f in r.findings:
+        console.print(f"  [cyan]finding[/cyan] {escape(f.tag)}: {escape(f.message)}")
     for note in r.notes:
         console.print(f"  note: {note}")
 
@@ -586,6 +593,22 @@ def lti_show(url: Annotated[Optional[str], typer.Option("--url", help="the grade
         print(f"Score posts the LMS does not have yet: {len(pending)} "
               f"({sum(p.state == 'failed' for p in pending)} failed); see the instructor page")
     store.close()
+
+
+@lti_app.command("allow-instructor")
+def lti_allow_instructor(issuer: Annotated[str, typer.Option("--issuer", help="the LMS's issuer (as in add-platform)")],
+                         sub: Annotated[str, typer.Option("--sub", help="the LMS user's id there (the id_token's sub)")],
+                         data: DataOpt = None) -> None:
+    """Let one LMS user become an instructor of this grader (the class page, every student's
+    submissions) when they launch with the Instructor role. No LTI launch grants it otherwise:
+    an Instructor or TeachingAssistant of any course on the LMS is a student here until allowed."""
+    settings = _settings(data_dir=data)
+    store = _store(settings.data_dir)
+    added = store.lti_allow_instructor(issuer, sub)
+    user = store.lti_user(issuer, sub)
+    store.close()
+    console.print(f"{escape(issuer)} {escape(sub)}: {'allowed' if added else 'already allowed'} to be an instructor "
+                  f"(from their next Instructor launch{'; now ' + escape(user.student_id) + ' is ' + user.role if user else ''})")
 
 
 @lti_app.command("score-policy")

@@ -17,10 +17,12 @@ What it does, as Moodle would:
 ``POST /token``                            client-credentials grant (the tool's signed assertion)
 ``POST /ags/lineitems/{id}/scores``        AGS scores, bearer token checked; kept in ``scores``
 ``GET /replay``                            the last launch form again (same id_token and state)
+``GET /frame/{link}?user=NAME``             a course page with the activity in an iframe
 
 ``mode`` makes the next id_token wrong in one way, for the negative tests: ``forged`` (signed by
 another key under the platform's kid), ``audience`` (for another client id), ``expired``,
-``deployment`` (an unregistered deployment id), ``issuer`` (another issuer).
+``future`` (issued 10 minutes from now), ``deployment`` (an unregistered deployment id),
+``issuer`` (another issuer).
 """
 
 from __future__ import annotations
@@ -134,6 +136,8 @@ class Launch(LTIAdvantageMessageLaunchAbstract):
             launch_message.update({"aud": "another-tool", "azp": "another-tool"})
         elif mode == "expired":
             launch_message.update({"iat": now - 1200, "exp": now - 600})
+        elif mode == "future":
+            launch_message.update({"iat": now + 600, "exp": now + 900})
         elif mode == "deployment":
             launch_message["https://purl.imsglobal.org/spec/lti/claim/deployment_id"] = "deployment-unknown"
         elif mode == "issuer":
@@ -197,6 +201,7 @@ class LMS:
         self.links: dict[str, dict] = {}
         self.lineitems: dict[str, dict] = {}
         self.last_launch: dict | None = None
+        self.jwks_fetches = 0  # how often the tool fetched the platform's keys
         self.ags_status: int | None = None  # when set, the score endpoint answers this (503: the LMS is down)
         self.app = self._app()
         self._server: uvicorn.Server | None = None
@@ -243,6 +248,11 @@ class LMS:
             login.set_lti_message_hint(hint=json.dumps({"link": link, "mode": mode}))
             return login.initiate_login(user)
 
+        @app.get("/frame/{link}")
+        def frame(link: str, user: str):  # the activity embedded in the course page (Moodle's "Embed")
+            return HTMLResponse(f'<h1>Course</h1><iframe id="activity" width="900" height="600" '
+                                f'src="/course/{quote(link)}?user={quote(user)}"></iframe>')
+
         @app.get("/auth")
         def auth(request: Request):
             launch = Launch(None, lms.conf())  # type: ignore[arg-type]
@@ -256,6 +266,7 @@ class LMS:
 
         @app.get("/jwks")
         def jwks():
+            lms.jwks_fetches += 1
             return lms.conf().get_jwks()
 
         @app.post("/token")

@@ -156,3 +156,18 @@ def test_students_get_404_on_instructor_endpoints(api):
     assert csv.status_code == 200 and csv.text.startswith("\ufeffstudent_id,name,")
     assert api.post(f"/api/v1/submissions/{sid}/regrade", "teacher").status_code == 202
     assert api.http.get("/instructor", headers=api.as_("teacher")).status_code == 200
+
+
+def test_state_changing_calls_take_a_bearer_token_not_the_page_session(api):
+    """A cross-site form post carries the page's session cookie; the API has no CSRF check, so its
+    POSTs refuse the cookie (the pages' own /submit has the Origin check). GETs still take it."""
+    teacher = api.store.user("teacher")
+    cookie = {"grader_session": api.store.create_session(teacher, 3600)}
+    sid = api.submit("s1").json()["id"]
+    api.http.cookies.update(cookie)
+    r = api.http.post(SUBMIT.format("ggsample09"), content=shader("starter.frag"))
+    assert (r.status_code, r.json()) == (401, NO_TOKEN)
+    r = api.http.post(f"/api/v1/submissions/{sid}/regrade")
+    assert (r.status_code, r.json()) == (401, NO_TOKEN)
+    assert api.http.get(f"/api/v1/submissions/{sid}").status_code == 200  # the page's reads
+    assert api.post(f"/api/v1/submissions/{sid}/regrade", "teacher").status_code == 202

@@ -21,7 +21,7 @@ NAMES = assignment.available()
 
 
 def test_the_lecture_is_installed():
-    assert {"ggsample09", "specmap", "decal", "cutout", "phong", "parallax", "relief", "emboss"} <= set(NAMES)
+    assert {"ggsample09", "specmap", "decal", "cutout", "phong", "parallax", "relief", "emboss", "blinn", "dot3"} <= set(NAMES)
 
 
 @pytest.fixture(scope="module")

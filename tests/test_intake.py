@@ -168,3 +168,14 @@ def test_line_prefix_is_written_once():
     assert str(intake.Diagnostic(None, "error", "no main")) == "no main"
     assert Diagnostic(line=4, message="x").located() == "line 4: x" and Diagnostic(message="x").located() == "x"
     assert line_prefix(0) == ""
+
+
+def test_a_long_driver_message_is_clipped_and_the_diagnostics_are_bounded():
+    """A driver echoes the student's ``#error`` text into its log: what is kept is bounded."""
+    long = "0:3(1): preprocessor error: #error " + ", on ;" * 10000
+    (d,) = intake.parse_log(long)
+    assert d.line == 3 and len(d.message) <= 301 and d.message.endswith("…")
+    many = "\n".join(f"0:{i}(1): error: `x{i}' undeclared" for i in range(1, 200))
+    assert len(intake.parse_log(many)) == 50
+    padded = "int n = 1 " * 20000 + "; int m = 4;"  # no ';' for 200 KB: each match attempt is bounded
+    assert intake._INT_CONST.findall(padded)[-1] == ("m", "4")

@@ -73,7 +73,7 @@ def test_concurrent_uploads_cannot_pass_the_hourly_limit(env):
 
 @pytest.mark.server
 def test_the_total_across_assignments_is_capped_too(env):
-    """Per assignment alone, eight assignments would allow 240 an hour; GRADER_RATE_LIMIT_TOTAL
+    """Per assignment alone, ten assignments would allow 300 an hour; GRADER_RATE_LIMIT_TOTAL
     (12 here) caps a student's submissions across all assignments, in the same transaction."""
     server, tokens, _ = env
     with server.client(tokens["r2"]) as c:

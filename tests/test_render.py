@@ -176,3 +176,51 @@ def test_mirrored_repeat_mirrors():
                                     for tc in ("tc", "vec2(-tc.x, tc.y)", "vec2(1.0 - tc.x, tc.y)"))
     assert plain.score == 100 and mirrored.render_sha256 == plain.render_sha256
     assert shifted.render_sha256 != plain.render_sha256 and shifted.score < 90
+
+
+def test_gradient_map_is_the_normal_maps_slope():
+    """Blinn's (b_u, b_v) at the normal map's scale: normalize(b_u, b_v, 1) is the normal map's
+    normal wherever the gradient is inside [-1, 1]; the alpha channel is the height, as there."""
+    from grader.engine import assets
+
+    height = assets.builtin("terrain_height")
+    grad = assets.gradient_map(height, 10.0).astype(np.float64) / 255.0
+    normal = assets.normal_map(height, 10.0).astype(np.float64) / 255.0
+    b = grad[..., :2] * 2.0 - 1.0
+    inside = (np.abs(b) < 0.99).all(axis=-1)
+    n = np.concatenate([b, np.ones_like(b[..., :1])], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    assert inside.mean() > 0.95
+    assert np.abs(n - (normal[..., :3] * 2.0 - 1.0))[inside].max() < 0.02
+    assert (grad[..., 2] == 0).all() and np.array_equal(grad[..., 3], normal[..., 3])
+
+
+@pytest.mark.egl
+def test_normalization_cube_map_returns_the_direction_it_is_sampled_with():
+    """Every face in GL's order and orientation: texture(cube, d) * 2 - 1 is normalize(d) for
+    directions all over the sphere (8-bit steps and bilinear filtering apart)."""
+    import moderngl
+
+    from grader.engine import assets, render
+
+    ctx = render.create_context()
+    try:
+        cube = ctx.texture_cube((16, 16), 3, assets.normalization_cube(16).tobytes())
+        cube.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        prog = ctx.program(
+            vertex_shader="#version 410 core\nin vec2 p; void main(){ gl_Position = vec4(p, 0.0, 1.0); }\n",
+            fragment_shader="#version 410 core\nuniform samplerCube c; out vec4 fc;\n"
+                            "vec3 dir(){ vec2 a = gl_FragCoord.xy / vec2(64.0, 32.0) * vec2(6.2831853, 3.1415927);\n"
+                            "  return vec3(sin(a.y) * cos(a.x), cos(a.y), sin(a.y) * sin(a.x)) * 3.0; }\n"
+                            "void main(){ vec3 d = dir(); fc = vec4(abs(texture(c, d).xyz * 2.0 - 1.0 - normalize(d)), 1.0); }\n")
+        quad = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32).tobytes())
+        vao = ctx.vertex_array(prog, [(quad, "2f", "p")])
+        fbo = ctx.framebuffer([ctx.renderbuffer((64, 32), 4, dtype="f4")])
+        fbo.use()
+        cube.use(location=0)
+        prog["c"].value = 0
+        vao.render(moderngl.TRIANGLE_STRIP)
+        err = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(32, 64, 4)[..., :3]
+        assert err.max() < 0.02, err.max()
+    finally:
+        ctx.release()

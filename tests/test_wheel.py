@@ -49,7 +49,7 @@ def test_the_installed_grader_lists_every_assignment(installed):
     proc = _run(bin_dir / "python", "-c", "import json, grader.engine.assignment as a; print(json.dumps(a.available()))",
                 cwd=elsewhere, env=env)
     assert json.loads(proc.stdout) == assignment.available()
-    assert len(assignment.available()) == 8
+    assert len(assignment.available()) == 10
     listed = _run(bin_dir / "grader", "assignment", "list", cwd=elsewhere, env=env).stdout
     assert all(name in listed for name in assignment.available())
 
@@ -93,3 +93,11 @@ def test_grader_assignments_adds_and_overrides(installed, tmp_path):
                                    env={**env, "GRADER_ASSIGNMENTS": str(extra)}).stdout)
     assert names == sorted({*assignment.available(), "toon"})
     assert phong == str(extra / "phong")
+
+
+def test_the_installed_grader_ships_its_translations(installed):
+    """grader/locale/*/LC_MESSAGES/messages.po travel in the wheel (read at run time)."""
+    bin_dir, elsewhere, env = installed
+    code = "from grader import i18n; print(i18n.gettext('Grade it', 'ja'), i18n.LOCALE_DIR)"
+    out = _run(bin_dir / "python", "-c", code, cwd=elsewhere, env=env).stdout
+    assert out.startswith("採点する ") and "site-packages" in out

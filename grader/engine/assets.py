@@ -86,6 +86,48 @@ def normal_map(height: np.ndarray, nz: float) -> np.ndarray:
     return np.rint(np.clip(rgba, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
+def gradient_map(height: np.ndarray, nz: float) -> np.ndarray:
+    """RGBA8 gradient map (Blinn's (b_u, b_v)) from an 8-bit height map, on the normal map's scale.
+
+    b = (h[x-1] - h[x+1], h[y-1] - h[y+1]) / nz with wrap-around neighbours, so that
+    normalize(b_u, b_v, 1) is the normal map's normal; clamped to [-1, 1] and stored as
+    b * 0.5 + 0.5 in RG, 0 in B (a two-component map) and h / 255 in alpha, each quantised to
+    8 bits (round to nearest).
+    """
+    h = height.astype(np.float32)
+    bu = (np.roll(h, 1, axis=1) - np.roll(h, -1, axis=1)) / np.float32(nz)
+    bv = (np.roll(h, 1, axis=0) - np.roll(h, -1, axis=0)) / np.float32(nz)
+    b = np.clip(np.stack([bu, bv], axis=-1), -1.0, 1.0)
+    rgba = np.concatenate([b * 0.5 + 0.5, np.zeros_like(h)[..., None], (h / 255.0)[..., None]], axis=-1)
+    return np.rint(np.clip(rgba, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+# GL cube-map face selection (OpenGL 4.5 core, Table 8.19): per face, the direction whose
+# (sc, tc, ma) give face coordinates (a, b) = (2s - 1, 2t - 1): sc = a*|ma|, tc = b*|ma|.
+_CUBE_FACES = (  # +X, -X, +Y, -Y, +Z, -Z: moderngl's (and GL's) face order
+    lambda a, b: (np.ones_like(a), -b, -a),
+    lambda a, b: (-np.ones_like(a), -b, a),
+    lambda a, b: (a, np.ones_like(a), b),
+    lambda a, b: (a, -np.ones_like(a), -b),
+    lambda a, b: (a, -b, np.ones_like(a)),
+    lambda a, b: (-a, -b, -np.ones_like(a)),
+)
+
+
+@lru_cache(maxsize=4)
+def normalization_cube(face_size: int) -> np.ndarray:
+    """The normalization cube map: (6, n, n, 3) uint8, faces +X..-Z, rows t = 0 first (GL's
+    upload order); each texel holds normalize(its direction) * 0.5 + 0.5, rounded to 8 bits."""
+    c = (np.arange(face_size, dtype=np.float64) + 0.5) / face_size * 2.0 - 1.0
+    b, a = np.meshgrid(c, c, indexing="ij")  # b: t (rows), a: s (columns)
+    faces = []
+    for face in _CUBE_FACES:
+        d = np.stack(face(a, b), axis=-1)
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        faces.append(d * 0.5 + 0.5)
+    return np.rint(np.clip(np.stack(faces), 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
 def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride | None = None) -> np.ndarray:
     """The RGBA8 pixels the grader uploads for ``tex``, with a case's override applied
     (``nz``: a normal map's strength; ``alpha``: a constant alpha channel)."""
@@ -93,6 +135,8 @@ def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride 
     nz = override.nz if override and override.nz is not None else tex.nz
     if tex.kind == "normal_from_height":
         pixels = normal_map(image, nz)
+    elif tex.kind == "gradient_from_height":
+        pixels = gradient_map(image, nz)
     elif tex.kind == "height":
         pixels = np.repeat(image[..., None], 4, axis=-1)
     else:
@@ -113,7 +157,8 @@ def fingerprint(asset_set: AssetSet, assignment: Assignment) -> str:
     """Hash of the texture bytes an assignment uses from this asset set."""
     digest = hashlib.sha256(asset_set.kind.encode())
     for tex in assignment.spec.textures:
-        digest.update(load_image(asset_set, tex).tobytes())
+        if not tex.is_cube:  # built from face_size alone: no asset bytes
+            digest.update(load_image(asset_set, tex).tobytes())
     return digest.hexdigest()
 
 

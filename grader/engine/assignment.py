@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from grader.engine import similarity
 
@@ -75,13 +75,28 @@ class Mesh(_Model):
 class Texture(_Model):
     sampler: str
     unit: int = Field(ge=0, le=15)
-    kind: Literal["color", "normal_from_height", "height"]
+    # "gradient_from_height": Blinn's (b_u, b_v) from the height map; "normalization_cube": a
+    # samplerCube whose texels hold their own direction, built at face_size (no image)
+    kind: Literal["color", "normal_from_height", "height", "gradient_from_height", "normalization_cube"]
     file: str | None = None
-    builtin: str
+    builtin: str | None = None  # required for every kind with an image
     nz: float = 10.0
+    face_size: int | None = Field(None, ge=1, le=1024, description="normalization cube map: texels per face edge")
     filter: Literal["linear", "nearest"] = "linear"
     wrap: Literal["repeat", "clamp_to_edge", "mirrored_repeat"] = "repeat"
     rows: Literal["file_order", "flipped"] = "file_order"  # the course's loader uploads rows in file order
+
+    @property
+    def is_cube(self) -> bool:
+        return self.kind == "normalization_cube"
+
+    @model_validator(mode="after")
+    def _source(self) -> "Texture":
+        if self.is_cube and self.face_size is None:
+            raise ValueError("a normalization_cube texture needs face_size")
+        if not self.is_cube and self.builtin is None:
+            raise ValueError(f"a {self.kind} texture needs builtin (the procedural stand-in)")
+        return self
 
 
 class TextureOverride(_Model):
@@ -109,6 +124,9 @@ class Scoring(_Model):
     ssim_percentile: float = 5.0
     highpass_sigma: float = 2.0
     relief_credit: float = Field(0.6, ge=0, le=1)
+    # relief credit only for a render that changes when the light moves (docs/FEEDBACK.md); off
+    # where the assignment's feature is not shading (a decal's discs are progress even unlit)
+    relief_needs_light: bool = True
     flip: bool = True  # FLIP mean for visible cases when a report asks for it (it is slow)
 
     @field_validator("metric")
@@ -146,6 +164,11 @@ class Band(_Model):
     low: float
     high: float
     why: str = ""
+    # a known-bad shader is a known mistake (grader/engine/findings.py): what a student whose
+    # render looks like it reads, in English and Japanese
+    hint: str = ""
+    hint_ja: str = ""
+    unlit: bool = False  # the mistake shows a texture with no lighting
 
 
 class Calibration(_Model):

@@ -14,18 +14,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
+import moderngl
 import numpy as np
 from PIL import Image
 
 from grader.engine import assets as assets_mod
+from grader.engine import findings as findings_mod
 from grader.engine import intake, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
 from grader.engine.render import BuildError, Frame, Renderer
 from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
 from grader.fileio import atomic_write
+from grader.i18n import N_
 
-_ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py")
+_ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py", "findings.py")
 _COVER_ALL = "#version 410 core\nout vec4 {out};\nvoid main() {{ {out} = vec4(1.0); }}\n"  # {out}: the fragment output
 
 JPEG_QUALITY = 92  # the service's previews, with 4:4:4 chroma (no subsampling): 2 ms a picture
@@ -54,6 +57,8 @@ class Reference:
     prepared: score.Prepared
     geometry: np.ndarray  # (h, w) bool: every pixel the geometry covers inside the region
     reference_pictures: dict[str, bytes] = field(default_factory=dict)  # format -> bytes, encoded once
+    side: findings_mod.CaseSide | None = None  # the known mistakes' and the light probe's pictures
+    probe: Case | None = None  # this case with only the light moved (None: the spec moves no light)
 
 
 @dataclass
@@ -129,6 +134,11 @@ class Grader:
         self.asset_set = asset_set
         self.renderer = Renderer(assignment, asset_set, size=size, samples=samples, ctx=ctx)
         self.vertex = {c.name: assignment.vertex_source(c) for c in self.spec.cases}
+        self.mistakes = self._mistakes()
+        self._facts: tuple[set[str], set[str]] | None = None  # what the reference reads (samplers, inputs)
+        # seconds the last grade spent on findings (``grader bench``): matching the known
+        # mistakes, reading the linked program, the unlit probe's extra draws
+        self.timings = {"match": 0.0, "program": 0.0, "probe": 0.0}
         self.references = self._references(use_cache)
 
     # --- references ----------------------------------------------------------------------------
@@ -155,24 +165,92 @@ class Grader:
                 arrays = {}
         if not arrays:
             arrays = self._render_references()
+            arrays.update(self._render_extras(arrays))
             if use_cache:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 buf = io.BytesIO()
                 np.savez_compressed(buf, **arrays)
                 atomic_write(path, buf.getvalue())
         sc = self.spec.scoring
-        pad = score.kernel_radius(max(sc.ssim_sigma, sc.highpass_sigma)) + 1  # the widest filter's reach
         refs = []
         for case in self.spec.cases:
             a = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith(case.name + "/")}
-            shape = a["geometry"].shape
-            region = score.bbox(a["geometry"], pad, shape) or (slice(0, shape[0]), slice(0, shape[1]))
+            region = self._region(a["geometry"])
             prep = score.prepare(a["ref/rgb"][region], a["starter/rgb"][region], a["ref/cov"][region],
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
                                  sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma,
                                  with_flip=similarity.lookup(sc.metric).needs_flip)
-            refs.append(Reference(case, region, prep, np.ascontiguousarray(a["geometry"][region])))
+            side = findings_mod.CaseSide.of(
+                findings_mod.small_luma(a["ref/rgb"][region]), findings_mod.small_mask(a["ref/cov"][region]),
+                {m: a[f"mistake/{m}/small"] for m in self.mistakes if f"mistake/{m}/small" in a}, a.get("probe/small"))
+            refs.append(Reference(case, region, prep, np.ascontiguousarray(a["geometry"][region]), side=side,
+                                  probe=self._probe_case(case)))
         return refs
+
+    def _region(self, geometry: np.ndarray) -> tuple[slice, slice]:
+        """The geometry's bounding box plus the widest filter's reach."""
+        sc = self.spec.scoring
+        pad = score.kernel_radius(max(sc.ssim_sigma, sc.highpass_sigma)) + 1
+        shape = geometry.shape
+        return score.bbox(geometry, pad, shape) or (slice(0, shape[0]), slice(0, shape[1]))
+
+    def _mistakes(self) -> dict[str, findings_mod.Mistake]:
+        """Every known-bad calibration shader, by id (its file's stem without ``bNN_``)."""
+        out = {}
+        for band in self.assignment.calibration.shaders:
+            path = self.assignment.folder / "calibration" / band.file
+            if band.file.startswith("bad/") and path.is_file():
+                mid = findings_mod.mistake_id(Path(band.file).stem)
+                out[mid] = findings_mod.Mistake(mid, band.hint or band.why, band.hint_ja, band.unlit)
+        return out
+
+    def _probe_case(self, case: Case) -> Case | None:
+        """``case`` with only the light moved: every vector-valued case uniform (a direction,
+        as the specs use them) set to the first other case's value, or back to its initializer
+        where ``case`` sets it. None when no case moves one."""
+        moved: dict = {}
+        for c in self.spec.cases:
+            for name, value in c.uniforms.items():
+                if isinstance(value, list):
+                    moved.setdefault(name, value)
+        if not moved:
+            return None
+        uniforms = dict(case.uniforms)
+        for name, value in moved.items():
+            if name in uniforms:
+                del uniforms[name]
+            else:
+                uniforms[name] = value
+        return case.model_copy(update={"uniforms": uniforms})
+
+    def _render_extras(self, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Each known mistake's render of every case, and the reference's under the probe light,
+        as the comparison's low-res luma of the case's crop (:func:`findings.small`)."""
+        out = {}
+        jobs = [(f"mistake/{m}", (self.assignment.folder / "calibration" / b.file).read_text(encoding="utf-8"), False)
+                for b in self.assignment.calibration.shaders
+                if (m := findings_mod.mistake_id(Path(b.file).stem)) in self.mistakes and b.file.startswith("bad/")]
+        jobs.append(("probe", self.assignment.read(self.spec.shaders.reference), True))
+        for key, text, probe in jobs:
+            programs = {}
+            try:
+                for case in self.spec.cases:
+                    drawn = self._probe_case(case) if probe else case
+                    if drawn is None:
+                        continue
+                    vs = self.vertex[case.name]
+                    if vs not in programs:
+                        programs[vs] = self.renderer.build(text, vs)
+                    region = self._region(arrays[f"{case.name}/geometry"])
+                    frame = self.renderer.draw(programs[vs], drawn, region=region)
+                    out[f"{case.name}/{key}/small"] = findings_mod.small_luma(frame.to_8bit())
+            except BuildError:  # a calibration shader that no longer builds is no known mistake
+                continue
+            finally:
+                for prog in programs.values():
+                    self.renderer.forget(prog)
+                    prog.release()
+        return out
 
     def _render_references(self) -> dict[str, np.ndarray]:
         arrays = {}
@@ -214,7 +292,8 @@ class Grader:
         problems = intake.check_interface(src, self.assignment.vertex_source())
         if problems:
             return None, finish(status=Status.link_error, diagnostics=[_diag(p) for p in problems],
-                                message=f"{problems[0]} (this links on some drivers but not on NVIDIA or AMD)")
+                                message=N_("%(problem)s (this links on some drivers but not on NVIDIA or AMD)")
+                                % {"problem": problems[0]})
         programs = {}
         for vs in dict.fromkeys(vertex_sources):
             try:
@@ -227,12 +306,13 @@ class Grader:
                                          src.text if student_stage else None)
                 status = Status.link_error if err.kind == "link" else Status.compile_error
                 return None, finish(status=status, diagnostics=[_diag(d) for d in diags],
-                                    message=str(diags[0]) if diags else "the shader did not build")
+                                    message=str(diags[0]) if diags else N_("the shader did not build"))
         return programs, None
 
     def grade(self, src: intake.Source, options: Options | None = None, sha256: str = "") -> Graded:
         """Build, render every case and score one submission."""
         finish = self._begin(src, sha256)
+        self.timings = dict.fromkeys(self.timings, 0.0)
         programs, failed = self._build(src, self.vertex.values(), finish)
         if failed:
             return failed
@@ -240,11 +320,80 @@ class Grader:
         # and the draws skip the depth buffer.
         known_coverage = scene.occlusion_free(self.spec) and not src.may_drop_fragments
         try:
-            return self._score(programs, options or Options(), finish, known_coverage)
+            graded = self._score(programs, options or Options(), finish, known_coverage)
+            r = graded.result
+            if r.score < r.max_score:  # what the linked program reads and declares
+                t0 = time.perf_counter()
+                r.findings += self._program_findings(src, programs[self.assignment.vertex_source()])
+                self.timings["program"] = time.perf_counter() - t0
+            return graded
         finally:
             for prog in programs.values():
                 self.renderer.forget(prog)
                 prog.release()
+
+    # --- what the program reads --------------------------------------------------------------
+
+    def _reads(self, fragment: str, program) -> tuple[set[str], set[str] | None]:
+        """The samplers ``program`` samples and the vertex outputs ``fragment`` reads (None
+        when the probe program does not build)."""
+        samplers = {t.sampler for t in self.spec.textures if t.sampler in set(program)}
+        probe = findings_mod.probe_vertex(self.assignment.vertex_source())
+        if probe is None:
+            return samplers, None
+        try:
+            prog = self.renderer.build(fragment, probe)
+        except BuildError:
+            return samplers, None
+        try:
+            return samplers, findings_mod.read_inputs(prog)
+        finally:
+            prog.release()
+
+    def _reference_reads(self) -> tuple[set[str], set[str]]:
+        if self._facts is None:
+            text = self.assignment.read(self.spec.shaders.reference)
+            prog = self.renderer.build(text, self.assignment.vertex_source())
+            try:
+                samplers, inputs = self._reads(text, prog)
+            finally:
+                prog.release()
+            self._facts = (samplers, inputs or set())
+        return self._facts
+
+    def _program_findings(self, src: intake.Source, program) -> list[findings_mod.Finding]:
+        """Inputs the reference reads and this program never does; uniforms it declares that
+        the course program never sets (and that have no initializer)."""
+        ref_samplers, ref_inputs = self._reference_reads()
+        samplers, inputs = self._reads(src.compile_text, program)
+        every = [c.name for c in self.spec.cases if c.visible]
+        hidden = len(self.spec.cases) - len(every)
+        out = []
+        for tex in self.spec.textures:
+            if tex.sampler in ref_samplers and tex.sampler not in samplers:
+                out.append(findings_mod.finding("unread_input", findings_mod.unread_texture_text(tex.kind),
+                                                {"name": tex.sampler}, cases=every, hidden=hidden))
+        for name in sorted(ref_inputs - (inputs if inputs is not None else ref_inputs)):
+            out.append(findings_mod.finding("unread_input", findings_mod.UNREAD_INPUT, {"name": name},
+                                            cases=every, hidden=hidden))
+        known = set(self.spec.uniforms) | {t.sampler for t in self.spec.textures}
+        known |= {n for c in self.spec.cases for n in c.uniforms}
+        for vs in set(self.vertex.values()):
+            known |= findings_mod.declared_uniforms(vs)
+        unit0 = next((t.sampler for t in self.spec.textures if t.unit == 0), None)
+        for name in sorted(set(program)):
+            member = program[name]
+            if name in known or name.startswith("gl_") or not isinstance(member, moderngl.Uniform):
+                continue
+            if any(member.read()):  # an initializer gave it a value
+                continue
+            if findings_mod.is_sampler(member):
+                key, params = ((findings_mod.UNSET_SAMPLER, {"name": name, "texture": unit0}) if unit0 else
+                               (findings_mod.UNSET_SAMPLER_EMPTY, {"name": name}))
+            else:
+                key, params = findings_mod.UNSET_VALUE, {"name": name}
+            out.append(findings_mod.finding("unset_uniform", key, params, cases=every, hidden=hidden))
+        return out
 
     def render_student(self, src: intake.Source, t: float, sha256: str = "") -> Graded:
         """One frame at phase ``t`` with the assignment's own vertex shader and textures."""
@@ -260,13 +409,14 @@ class Grader:
             self.renderer.forget(programs[vertex])
             programs[vertex].release()
         flags = ["nonfinite"] if frame.count_nonfinite() else []
-        graded = finish(status=Status.graded, flags=flags, message=f"rendered at t = {t:g}")
+        graded = finish(status=Status.graded, flags=flags, message=N_("rendered at t = %(t)s") % {"t": f"{t:g}"})
         graded.png = png_bytes(frame.to_8bit())
         return graded
 
     def _score(self, programs, options: Options, finish, known_coverage: bool = False) -> Graded:
         sc = self.spec.scoring
         cases, scores, flags, images = [], [], set(), {}
+        plain, crops = [], []  # each case's score without relief credit, and its 8-bit crop
         render_hash = hashlib.sha256()
         refs = self.references
         metric_flip = similarity.lookup(sc.metric).needs_flip
@@ -291,6 +441,9 @@ class Grader:
                 flip_error = score.flip_map(ref.prepared.reference, rgb8)
             m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=with_flip, flip_error=flip_error)
             s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric)
+            plain.append(score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric,
+                                          relief_allowed=False) if s > 0 else s)
+            crops.append(rgb8)
             if n_nonfinite:
                 flags.add("nonfinite")
             if m.footprint_px == 0 or not frame.coverage.any():
@@ -314,13 +467,74 @@ class Grader:
                     ref.reference_pictures[key] = thumbnail(ref.prepared.reference8, options.thumbnail)
                 images["_thumbnail"] = {"student": thumbnail(rgb8, options.thumbnail),
                                         "reference": ref.reference_pictures[key]}
+        # Relief credit is for relief that is shading: a render that ignores the light gets none.
+        unlit = None
+        if sc.relief_needs_light and any(a > b for a, b in zip(scores, plain)):
+            unlit = self._unlit(programs, crops)
+            if unlit:
+                scores = plain
+                cases = [c.model_copy(update={"score": round(p, 4)}) for c, p in zip(cases, plain)]
         g = self.spec.grading
-        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=self.spec.assignment.max_score)
+        max_score = self.spec.assignment.max_score
+        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
-                        message=summary_text(pts, self.spec.assignment.max_score, flags))
+                        message=summary_text(pts, max_score, flags))
         graded.result.render_sha256 = render_hash.hexdigest()
+        graded.result.findings = self._render_findings(programs, cases, crops, unlit, round(pts, 2) < max_score)
         graded.images = images
         return graded
+
+    def _unlit(self, programs, crops: list[np.ndarray]) -> bool | None:
+        """Whether the renders stay put when only the light moves: each case drawn again with
+        its probe's uniforms, until one moves (a lit shader stops after one or two draws; a
+        shader with a fixed light moves where its highlight does). None without a probe."""
+        t0 = time.perf_counter()
+        try:
+            return self._probe(programs, crops)
+        finally:
+            self.timings["probe"] += time.perf_counter() - t0
+
+    def _probe(self, programs, crops: list[np.ndarray]) -> bool | None:
+        probed = False
+        for ref, crop8 in zip(self.references, crops):
+            if ref.probe is None or ref.side is None or ref.side.reference_change is None:
+                continue
+            probed = True
+            frame = self.renderer.draw(programs[self.vertex[ref.case.name]], ref.probe, region=ref.region)
+            student = findings_mod.small_luma(crop8)
+            if findings_mod.light_changed(student, findings_mod.small_luma(frame.to_8bit()), ref.side):
+                return False
+        return True if probed else None
+
+    def _render_findings(self, programs, cases: list[CaseResult], crops: list[np.ndarray],
+                         unlit: bool | None, below_full: bool) -> list[findings_mod.Finding]:
+        """Findings from the frames: values out of range, and for a submission below full marks
+        the known mistake its renders look like, and whether they ignore the light."""
+        visible = {c.name: c.visible for c in cases}
+        out = []
+        for kind, key, attr in (("nonfinite", findings_mod.NONFINITE, "nonfinite_pixels"),
+                                ("out_of_range", findings_mod.OUT_OF_RANGE, "out_of_range_pixels")):
+            shown, hidden = findings_mod.split_cases([c.name for c in cases if getattr(c, attr)], visible)
+            if shown or hidden:
+                out.append(findings_mod.finding(kind, key, cases=shown, hidden=hidden))
+        if below_full and self.mistakes and all(r.side is not None for r in self.references):
+            refs = self.references
+            t0 = time.perf_counter()
+            smalls = [findings_mod.small_luma(c) for c in crops]
+            found = findings_mod.match(smalls, [r.side for r in refs], [r.case.name for r in refs])
+            self.timings["match"] = time.perf_counter() - t0
+            if found is not None:
+                mistake = self.mistakes[found.mistake]
+                shown, hidden = findings_mod.split_cases(found.cases, visible)
+                out.insert(0, findings_mod.finding("known_mistake", "", mistake=mistake.id, cases=shown, hidden=hidden,
+                                                   message=mistake.hint, message_ja=mistake.hint_ja or None))
+                if mistake.unlit and unlit is None:
+                    unlit = self._unlit(programs, crops)
+        if unlit:
+            unlit_cases = [r.case.name for r in self.references if r.probe is not None]
+            shown, hidden = findings_mod.split_cases(unlit_cases, visible)
+            out.append(findings_mod.finding("unlit", findings_mod.UNLIT, cases=shown, hidden=hidden))
+        return out
 
     def _images(self, crop8: np.ndarray, ref: Reference, flip_error: np.ndarray | None,
                 fmt: str = "png") -> dict[str, bytes]:

@@ -8,6 +8,7 @@ import re
 from dataclasses import dataclass, field
 
 from grader.engine.result import line_prefix
+from grader.i18n import N_
 
 DEFAULT_MAX_BYTES = 64 * 1024
 MAX_NESTING = 200  # parenthesis depth; Mesa's recursive-descent compiler overflows its stack far above
@@ -68,11 +69,12 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     nesting, huge statements, exponential macros) away from the driver.
     """
     if len(data) > max_bytes:
-        raise Rejected(f"file is {len(data):,} bytes; the limit is {max_bytes:,} bytes")
+        raise Rejected(N_("file is %(size)s bytes; the limit is %(limit)s bytes")
+                       % {"size": f"{len(data):,}", "limit": f"{max_bytes:,}"})
     data, notes = _screen(data)
     text, encoding = _decode_text(data) or (data.decode("latin-1"), "latin-1")
     if encoding != "utf-8":
-        notes.append(f"decoded as {encoding}")
+        notes.append(N_("decoded as %(encoding)s") % {"encoding": encoding})
     text = text.replace("\r\n", "\n").replace("\r", "\n")
     # The driver gets ASCII: a non-ASCII character (only legal in comments) becomes one space,
     # so columns and lines stay where they were.
@@ -81,7 +83,7 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     offset = ascii_text[: len(ascii_text) - len(stripped)].count("\n")
     compile_text, n_line = _LINE_DIRECTIVE.subn("", stripped.rstrip() + "\n")
     if n_line:  # the driver would number lines from the directive on: report the file's own lines
-        notes.append(f"ignored {n_line} #line directive(s), so messages name the lines of your file")
+        notes.append(N_("ignored %(n)s #line directive(s), so messages name the lines of your file") % {"n": n_line})
     src = Source(text, compile_text, offset, encoding, notes)
     if precheck:
         _complexity(src)
@@ -100,14 +102,15 @@ def _screen(data: bytes) -> tuple[bytes, list[str]]:
     notes: list[str] = []
     if data.startswith(_BOM):
         data = data[len(_BOM):]
-        notes.append("removed a UTF-8 byte-order mark")
+        notes.append(N_("removed a UTF-8 byte-order mark"))
     if not data.strip():
-        raise Rejected("file is empty")
+        raise Rejected(N_("file is empty"))
     if b"\x00" in data:
-        raise Rejected("file contains NUL bytes: this looks like a binary file, not GLSL source")
+        raise Rejected(N_("file contains NUL bytes: this looks like a binary file, not GLSL source"))
     controls = len(_CONTROL_RE.findall(data))
     if controls:
-        raise Rejected(f"file contains {controls} control byte(s): this looks like a binary file, not GLSL source")
+        raise Rejected(N_("file contains %(n)s control byte(s): this looks like a binary file, not GLSL source")
+                       % {"n": controls})
     return data, notes
 
 
@@ -126,7 +129,7 @@ def check_text(data: bytes) -> None:
     without NUL or control bytes: the service's test at the door (it answers 422)."""
     body, _ = _screen(data)
     if _decode_text(body) is None:
-        raise Rejected("file is not UTF-8 (or Shift_JIS / EUC-JP) text")
+        raise Rejected(N_("file is not UTF-8 (or Shift_JIS / EUC-JP) text"))
 
 
 def _complexity(src: Source) -> None:
@@ -141,10 +144,12 @@ def _complexity(src: Source) -> None:
         elif ch in ")]}":
             depth -= 1
     if worst > MAX_NESTING:
-        raise Rejected(f"brackets nest {worst} deep; the grader accepts at most {MAX_NESTING}")
+        raise Rejected(N_("brackets nest %(depth)s deep; the grader accepts at most %(limit)s")
+                       % {"depth": worst, "limit": MAX_NESTING})
     longest = max((len(_WHITE.sub("", s)) for s in code.split(";")), default=0)
     if longest > MAX_STATEMENT:
-        raise Rejected(f"one statement is {longest:,} characters long; the grader accepts at most {MAX_STATEMENT:,}")
+        raise Rejected(N_("one statement is %(length)s characters long; the grader accepts at most %(limit)s")
+                       % {"length": f"{longest:,}", "limit": f"{MAX_STATEMENT:,}"})
     _macro_sizes(code)
     _array_sizes(code)
 
@@ -167,21 +172,25 @@ def _macro_sizes(code: str) -> None:
     rather than misses."""
     defines = _DEFINE.findall(code)
     if len(defines) > MAX_MACROS:
-        raise Rejected(f"{len(defines)} macro definitions; the grader accepts at most {MAX_MACROS}")
+        raise Rejected(N_("%(n)s macro definitions; the grader accepts at most %(limit)s")
+                       % {"n": len(defines), "limit": MAX_MACROS})
     sizes: dict[str, tuple[int, int, bool]] = {}  # name -> (fixed, per_arg, function-like)
     for name, params, body in defines:
         names = {p.strip() for p in params[1:-1].split(",") if p.strip()} if params else set()
         fixed, per_arg = _expansion(_TOKEN.findall(body), sizes, names)
         if max(fixed, per_arg) > MAX_MACRO_TOKENS:
-            what = f"repeats its argument {per_arg:,} times" if per_arg > MAX_MACRO_TOKENS else f"expands to {fixed:,} tokens"
-            raise Rejected(f"macro '{name}' {what}; the grader accepts at most {MAX_MACRO_TOKENS:,} tokens per macro")
+            what = (N_("macro '%(name)s' repeats its argument %(n)s times; the grader accepts at most %(limit)s tokens per macro")
+                    if per_arg > MAX_MACRO_TOKENS else
+                    N_("macro '%(name)s' expands to %(n)s tokens; the grader accepts at most %(limit)s tokens per macro"))
+            raise Rejected(what % {"name": name, "n": f"{per_arg if per_arg > MAX_MACRO_TOKENS else fixed:,}",
+                                   "limit": f"{MAX_MACRO_TOKENS:,}"})
         sizes[name] = (fixed, per_arg, bool(params))
     if sizes:
         body = "\n".join(ln for ln in code.split("\n") if not ln.lstrip().startswith("#"))
         total, _ = _expansion(_TOKEN.findall(body), sizes, set())
         if total > MAX_EXPANDED_TOKENS:
-            raise Rejected(f"the shader's macros expand to about {total:,} tokens; "
-                           f"the grader accepts at most {MAX_EXPANDED_TOKENS:,}")
+            raise Rejected(N_("the shader's macros expand to about %(n)s tokens; the grader accepts at most %(limit)s")
+                           % {"n": f"{total:,}", "limit": f"{MAX_EXPANDED_TOKENS:,}"})
 
 
 def _expansion(tokens: list[str], sizes: dict[str, tuple[int, int, bool]], params: set[str]) -> tuple[int, int]:
@@ -233,7 +242,7 @@ def _arguments(tokens: list[str], open_at: int) -> tuple[list[list[str]], int]:
 
 
 _ARRAY_DECL = re.compile(r"\b\w+\s*((?:\[[^\[\]]*\]\s*)+)")
-_INT_CONST = re.compile(r"\b(?:const\s+)?(?:u?int)\s+(\w+)\s*=\s*([^;]+);")
+_INT_CONST = re.compile(r"\b(?:const\s+)?(?:u?int)\s+(\w+)\s*=\s*([^;]{1,256});")
 _SIMPLE_DEFINE = re.compile(r"^[ \t]*#[ \t]*define[ \t]+(\w+)[ \t]+([^\n]+)$", re.M)
 
 
@@ -252,7 +261,8 @@ def _array_sizes(code: str) -> None:
             count *= max(value, 1)
         if count > MAX_ARRAY_ELEMENTS:
             line = code.count("\n", 0, m.start()) + 1
-            raise Rejected(f"{line_prefix(line)}an array of {count:,} elements; the grader accepts at most {MAX_ARRAY_ELEMENTS:,}")
+            raise Rejected(line_prefix(line) + N_("an array of %(n)s elements; the grader accepts at most %(limit)s")
+                           % {"n": f"{count:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"})
 
 
 _INT_LITERAL = re.compile(r"0[xX][0-9a-fA-F]+|\d+")
@@ -369,10 +379,13 @@ def check_interface(fragment: Source, vertex_text: str) -> list[Diagnostic]:
     problems = []
     for name, (typ, line) in stage_io(fragment.text, "in").items():
         if name not in outs:
-            have = ", ".join(sorted(outs)) or "nothing"
-            problems.append(Diagnostic(line, "error", f"input '{name}' is not an output of the vertex shader (it provides: {have})"))
+            have = ", ".join(sorted(outs)) or N_("nothing")
+            problems.append(Diagnostic(line, "error", N_("input '%(name)s' is not an output of the vertex shader "
+                                                          "(it provides: %(have)s)") % {"name": name, "have": have}))
         elif outs[name][0] != typ:
-            problems.append(Diagnostic(line, "error", f"input '{name}' is declared {typ} but the vertex shader outputs {outs[name][0]}"))
+            problems.append(Diagnostic(line, "error", N_("input '%(name)s' is declared %(type)s but the vertex shader "
+                                                          "outputs %(vertex_type)s")
+                                       % {"name": name, "type": typ, "vertex_type": outs[name][0]}))
     return problems
 
 
@@ -392,6 +405,16 @@ _LINELESS = re.compile(r"^\s*(?P<sev>error|warning)\s*:\s*(?P<msg>.*)$", re.I)
 _NOISE = re.compile(r"^\s*(GLSL (Compiler|Linker) failed|=+|(vertex|fragment|geometry|tess_\w+)_shader)\s*$", re.I)
 
 
+# A driver echoes a student's text (an ``#error`` line) into its log: the messages kept are bounded,
+# in number and in length, before anything (the pages' translation) works on them.
+MAX_DIAGNOSTICS = 50
+MAX_MESSAGE = 300
+
+
+def _clip(msg: str) -> str:
+    return msg if len(msg) <= MAX_MESSAGE else msg[:MAX_MESSAGE] + "…"
+
+
 def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[Diagnostic]:
     """Diagnostics from a Mesa, NVIDIA or AMD info log, on the student's line numbers.
 
@@ -407,12 +430,13 @@ def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[D
         for fmt in _LOG_FORMATS:
             m = fmt.match(raw)
             if m:
-                diag = Diagnostic(int(m.group("line")) + line_offset, m.group("sev").lower(), _tidy(m.group("msg")))
+                diag = Diagnostic(int(m.group("line")) + line_offset, m.group("sev").lower(),
+                                  _clip(_tidy(m.group("msg"))))
                 break
         if diag is None:
             m = _LINELESS.match(raw)
             if m:
-                diag = Diagnostic(None, m.group("sev").lower(), _tidy(m.group("msg")))
+                diag = Diagnostic(None, m.group("sev").lower(), _clip(_tidy(m.group("msg"))))
         if diag is None:
             continue
         if text is not None:
@@ -421,9 +445,11 @@ def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[D
         if key not in seen:
             seen.add(key)
             out.append(diag)
+            if len(out) >= MAX_DIAGNOSTICS:
+                break
     if not out and log.strip():
         lines = [ln for ln in log.splitlines() if ln.strip() and not _NOISE.match(ln)]
-        out.append(Diagnostic(None, "error", _tidy(" ".join(lines)[:500] or "the driver rejected the shader")))
+        out.append(Diagnostic(None, "error", _clip(_tidy(" ".join(lines)[:500]) or N_("the driver rejected the shader"))))
     return out
 
 
@@ -436,7 +462,9 @@ def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
         k -= 1
     if k < 0 or lines[k].rstrip().endswith((";", "{", "}")) or lines[k].lstrip().startswith("#"):
         return diag
-    return Diagnostic(k + 1, diag.severity, f"missing ';' at the end of this line? (compiler: {diag.message})")
+    # Ours, translated on the page; the compiler's words in it stay as the driver wrote them.
+    return Diagnostic(k + 1, diag.severity, N_("missing ';' at the end of this line? (compiler: %(compiler)s)")
+                      % {"compiler": diag.message})
 
 
 def _tidy(msg: str) -> str:

@@ -327,16 +327,18 @@ MIN_CORRELATION = 0.3  # relief credit needs a render that still looks like the 
 
 
 def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float, min_coverage: float = MIN_COVERAGE,
-               metric: str = "ssim+low") -> float:
+               metric: str = "ssim+low", relief_allowed: bool = True) -> float:
     """Score of one case in [0, 1]: similarity, or partial credit for visible relief progress.
 
     Relief credit is only given to a render whose luma still correlates with the reference's
     (at least ``MIN_CORRELATION``): a black, NaN or constant frame also "changes" the relief
-    pattern, by deleting it.
+    pattern, by deleting it. ``relief_allowed=False`` withholds it: the grader does so for an
+    unlit render (one that does not change when only the light moves, docs/FEEDBACK.md), whose
+    "relief" is a texture's own pattern, not shading.
     """
     if metrics.footprint_px == 0 or metrics.coverage < min_coverage:
         return 0.0
-    looks_like_it = metrics.correlation is not None and metrics.correlation >= MIN_CORRELATION
+    looks_like_it = relief_allowed and metrics.correlation is not None and metrics.correlation >= MIN_CORRELATION
     partial = relief_credit * max(metrics.relief or 0.0, 0.0) if looks_like_it else 0.0
     return float(max(similarity(metrics, starter, metric), partial))
 

@@ -148,10 +148,18 @@ class Renderer:
             self._buffers[semantic] = self.ctx.buffer(self.mesh.attribute(semantic).tobytes())
         return self._buffers[semantic]
 
-    def _texture(self, sampler: str, case: Case) -> moderngl.Texture:
+    def _texture(self, sampler: str, case: Case) -> moderngl.Texture | moderngl.TextureCube:
         tex = self.assignment.texture(sampler)
         override = case.textures.get(sampler)
         key = (sampler, override.model_dump_json() if override else None)
+        if key not in self._textures and tex.is_cube:  # the normalization cube map: built, not loaded
+            n = tex.face_size
+            gl_cube = self.ctx.texture_cube((n, n), 3, assets_mod.normalization_cube(n).tobytes())
+            filt = moderngl.LINEAR if tex.filter == "linear" else moderngl.NEAREST
+            gl_cube.filter = (filt, filt)
+            gl_cube.use(location=tex.unit)
+            _wrap_bound_cube(tex.wrap)  # moderngl sets no wrap on cube maps (and enables seamless filtering)
+            self._textures[key] = gl_cube
         if key not in self._textures:
             pixels = assets_mod.texture_pixels(self.asset_set, tex, override)
             h, w = pixels.shape[:2]
@@ -341,3 +349,18 @@ def _mirror_bound_texture() -> None:
             raise RuntimeError('wrap = "mirrored_repeat" needs glTexParameteri, which this EGL does not provide')
     for axis in (GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T):
         _TEX_PARAMETER_I(GL_TEXTURE_2D, axis, GL_MIRRORED_REPEAT)
+
+
+GL_TEXTURE_CUBE_MAP, GL_TEXTURE_WRAP_R, GL_REPEAT, GL_CLAMP_TO_EDGE = 0x8513, 0x8072, 0x2901, 0x812F
+_WRAP_MODES = {"repeat": GL_REPEAT, "clamp_to_edge": GL_CLAMP_TO_EDGE, "mirrored_repeat": GL_MIRRORED_REPEAT}
+
+
+def _wrap_bound_cube(wrap: str) -> None:
+    """The declared wrap on all three axes of the cube map bound to the active unit."""
+    global _TEX_PARAMETER_I
+    if _TEX_PARAMETER_I is None:
+        _TEX_PARAMETER_I = _gl_function(b"glTexParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
+        if _TEX_PARAMETER_I is None:
+            raise RuntimeError("a cube map's wrap needs glTexParameteri, which this EGL does not provide")
+    for axis in (GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R):
+        _TEX_PARAMETER_I(GL_TEXTURE_CUBE_MAP, axis, _WRAP_MODES[wrap])

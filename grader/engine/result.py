@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from typing import Literal
 
 from pydantic import BaseModel, Field
+
+from grader import i18n
+from grader.i18n import N_, translator
 
 
 class Status(str, Enum):
@@ -29,23 +33,32 @@ class Flag:
 # Every flag a result can carry, and what it means in the student's terms (the JSON keeps the
 # short names). Clauses appear in this order.
 FLAGS = {
-    "nonfinite": Flag("Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
-                      "zero vector, or sqrt() / pow() of a negative number.",
-                      "some pixels are NaN or infinite (check normalize() of zero vectors and divisions)",
+    "nonfinite": Flag(N_("Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
+                         "zero vector, or sqrt() / pow() of a negative number."),
+                      N_("some pixels are NaN or infinite (check normalize() of zero vectors and divisions)"),
                       "some pixels are NaN/Inf"),
-    "empty_render": Flag("Nothing was drawn where the object is: every fragment was discarded or left out.",
-                         "nothing was drawn", "nothing was drawn"),
-    "missing_object": Flag("Less than half of the object was drawn."),
-    "reference_nonfinite": Flag("The reference itself is undefined at a few pixels; they were left out of the score."),
-    "retried_after_crash": Flag("The grader's worker failed once while grading this and graded it again; "
-                                "this says nothing about your shader."),
+    "empty_render": Flag(N_("Nothing was drawn where the object is: every fragment was discarded or left out."),
+                         N_("nothing was drawn"), "nothing was drawn"),
+    "missing_object": Flag(N_("Less than half of the object was drawn.")),
+    "reference_nonfinite": Flag(N_("The reference itself is undefined at a few pixels; they were left out of the score.")),
+    "retried_after_crash": Flag(N_("The grader's worker failed once while grading this and graded it again; "
+                                   "this says nothing about your shader.")),
 }
-FLAG_TEXT = {name: flag.text for name, flag in FLAGS.items()}  # what the page shows
+FLAG_TEXT = {name: flag.text for name, flag in FLAGS.items()}  # what the page shows (English; see flag_text)
 
 
-def summary_text(points: float, max_score: float, flags) -> str:
-    """A graded result's message: the score, then a clause for each flag that has one."""
-    return "; ".join([f"{points:.1f} / {max_score:g}", *(f.message for n, f in FLAGS.items() if n in flags and f.message)])
+def flag_text(name: str, lang: str | None = None) -> str:
+    """A flag's explanation for the page, in ``lang`` (English without one)."""
+    flag = FLAGS.get(name)
+    return translator(lang)(flag.text) if flag else f"flag: {name}"
+
+
+def summary_text(points: float, max_score: float, flags, lang: str | None = None) -> str:
+    """A graded result's message: the score, then a clause for each flag that has one (in
+    ``lang``; English without one, the CLI's and the stored results' language)."""
+    _ = translator(lang)
+    sep = _(N_("; "))
+    return sep.join([f"{points:.1f} / {max_score:g}", *(_(f.message) for n, f in FLAGS.items() if n in flags and f.message)])
 
 
 def feedback_clauses(flags) -> list[str]:
@@ -53,9 +66,9 @@ def feedback_clauses(flags) -> list[str]:
     return [f.feedback for n, f in FLAGS.items() if n in flags and f.feedback]
 
 
-def line_prefix(line: int | None) -> str:
+def line_prefix(line: int | None, lang: str | None = None) -> str:
     """``"line N: "`` before a message about the student's line N; nothing without a line."""
-    return f"line {line}: " if line else ""
+    return i18n.line_prefix(line, lang)
 
 
 class Diagnostic(BaseModel):
@@ -85,6 +98,49 @@ class CaseResult(BaseModel):
     identical: bool = False
 
 
+FINDING_KINDS = ("known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit")
+
+
+class Finding(BaseModel):
+    """One thing the grader noticed about a submission, in the student's words (see
+    docs/FEEDBACK.md). ``cases`` names visible cases only; hidden evidence is counted."""
+
+    kind: Literal["known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit"]
+    mistake: str | None = Field(None, description="the known mistake's id (known_mistake only)")
+    message: str = Field(description="English text")
+    message_ja: str | None = Field(None, description="Japanese text, where the hint or the catalogue has it")
+    key: str | None = Field(None, description="the message's msgid (grader/i18n.py), None for a hint from data")
+    params: dict[str, str | int | float] = Field({}, description="the msgid's %(name)s values")
+    cases: list[str] = Field([], description="visible cases that showed it")
+    hidden_cases: int = Field(0, description="hidden cases that showed it (never named)")
+
+    def localized_message(self, lang: str | None) -> str:
+        """The finding's text in ``lang``: the hint's own Japanese (``message_ja``), else the
+        catalogue's translation of ``key`` with ``params``, else ``message`` matched against
+        the catalogue (:func:`grader.i18n.translate_message`); English is ``message``."""
+        code = i18n.normalize(lang)
+        if code is None or code == i18n.SOURCE_LANGUAGE:
+            return self.message
+        if code == "ja" and self.message_ja:
+            return self.message_ja
+        if self.key:
+            translated = translator(code)(self.key)
+            if translated != self.key:
+                try:
+                    return translated % self.params if self.params else translated
+                except (KeyError, ValueError, TypeError):
+                    pass
+        return i18n.translate_message(self.message, code)
+
+    @property
+    def tag(self) -> str:
+        """A short id for tables and CSVs: the mistake's id, else the kind (``unread_input:normal``)."""
+        if self.kind == "known_mistake":
+            return self.mistake or self.kind
+        name = self.params.get("name")
+        return f"{self.kind}:{name}" if name else self.kind
+
+
 class Result(BaseModel):
     assignment: str
     status: Status
@@ -100,9 +156,33 @@ class Result(BaseModel):
     render_sha256: str = Field("", description="hash of every case's 8-bit render: equal renders, equal hash")
     notes: list[str] = []
     elapsed_s: float = 0.0
+    findings: list[Finding] = Field([], description="what the grader noticed: known mistakes, unread inputs, ...")
 
     def for_student(self) -> "Result":
-        """A copy with hidden cases reduced to their name and score."""
+        """A copy with hidden cases reduced to their name and score; findings kept, naming
+        visible cases only."""
         cases = [c if c.visible else CaseResult(name=c.name, visible=False, score=c.score)
                  for c in self.cases]
-        return self.model_copy(update={"cases": cases})
+        hidden = {c.name for c in self.cases if not c.visible}
+        findings = [f if not hidden.intersection(f.cases) else
+                    f.model_copy(update={"cases": [n for n in f.cases if n not in hidden],
+                                         "hidden_cases": f.hidden_cases + len(hidden.intersection(f.cases))})
+                    for f in self.findings]
+        return self.model_copy(update={"cases": cases, "findings": findings})
+
+    def localized(self, lang: str | None) -> "Result":
+        """A copy whose student-facing texts (message, our diagnostics' explanations, notes)
+        are in ``lang``; the driver's own words stay as the driver wrote them, and the JSON's
+        fields, names and values are otherwise the same. English (or no language) is ``self``."""
+        code = i18n.normalize(lang)
+        if code is None or code == i18n.SOURCE_LANGUAGE:
+            return self
+        tr = lambda text: i18n.translate_message(text, code)  # noqa: E731
+        if self.status == Status.graded:  # summary_text's clauses, each translated
+            message = translator(code)(N_("; ")).join(tr(part) for part in self.message.split("; "))
+        else:
+            message = tr(self.message)
+        diagnostics = [d.model_copy(update={"message": tr(d.message)}) for d in self.diagnostics]
+        findings = [f.model_copy(update={"message": f.localized_message(code)}) for f in self.findings]
+        return self.model_copy(update={"message": message, "diagnostics": diagnostics, "findings": findings,
+                                       "notes": [tr(n) for n in self.notes]})

@@ -36,6 +36,8 @@ def feedback(result: Result, entry: Entry) -> str:
         if weak:
             parts.append("differs from the reference in: " + ", ".join(weak))
         parts += feedback_clauses(result.flags)
+        if result.findings:  # the most telling finding (a known mistake comes first)
+            parts.append(result.findings[0].message)
         return "; ".join(parts) + tail
     if entry.data is None and entry.problem:
         return f"not graded: {entry.problem}{tail}"
@@ -79,6 +81,7 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
             ok = sum(c.score >= WEAK for c in hidden)
             lines.append(f"hidden cases: {ok} of {len(hidden)} match the reference")
         lines += [FLAG_TEXT[f] for f in result.flags if f in FLAG_TEXT]
+        lines += [f.message for f in result.findings]
     else:
         diags = result.diagnostics[:max_diagnostics]
         lines += [f"{d.severity} {d.located()}" for d in diags]

@@ -56,6 +56,31 @@ def _histogram(scores: list[float], max_score: float, bins: int = 10) -> str:
             + "".join(bars) + "</svg>")
 
 
+def _mistakes(graded, a: Assignment) -> str:
+    """What the lecture should revisit: how many graded entries show each finding, most first,
+    with what it means (a known mistake's hint; else the first message of that kind)."""
+    e = html.escape
+    counts: dict[str, int] = {}
+    meaning: dict[str, str] = {}
+    for row in graded:
+        for f in {f.tag: f for f in row.result.findings}.values():
+            counts[f.tag] = counts.get(f.tag, 0) + 1
+            meaning.setdefault(f.tag, f.message)
+    if not counts:
+        return "<section id='findings'><h2>Mistakes across the class</h2><p>No findings.</p></section>"
+    top = max(counts.values())
+    out = ["<section id='findings'><h2>Mistakes across the class</h2>",
+           f"<p class='meta'>Entries (of {len(graded)} graded) whose render or program shows each finding: "
+           "what the lecture should revisit.</p><table id='mistakes'><thead><tr><th>finding</th><th>entries</th>"
+           "<th></th><th>what it means</th></tr></thead><tbody>"]
+    for tag, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])):
+        out.append(f"<tr><td>{e(tag)}</td><td class='num'>{n}</td><td><svg width='160' height='12' role='img' "
+                   f"aria-label='{n} entries'><rect width='{160 * n / top:.1f}' height='12' fill='#e1825b'/></svg></td>"
+                   f"<td>{e(meaning[tag])}</td></tr>")
+    out.append("</tbody></table></section>")
+    return "".join(out)
+
+
 def render_html(summary, a: Assignment) -> str:
     """The report for a :class:`grader.instructor.bulk.Summary`."""
 
@@ -72,8 +97,9 @@ def render_html(summary, a: Assignment) -> str:
            f"{summary.wall_s:.1f} s · {time.strftime('%Y-%m-%d %H:%M')}"
            + (" · <strong class='bad'>interrupted: partial results</strong>" if summary.interrupted else "") + "</p>",
            "<section><h2>Scores</h2>", _histogram([r.result.score for r in graded], max_score), "</section>",
+           _mistakes(graded, a),
            "<section><h2>Everyone</h2><table class='sortable' id='students'><thead><tr><th>identifier</th><th>name</th>"
-           "<th>score</th><th>status</th><th>flags</th><th>render</th><th>reference</th><th>feedback</th></tr></thead><tbody>"]
+           "<th>score</th><th>status</th><th>flags</th><th>findings</th><th>render</th><th>reference</th><th>feedback</th></tr></thead><tbody>"]
     for row in rows:
         r = row.result
         status = r.status.value if r else "not graded"
@@ -81,6 +107,7 @@ def render_html(summary, a: Assignment) -> str:
         out.append(f"<tr id='row-{e(row.key)}'><td>{e(row.entry.identifier)}</td><td>{e(row.entry.full_name)}</td>"
                    f"<td class='num' data-sort='{r.score if r else -1}'>{'' if r is None else f'{r.score:g}'}</td>"
                    f"<td class='{cls}'>{e(status)}</td><td class='warn'>{e(' '.join(r.flags) if r else '')}</td>"
+                   f"<td>{e(' '.join(f.tag for f in r.findings) if r else '')}</td>"
                    f"<td>{_img(row.thumbnail, 'render of ' + row.entry.full_name)}</td><td>{_img(summary.reference_thumbnail, 'reference')}</td>"
                    f"<td>{e(feedback(r, row.entry) if r else '')}</td></tr>")
     out.append("</tbody></table></section>")

@@ -47,6 +47,7 @@ def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: in
     stamp += n_latency
     out.update(_throughput(a, assets, samples, n_throughput, cores, stamp))
     out.update(ssim_check())  # fast SSIM against scikit-image on a real render-sized crop
+    out.update(findings_cost(a, assets, samples))  # what the findings add to a warm grade
     # a hostile mix: MIX_SIZE submissions, some hostile, on all cores; then again while the machine
     # is saturated by other work (a grade is a fact about the shader, not the machine's load)
     for key, busy in (("mix", 0), ("busy_mix", BUSY_PROCESSES)):
@@ -141,6 +142,39 @@ def hostile_mix(a: assignment_mod.Assignment, samples: list[Sample], assets: str
             "verdicts": {hostile[i].name: results[("hostile", i)].result.status.value for i in range(len(hostile))}}
 
 
+def findings_cost(a: assignment_mod.Assignment, assets: str | None, samples: list[Sample], repeat: int = 3) -> dict:
+    """Milliseconds a warm grader spends on findings per submission (one grader in this process,
+    every calibration shader ``repeat`` times): matching the renders against the known mistakes,
+    reading the linked program (one probe link), and the unlit probe's extra draws; medians over
+    the submissions below full marks (the others skip them) and over all."""
+    from grader.engine import assets as assets_mod
+    from grader.engine import grading, intake
+
+    g = grading.Grader(a, assets_mod.resolve(assets))
+    try:
+        sources = [intake.decode(s.data) for s in samples]
+        for src in sources:  # the driver's shader cache, as in the warm rows
+            g.grade(src)
+        below: dict[str, list[float]] = {"match": [], "program": [], "probe": [], "total": []}
+        every, grade_ms = [], []
+        for _ in range(repeat):
+            for src in sources:
+                t0 = time.perf_counter()
+                r = g.grade(src).result
+                grade_ms.append((time.perf_counter() - t0) * 1000)
+                t = {k: v * 1000 for k, v in g.timings.items()}
+                every.append(sum(t.values()))
+                if r.score < r.max_score:
+                    for k in ("match", "program", "probe"):
+                        below[k].append(t[k])
+                    below["total"].append(sum(t.values()))
+    finally:
+        g.close()
+    return {"findings_" + k: statistics.median(v) if v else 0.0 for k, v in below.items()} | {
+        "findings_all_median_ms": statistics.median(every), "findings_grade_median_ms": statistics.median(grade_ms),
+        "findings_below_full": len(below["total"]) // repeat, "findings_samples": len(sources)}
+
+
 def ssim_check(repeat: int = 20) -> dict:
     from skimage.metrics import structural_similarity
 
@@ -189,6 +223,11 @@ def _report(o: dict, cores: int, echo) -> None:
     echo("|---|---|")
     echo(f"| SSIM 400x400: OpenCV / scikit-image | {o['ssim_fast_ms']:.2f} ms / {o['ssim_skimage_ms']:.2f} ms ({o['ssim_speedup']:.1f}x) |")
     echo(f"| SSIM max pixel difference / mean difference | {o['ssim_max_pixel_diff']:.1e} / {o['ssim_mean_diff']:.1e} |")
+    echo(f"| findings, median over the {o['findings_below_full']} of {o['findings_samples']} calibration shaders below "
+         f"full marks: known-mistake matching / program facts / unlit probe / all | {o['findings_match']:.2f} / "
+         f"{o['findings_program']:.2f} / {o['findings_probe']:.2f} / {o['findings_total']:.2f} ms |")
+    echo(f"| findings, median over every submission (in-process warm grade {o['findings_grade_median_ms']:.1f} ms) | "
+         f"{o['findings_all_median_ms']:.2f} ms |")
     n = len(o["mix_verdicts"])
     echo(f"| 100-submission mix with {n} hostile, wall | {o['mix_wall_s']:.1f} s |")
     echo(f"| mix: wrong verdicts | {len(o['mix_wrong'])} {'; '.join(o['mix_wrong'])} |")

@@ -66,7 +66,8 @@ OUTPUT_EDITS = {
 
 def near_misses(ref: str, output: str = "fc") -> dict[str, str]:
     """Student-like near misses of the reference text ``ref``: each of :data:`TEXT_EDITS` whose
-    lines it has, else (none applies) :data:`OUTPUT_EDITS` on the fragment output ``output``."""
+    lines it has, and :data:`OUTPUT_EDITS` on the fragment output ``output`` as well where fewer
+    than four apply (a reference that shares little of the lecture's template, such as dot3's)."""
     edits = {}
     for name, pairs in TEXT_EDITS.items():
         if all(old in ref for old, _ in pairs):
@@ -74,8 +75,8 @@ def near_misses(ref: str, output: str = "fc") -> dict[str, str]:
             for old, new in pairs:
                 text = text.replace(old, new)
             edits[name] = text
-    if not edits:
-        edits = {name: at_end_of_main(ref, line.format(out=output)) for name, line in OUTPUT_EDITS.items()}
+    if len(edits) < 4:
+        edits.update({name: at_end_of_main(ref, line.format(out=output)) for name, line in OUTPUT_EDITS.items()})
     return edits
 
 

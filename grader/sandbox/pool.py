@@ -27,6 +27,7 @@ from typing import Iterable, Iterator
 
 from grader.engine import intake
 from grader.engine.result import Result, Status
+from grader.i18n import N_
 from grader.sandbox import worker as worker_process
 from grader.sandbox.protocol import Outcome, PoolConfig, Task, stream
 
@@ -202,8 +203,10 @@ class _Worker:
                 used, wall = self._used(cpu0, t0), time.monotonic() - t0
                 if used >= timeout_s:
                     self.kill()
-                    unit = "CPU seconds" if self.cpu_clock else "seconds"
-                    return "timeout", f"grading used more than {timeout_s:g} {unit} (an endless or very long loop?)", None
+                    text = (N_("grading used more than %(limit)s CPU seconds (an endless or very long loop?)")
+                            if self.cpu_clock else
+                            N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
+                    return "timeout", text % {"limit": f"{timeout_s:g}"}, None
                 if wall >= backstop:
                     self.kill()
                     return "starved", (f"the grading machine was too busy to grade this submission in {backstop:g} s "
@@ -221,7 +224,7 @@ class _Worker:
             code = self.proc.exitcode
             why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
             self.kill()
-            return "crashed", f"the shader compiler or driver crashed ({why})", None
+            return "crashed", N_("the shader compiler or driver crashed (%(why)s)") % {"why": why}, None
         if msg[0] == "retired":  # should not happen: we count tasks, but stay safe
             return "crashed", "worker retired unexpectedly", None
         return msg  # type: ignore[return-value]
@@ -400,7 +403,7 @@ class WorkerPool:
             log.warning("grading %s starved: %s", task.sha256[:12], payload)
             return Outcome(self._verdict(Status.crashed, str(payload), task.sha256, start, task.assignment), abandoned=True)
         if kind == "crashed" and retries:
-            payload = f"{payload}, on {retries + 1} workers"
+            payload = N_("%(message)s, on %(n)s workers") % {"message": payload, "n": retries + 1}
         if kind == "ok":
             result = Result.model_validate(payload)
             result.elapsed_s = round(time.perf_counter() - start, 4)

@@ -11,11 +11,13 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 
+from grader import i18n
 from grader.service.dispatcher import GradingService
 from grader.service.store import Store, User
 from grader.settings import Settings
 
 COOKIE = "grader_session"  # a page session id (hashed in the sessions table), never the token itself
+LANG_COOKIE = "lang"  # the page's language switch ("ja" or "en"); no cookie: Accept-Language decides
 
 
 def get_settings(request: Request) -> Settings:
@@ -34,6 +36,21 @@ def get_service(request: Request) -> GradingService:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 ServiceDep = Annotated[GradingService, Depends(get_service)]
+
+
+def page_language(request: Request) -> str:
+    """The pages' language: the switch's ``lang`` cookie, else ``Accept-Language`` (see
+    :func:`grader.i18n.request_language`)."""
+    return i18n.request_language(request.headers.get("accept-language"), request.cookies.get(LANG_COOKIE))
+
+
+def api_language(request: Request) -> str:
+    """The API's language: ``Accept-Language`` alone (none: English, the CLI's contract)."""
+    return i18n.request_language(request.headers.get("accept-language"))
+
+
+PageLang = Annotated[str, Depends(page_language)]
+ApiLang = Annotated[str, Depends(api_language)]
 
 
 def _token(request: Request) -> str | None:
@@ -75,3 +92,25 @@ def instructor(user: CurrentUser) -> User:
 
 
 InstructorUser = Annotated[User, Depends(instructor)]
+
+
+def bearer_user(request: Request, store: StoreDep) -> User:
+    """Who is asking, for the API's state-changing routes: a bearer token only. A browser sends the
+    page's session cookie with any cross-site form post, and the API has no CSRF check: the pages'
+    own forms (``/submit``, the instructor page) have theirs."""
+    token = _token(request)
+    user = store.user_for_token(token) if token else None
+    if user is None:
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid token is required (Authorization: Bearer TOKEN)",
+                            headers={"WWW-Authenticate": "Bearer"})
+    return user
+
+
+BearerUser = Annotated[User, Depends(bearer_user)]
+
+
+def bearer_instructor(user: BearerUser) -> User:
+    return instructor(user)
+
+
+BearerInstructor = Annotated[User, Depends(bearer_instructor)]

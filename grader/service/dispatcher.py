@@ -27,14 +27,15 @@ from typing import Callable
 import anyio
 
 from grader.engine.result import Result
+from grader.i18n import N_
 from grader.sandbox import GradingPool, PoolConfig, WorkerPool
 from grader.service.store import DiskFull, Store, Submission, User, is_disk_full
 from grader.settings import Settings
 
 log = logging.getLogger("grader.service")
 
-STORE_RETRY = "the grader could not store the result; it will be retried"
-BUSY_RETRY = "the grading machine was too busy to grade it; it will be graded again shortly"
+STORE_RETRY = N_("the grader could not store the result; it will be retried")
+BUSY_RETRY = N_("the grading machine was too busy to grade it; it will be graded again shortly")
 
 
 class Starved(Exception):

@@ -10,17 +10,22 @@ import anyio
 from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.templating import Jinja2Templates
+from jinja2 import pass_context
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from grader import i18n
 from grader.engine import assignment as assignment_mod
-from grader.engine.result import FLAG_TEXT, Result
+from grader.engine.result import FLAGS, Result, flag_text
 from grader.service.deps import (
     COOKIE,
+    LANG_COOKIE,
     InstructorUser,
     OptionalUser,
+    PageLang,
     ServiceDep,
     SettingsDep,
     StoreDep,
+    page_language,
 )
 from grader.service.lti.scores import open_posts
 from grader.service.store import DiskFull, RateLimited, Store, Submission, User
@@ -29,7 +34,46 @@ from grader.service.views import check_rate, known_assignment, owned, rate_info,
 from grader.settings import Settings
 
 router = APIRouter(include_in_schema=False)
-templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
+
+
+def _language(request: Request) -> dict:
+    """Every page's ``lang`` (what ``_()`` and ``{% trans %}`` translate into, see
+    :class:`grader.i18n.JinjaTranslations`) and the path the language switch returns to."""
+    here = request.url.path + (f"?{request.url.query}" if request.url.query else "")
+    return {"lang": page_language(request), "here": here}
+
+
+templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"), context_processors=[_language])
+templates.env.add_extension("jinja2.ext.i18n")
+templates.env.policies["ext.i18n.trimmed"] = True  # {% trans %} blocks' white space collapsed, as Babel extracts them
+templates.env.install_gettext_translations(i18n.JinjaTranslations(), newstyle=True)
+
+
+@pass_context
+def _message(context, text):
+    """``{{ text|msg }}``: a message formatted in English (an exception's, a stored detail) in the
+    page's language; the driver's words in it stay as they are."""
+    return i18n.translate_message(text, context.get("lang")) if isinstance(text, str) else text
+
+
+templates.env.filters["msg"] = _message
+
+# Words the pages show for values of the data (statuses, states, severities, texture sets):
+# English shows the value itself, other languages its translation.
+LABELS = {v: v for v in (
+    i18n.N_("graded"), i18n.N_("compile_error"), i18n.N_("link_error"), i18n.N_("rejected"), i18n.N_("timeout"),
+    i18n.N_("crashed"), i18n.N_("queued"), i18n.N_("running"), i18n.N_("done"), i18n.N_("error"),
+    i18n.N_("warning"), i18n.N_("builtin"), i18n.N_("course"))}
+
+
+@pass_context
+def _label(context, value):
+    """``{{ value|label }}``: a status, state, severity or texture set in the page's language."""
+    value = getattr(value, "value", value)
+    return i18n.translator(context.get("lang"))(LABELS[value]) if value in LABELS else value
+
+
+templates.env.filters["label"] = _label
 
 
 def _when(ts: float) -> str:
@@ -104,7 +148,7 @@ def login(request: Request, store: StoreDep, settings: SettingsDep, token: str =
     never the token, so logging out can revoke it on the server."""
     user = store.user_for_token(token.strip())
     if user is None:
-        return templates.TemplateResponse(request, "login.html", {"user": None, "error": "unknown token"}, status_code=401)
+        return templates.TemplateResponse(request, "login.html", {"user": None, "error": i18n.N_("unknown token")}, status_code=401)
     old = request.cookies.get(COOKIE)
     if old:  # one browser, one session: the one it held before ends
         store.delete_session(old)
@@ -162,17 +206,44 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
 
 
 @router.get("/s/{sid}", response_class=HTMLResponse)
-def submission_page(sid: str, request: Request, user: OptionalUser, store: StoreDep):
+def submission_page(sid: str, request: Request, user: OptionalUser, store: StoreDep, lang: PageLang):
     if user is None:
         return RedirectResponse("/", status_code=303)
     sub = owned(store, sid, user)
-    out = view(sub, user)
+    out = view(sub, user, lang)
     result: Result | None = out.result
     done = sub.state == "done" and result is not None
     max_score = result.max_score if result else 100
     return templates.TemplateResponse(request, "submission.html", {
         "user": user, "sub": sub, "r": result, "done": done, "images": out.images, "created": _when(sub.created_at),
-        "score_text": f"{sub.score:g} / {max_score:g}" if done else "", "flag_text": FLAG_TEXT})
+        "score_text": f"{sub.score:g} / {max_score:g}" if done else "",
+        "flag_text": {name: flag_text(name, lang) for name in FLAGS},
+        "status_text": i18n.translator(lang)(LABELS.get(result.status.value, result.status.value)) if result else ""})
+
+
+def _local_path(target: str | None) -> str:
+    """``target`` when it is a path on this site (no scheme, no host, no ``//``), else ``/``."""
+    if not target or not target.startswith("/") or target.startswith("//") or "\\" in target:
+        return "/"
+    parts = urlsplit(target)
+    return target if not parts.scheme and not parts.netloc else "/"
+
+
+@router.get("/lang/{code}")
+def switch_language(code: str, request: Request, next: str | None = None):
+    """The page's language switch (a plain link, no JavaScript): remembers ``code`` in the
+    ``lang`` cookie for a year and goes back to the page it came from; ``auto`` forgets it
+    (Accept-Language decides again)."""
+    resp = RedirectResponse(_local_path(next), status_code=303)
+    chosen = i18n.normalize(code)
+    if chosen:
+        resp.set_cookie(LANG_COOKIE, chosen, max_age=365 * 24 * 3600, path="/", samesite="lax",
+                        secure=_secure(request))
+    elif code == "auto":
+        resp.delete_cookie(LANG_COOKIE, path="/")
+    else:
+        raise HTTPException(404, "no such language")
+    return resp
 
 
 @router.get("/instructor", response_class=HTMLResponse)

@@ -14,6 +14,9 @@ from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result
 from grader.instructor import csvsafe
 from grader.service.deps import (
+    ApiLang,
+    BearerInstructor,
+    BearerUser,
     CurrentUser,
     InstructorUser,
     ServiceDep,
@@ -48,30 +51,30 @@ probes = APIRouter()
              responses={200: {"model": SubmissionOut}, 401: {"model": Problem}, 404: {"model": Problem},
                         413: {"model": Problem}, 422: {"model": Problem}, 429: {"model": Problem},
                         507: {"model": Problem, "description": "the grader's disk is full; nothing was accepted"}})
-async def submit(assignment: str, request: Request, user: CurrentUser, store: StoreDep, service: ServiceDep,
-                 settings: SettingsDep,
+async def submit(assignment: str, request: Request, user: BearerUser, store: StoreDep, service: ServiceDep,
+                 settings: SettingsDep, lang: ApiLang,
                  wait: Annotated[bool, Query(description="answer with the finished result")] = False):
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
     known_assignment(assignment)
-    info = check_rate(store, settings, user, assignment)
+    info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
     try:
         sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
     except RateLimited as exc:  # the count and the INSERT are one transaction: this is the cap that holds
-        raise too_many(exc) from None
+        raise too_many(exc, lang) from None
     done = False
     if wait:
         done = await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
-    body = view(store.get(sub.id), user)  # type: ignore[arg-type]
+    body = view(store.get(sub.id), user, lang)  # type: ignore[arg-type]
     headers = {"Location": f"/api/v1/submissions/{sub.id}",
                "X-RateLimit-Remaining": str(max(info.remaining - 1, 0) if not user.is_instructor else info.limit)}
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if done else 202, headers=headers)
 
 
 @router.get("/submissions/{sid}", response_model=SubmissionOut, responses={404: {"model": Problem}})
-def get_submission(sid: str, user: CurrentUser, store: StoreDep):
+def get_submission(sid: str, user: CurrentUser, store: StoreDep, lang: ApiLang):
     """A submission's state and, once graded, its result."""
-    return view(owned(store, sid, user), user)
+    return view(owned(store, sid, user), user, lang)
 
 
 @router.get("/submissions/{sid}/images/{case}/{kind}", response_class=FileResponse, responses={404: {"model": Problem}})
@@ -92,9 +95,9 @@ def get_image(sid: str, case: str, kind: str, user: CurrentUser, store: StoreDep
 
 
 @router.get("/submissions", response_model=SubmissionList)
-def my_submissions(user: CurrentUser, store: StoreDep, assignment: str | None = None):
+def my_submissions(user: CurrentUser, store: StoreDep, lang: ApiLang, assignment: str | None = None):
     """The caller's own submissions, newest first."""
-    return SubmissionList(submissions=[view(s, user) for s in store.for_user(user, assignment)])
+    return SubmissionList(submissions=[view(s, user, lang) for s in store.for_user(user, assignment)])
 
 
 @router.get("/assignments")
@@ -115,9 +118,9 @@ def my_rate(assignment: str, user: CurrentUser, store: StoreDep, settings: Setti
 
 
 @router.get("/assignments/{assignment}/submissions", response_model=SubmissionList)
-def class_submissions(assignment: str, user: InstructorUser, store: StoreDep):
+def class_submissions(assignment: str, user: InstructorUser, store: StoreDep, lang: ApiLang):
     """Instructor: every submission of an assignment."""
-    return SubmissionList(submissions=[view(s, user) for s in store.for_assignment(known_assignment(assignment))])
+    return SubmissionList(submissions=[view(s, user, lang) for s in store.for_assignment(known_assignment(assignment))])
 
 
 def grades_csv_text(store: Store, assignment: str) -> str:
@@ -143,11 +146,11 @@ def grades_csv(assignment: str, user: InstructorUser, store: StoreDep):
 
 
 @router.post("/submissions/{sid}/regrade", status_code=202, response_model=SubmissionOut)
-def regrade(sid: str, user: InstructorUser, store: StoreDep, service: ServiceDep):
+def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceDep, lang: ApiLang):
     """Instructor: grade a submission again (after a reference or spec change)."""
     owned(store, sid, user)
     service.regrade(sid)
-    return view(store.get(sid), user)  # type: ignore[arg-type]
+    return view(store.get(sid), user, lang)  # type: ignore[arg-type]
 
 
 @probes.get("/healthz", response_model=Health)

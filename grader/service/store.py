@@ -2,7 +2,10 @@
 
 Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``: :class:`grader.settings.Settings`)::
 
-    grader.db                 accounts (token and session hashes only), submissions, results, timings
+    grader.db                 accounts (token and session hashes only), submissions, results, timings;
+                              LTI 1.3: LMS users, resource links, the score-post queue, short-lived
+                              launch state (grader/service/lti, docs/LTI.md)
+    lti/                      the LTI tool's key pair and registered platforms (grader/service/lti/config.py)
     sources/ab/abcdef...      every submitted source, named by its SHA-256
     pictures/ab/abcdef....jpg  every picture once, named by its SHA-256 (.png for difference maps)
     images/<id>/<case>-<kind>.jpg   a submission's pictures of visible cases: hard links into
@@ -30,6 +33,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from grader.fileio import atomic_write
+from grader.i18n import N_
 from grader.settings import Settings
 
 _SCHEMA = """
@@ -121,6 +125,12 @@ CREATE INDEX IF NOT EXISTS lti_scores_by_link ON lti_scores (link_id, id);
 CREATE TABLE IF NOT EXISTS lti_policies (       -- which score counts, per assignment (default: latest)
     assignment TEXT PRIMARY KEY,
     policy TEXT NOT NULL CHECK (policy IN ('latest', 'best'))
+);
+CREATE TABLE IF NOT EXISTS lti_instructors (    -- the LMS users an Instructor launch may make instructors here
+    iss TEXT NOT NULL,                          -- (grader lti allow-instructor): no one else, whatever the LMS says
+    sub TEXT NOT NULL,
+    created_at REAL NOT NULL,
+    PRIMARY KEY (iss, sub)
 );
 CREATE TABLE IF NOT EXISTS lti_kv (             -- short-lived: issued nonces, used nonces, launches, entry codes
     key TEXT PRIMARY KEY,
@@ -433,14 +443,15 @@ class Store:
         waits = []
         if limit > 0 and len(mine) >= limit:
             waits.append((retry_after(mine, limit, window_s, now), limit, "assignment",
-                          f"limit of {limit} submissions per hour reached"))
+                          N_("limit of %(limit)s submissions per hour reached; try again in %(seconds)s s")))
         if total_limit > 0 and len(every) >= total_limit:
             waits.append((retry_after(every, total_limit, window_s, now), total_limit, "total",
-                          f"limit of {total_limit} submissions per hour across all assignments reached"))
+                          N_("limit of %(limit)s submissions per hour across all assignments reached; "
+                             "try again in %(seconds)s s")))
         if waits:
             wait, cap, scope, text = max(waits, key=lambda w: w[0])
             seconds = max(math.ceil(wait), 1)
-            raise RateLimited(f"{text}; try again in {seconds} s", seconds, cap, scope)
+            raise RateLimited(text % {"limit": cap, "seconds": seconds}, seconds, cap, scope)
 
     def get(self, sid: str) -> Submission | None:
         rows = self._submissions("WHERE s.id = ?", (sid,))
@@ -602,6 +613,17 @@ class Store:
         rows = self._query("SELECT u.* FROM lti_users l JOIN users u ON u.id = l.user_id WHERE l.iss = ? AND l.sub = ?",
                            (iss, sub))
         return _user(rows[0]) if rows else None
+
+    def lti_allow_instructor(self, iss: str, sub: str) -> bool:
+        """Let the LMS user (``iss``, ``sub``) become an instructor of this grader when they launch
+        with the Instructor role (no LTI launch grants it otherwise); False if they were allowed already."""
+        with self._lock:
+            cur = self._db.execute("INSERT OR IGNORE INTO lti_instructors (iss, sub, created_at) VALUES (?, ?, ?)",
+                                   (iss, sub, time.time()))
+        return cur.rowcount > 0
+
+    def lti_instructor_allowed(self, iss: str, sub: str) -> bool:
+        return bool(self._query("SELECT 1 FROM lti_instructors WHERE iss = ? AND sub = ?", (iss, sub)))
 
     def lti_upsert_user(self, iss: str, sub: str, *, hint: str, name: str, email: str, role: str) -> User:
         """The store user of the LMS user (``iss``, ``sub``), created at their first launch with the
@@ -836,7 +858,7 @@ def retry_after(times: list[float], limit: int, window_s: float, now: float) -> 
     return max(times[len(times) - limit] + window_s - now, 0.0)
 
 
-DISK_FULL = "the grader's disk is full; your file was not accepted, try again later"
+DISK_FULL = N_("the grader's disk is full; your file was not accepted, try again later")
 
 
 class DiskFull(Exception):

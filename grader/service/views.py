@@ -7,6 +7,7 @@ import time
 
 from fastapi import HTTPException, status
 
+from grader import i18n
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result
 from grader.service.models import RateInfo, SubmissionOut
@@ -35,11 +36,12 @@ def rate_info(store: Store, settings: Settings, user: User, assignment: str) -> 
                     total_limit=total, total_remaining=total_remaining), retry
 
 
-def too_many(exc: RateLimited) -> HTTPException:
-    return HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, exc.message, headers={"Retry-After": str(exc.retry_after)})
+def too_many(exc: RateLimited, lang: str | None = None) -> HTTPException:
+    return HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, i18n.translate_message(exc.message, lang),
+                         headers={"Retry-After": str(exc.retry_after)})
 
 
-def check_rate(store: Store, settings: Settings, user: User, assignment: str) -> RateInfo:
+def check_rate(store: Store, settings: Settings, user: User, assignment: str, lang: str | None = None) -> RateInfo:
     """The caller's rate information, or 429 with Retry-After when a student's limit is reached:
     a quick answer before the body is read (the check that holds is the INSERT's)."""
     if not user.is_instructor:
@@ -47,7 +49,7 @@ def check_rate(store: Store, settings: Settings, user: User, assignment: str) ->
             store.check_limits(user, assignment, limit=settings.rate_limit, total_limit=settings.rate_limit_total,
                                window_s=settings.rate_window_s)
         except RateLimited as exc:
-            raise too_many(exc) from None
+            raise too_many(exc, lang) from None
     return rate_info(store, settings, user, assignment)[0]
 
 
@@ -57,19 +59,21 @@ def known_assignment(name: str) -> str:
     return name
 
 
-def view(sub: Submission, user: User) -> SubmissionOut:
+def view(sub: Submission, user: User, lang: str | None = None) -> SubmissionOut:
+    """``sub`` as ``user`` may see it, its student-facing texts in ``lang`` (none: English)."""
     result = None
     images: dict[str, dict[str, str]] = {}
     if sub.result_json:
         full = Result.model_validate_json(sub.result_json)
         result = full if user.is_instructor else full.for_student()
+        result = result.localized(lang)
         if full.status.value == "graded":
             images = {c.name: {k: f"/api/v1/submissions/{sub.id}/images/{c.name}/{k}" for k in IMAGE_KINDS}
                       for c in full.cases if c.visible}
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
                          filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
                          grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images,
-                         detail=sub.detail if sub.state != "done" else None)
+                         detail=i18n.translate_message(sub.detail, lang) if sub.state != "done" else None)
 
 
 def owned(store: Store, sid: str, user: User) -> Submission:

@@ -25,17 +25,17 @@ class GradesCsvExporter(Exporter):
 
         a = ctx.assignment
         cases = [c.name for c in a.spec.cases]
-        buf = [["identifier", "full_name", "score", "max_score", "status", "flags",
+        buf = [["identifier", "full_name", "score", "max_score", "status", "flags", "findings",
                 *[f"{c}_score" for c in cases], *[f"{c}_ssim" for c in cases], "feedback", "file", "source_sha256"]]
         for row in ctx.summary.rows:
             r = row.result
             if r is None:
                 buf.append([row.entry.identifier, row.entry.full_name, "", f"{a.spec.assignment.max_score:g}",
-                            "not graded (interrupted)", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
+                            "not graded (interrupted)", "", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
                 continue
             by_name = {c.name: c for c in r.cases}
             buf.append([row.entry.identifier, row.entry.full_name, f"{r.score:g}", f"{r.max_score:g}", r.status.value,
-                        " ".join(r.flags),
+                        " ".join(r.flags), " ".join(f.tag for f in r.findings),
                         *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
                         *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
                         feedback(r, row.entry), row.entry.chosen or "", r.source_sha256])

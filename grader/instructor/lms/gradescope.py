@@ -62,7 +62,8 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
                       "status": "failed", "visibility": VISIBLE, "output": f"not rendered: {result.status.value.replace('_', ' ')}"})
     got: dict = {"score": round(result.score, 2) if graded else 0.0, "output": output, "tests": tests,
                  "visibility": VISIBLE, "stdout_visibility": HIDDEN,
-                 "extra_data": {"status": result.status.value, "flags": result.flags, "assets": result.assets}}
+                 "extra_data": {"status": result.status.value, "flags": result.flags, "assets": result.assets,
+                                "findings": [f.model_dump(mode="json") for f in result.for_student().findings]}}
     if execution_time is not None:
         got["execution_time"] = round(execution_time, 2)
     return got

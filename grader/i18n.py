@@ -1,0 +1,260 @@
+"""The students' language: Japanese (the course's) and English.
+
+Every student-facing text is written in English in the code and templates, marked for
+extraction, and translated in the gettext catalogue ``grader/locale/<lang>/LC_MESSAGES/
+messages.po`` (template ``grader/locale/messages.pot``; ``make messages`` extracts and updates
+them, ``babel.cfg`` says which sources are scanned). The ``.po`` files are read at run time with
+Babel, so there is no compile step and the wheel ships them as plain data.
+
+API
+---
+
+``N_(msgid) -> msgid``
+    Marks a string for extraction without translating it (module constants, tables such as
+    ``FLAGS``); translate it later with a translator: ``_(FLAGS[name])``.
+``LANGUAGES``  ``("ja", "en")``;  ``DEFAULT``  ``"ja"`` (the course is taught in Japanese).
+``negotiate(accept_language, supported=LANGUAGES, default=DEFAULT) -> str``
+    The best supported language for an ``Accept-Language`` header (q-values honoured,
+    ``ja-JP`` matches ``ja``, ``*`` gives ``default``); ``default`` when nothing matches.
+``normalize(lang) -> str | None``
+    A supported language for a code such as ``"ja"``, ``"en-US"``; ``None`` otherwise.
+``translations(lang) -> babel.support.Translations``
+    The catalogue (cached); English is the identity (a ``NullTranslations``).
+``translator(lang) -> callable``
+    ``_ = translator("ja"); _("Compile error")`` — a ``gettext`` for that language; the
+    returned callable also has ``.ngettext`` and ``.lang``.
+``gettext(msgid, lang)`` / ``ngettext(singular, plural, n, lang)``
+    One-off translations.
+``translate_message(text, lang) -> str``
+    A message that was already formatted in English (stored results, exception texts) in
+    ``lang``: an exact catalogue entry, or one whose ``%(name)s`` placeholders match parts of
+    ``text`` (those parts are translated in turn, so a driver's words pass through unchanged);
+    a ``"line N: "`` prefix is translated on its own. Text that matches nothing is returned
+    as it is (the compiler's log, the student's identifiers).
+``request_language(accept_language, cookie=None) -> str``
+    What the service speaks to one request: the ``lang`` cookie (the page's switch) when it
+    names a supported language, else :func:`negotiate` on the header; a request with no
+    ``Accept-Language`` at all (curl, scripts, the CLI's contract) gets English.
+``JinjaTranslations``
+    For ``env.install_gettext_translations(JinjaTranslations(), newstyle=True)``: its
+    ``gettext`` reads the language from the template context's ``lang`` variable, so one
+    Jinja2 environment serves every language.
+
+Strings with values use ``%(name)s`` placeholders, formatted after translation:
+``_("%(n)d submissions left") % {"n": 3}``. Driver (compiler) log text is never passed through
+here: only our own explanations beside it are translated.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Iterable
+
+from babel.messages.mofile import write_mo
+from babel.messages.pofile import read_po
+from babel.support import NullTranslations, Translations
+from jinja2 import pass_context
+
+LOCALE_DIR = Path(__file__).parent / "locale"
+DOMAIN = "messages"
+LANGUAGES: tuple[str, ...] = ("ja", "en")
+DEFAULT = "ja"
+#: The language the messages are written in (no catalogue needed).
+SOURCE_LANGUAGE = "en"
+
+
+def N_(msgid: str) -> str:
+    """Mark ``msgid`` for extraction; return it unchanged (translate later)."""
+    return msgid
+
+
+def normalize(lang: str | None, supported: Iterable[str] = LANGUAGES) -> str | None:
+    """``"ja-JP"`` -> ``"ja"``; ``None`` when ``lang`` is not one of ``supported``."""
+    if not lang:
+        return None
+    code = lang.strip().replace("_", "-").lower()
+    supported = tuple(supported)
+    if code in supported:
+        return code
+    primary = code.split("-", 1)[0]
+    return primary if primary in supported else None
+
+
+def negotiate(accept_language: str | None, supported: Iterable[str] = LANGUAGES,
+              default: str = DEFAULT) -> str:
+    """The best of ``supported`` for an ``Accept-Language`` header, else ``default``."""
+    supported = tuple(supported)
+    if not accept_language:
+        return default
+    ranked: list[tuple[float, int, str]] = []
+    for index, part in enumerate(accept_language.split(",")):
+        pieces = part.strip().split(";")
+        tag = pieces[0].strip()
+        if not tag:
+            continue
+        q = 1.0
+        for param in pieces[1:]:
+            key, _, value = param.strip().partition("=")
+            if key.strip().lower() == "q":
+                try:
+                    q = float(value)
+                except ValueError:
+                    q = 0.0
+        if q <= 0:
+            continue
+        ranked.append((-q, index, tag))
+    for _q, _i, tag in sorted(ranked):
+        if tag == "*":
+            return default
+        found = normalize(tag, supported)
+        if found:
+            return found
+    return default
+
+
+@lru_cache(maxsize=None)
+def translations(lang: str | None) -> NullTranslations:
+    """The catalogue for ``lang`` (read from its ``.po`` once); identity for English/unknown."""
+    code = normalize(lang)
+    if code is None or code == SOURCE_LANGUAGE:
+        return NullTranslations()
+    po = LOCALE_DIR / code / "LC_MESSAGES" / f"{DOMAIN}.po"
+    if not po.is_file():
+        return NullTranslations()
+    with po.open("rb") as fh:
+        catalog = read_po(fh, locale=code, domain=DOMAIN)
+    buf = io.BytesIO()
+    write_mo(buf, catalog, use_fuzzy=False)
+    buf.seek(0)
+    return Translations(fp=buf, domain=DOMAIN)
+
+
+class _Translator:
+    """A ``gettext`` callable bound to one language."""
+
+    def __init__(self, lang: str):
+        self.lang = normalize(lang) or DEFAULT
+        self._t = translations(self.lang)
+
+    def __call__(self, msgid: str) -> str:
+        return self._t.gettext(msgid) if msgid else msgid
+
+    def gettext(self, msgid: str) -> str:
+        return self(msgid)
+
+    def ngettext(self, singular: str, plural: str, n: int) -> str:
+        """A plural entry of the catalogue, else the English form for ``n`` translated as a
+        message of its own (both forms marked with ``N_``)."""
+        found = self._t.ngettext(singular, plural, n)
+        return self(found) if found in (singular, plural) else found
+
+    @property
+    def translations(self) -> NullTranslations:
+        return self._t
+
+
+@lru_cache(maxsize=None)
+def translator(lang: str | None) -> Callable[[str], str]:
+    """A ``gettext`` callable for ``lang`` (``None``/unknown -> English, the source)."""
+    return _Translator(normalize(lang) or SOURCE_LANGUAGE)
+
+
+def gettext(msgid: str, lang: str | None) -> str:
+    return translator(lang)(msgid)
+
+
+def ngettext(singular: str, plural: str, n: int, lang: str | None) -> str:
+    return translator(lang).ngettext(singular, plural, n)
+
+
+# --- formatted messages ---------------------------------------------------------------------
+
+_PLACEHOLDER = re.compile(r"%\((\w+)\)([sd])")
+_LINE_PREFIX = re.compile(r"^line (\d+): (.*)$", re.S)
+# Longer text is not matched against the catalogue at all (the matching is not linear; a
+# driver's log can echo a student's long #error text): it stays as it is.
+MAX_TRANSLATED = 1000
+
+
+@lru_cache(maxsize=None)
+def _templates(lang: str) -> list[tuple[re.Pattern, str]]:
+    """``(regex, msgstr)`` for every translated msgid with placeholders, longest first."""
+    catalogue = translations(lang)._catalog  # msgid -> msgstr (the .mo's table)
+    out = []
+    for msgid, msgstr in catalogue.items():
+        if not isinstance(msgid, str) or not msgid or "%(" not in msgid:
+            continue
+        pattern, pos = [], 0
+        for m in _PLACEHOLDER.finditer(msgid):
+            pattern.append(re.escape(msgid[pos:m.start()]))
+            pattern.append(f"(?P<{m.group(1)}>-?\\d+)" if m.group(2) == "d" else f"(?P<{m.group(1)}>[^\\n]{{1,300}}?)")
+            pos = m.end()
+        pattern.append(re.escape(msgid[pos:]))
+        try:
+            out.append((re.compile("".join(pattern)), _PLACEHOLDER.sub(r"%(\1)s", msgstr)))
+        except re.error:  # the same name twice: such a message is not matched back
+            continue
+    # Wrappers first (a message that starts with another message, "%(problem)s (this links ...)"):
+    # the outer composition is what was formatted last. Then the longest (the most specific).
+    out.sort(key=lambda t: (not t[0].pattern.startswith("(?P<"), -len(t[0].pattern)))
+    return out
+
+
+def translate_message(text: str, lang: str | None, _depth: int = 0) -> str:
+    """``text`` (formatted English) in ``lang``; unchanged where the catalogue has nothing."""
+    code = normalize(lang)
+    if not text or code is None or code == SOURCE_LANGUAGE or _depth > 4 or len(text) > MAX_TRANSLATED:
+        return text
+    t = translations(code)
+    exact = t._catalog.get(text)
+    if exact:
+        return exact
+    for regex, msgstr in _templates(code):
+        found = regex.fullmatch(text)
+        if found and not (regex.pattern.startswith("line ") and _LINE_PREFIX.match(text)):
+            values = {k: translate_message(v, code, _depth + 1) for k, v in found.groupdict().items()}
+            try:
+                return msgstr % values
+            except (KeyError, ValueError, TypeError):
+                return text
+    m = _LINE_PREFIX.match(text)
+    if m:
+        return line_prefix(int(m.group(1)), code) + translate_message(m.group(2), code, _depth + 1)
+    return text
+
+
+def line_prefix(line: int | None, lang: str | None = None) -> str:
+    """``"line N: "`` (``"N 行目: "``) before a message about the student's line N."""
+    if not line:
+        return ""
+    return translator(lang)(N_("line %(line)s: ")) % {"line": line}
+
+
+def request_language(accept_language: str | None, cookie: str | None = None) -> str:
+    """The language for one request: the switch's cookie, else the header, else English."""
+    chosen = normalize(cookie)
+    if chosen:
+        return chosen
+    if not accept_language or not accept_language.strip():
+        return SOURCE_LANGUAGE
+    return negotiate(accept_language)
+
+
+class JinjaTranslations:
+    """gettext/ngettext for Jinja2's i18n extension that follow the context's ``lang``."""
+
+    @pass_context
+    def gettext(self, context, message: str) -> str:
+        return translator(context.get("lang"))(message)
+
+    @pass_context
+    def ngettext(self, context, singular: str, plural: str, n: int) -> str:
+        return translator(context.get("lang")).ngettext(singular, plural, n)
+
+
+__all__ = ["N_", "LANGUAGES", "DEFAULT", "LOCALE_DIR", "negotiate", "normalize",
+           "translations", "translator", "gettext", "ngettext", "translate_message", "line_prefix",
+           "request_language", "JinjaTranslations"]

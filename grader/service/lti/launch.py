@@ -1,0 +1,259 @@
+"""The launch (the LMS's ``id_token`` form post), validated by pylti1p3 as named checks.
+
+Each check that fails raises :class:`LaunchRefused` with its name; the page says which, and
+nothing is created (the user and the link are made only after every check passed):
+
+``state``      the ``state`` parameter matches the browser's state cookie from the login step
+               (and that browser sent its launch session cookie at all)
+``format``     the id_token is a JWT with the claims a launch needs (exp, iat, iss, aud, sub, nonce)
+``nonce``      the nonce was issued by the login step to this browser, and is used once: a
+               replayed id_token is refused
+``issuer``     ``iss`` is a registered platform
+``audience``   ``aud`` (and ``azp``) is the client id registered for that issuer
+``signature``  RS256 signature by a key of the platform's JWKS: fetched from its URL, cached for
+               an hour, fetched again when the token names a key id (``kid``) the cache lacks
+``exp``/``iat`` not expired, not issued in the future (60 s of clock skew allowed)
+``deployment`` the deployment id is one registered for the platform
+``message``    a resource-link or deep-linking request with LTI 1.3.0 claims
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+import time
+from typing import Any, Callable
+
+import jwt
+import requests
+from pylti1p3.exception import LtiException
+from pylti1p3.message_launch import MessageLaunch
+
+from grader.service.lti.adapters import (
+    LtiCookies,
+    LtiRequest,
+    LtiSession,
+    StoreLaunchData,
+)
+from grader.service.lti.config import ToolConf
+from grader.service.store import Store
+
+LEEWAY_S = 60  # clock skew allowed for exp and iat
+JWKS_TTL_S = 3600  # a platform's keys are fetched again after this, or at once for an unknown kid
+NONCE_USED_TTL_S = 86400  # a used nonce is remembered this long (longer than any id_token lives)
+HTTP_TIMEOUT_S = 10
+REQUIRED_CLAIMS = ["exp", "iat", "iss", "aud", "sub", "nonce"]
+
+# the status each check answers with: 401 for a token that does not prove who sent it, 403 for
+# one that is genuine but not for this tool (an unregistered issuer, client or deployment)
+STATUS = {"issuer": 403, "audience": 403, "deployment": 403, "role": 403}
+
+
+class LaunchRefused(Exception):
+    def __init__(self, check: str, detail: str):
+        super().__init__(f"{check}: {detail}")
+        self.check, self.detail = check, detail
+        self.status_code = STATUS.get(check, 401)
+
+
+class TimeoutSession(requests.Session):
+    """requests with a default timeout: a platform that does not answer holds no thread for ever."""
+
+    def request(self, *args, **kwargs):  # type: ignore[override]
+        kwargs.setdefault("timeout", HTTP_TIMEOUT_S)
+        return super().request(*args, **kwargs)
+
+
+def http_session() -> requests.Session:
+    s = TimeoutSession()
+    s.headers["User-Agent"] = "glsl-grader-lti"
+    return s
+
+
+class JwksCache:
+    """Platforms' public key sets by URL, shared by every launch in the process."""
+
+    def __init__(self, ttl_s: float = JWKS_TTL_S):
+        self.ttl_s = ttl_s
+        self._keys: dict[str, tuple[float, Any]] = {}
+        self._lock = threading.Lock()
+
+    def get(self, url: str, fetch: Callable[[str], Any], *, fresh: bool = False) -> tuple[Any, bool]:
+        """The key set at ``url`` and whether it was fetched now (``fresh`` forces a fetch)."""
+        with self._lock:
+            hit = self._keys.get(url)
+        if hit is not None and not fresh and time.monotonic() - hit[0] < self.ttl_s:
+            return hit[1], False
+        keys = fetch(url)
+        if not isinstance(keys, dict) or not isinstance(keys.get("keys"), list):
+            raise LtiException(f"the platform's JWKS at {url} is not a key set")
+        with self._lock:
+            self._keys[url] = (time.monotonic(), keys)
+        return keys, True
+
+
+def _nonce_key(nonce: str) -> str:
+    return "nonce-used:" + hashlib.sha256(nonce.encode()).hexdigest()
+
+
+class GraderMessageLaunch(MessageLaunch):
+    """pylti1p3's message launch over our adapters, its checks named, with a stricter JWT decode
+    (audience, issuer and the required claims through PyJWT), a JWKS cache that is refreshed on
+    an unknown ``kid``, and single-use nonces."""
+
+    def __init__(self, request: LtiRequest, tool_config: ToolConf, session: LtiSession, cookies: LtiCookies,
+                 storage: StoreLaunchData, store: Store, jwks: JwksCache, http: requests.Session):
+        super().__init__(request, tool_config, session_service=session, cookie_service=cookies,
+                         requests_session=http)
+        self._storage = storage
+        self._store = store
+        self._jwks = jwks
+
+    def _get_request_param(self, key: str) -> str:
+        return self._request.get_param(key)  # type: ignore[return-value]
+
+    @staticmethod
+    def _check(name: str, step: Callable[[], Any]) -> None:
+        try:
+            step()
+        except LaunchRefused:
+            raise
+        except (LtiException, jwt.InvalidTokenError, requests.RequestException, ValueError, KeyError, TypeError) as exc:
+            raise LaunchRefused(name, str(exc) or type(exc).__name__) from exc
+
+    def validate(self) -> "GraderMessageLaunch":
+        if self._restored:
+            raise LtiException("Can't validate restored launch")
+        self._validated = True  # the library's flag: claims may be read from here on
+        try:
+            self._check("state", self._validate_browser)
+            self._check("state", self.validate_state)
+            self._check("format", self.validate_jwt_format)
+            self._check("nonce", self.validate_nonce)
+            self._check("issuer", self._validate_issuer)
+            self._check("audience", self._validate_audience)
+            self.validate_jwt_signature()  # raises LaunchRefused with signature, exp, iat, audience, ...
+            self._check("deployment", self._validate_deployment)
+            self._check("message", self.validate_message)
+            self._check("nonce", self._use_nonce)
+            self.save_launch_data()
+        except BaseException:
+            self._validated = False
+            raise
+        return self
+
+    def _validate_browser(self) -> None:
+        """The launch session cookie the login step set must come back with the launch."""
+        try:
+            self.set_launch_data_storage(self._storage)
+        except LtiException:
+            raise LtiException("the browser did not send the tool's launch cookie (lti1p3-session-id): the login step "
+                               "was not made in this browser, it expired, or the browser refused a SameSite=None; "
+                               "Secure cookie (the tool must be served over HTTPS)") from None
+
+    def validate_state(self) -> "GraderMessageLaunch":
+        try:
+            super().validate_state()
+        except LtiException as exc:
+            if "State not found" not in str(exc):
+                raise
+            raise LtiException("the state parameter does not match this browser's state cookie (a launch this "
+                               "browser did not start, or one older than 5 minutes)") from None
+        return self
+
+    def validate_nonce(self) -> "GraderMessageLaunch":
+        nonce = self._get_jwt_body().get("nonce")
+        if not nonce:
+            raise LtiException('the id_token has no "nonce"')
+        if self._store.kv_get(_nonce_key(nonce)) is not None:
+            raise LtiException("this id_token's nonce was used already: a replayed launch")
+        if not self._session_service.check_nonce(nonce):
+            raise LtiException("the nonce was not issued to this browser by the login step (or it expired)")
+        return self
+
+    def _use_nonce(self) -> None:
+        if not self._store.kv_add(_nonce_key(self._get_jwt_body()["nonce"]), "1", NONCE_USED_TTL_S):
+            raise LtiException("this id_token's nonce was used already: a replayed launch")
+
+    def _validate_issuer(self) -> None:
+        iss = self._get_jwt_body().get("iss")
+        if not iss:
+            raise LtiException('the id_token has no "iss"')
+        if not self._tool_config.knows_issuer(iss):
+            raise LtiException(f"{iss!r} is not a registered platform (grader lti add-platform)")
+
+    def _validate_audience(self) -> None:
+        body = self._get_jwt_body()
+        aud = body.get("aud")
+        auds = aud if isinstance(aud, list) else [aud]
+        try:
+            self.validate_registration()
+        except LtiException:
+            raise LtiException(f"the id_token is for {aud!r}, not a client id registered for {body.get('iss')!r}") from None
+        client_id = self._registration.get_client_id()
+        if len(auds) > 1 and body.get("azp") != client_id:
+            raise LtiException(f"the id_token has several audiences and its azp {body.get('azp')!r} is not {client_id!r}")
+        if "azp" in body and body["azp"] != client_id:
+            raise LtiException(f"the id_token's azp {body['azp']!r} is not this tool's client id {client_id!r}")
+
+    def _validate_deployment(self) -> None:
+        try:
+            self.validate_deployment()
+        except LtiException:
+            deployment = claim(self._get_jwt_body(), "deployment_id")
+            raise LtiException(f"the deployment id {deployment!r} is not registered for {self.get_iss()!r} "
+                               "(grader lti add-platform --deployment-id)") from None
+
+    def get_public_key(self) -> tuple[str, str]:
+        """The platform key that signed the token: from the cached JWKS, fetched again once when
+        the token's ``kid`` is not in it (the platform rotated its keys)."""
+        assert self._registration is not None
+        url = self._registration.get_key_set_url()
+        if not url or not url.startswith(("http://", "https://")):
+            raise LtiException(f"the platform's JWKS URL {url!r} is not an http(s) URL")
+        keys, fetched = self._jwks.get(url, self.fetch_public_key)
+        self._registration.set_key_set(keys)
+        try:
+            return super().get_public_key()
+        except LtiException:
+            if fetched:
+                raise
+        keys, _ = self._jwks.get(url, self.fetch_public_key, fresh=True)
+        self._registration.set_key_set(keys)
+        return super().get_public_key()
+
+    def validate_jwt_signature(self) -> "GraderMessageLaunch":
+        assert self._registration is not None
+        id_token = self._get_id_token()
+        try:
+            public_key, alg = self.get_public_key()
+        except (LtiException, requests.RequestException) as exc:
+            raise LaunchRefused("signature", f"no key of the platform's JWKS verifies it: {exc}") from exc
+        try:
+            jwt.decode(id_token, public_key, algorithms=[alg], audience=self._registration.get_client_id(),
+                       issuer=self._registration.get_issuer(), leeway=LEEWAY_S, options={"require": REQUIRED_CLAIMS})
+        except jwt.ExpiredSignatureError as exc:
+            raise LaunchRefused("exp", f"the id_token expired ({exc})") from exc
+        except (jwt.ImmatureSignatureError, jwt.InvalidIssuedAtError) as exc:
+            raise LaunchRefused("iat", f"the id_token's issue time is not valid ({exc})") from exc
+        except jwt.InvalidAudienceError as exc:
+            raise LaunchRefused("audience", str(exc)) from exc
+        except jwt.InvalidIssuerError as exc:
+            raise LaunchRefused("issuer", str(exc)) from exc
+        except jwt.MissingRequiredClaimError as exc:
+            raise LaunchRefused(exc.claim if exc.claim in ("exp", "iat") else "format", str(exc)) from exc
+        except jwt.InvalidTokenError as exc:  # InvalidSignatureError, DecodeError
+            raise LaunchRefused("signature", f"the signature does not verify with the platform's key ({exc})") from exc
+        return self
+
+    def state(self) -> str:
+        return self._get_request_param("state") or ""
+
+
+def claim(body: dict, name: str, default: Any = None) -> Any:
+    """An LTI claim by its short name (``roles``, ``custom``, ``resource_link``, ...)."""
+    for base in ("https://purl.imsglobal.org/spec/lti/claim/", "https://purl.imsglobal.org/spec/lti-ags/claim/",
+                 "https://purl.imsglobal.org/spec/lti-dl/claim/"):
+        if base + name in body:
+            return body[base + name]
+    return default

@@ -1,0 +1,228 @@
+"""Scores back to the LMS's gradebook (LTI Assignment and Grade Services).
+
+When a submission is graded, the score that counts for its student and assignment (the latest
+graded submission, or the best: a per-assignment setting, ``latest`` by default) is queued for
+the line item of every resource link the student launched that assignment from, and a poster
+thread sends it with pylti1p3's AGS client: ``scoreGiven``, ``scoreMaximum``, ``activityProgress:
+Submitted``, ``gradingProgress: FullyGraded``, a timestamp and the result's summary as the comment.
+
+The queue is a table (``lti_scores``), so nothing is lost to a stop or a crash: a post that
+failed is tried again after ``GRADER_LTI_RETRY`` seconds (10, 60, 300, then every 1800); at
+start-up every pending post is tried at once and every link is compared with what was last
+queued for it, so a score graded just before a crash is queued then. A newer score replaces a pending one (the LMS gets the newest, once). An
+answer that retrying cannot change (400, 403, 404, 409, 422: the line item is gone, the platform
+refuses the score; a platform no longer registered) marks the post failed, shown on the
+instructor page with the platform's words, where it can be sent again.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from datetime import datetime, timezone
+from typing import Callable
+
+from pylti1p3.assignments_grades import AssignmentsGradesService
+from pylti1p3.exception import LtiException, LtiServiceException
+from pylti1p3.grade import Grade
+from pylti1p3.lineitem import LineItem
+from pylti1p3.service_connector import ServiceConnector
+
+from grader.engine.result import Result
+from grader.service.lti.config import ToolConf
+from grader.service.lti.launch import http_session
+from grader.service.store import LtiLink, ScorePost, Store, Submission
+from grader.settings import Settings
+
+log = logging.getLogger("grader.service.lti")
+
+PERMANENT = {400, 403, 404, 405, 409, 410, 413, 415, 422}  # HTTP answers a retry would get again
+CONNECTOR_TTL_S = 1800  # access tokens are cached with their connector for half of their usual hour
+COMMENT_MAX = 1000
+
+
+class Permanent(Exception):
+    """A post that no retry can make succeed."""
+
+
+def now_iso() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def comment_for(sub: Submission) -> tuple[float, str]:
+    """(scoreMaximum, comment) of a finished submission: the result's summary line."""
+    try:
+        r = Result.model_validate_json(sub.result_json or "")
+    except ValueError:
+        return 100.0, ""
+    text = r.message if r.status.value == "graded" else f"{r.status.value.replace('_', ' ')}: {r.message}"
+    return r.max_score, text[:COMMENT_MAX]
+
+
+def line_item_tag(assignment: str) -> str:
+    return f"glsl-grader:{assignment}"
+
+
+class ScorePoster:
+    def __init__(self, settings: Settings, store: Store, conf: Callable[[], ToolConf]):
+        self.settings = settings
+        self.store = store
+        self._conf = conf
+        self._http = http_session()
+        self._connectors: dict[tuple[str, str], tuple[float, ServiceConnector]] = {}
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._dirty = True  # compare every link with its last post (at start, and after a failed queueing)
+        self._thread: threading.Thread | None = None
+
+    # --- life cycle ----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="grader-lti-scores", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=15)
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    # --- queueing (any thread) -----------------------------------------------------------------
+
+    def submission_finished(self, sid: str) -> None:
+        """The dispatcher's hook: queue the score that now counts for the submission's links.
+        Never raises (grading must not wait for or fail with the LMS)."""
+        try:
+            sub = self.store.get(sid)
+            if sub is None:
+                return
+            queued = sum(self.queue_link(link) for link in self.store.lti_links(sub.user_id, sub.assignment))
+        except Exception:
+            log.exception("could not queue the LMS score of %s; it is queued at the next check", sid)
+            self._dirty = True
+            queued = 0
+        if queued:
+            self.wake()
+
+    def queue_link(self, link: LtiLink) -> bool:
+        """Queue the score that counts for ``link`` unless it is what was queued last. True if queued."""
+        sub = self.store.lti_counting(link.user_id, link.assignment, self.store.lti_policy(link.assignment))
+        if sub is None or sub.score is None:
+            return False
+        last = self.store.lti_last_score(link.id)
+        if last is not None and last.submission_id == sub.id and last.score_given == sub.score:
+            return False
+        maximum, comment = comment_for(sub)
+        self.store.lti_queue_score(link.id, sub.id, sub.score, maximum, comment, now_iso())
+        return True
+
+    def queue_assignment(self, assignment: str | None = None) -> int:
+        """Compare every link (of one assignment) with its last post: after a policy change, at start."""
+        n = sum(self.queue_link(link) for link in self.store.lti_links(assignment=assignment))
+        if n:
+            self.wake()
+        return n
+
+    # --- posting (the poster thread) -----------------------------------------------------------
+
+    def _run(self) -> None:
+        try:  # a start is a natural time to try again: the LMS may be back
+            self.store.lti_due_now()
+        except Exception:
+            log.exception("could not make the pending LMS score posts due")
+        while not self._stop.is_set():
+            if self._dirty:
+                try:
+                    self._dirty = False
+                    self.queue_assignment()
+                except Exception:
+                    self._dirty = True
+                    log.exception("could not compare the LMS links with their last scores")
+            try:
+                due = self.store.lti_due_scores()
+                for post in due:
+                    if self._stop.is_set():
+                        return
+                    self._try(post)
+                nxt = self.store.lti_next_due()
+            except Exception:
+                log.exception("the LMS score queue could not be read or updated; trying again in 5 s")
+                self._stop.wait(5)
+                continue
+            if due:
+                continue  # more may be due (a newer score that replaced one being sent)
+            wait = 30.0 if nxt is None else min(max(nxt - time.time(), 0.05), 30.0)
+            self._wake.wait(wait)
+            self._wake.clear()
+
+    def _try(self, post: ScorePost) -> None:
+        error, permanent = None, False
+        try:
+            self.post(post)
+        except Permanent as exc:
+            error, permanent = str(exc), True
+        except LtiServiceException as exc:
+            code = getattr(exc.response, "status_code", 0)
+            error, permanent = f"HTTP {code}: {exc}"[:1000], code in PERMANENT
+        except LtiException as exc:  # e.g. the launch granted no score scope
+            error, permanent = str(exc), True
+        except Exception as exc:  # the network, the platform's 5xx, a timeout: later
+            error = f"{type(exc).__name__}: {exc}"
+        if error is not None:  # its access token may be what failed (expired, or the platform's keys changed)
+            self._connectors.pop((post.iss, post.client_id), None)
+        delays = self.settings.lti_retry_s
+        retry_at = None if error is None or permanent else time.time() + delays[min(post.attempts, len(delays) - 1)]
+        current = self.store.lti_score_done(post, error=error, retry_at=retry_at)
+        if error is None:
+            log.info("score %g/%g of %s for %s sent to %s", post.score_given, post.score_maximum, post.student_id,
+                     post.assignment, post.lineitem or post.lineitems)
+        else:
+            log.warning("score of %s for %s not sent to %s (%s): %s", post.student_id, post.assignment, post.iss,
+                        "failed" if permanent else "will retry", error)
+        if not current:
+            log.info("a newer score replaced the one just tried for %s; it is sent next", post.student_id)
+
+    def _connector(self, post: ScorePost) -> ServiceConnector:
+        key = (post.iss, post.client_id)
+        hit = self._connectors.get(key)
+        if hit is not None and time.monotonic() - hit[0] < CONNECTOR_TTL_S:
+            return hit[1]
+        reg = self._conf().find_registration_by_params(post.iss, post.client_id)
+        if reg is None:
+            raise Permanent(f"the platform {post.iss} (client id {post.client_id}) is no longer registered")
+        connector = ServiceConnector(reg, self._http)
+        self._connectors[key] = (time.monotonic(), connector)
+        return connector
+
+    def post(self, post: ScorePost) -> None:
+        """One try at sending ``post`` (raises on failure)."""
+        ags = AssignmentsGradesService(self._connector(post), {  # type: ignore[arg-type]
+            "scope": post.scopes.split(), **({"lineitem": post.lineitem} if post.lineitem else {}),
+            **({"lineitems": post.lineitems} if post.lineitems else {})})
+        grade = (Grade().set_score_given(post.score_given).set_score_maximum(post.score_maximum)
+                 .set_activity_progress("Submitted").set_grading_progress("FullyGraded")
+                 .set_timestamp(post.timestamp).set_user_id(post.sub).set_comment(post.comment))
+        if post.lineitem:
+            ags.put_grade(grade)
+        elif post.lineitems:  # a link without a line item: find ours by its tag, or make it
+            item = (LineItem().set_tag(line_item_tag(post.assignment)).set_resource_id(post.assignment)
+                    .set_label(post.assignment).set_score_maximum(post.score_maximum))
+            ags.put_grade(grade, item)
+        else:
+            raise Permanent("the launch named no line item for scores")
+
+
+def open_posts(store: Store, assignment: str) -> list[dict]:
+    """The instructor page's rows: score posts the LMS does not have yet."""
+    rows = []
+    for p in store.lti_open_scores(assignment):
+        wait = max(p.next_try_at - time.time(), 0)
+        rows.append({"student_id": p.student_id, "name": p.name, "score": f"{p.score_given:g} / {p.score_maximum:g}",
+                     "state": p.state, "attempts": p.attempts, "error": p.last_error or "",
+                     "next": "" if p.state != "pending" else ("now" if wait < 1 else f"in {wait:.0f} s"),
+                     "platform": p.iss})
+    return rows

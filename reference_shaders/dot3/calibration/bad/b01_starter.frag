@@ -1,0 +1,34 @@
+#version 410 core
+
+// light
+const vec4 lamb   = vec4(0.2, 0.2, 0.2, 1.0);   // ambient intensity
+const vec4 ldiff  = vec4(1.0, 1.0, 1.0, 0.0);   // diffuse intensity
+
+// material
+const vec4 kamb   = vec4(0.6, 0.6, 0.6, 1.0);   // ambient reflectance
+const vec4 kdiff  = vec4(0.6, 0.6, 0.6, 1.0);   // diffuse reflectance
+
+// interpolated vertex outputs (tangent space)
+in vec3 l;                                      // light vector, unnormalised
+in vec2 tc;                                     // texture coordinate
+
+// samplers
+uniform sampler2D normal;                       // normal map (xyz: normal * 0.5 + 0.5, w: height)
+uniform samplerCube ncube;                      // normalization cube map (rgb: direction * 0.5 + 0.5)
+uniform sampler2D color;                        // colour map
+
+// fragment colour
+out vec4 fc;
+
+void main(void)
+{
+  // TODO: take the tangent-space normal from the normal map
+  vec3 nn = vec3(0.0, 0.0, 1.0);
+  // TODO: normalise l with a fetch from the normalization cube map instead of normalize()
+  vec3 nl = normalize(l);
+
+  vec4 iamb = kamb * lamb;
+  vec4 idiff = max(dot(nn, nl), 0.0) * kdiff * ldiff;
+
+  fc = texture(color, tc) * (iamb + idiff);
+}

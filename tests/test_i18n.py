@@ -1,0 +1,170 @@
+"""The students' language: the catalogue covers every marked string, the negotiation, the
+translation of formatted messages (the driver's words untouched), and the API's Accept-Language.
+Fast: no GL, no server."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from babel.messages.extract import extract_from_dir
+from babel.messages.frontend import parse_mapping_cfg
+from babel.messages.pofile import read_po
+
+from grader import i18n
+from grader.engine.result import Diagnostic, Finding, Result, flag_text, summary_text
+
+from .conftest import ROOT
+
+PO = ROOT / "grader" / "locale" / "ja" / "LC_MESSAGES" / "messages.po"
+POT = ROOT / "grader" / "locale" / "messages.pot"
+PLACEHOLDER = re.compile(r"%\((\w+)\)[sd]")
+
+
+def _extracted() -> dict[str, str]:
+    """Every string the code and templates mark (Babel's own extraction with babel.cfg)."""
+    with (ROOT / "babel.cfg").open() as fh:
+        method_map, options_map = parse_mapping_cfg(fh)
+    found = {}
+    for filename, lineno, message, _comments, _context in extract_from_dir(str(ROOT), method_map, options_map):
+        msgid = message[0] if isinstance(message, tuple) else message
+        if msgid:
+            found.setdefault(msgid, f"{filename}:{lineno}")
+    return found
+
+
+def test_every_marked_string_has_a_japanese_translation():
+    extracted = _extracted()
+    assert len(extracted) > 50  # the extraction did find the sources
+    with PO.open("rb") as fh:
+        catalogue = {m.id: m for m in read_po(fh, locale="ja") if m.id}
+    missing = [f"{where}: {msgid!r}" for msgid, where in extracted.items()
+               if msgid not in catalogue or not catalogue[msgid].string or catalogue[msgid].fuzzy]
+    assert not missing, "no Japanese translation (run `make messages` and translate):\n" + "\n".join(missing)
+    for msgid in extracted:
+        msgstr = catalogue[msgid].string
+        assert set(PLACEHOLDER.findall(msgid)) == set(PLACEHOLDER.findall(msgstr)), (msgid, msgstr)
+        assert re.search(r"[\u3000-\u30ff\u4e00-\u9fff]", msgstr), (msgid, msgstr)  # Japanese, not a copy
+
+
+def test_the_template_is_current():
+    with POT.open("rb") as fh:
+        template = {m.id for m in read_po(fh) if m.id}
+    assert not set(_extracted()) - template, "messages.pot is behind the sources: run `make messages`"
+
+
+@pytest.mark.parametrize("header, lang", [
+    ("ja", "ja"), ("ja-JP,ja;q=0.9,en;q=0.8", "ja"), ("en-US,en;q=0.9", "en"), ("en-GB", "en"),
+    ("fr-FR,en;q=0.5,ja;q=0.9", "ja"), ("fr", "ja"), ("*", "ja"), ("ja;q=0,en", "en"), ("", "ja"),
+])
+def test_negotiate(header, lang):
+    assert i18n.negotiate(header) == lang
+
+
+def test_request_language_cookie_wins_and_no_header_is_english():
+    assert i18n.request_language(None) == "en"  # curl, scripts: the API's English contract
+    assert i18n.request_language("ja") == "ja"
+    assert i18n.request_language("en-US", "ja") == "ja"
+    assert i18n.request_language("ja", "en") == "en"
+    assert i18n.request_language("ja", "xx") == "ja"  # a stale or forged cookie is ignored
+
+
+def test_driver_words_stay_and_our_explanation_is_translated():
+    driver = "syntax error, unexpected IDENTIFIER, expecting ',' or ';'"
+    ours = f"missing ';' at the end of this line? (compiler: {driver})"
+    ja = i18n.translate_message(ours, "ja")
+    assert ja.startswith("この行の末尾に ';' が抜けていませんか") and driver in ja
+    assert i18n.translate_message("'nm' undeclared", "ja") == "'nm' undeclared"  # the driver's alone
+    assert i18n.translate_message(ours, "en") == ours
+    nested = ("line 2: input 'x' is not an output of the vertex shader (it provides: nothing) "
+              "(this links on some drivers but not on NVIDIA or AMD)")
+    assert i18n.translate_message(nested, "ja") == (
+        "2 行目: 入力変数 'x' はバーテックスシェーダの出力にありません（バーテックスシェーダの出力: なし）"
+        "（一部のドライバではリンクできますが、NVIDIA や AMD ではリンクできません）")
+
+
+def test_result_localized_keeps_fields_and_translates_texts():
+    r = Result(assignment="ggsample09", status="compile_error", message="line 3: 'nm' undeclared",
+               diagnostics=[Diagnostic(line=3, message="'nm' undeclared")], notes=["decoded as cp932"])
+    ja = r.localized("ja")
+    assert ja.message == "3 行目: 'nm' undeclared" and ja.diagnostics[0].message == "'nm' undeclared"
+    assert ja.notes == ["cp932 として読み込みました"]
+    assert set(ja.model_dump()) == set(r.model_dump()) and r.localized("en") is r
+    graded = Result(assignment="ggsample09", status="graded", score=40,
+                    message=summary_text(40, 100, ["nonfinite"]), flags=["nonfinite"])
+    assert graded.localized("ja").message == "40.0 / 100。一部のピクセルが NaN または無限大です（ゼロベクトルの normalize() や除算を確認してください）"
+    assert "NaN" in flag_text("nonfinite", "ja") and "ゼロ除算" in flag_text("nonfinite", "ja")
+    assert flag_text("nonfinite") == flag_text("nonfinite", "en") and "division by zero" in flag_text("nonfinite")
+
+
+def test_finding_messages_follow_the_language():
+    f = Finding(kind="known_mistake", mistake="flipped_y", message="The bumps look inverted.",
+                message_ja="凹凸が反転して見えます。")
+    r = Result(assignment="ggsample09", status="graded", message="50.0 / 100", findings=[f])
+    assert r.localized("ja").findings[0].message == "凹凸が反転して見えます。"
+    assert r.localized("en").findings[0].message == "The bumps look inverted."
+
+
+def test_jinja_templates_follow_the_context_language():
+    from grader.service.pages import templates
+
+    tpl = templates.env.from_string('{{ _("Grade it") }}|{% trans remaining=3, limit=30 %}{{ remaining }} of {{ limit }} '
+                                    'submissions left this hour{% endtrans %}')
+    assert tpl.render(lang="ja") == "採点する|この 1 時間の残り提出回数: 3 回（上限 30 回）"
+    assert tpl.render(lang="en") == "Grade it|3 of 30 submissions left this hour"
+
+
+def test_api_takes_accept_language(tmp_path):
+    from .test_api import Api
+
+    api = Api(tmp_path)
+    try:
+        sid = api.submit("s1").json()["id"]
+        result = Result(assignment="ggsample09", status="compile_error",
+                        message="line 5: missing ';' at the end of this line? (compiler: syntax error, unexpected '}')",
+                        diagnostics=[Diagnostic(line=5, message="missing ';' at the end of this line? "
+                                                                "(compiler: syntax error, unexpected '}')")])
+        api.store.finish(sid, result.model_dump_json(), "compile_error", 0.0, 0.1)
+        url = f"/api/v1/submissions/{sid}"
+        en = api.http.get(url, headers=api.as_("s1")).json()
+        ja = api.http.get(url, headers={**api.as_("s1"), "Accept-Language": "ja,en;q=0.5"}).json()
+        assert en["result"]["message"] == result.message  # no header: English, as before
+        assert ja["result"]["message"] == ("5 行目: この行の末尾に ';' が抜けていませんか？"
+                                           "（コンパイラのメッセージ: syntax error, unexpected '}'）")
+        assert set(ja) == set(en) and set(ja["result"]) == set(en["result"])
+        assert ja["result"]["diagnostics"][0]["line"] == 5
+        for _ in range(2):
+            api.submit("s1")
+        over = api.submit("s1", headers={"Accept-Language": "ja"})
+        assert over.status_code == 429 and over.json()["detail"].startswith("1 時間あたりの提出上限（3 回）に達しました。")
+        assert api.submit("s1").json()["detail"].startswith("limit of 3 submissions per hour reached")
+    finally:
+        api.store.close()
+
+
+def test_language_switch_sets_a_cookie_and_only_goes_back_to_this_site(tmp_path):
+    from .test_api import Api
+
+    api = Api(tmp_path)
+    try:
+        r = api.http.get("/lang/ja?next=/s/abc", follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"] == "/s/abc" and "lang=ja" in r.headers["set-cookie"]
+        for evil in ("//evil.example/", "https://evil.example/", "/\\evil.example"):
+            assert api.http.get("/lang/en", params={"next": evil}, follow_redirects=False).headers["location"] == "/"
+        assert api.http.get("/lang/xx", follow_redirects=False).status_code == 404
+        api.http.cookies.clear()
+        page = api.http.get("/", headers={"Accept-Language": "ja"})
+        assert '<html lang="ja">' in page.text and "ログイン" in page.text
+        api.http.cookies.set("lang", "en")
+        assert "Log in" in api.http.get("/", headers={"Accept-Language": "ja"}).text
+    finally:
+        api.store.close()
+
+
+def test_a_long_adversarial_message_is_left_as_it_is_at_once():
+    """A driver's log echoes a student's ``#error`` text: translating 60 KB of it must not freeze
+    the web process in the catalogue's regexes (it is longer than anything the catalogue has)."""
+    text = "#error " + ", on ;" * 10000
+    assert i18n.translate_message(text, "ja") == text
+    line = "line 3: " + ", on ;" * 150  # under the length bound: matched, placeholders bounded
+    assert i18n.translate_message(line, "ja").endswith(", on ;" * 150)

@@ -1,0 +1,328 @@
+"""LTI 1.3 in process (the fast set: no GL, no `grader serve`, no browser): the tool's key file,
+platform registration and `grader lti`, the store's LTI tables and score queue, and the launch's
+checks against the real platform (tests/lti_platform.py, uvicorn in a thread on 127.0.0.1), hop
+by hop with an HTTP client that keeps the tool's cookies as a browser would.
+
+The full flow in Chromium, deep linking and the score reaching the platform are in test_lti.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import stat
+import time
+
+import httpx
+import pytest
+from fastapi.testclient import TestClient
+from typer.testing import CliRunner
+
+from grader.cli import app as cli_app
+from grader.service.app import create_app
+from grader.service.lti.config import (
+    Platform,
+    add_platform,
+    load_platforms,
+    public_jwk,
+    tool_keys,
+)
+from grader.service.lti.tool import LtiTool
+from grader.service.store import Store
+from grader.settings import Settings
+
+from .lti_platform import LMS, USERS
+
+TOOL = "https://testserver"  # the in-process tool's address (https: its Secure cookies travel)
+
+
+# --- keys, platforms, the CLI ----------------------------------------------------------------------
+
+def test_the_tool_key_is_made_once_with_mode_0600(tmp_path):
+    private, public = tool_keys(tmp_path)
+    path = tmp_path / "lti" / "tool-key.pem"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600 and "PRIVATE KEY" in private
+    os.chmod(path, 0o644)
+    assert tool_keys(tmp_path) == (private, public)  # the same key, narrowed to 0600 again
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    jwk = public_jwk(public)
+    assert jwk["kty"] == "RSA" and jwk["alg"] == "RS256" and jwk["use"] == "sig" and jwk["kid"]
+    assert list(tmp_path.joinpath("lti").iterdir()) == [path]  # no temporary file left
+
+
+def test_grader_lti_add_platform_and_show(tmp_path):
+    runner = CliRunner()
+    args = ["lti", "add-platform", "--issuer", "https://moodle.example.edu", "--client-id", "abc123",
+            "--deployment-id", "1", "--auth-url", "https://moodle.example.edu/mod/lti/auth.php",
+            "--token-url", "https://moodle.example.edu/mod/lti/token.php",
+            "--jwks-url", "https://moodle.example.edu/mod/lti/certs.php", "--data", str(tmp_path)]
+    r = runner.invoke(cli_app, args)
+    assert r.exit_code == 0, r.output
+    assert "registered https://moodle.example.edu" in r.output
+    r = runner.invoke(cli_app, [*args[:6], "--deployment-id", "7", *args[8:]])  # a second deployment
+    assert r.exit_code == 0 and "updated" in r.output
+    (p,) = load_platforms(tmp_path)
+    assert (p.issuer, p.client_id, p.deployment_ids) == ("https://moodle.example.edu", "abc123", ["1", "7"])
+    assert stat.S_IMODE((tmp_path / "lti" / "tool-key.pem").stat().st_mode) == 0o600
+    r = runner.invoke(cli_app, ["lti", "show", "--url", "https://grader.example.edu/", "--data", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    for line in ("Tool URL: https://grader.example.edu/lti/launch", "Initiate login URL: https://grader.example.edu/lti/login",
+                 "Redirection URI(s): https://grader.example.edu/lti/launch",
+                 "Public keyset: https://grader.example.edu/lti/jwks.json", "-----BEGIN PUBLIC KEY-----",
+                 f"Key id (kid): {public_jwk(tool_keys(tmp_path)[1])['kid']}", "Registered platforms: 1"):
+        assert line in r.output, line
+    bad = runner.invoke(cli_app, [*args[:10], "--token-url", "token.php", *args[12:]])
+    assert bad.exit_code == 2 and "--token-url must be an http(s) URL" in bad.output
+    assert runner.invoke(cli_app, ["lti", "score-policy", "ggsample09", "best", "--data", str(tmp_path)]).exit_code == 0
+    assert Store(tmp_path).lti_policy("ggsample09") == "best"
+    assert runner.invoke(cli_app, ["lti", "score-policy", "ggsample09", "worst", "--data", str(tmp_path)]).exit_code == 2
+
+
+# --- the store ------------------------------------------------------------------------------------
+
+def test_a_launch_never_takes_over_an_account_it_did_not_create(tmp_path):
+    store = Store(tmp_path)
+    roster = store.upsert_user("s1001", "Roster Alice")
+    store.issue_token(roster)
+    a = store.lti_upsert_user("https://lms.example.edu", "sub-1", hint="s1001", name="Alice L", email="a@x", role="student")
+    assert a.student_id == "s1001@lms.example.edu" and a.id != roster.id
+    again = store.lti_upsert_user("https://lms.example.edu", "sub-1", hint="whatever", name="Alice Liddell", email="",
+                                  role="instructor")
+    assert (again.id, again.student_id, again.name, again.email, again.role) == \
+        (a.id, "s1001@lms.example.edu", "Alice Liddell", "a@x", "instructor")
+    other = store.lti_upsert_user("https://other.example.edu", "sub-1", hint="", name="", email="", role="student")
+    assert other.id != a.id and other.student_id.startswith("lti-")
+    assert store.user("s1001").name == "Roster Alice" and store.user_for_token("nope") is None
+
+
+def test_the_score_queue_keeps_the_newest_score_once(tmp_path):
+    store = Store(tmp_path)
+    user = store.lti_upsert_user("https://lms", "u1", hint="s1", name="S", email="", role="student")
+    link = store.lti_upsert_link(user, "ggsample09", iss="https://lms", client_id="c", deployment_id="d", sub="u1",
+                                 resource_link_id="rl", lineitem="https://lms/li/1", scopes="score")
+    assert store.lti_upsert_link(user, "ggsample09", iss="https://lms", client_id="c", deployment_id="d", sub="u1",
+                                 resource_link_id="rl", lineitem="https://lms/li/2").id == link.id  # refreshed
+    store.lti_queue_score(link.id, "sub-a", 40, 100, "40.0 / 100", "t1")
+    (sending,) = store.lti_due_scores()
+    store.lti_queue_score(link.id, "sub-b", 70, 100, "70.0 / 100", "t2")  # a newer score while the first is sent
+    assert not store.lti_score_done(sending)  # the older one is not marked posted ...
+    (due,) = store.lti_due_scores()
+    assert (due.id, due.score_given, due.rev, due.lineitem) == (sending.id, 70, 1, "https://lms/li/2")  # ... the newer waits
+    assert store.lti_score_done(due, error="HTTP 503", retry_at=time.time() + 600)
+    assert store.lti_due_scores() == [] and store.lti_next_due() > time.time() + 500
+    (open_,) = store.lti_open_scores("ggsample09")
+    assert (open_.state, open_.attempts, open_.last_error, open_.student_id) == ("pending", 1, "HTTP 503", "s1")
+    assert store.lti_due_now() == 1  # at start-up
+    (due,) = store.lti_due_scores()
+    assert store.lti_score_done(due, error="HTTP 404: line item gone")  # no retry_at: failed for good
+    assert [p.state for p in store.lti_open_scores()] == ["failed"]
+    assert store.lti_retry_failed("ggsample09") == 1
+    (due,) = store.lti_due_scores()
+    assert store.lti_score_done(due)
+    assert store.lti_open_scores() == [] and store.lti_last_score(link.id).state == "posted"
+
+
+def test_short_lived_values_are_taken_once(tmp_path):
+    store = Store(tmp_path)
+    assert store.kv_add("nonce-used:n", "1", 60) and not store.kv_add("nonce-used:n", "1", 60)
+    store.kv_put("entry:x", "v", 60)
+    assert store.kv_pop("entry:x") == "v" and store.kv_pop("entry:x") is None
+    store.kv_put("gone", "v", -1)
+    assert store.kv_get("gone") is None and store.kv_add("gone", "w", 60)
+
+
+# --- launches against the real platform, hop by hop ----------------------------------------------
+
+class Tool:
+    """The app in process (no workers: nothing here grades) with a browser-like cookie jar."""
+
+    def __init__(self, tmp_path, lms: LMS):
+        self.settings = Settings(data_dir=tmp_path / "data")
+        self.store = Store(self.settings.data_dir)
+        self.app = create_app(self.settings)
+        self.app.state.settings, self.app.state.store = self.settings, self.store
+        self.app.state.lti = LtiTool(self.settings, self.store)  # its poster is not started
+        self.lms = lms
+        add_platform(self.settings.data_dir, Platform(
+            issuer=lms.url, client_id=lms.client_id, deployment_ids=[lms.deployment_id], auth_url=f"{lms.url}/auth",
+            token_url=f"{lms.url}/token", jwks_url=f"{lms.url}/jwks"))
+
+    def browser(self) -> TestClient:
+        return TestClient(self.app, base_url=TOOL, follow_redirects=False)
+
+    def launch_form(self, client: TestClient, link: str, user: str, mode: str = "") -> dict:
+        """Click the activity and follow the hops up to the platform's auto-posting form."""
+        r = httpx.get(self.lms.course_url(link, user, mode))  # the LMS: login initiation at the tool
+        assert r.status_code in (302, 307) and r.headers["location"].startswith(f"{TOOL}/lti/login?")
+        r = client.get(r.headers["location"])  # the tool: state + session cookies, on to the LMS's auth URL
+        assert r.status_code == 302 and r.headers["location"].startswith(f"{self.lms.url}/auth?")
+        r = httpx.get(r.headers["location"])  # the LMS: the signed id_token in a form
+        assert r.status_code == 200
+        fields = dict(re.findall(r'name="(id_token|state)" value="([^"]*)"', r.text))
+        assert set(fields) == {"id_token", "state"}
+        return fields
+
+    def launch(self, client: TestClient, link: str, user: str, mode: str = ""):
+        return client.post("/lti/launch", data=self.launch_form(client, link, user, mode))
+
+
+@pytest.fixture(scope="module")
+def lms():
+    platform = LMS(TOOL).start()
+    platform.links["rl-1"] = {"title": "Normal mapping", "custom": {"assignment": "ggsample09"}, "lineitem": "li-1"}
+    yield platform
+    platform.stop()
+
+
+@pytest.fixture
+def tool(tmp_path, lms):
+    t = Tool(tmp_path, lms)
+    yield t
+    t.store.close()
+
+
+def _check(r) -> str:
+    return re.search(r'data-check="([^"]+)"', r.text).group(1)
+
+
+def test_a_launch_signs_the_student_in_without_a_token(tool):
+    client = tool.browser()
+    r = tool.launch(client, "rl-1", "alice")
+    assert r.status_code == 200 and 'http-equiv="refresh"' in r.text
+    enter = re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1)
+    assert r.headers["cache-control"] == "no-store"
+    state_cookies = [h for h in r.headers.get_list("set-cookie") if h.startswith("lti1p3-state-")]
+    assert state_cookies and all("Max-Age=0" in h for h in state_cookies)  # the used state cookie is dropped
+    alice = tool.store.lti_user(tool.lms.url, USERS["alice"][0])
+    assert (alice.student_id, alice.name, alice.email, alice.role) == ("s1001", "Alice Liddell", "alice@example.edu",
+                                                                       "student")
+    (link,) = tool.store.lti_links(alice.id, "ggsample09")
+    assert link.lineitem == f"{tool.lms.url}/ags/lineitems/li-1" and "lti-ags/scope/score" in link.scopes
+    r = client.get(enter)
+    assert r.status_code == 303 and r.headers["location"] == "/?assignment=ggsample09"
+    cookie = next(h for h in r.headers.get_list("set-cookie") if h.startswith("grader_session="))
+    assert "HttpOnly" in cookie and "SameSite=strict" in cookie and "Secure" in cookie
+    page = client.get("/?assignment=ggsample09")
+    assert "Submit a shader" in page.text and 'name="token"' not in page.text and "Alice Liddell" in page.text
+    assert not tool.store.has_token(alice)
+    assert client.get(enter).status_code == 401  # the entry code works once
+    tool.store.lti_allow_instructor(tool.lms.url, USERS["teacher"][0])  # grader lti allow-instructor
+    teacher = tool.browser()
+    r = tool.launch(teacher, "rl-1", "teacher")  # an allowed instructor lands on the class page
+    r = teacher.get(re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1))
+    assert r.headers["location"] == "/instructor?assignment=ggsample09"
+    assert tool.store.lti_user(tool.lms.url, USERS["teacher"][0]).role == "instructor"
+
+
+def test_an_entry_code_works_only_in_the_browser_that_launched(tool):
+    """Login CSRF: the attacker's own launch code, opened by a victim's browser, signs no one in."""
+    attacker = tool.browser()
+    r = tool.launch(attacker, "rl-1", "mallory")
+    enter = re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1)
+    binding = [h for h in r.headers.get_list("set-cookie") if h.startswith("lti1p3-entry-")]
+    assert len(binding) == 1 and all(x in binding[0] for x in ("HttpOnly", "Secure", "SameSite=none", "Path=/lti/"))
+    sessions = tool.store._query("SELECT COUNT(*) FROM sessions")[0][0]
+    victim = tool.browser()
+    r = victim.get(enter)
+    assert (r.status_code, _check(r)) == (403, "browser")
+    assert "grader_session" not in r.headers.get("set-cookie", "") and "grader_session" not in victim.cookies
+    assert tool.store._query("SELECT COUNT(*) FROM sessions")[0][0] == sessions
+    assert attacker.get(enter).status_code == 401  # consumed by the refused try as well
+    assert tool.store._query("SELECT COUNT(*) FROM sessions")[0][0] == sessions
+
+
+def test_an_instructor_launch_the_operator_did_not_allow_is_a_student(tool):
+    """An Instructor of any course on the LMS (anyone can make a course) is no instructor here."""
+    client = tool.browser()
+    r = tool.launch(client, "rl-1", "teacher")
+    r = client.get(re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1))
+    assert r.status_code == 303 and r.headers["location"] == "/?assignment=ggsample09"
+    teacher = tool.store.lti_user(tool.lms.url, USERS["teacher"][0])
+    assert teacher.role == "student" and not teacher.is_instructor
+    assert client.get("/instructor?assignment=ggsample09").status_code == 404
+    assert tool.store.lti_links(teacher.id) == []  # course staff: no score of theirs goes to the gradebook
+    assert tool.store.lti_allow_instructor(tool.lms.url, USERS["teacher"][0])
+    assert not tool.store.lti_allow_instructor(tool.lms.url, USERS["teacher"][0])  # once
+    r = tool.launch(client, "rl-1", "teacher")  # allowed: the next launch makes them an instructor
+    r = client.get(re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1))
+    assert r.headers["location"] == "/instructor?assignment=ggsample09"
+    assert client.get("/instructor?assignment=ggsample09").status_code == 200
+
+
+@pytest.mark.parametrize("mode,check,status", [
+    ("forged", "signature", 401), ("audience", "audience", 403), ("expired", "exp", 401), ("future", "iat", 401),
+    ("deployment", "deployment", 403), ("issuer", "issuer", 403)])
+def test_each_bad_id_token_is_refused_by_its_check_and_creates_nothing(tool, mode, check, status):
+    users = len(tool.store.users())
+    r = tool.launch(tool.browser(), "rl-1", "mallory", mode)
+    assert (r.status_code, _check(r)) == (status, check), r.text
+    assert "grader_session" not in r.headers.get("set-cookie", "")
+    assert len(tool.store.users()) == users and tool.store.lti_links() == []
+
+
+def test_replays_and_foreign_browsers_are_refused(tool):
+    client = tool.browser()
+    form = tool.launch_form(client, "rl-1", "bob")
+    assert client.post("/lti/launch", data=form).status_code == 200
+    again = client.post("/lti/launch", data=form)  # the same id_token and state, same browser
+    assert (again.status_code, _check(again)) == (401, "nonce") and "already" in again.text
+    elsewhere = tool.browser().post("/lti/launch", data=form)  # another browser: no cookies at all
+    assert (elsewhere.status_code, _check(elsewhere)) == (401, "state")
+    # a browser that started its own login cannot use someone else's id_token: its state cookie differs
+    victim = tool.browser()
+    tool.launch_form(victim, "rl-1", "alice")
+    stolen = victim.post("/lti/launch", data=form)
+    assert (stolen.status_code, _check(stolen)) == (401, "state")
+    tampered = tool.browser()
+    own = tool.launch_form(tampered, "rl-1", "alice")
+    head, body, sig = own["id_token"].split(".")
+    claims = json.loads(_b64d(body))
+    claims["sub"] = USERS["teacher"][0]  # promote oneself: the signature no longer matches
+    r = tampered.post("/lti/launch", data={**own, "id_token": ".".join([head, _b64e(json.dumps(claims)), sig])})
+    assert (r.status_code, _check(r)) == (401, "signature")
+    assert len([u for u in tool.store.users() if u.name == "Bob Builder"]) == 1
+
+
+def test_login_initiation_refuses_an_unknown_platform(tool):
+    r = tool.browser().get("/lti/login", params={"iss": "https://evil.example", "login_hint": "x"})
+    assert (r.status_code, _check(r)) == (403, "issuer")
+    r = tool.browser().post("/lti/login", data={"iss": tool.lms.url})  # no login_hint
+    assert (r.status_code, _check(r)) == (400, "login")
+    r = tool.browser().post("/lti/login", data={"iss": tool.lms.url, "login_hint": "alice", "client_id": tool.lms.client_id})
+    assert r.status_code == 302 and "nonce=" in r.headers["location"]  # POST works as GET does
+
+
+def test_a_login_inside_a_frame_probes_for_cookies_and_else_offers_a_new_window(tool):
+    start = {"iss": tool.lms.url, "login_hint": "alice", "client_id": tool.lms.client_id, "lti_message_hint": "h"}
+    frame = {"Sec-Fetch-Dest": "iframe"}
+    keeps = tool.browser()  # a browser that keeps third-party cookies: the login goes on in the frame
+    r = keeps.get("/lti/login", params=start, headers=frame)
+    assert r.status_code == 302 and "lti1p3_probe=1" in r.headers["location"] and "lti1p3-probe=1" in r.headers["set-cookie"]
+    r = keeps.get(r.headers["location"], headers=frame)
+    assert r.status_code == 302 and r.headers["location"].startswith(f"{tool.lms.url}/auth?")
+    blocks = tool.browser()  # one that keeps none: the cookie does not come back
+    r = blocks.get("/lti/login", params={**start, "lti1p3_probe": "1"}, headers=frame)
+    assert r.status_code == 200 and 'target="_blank"' in r.text
+    href = re.search(r'id="new-window" href="([^"]+)"', r.text).group(1).replace("&amp;", "&")
+    assert "lti1p3_new_window=1" in href and "lti1p3_probe" not in href
+    r = blocks.get(href)  # the new window (a top-level request): the login proper
+    assert r.status_code == 302 and r.headers["location"].startswith(f"{tool.lms.url}/auth?")
+
+
+def test_jwks_serves_the_tool_key(tool):
+    keys = tool.browser().get("/lti/jwks.json").json()["keys"]
+    assert [k["kid"] for k in keys] == [public_jwk(tool_keys(tool.settings.data_dir)[1])["kid"]]
+    assert all("d" not in k for k in keys)  # public parts only
+
+
+def _b64d(part: str) -> bytes:
+    import base64
+
+    return base64.urlsafe_b64decode(part + "=" * (-len(part) % 4))
+
+
+def _b64e(text: str) -> str:
+    import base64
+
+    return base64.urlsafe_b64encode(text.encode()).rstrip(b"=").decode()
