@@ -171,3 +171,18 @@ def test_state_changing_calls_take_a_bearer_token_not_the_page_session(api):
     assert (r.status_code, r.json()) == (401, NO_TOKEN)
     assert api.http.get(f"/api/v1/submissions/{sid}").status_code == 200  # the page's reads
     assert api.post(f"/api/v1/submissions/{sid}/regrade", "teacher").status_code == 202
+
+
+def test_api_errors_answer_in_the_callers_language(api):
+    """``Accept-Language: ja`` gives the 4xx details in Japanese (status and headers unchanged);
+    without the header they stay English, as scripts expect."""
+    big = b"// x\n" * 14000
+    en = api.submit("s1", big)
+    ja = api.submit("s1", big, headers={"Accept-Language": "ja"})
+    assert en.status_code == ja.status_code == 413
+    assert en.json()["detail"] == "upload is over the 65,536-byte limit"
+    assert ja.json()["detail"] != en.json()["detail"] and "65,536" in ja.json()["detail"]
+    assert any("\u3040" <= ch <= "\u30ff" or "\u4e00" <= ch <= "\u9fff" for ch in ja.json()["detail"])
+    unknown = api.submit("s1", assignment="nope", headers={"Accept-Language": "ja"})
+    assert unknown.status_code == 404 and "nope" in unknown.json()["detail"]
+    assert unknown.json()["detail"] != "no assignment 'nope'"

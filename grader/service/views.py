@@ -10,6 +10,7 @@ from fastapi import HTTPException, status
 from grader import i18n
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result
+from grader.i18n import N_
 from grader.service.models import RateInfo, SubmissionOut
 from grader.service.store import RateLimited, Store, Submission, User, retry_after
 from grader.settings import Settings
@@ -55,7 +56,7 @@ def check_rate(store: Store, settings: Settings, user: User, assignment: str, la
 
 def known_assignment(name: str) -> str:
     if name not in assignment_mod.available():
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no assignment {name!r}")
+        raise HTTPException(status.HTTP_404_NOT_FOUND, N_("no assignment %(name)s") % {"name": repr(name)})
     return name
 
 
