@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -62,3 +63,19 @@ def variant(old: str, new: str, base: str = "reference.frag") -> bytes:
 
 # The endless loop every test uses (a timeout on any pool): the lab's own hostile sample.
 ENDLESS = next(s.data for s in samples.hostile_samples(assignment.load("ggsample09")) if s.name == "endless-loop")
+
+
+# Debian's Chromium, driven by Playwright, for the page tests (tests marked `browser`).
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()

@@ -25,7 +25,6 @@ from grader.service.store import Store
 from .conftest import SHADERS
 from .lti_platform import LMS, USERS
 from .service_helpers import Server, cli
-from .test_web import CHROMIUM, FLAGS
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -43,16 +42,6 @@ def site(tmp_path_factory):
     yield server, lms, data
     server.stop()
     lms.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield b
-        b.close()
 
 
 def wait_for(predicate, timeout: float = 30.0, what: str = "it"):

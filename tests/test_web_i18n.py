@@ -9,7 +9,6 @@ import pytest
 
 from .conftest import ROOT, SHADERS
 from .service_helpers import Server, cli
-from .test_web import CHROMIUM, FLAGS
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -26,16 +25,6 @@ def site(tmp_path_factory):
     server = Server(data).start()
     yield server, student
     server.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield b
-        b.close()
 
 
 def _page(browser, server, token, language: str):

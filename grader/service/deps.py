@@ -74,11 +74,16 @@ def optional_user(request: Request, store: StoreDep) -> User | None:
 OptionalUser = Annotated[User | None, Depends(optional_user)]
 
 
-def current_user(user: OptionalUser) -> User:
+def _signed_in(user: User | None) -> User:
+    """``user``, or 401 asking for a bearer token."""
     if user is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid token is required (Authorization: Bearer TOKEN)",
                             headers={"WWW-Authenticate": "Bearer"})
     return user
+
+
+def current_user(user: OptionalUser) -> User:
+    return _signed_in(user)
 
 
 CurrentUser = Annotated[User, Depends(current_user)]
@@ -99,11 +104,7 @@ def bearer_user(request: Request, store: StoreDep) -> User:
     page's session cookie with any cross-site form post, and the API has no CSRF check: the pages'
     own forms (``/submit``, the instructor page) have theirs."""
     token = _token(request)
-    user = store.user_for_token(token) if token else None
-    if user is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid token is required (Authorization: Bearer TOKEN)",
-                            headers={"WWW-Authenticate": "Bearer"})
-    return user
+    return _signed_in(store.user_for_token(token) if token else None)
 
 
 BearerUser = Annotated[User, Depends(bearer_user)]
