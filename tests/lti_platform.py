@@ -114,7 +114,8 @@ class Launch(LTIAdvantageMessageLaunchAbstract):
         if link.get("custom"):
             self.set_custom_parameters_claim(link["custom"])
         self.set_ags(lineitems_url=f"{self.lms.url}/ags/lineitems",
-                     lineitem_url=f"{self.lms.url}/ags/lineitems/{link['lineitem']}",
+                     lineitem_url=link["lineitem"] if "://" in link["lineitem"]  # a whole URL: as it is
+                     else f"{self.lms.url}/ags/lineitems/{link['lineitem']}",
                      allow_creating_lineitems=True, results_service_enabled=True, scores_service_enabled=True)
 
     def generate_launch_request(self) -> dict:

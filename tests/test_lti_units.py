@@ -28,6 +28,8 @@ from grader.service.lti.config import (
     public_jwk,
     tool_keys,
 )
+from grader.service.lti.launch import JwksCache
+from grader.service.lti.scores import ags_url_refusal
 from grader.service.lti.tool import LtiTool
 from grader.service.store import Store
 from grader.settings import Settings
@@ -314,6 +316,63 @@ def test_jwks_serves_the_tool_key(tool):
     keys = tool.browser().get("/lti/jwks.json").json()["keys"]
     assert [k["kid"] for k in keys] == [public_jwk(tool_keys(tool.settings.data_dir)[1])["kid"]]
     assert all("d" not in k for k in keys)  # public parts only
+
+
+def test_scores_go_only_to_the_platforms_host(tool):
+    """The platform's bearer token is sent only to https (http: loopback) URLs on its own host: a
+    launch naming a line item elsewhere records no score link, and a post to one sends nothing."""
+    tool.lms.links["rl-away"] = {"title": "Elsewhere", "custom": {"assignment": "ggsample09"},
+                                 "lineitem": "https://evil.example/ags/lineitems/li-1"}
+    try:
+        r = tool.launch(tool.browser(), "rl-away", "alice")
+    finally:
+        del tool.lms.links["rl-away"]
+    assert r.status_code == 200 and 'http-equiv="refresh"' in r.text  # the student gets in ...
+    alice = tool.store.lti_user(tool.lms.url, USERS["alice"][0])
+    assert tool.store.lti_links(alice.id) == []  # ... but no score goes to that URL
+    here = tool.lms.url
+    assert ags_url_refusal(f"{here}/ags/lineitems/li-1", f"{here}/token", here) is None
+    assert ags_url_refusal("https://lms.example.edu/li/1", "https://lms.example.edu/token", "https://x.edu") is None
+    assert "not an https URL" in ags_url_refusal("http://lms.example.edu/li/1", "https://lms.example.edu/token",
+                                                 "https://lms.example.edu")
+    assert "not on the platform's host" in ags_url_refusal("https://evil.example/li", f"{here}/token", here)
+    # a link stored before (or by hand) with a foreign line item: its post is refused, nothing is sent
+    link = tool.store.lti_upsert_link(alice, "ggsample09", iss=here, client_id=tool.lms.client_id,
+                                      deployment_id=tool.lms.deployment_id, sub=USERS["alice"][0], resource_link_id="rl-x",
+                                      lineitem="https://evil.example/ags/lineitems/li-1",
+                                      scopes="https://purl.imsglobal.org/spec/lti-ags/scope/score")
+    tool.store.lti_queue_score(link.id, "sub-a", 40, 100, "40.0 / 100", "2025-01-01T00:00:00.000+00:00")
+    before = len(tool.lms.scores)
+    (post,) = tool.store.lti_due_scores()
+    tool.app.state.lti.poster._try(post)
+    (row,) = tool.store.lti_open_scores("ggsample09")
+    assert row.state == "failed" and "not on the platform's host" in row.last_error
+    assert len(tool.lms.scores) == before
+
+
+def test_a_deep_linking_choice_is_used_once(tool):
+    client = tool.browser()
+    r = tool.launch(client, "deep-link", "teacher")
+    assert r.status_code == 200, r.text
+    pick = re.search(r'name="pick" value="([^"]+)"', r.text).group(1)
+    form = {"pick": pick, "assignment": "ggsample09"}
+    r = client.post("/lti/deep-link", data=form, headers={"Origin": TOOL})
+    assert r.status_code == 200 and 'name="JWT"' in r.text, r.text
+    r = client.post("/lti/deep-link", data=form, headers={"Origin": TOOL})  # the same choice again: refused
+    assert (r.status_code, _check(r)) == (401, "deep-link")
+
+
+def test_an_unknown_kid_fetches_the_jwks_again_at_most_once_a_minute():
+    fetched = []
+    cache = JwksCache(refetch_s=60)
+    fetch = lambda url: fetched.append(url) or {"keys": [{"kid": str(len(fetched))}]}  # noqa: E731
+    assert cache.get("u", fetch) == ({"keys": [{"kid": "1"}]}, True)
+    assert cache.get("u", fetch) == ({"keys": [{"kid": "1"}]}, False)  # cached
+    assert cache.get("u", fetch, fresh=True) == ({"keys": [{"kid": "2"}]}, True)  # an unknown kid: once
+    assert cache.get("u", fetch, fresh=True) == ({"keys": [{"kid": "2"}]}, False)  # again within a minute: no fetch
+    assert cache.get("v", fetch, fresh=True)[1] and len(fetched) == 3  # per URL
+    cache._refetched["u"] -= 61
+    assert cache.get("u", fetch, fresh=True) == ({"keys": [{"kid": "4"}]}, True)  # a minute later: fetched
 
 
 def _b64d(part: str) -> bytes:

@@ -12,6 +12,7 @@ nothing is created (the user and the link are made only after every check passed
 ``audience``   ``aud`` (and ``azp``) is the client id registered for that issuer
 ``signature``  RS256 signature by a key of the platform's JWKS: fetched from its URL, cached for
                an hour, fetched again when the token names a key id (``kid``) the cache lacks
+               (at most once a minute per URL: an unknown kid within that fails without a fetch)
 ``exp``/``iat`` not expired, not issued in the future (60 s of clock skew allowed)
 ``deployment`` the deployment id is one registered for the platform
 ``message``    a resource-link or deep-linking request with LTI 1.3.0 claims
@@ -40,6 +41,7 @@ from grader.service.store import Store
 
 LEEWAY_S = 60  # clock skew allowed for exp and iat
 JWKS_TTL_S = 3600  # a platform's keys are fetched again after this, or at once for an unknown kid
+JWKS_REFETCH_S = 60  # ... but an unknown kid fetches them again at most once in this long (per URL)
 NONCE_USED_TTL_S = 86400  # a used nonce is remembered this long (longer than any id_token lives)
 HTTP_TIMEOUT_S = 10
 REQUIRED_CLAIMS = ["exp", "iat", "iss", "aud", "sub", "nonce"]
@@ -71,25 +73,46 @@ def http_session() -> requests.Session:
 
 
 class JwksCache:
-    """Platforms' public key sets by URL, shared by every launch in the process."""
+    """Platforms' public key sets by URL, shared by every launch in the process. A forced fetch
+    (an unknown ``kid``) happens at most once per ``refetch_s`` per URL, one at a time: launches
+    that wait for it get its keys, and one within the interval gets the cached keys without a fetch."""
 
-    def __init__(self, ttl_s: float = JWKS_TTL_S):
+    def __init__(self, ttl_s: float = JWKS_TTL_S, refetch_s: float = JWKS_REFETCH_S):
         self.ttl_s = ttl_s
+        self.refetch_s = refetch_s
         self._keys: dict[str, tuple[float, Any]] = {}
+        self._refetched: dict[str, float] = {}  # when each URL was last fetched for an unknown kid
+        self._fetching: dict[str, threading.Lock] = {}  # single flight per URL
         self._lock = threading.Lock()
 
     def get(self, url: str, fetch: Callable[[str], Any], *, fresh: bool = False) -> tuple[Any, bool]:
-        """The key set at ``url`` and whether it was fetched now (``fresh`` forces a fetch)."""
+        """The key set at ``url`` and whether it was fetched now (``fresh``: fetch again, unless it
+        was fetched again less than ``refetch_s`` ago or while this call waited for another's fetch)."""
+        asked = time.monotonic()
         with self._lock:
             hit = self._keys.get(url)
-        if hit is not None and not fresh and time.monotonic() - hit[0] < self.ttl_s:
-            return hit[1], False
-        keys = fetch(url)
-        if not isinstance(keys, dict) or not isinstance(keys.get("keys"), list):
-            raise LtiException(f"the platform's JWKS at {url} is not a key set")
-        with self._lock:
-            self._keys[url] = (time.monotonic(), keys)
-        return keys, True
+            if hit is not None and not fresh and asked - hit[0] < self.ttl_s:
+                return hit[1], False
+            flight = self._fetching.setdefault(url, threading.Lock())
+        with flight:
+            with self._lock:
+                hit, last = self._keys.get(url), self._refetched.get(url)
+            now = time.monotonic()
+            if hit is not None and hit[0] >= asked:  # another launch fetched them while this one waited
+                return hit[1], False
+            if hit is not None and not fresh and now - hit[0] < self.ttl_s:
+                return hit[1], False
+            if hit is not None and fresh and last is not None and now - last < self.refetch_s:
+                return hit[1], False  # fetched again lately: an unknown kid now is not the platform's
+            keys = fetch(url)
+            if not isinstance(keys, dict) or not isinstance(keys.get("keys"), list):
+                raise LtiException(f"the platform's JWKS at {url} is not a key set")
+            with self._lock:
+                done = time.monotonic()
+                self._keys[url] = (done, keys)
+                if fresh:
+                    self._refetched[url] = done
+            return keys, True
 
 
 def _nonce_key(nonce: str) -> str:
@@ -206,7 +229,7 @@ class GraderMessageLaunch(MessageLaunch):
 
     def get_public_key(self) -> tuple[str, str]:
         """The platform key that signed the token: from the cached JWKS, fetched again once when
-        the token's ``kid`` is not in it (the platform rotated its keys)."""
+        the token's ``kid`` is not in it (the platform rotated its keys), at most once a minute."""
         assert self._registration is not None
         url = self._registration.get_key_set_url()
         if not url or not url.startswith(("http://", "https://")):
@@ -218,9 +241,15 @@ class GraderMessageLaunch(MessageLaunch):
         except LtiException:
             if fetched:
                 raise
-        keys, _ = self._jwks.get(url, self.fetch_public_key, fresh=True)
+        keys, fetched = self._jwks.get(url, self.fetch_public_key, fresh=True)
         self._registration.set_key_set(keys)
-        return super().get_public_key()
+        try:
+            return super().get_public_key()
+        except LtiException as exc:
+            if fetched:
+                raise
+            raise LtiException(f"{exc} (the platform's keys were fetched again less than {JWKS_REFETCH_S} s ago)") \
+                from None
 
     def validate_jwt_signature(self) -> "GraderMessageLaunch":
         assert self._registration is not None

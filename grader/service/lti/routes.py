@@ -56,7 +56,7 @@ from grader.service.lti.launch import (
     claim,
     http_session,
 )
-from grader.service.lti.scores import line_item_tag
+from grader.service.lti.scores import ags_url_refusal, line_item_tag
 from grader.service.lti.tool import LtiTool
 from grader.service.pages import _secure, same_origin, templates
 
@@ -201,13 +201,24 @@ def _resource_launch(request: Request, tool: LtiTool, default: str, cookies: Lti
                                  role="instructor" if instructor else "student")
     ags = claim(body, "endpoint") or {}
     scopes = ags.get("scope", []) if isinstance(ags, dict) else []
+    client_id = body["aud"][0] if isinstance(body["aud"], list) else body["aud"]
+    lineitem, lineitems = (str(ags.get("lineitem") or ""), str(ags.get("lineitems") or "")) if isinstance(ags, dict) \
+        else ("", "")
+    refusal = None
     if not staff and "https://purl.imsglobal.org/spec/lti-ags/scope/score" in scopes:
+        reg = tool.conf().find_registration_by_params(iss, client_id)
+        for url in (lineitem, lineitems):  # the platform's access token goes only to the platform's host
+            refusal = refusal or (url and ags_url_refusal(url, (reg.get_auth_token_url() or "") if reg else "", iss))
+        if refusal:
+            log.warning("LTI launch of %s for %s: its scores are not sent to the LMS: %s", user.student_id,
+                        assignment, refusal)
+    if not staff and not refusal and "https://purl.imsglobal.org/spec/lti-ags/scope/score" in scopes:
         context = claim(body, "context") or {}
         link = store.lti_upsert_link(
-            user, assignment, iss=iss, client_id=body["aud"][0] if isinstance(body["aud"], list) else body["aud"],
+            user, assignment, iss=iss, client_id=client_id,
             deployment_id=claim(body, "deployment_id"), sub=sub, resource_link_id=str(claim(body, "resource_link")["id"]),
             context_title=str(context.get("title") or context.get("label") or "") if isinstance(context, dict) else "",
-            lineitem=str(ags.get("lineitem") or ""), lineitems=str(ags.get("lineitems") or ""), scopes=" ".join(scopes))
+            lineitem=lineitem, lineitems=lineitems, scopes=" ".join(scopes))
         try:
             if tool.poster.queue_link(link):  # a score from before this launch (a token upload, another course)
                 tool.poster.wake()
@@ -290,9 +301,10 @@ def _deep_link_start(request: Request, tool: LtiTool, launch: GraderMessageLaunc
 @router.post("/lti/deep-link")
 def lti_deep_link(request: Request, tool: LtiDep, pick: str = Form(...), assignment: str = Form(...),
                   _: None = Depends(same_origin)):
-    raw = tool.store.kv_get("deeplink:" + _hash(pick))
+    raw = tool.store.kv_pop("deeplink:" + _hash(pick))  # single use: consumed, whatever follows
     if raw is None:
-        return refused(request, "deep-link", "this choice is older than 30 minutes: start again from the course", 401)
+        return refused(request, "deep-link", "this choice was used already or is older than 30 minutes: start again "
+                                             "from the course", 401)
     data = json.loads(raw)
     chosen = next((a for a in _assignments() if a["name"] == assignment), None)
     if chosen is None:

@@ -13,6 +13,11 @@ queued for it, so a score graded just before a crash is queued then. A newer sco
 answer that retrying cannot change (400, 403, 404, 409, 422: the line item is gone, the platform
 refuses the score; a platform no longer registered) marks the post failed, shown on the
 instructor page with the platform's words, where it can be sent again.
+
+The platform's bearer token goes only to the platform: a line item URL (the launch's AGS claim,
+and every URL followed from the platform's answers) must be https (http only on a loopback host)
+on the host of the platform's registered token URL or issuer. A launch naming another is not
+recorded for scores, and a post to one is refused (marked failed, nothing sent).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import threading
 import time
 from datetime import datetime, timezone
 from typing import Callable
+from urllib.parse import urlsplit
 
 from pylti1p3.assignments_grades import AssignmentsGradesService
 from pylti1p3.exception import LtiException, LtiServiceException
@@ -40,6 +46,8 @@ log = logging.getLogger("grader.service.lti")
 PERMANENT = {400, 403, 404, 405, 409, 410, 413, 415, 422}  # HTTP answers a retry would get again
 CONNECTOR_TTL_S = 1800  # access tokens are cached with their connector for half of their usual hour
 COMMENT_MAX = 1000
+ERROR_TEXT_MAX = 300  # of the platform's answer, in the instructor page's error
+LOOPBACK = {"127.0.0.1", "::1", "localhost"}  # where http is allowed (a platform on the same machine, the tests)
 
 
 class Permanent(Exception):
@@ -58,6 +66,42 @@ def comment_for(sub: Submission) -> tuple[float, str]:
         return 100.0, ""
     text = r.message if r.status.value == "graded" else f"{r.status.value.replace('_', ' ')}: {r.message}"
     return r.max_score, text[:COMMENT_MAX]
+
+
+def _host(url: str) -> str:
+    try:
+        return (urlsplit(url).hostname or "").lower()
+    except ValueError:
+        return ""
+
+
+def ags_url_refusal(url: str, token_url: str, issuer: str) -> str | None:
+    """Why the platform's bearer token may not be sent to ``url`` (None: it may): not https (http
+    only on a loopback host), or not on the host of the platform's token URL or issuer."""
+    try:
+        scheme = urlsplit(url).scheme.lower()
+    except ValueError:
+        return f"the AGS URL {url[:200]!r} is not a URL"
+    host = _host(url)
+    if not host or not (scheme == "https" or (scheme == "http" and host in LOOPBACK)):
+        return f"the AGS URL {url[:200]!r} is not an https URL (http is allowed only on a loopback host)"
+    allowed = {h for h in (_host(token_url), _host(issuer)) if h}
+    if host not in allowed:
+        return (f"the AGS URL {url[:200]!r} is not on the platform's host ({', '.join(sorted(allowed)) or 'none'}): "
+                "its access token is not sent there")
+    return None
+
+
+class GuardedConnector(ServiceConnector):
+    """pylti1p3's service connector that sends the access token only to the platform's host: every
+    AGS request (the line item, the line items and their next pages, the item found there) is checked."""
+
+    def make_service_request(self, scopes, url, *args, **kwargs):  # type: ignore[override]
+        reason = ags_url_refusal(url, self._registration.get_auth_token_url() or "",
+                                 self._registration.get_issuer() or "")
+        if reason is not None:
+            raise Permanent(reason)
+        return super().make_service_request(scopes, url, *args, **kwargs)
 
 
 def line_item_tag(assignment: str) -> str:
@@ -167,7 +211,9 @@ class ScorePoster:
             error, permanent = str(exc), True
         except LtiServiceException as exc:
             code = getattr(exc.response, "status_code", 0)
-            error, permanent = f"HTTP {code}: {exc}"[:1000], code in PERMANENT
+            text = str(getattr(exc.response, "text", "") or "")
+            error = f"HTTP {code} from {getattr(exc.response, 'url', '')}: {text[:ERROR_TEXT_MAX]}"[:1000]
+            permanent = code in PERMANENT
         except LtiException as exc:  # e.g. the launch granted no score scope
             error, permanent = str(exc), True
         except Exception as exc:  # the network, the platform's 5xx, a timeout: later
@@ -194,13 +240,19 @@ class ScorePoster:
         reg = self._conf().find_registration_by_params(post.iss, post.client_id)
         if reg is None:
             raise Permanent(f"the platform {post.iss} (client id {post.client_id}) is no longer registered")
-        connector = ServiceConnector(reg, self._http)
+        connector = GuardedConnector(reg, self._http)
         self._connectors[key] = (time.monotonic(), connector)
         return connector
 
     def post(self, post: ScorePost) -> None:
         """One try at sending ``post`` (raises on failure)."""
-        ags = AssignmentsGradesService(self._connector(post), {  # type: ignore[arg-type]
+        connector = self._connector(post)
+        reg = connector._registration
+        for url in (post.lineitem, post.lineitems):
+            reason = url and ags_url_refusal(url, reg.get_auth_token_url() or "", reg.get_issuer() or "")
+            if reason:
+                raise Permanent(reason)
+        ags = AssignmentsGradesService(connector, {  # type: ignore[arg-type]
             "scope": post.scopes.split(), **({"lineitem": post.lineitem} if post.lineitem else {}),
             **({"lineitems": post.lineitems} if post.lineitems else {})})
         grade = (Grade().set_score_given(post.score_given).set_score_maximum(post.score_maximum)
