@@ -308,3 +308,34 @@ def test_flag_wording_is_one_table():
     assert set(FLAG_TEXT) == set(FLAGS) >= {"nonfinite", "empty_render", "missing_object", "reference_nonfinite",
                                             "retried_after_crash"}
     assert FLAG_TEXT["missing_object"] == "Less than half of the object was drawn."
+
+
+def test_an_atlas_case_shades_every_texel_and_the_reference_scores_100_against_itself():
+    """A texture-space case (``kind = "atlas"``, docs/TRADEOFF.md) added through overrides: the
+    sphere drawn at its texture coordinates covers the whole atlas (the mesh's texture-space
+    footprint is [0, 1]^2), at the texture's resolution, front and back hemispheres alike; the
+    reference scores 100 against itself, a mistake still loses points there, and the default
+    case set is untouched."""
+    import json
+
+    from grader.lab import tradeoff
+
+    a = assignment.load("ggsample09")
+    assert tradeoff.atlas_vertex(a) == "ggsample09_atlas.vert"
+    cases = [c.model_dump(exclude_defaults=True) for c in a.spec.cases] + tradeoff.atlas_cases(a, 2)
+    loaded = assignment.load("ggsample09", {"cases": cases})
+    atlas = [c for c in loaded.spec.cases if c.is_atlas]
+    assert len(atlas) == 2 and atlas[1].uniforms and not any(c.is_atlas for c in a.spec.cases)
+    with WorkerPool(PoolConfig(workers=1, timeout_s=10.0, overrides=json.dumps({"cases": cases}))) as p:
+        ref = p.grade(shader("reference.frag")).result
+        bad = p.grade(shader("calibration/bad/b10_fixed_light.frag")).result
+    assert ref.status == Status.graded and ref.score == 100 and not ref.flags
+    by_name = {c.name: c for c in ref.cases}
+    for case in atlas:
+        r = by_name[case.name]
+        assert r.identical and r.coverage == 1.0
+        assert r.footprint_px == 1024 * 512  # one fragment per texel of the built-in 1024x512 textures
+    assert by_name["atlas-2"].score == 1.0
+    assert {c.name: c.score for c in bad.cases}["atlas-2"] < 0.9
+    with pytest.raises(ValueError, match="needs vertex"):
+        assignment.load("ggsample09", {"cases": [{"name": "x", "t": 0.0, "kind": "atlas"}]})

@@ -116,6 +116,24 @@ class Case(_Model):
     tilt_deg: float = Field(0.0, description="model tilt about the x axis before the spin (90 shows a pole)")
     angle_offset_deg: float = Field(0.0, description="extra spin angle (pose jitter)")
     uniforms: dict[str, int | float | list[float]] = Field({}, description="values for uniforms the program declares")
+    # "atlas": a texture-space case (docs/TRADEOFF.md). The mesh is drawn with the varyings its
+    # ``vertex`` shader computes for this case's pose, but that shader places each vertex at its
+    # texture coordinate (gl_Position = vec4(tc * 2.0 - 1.0, 0.0, 1.0)), so every texel of the
+    # surface, front and back, is shaded once; no culling, no depth test, drawn at ``size``.
+    kind: Literal["pose", "atlas"] = "pose"
+    size: tuple[int, int] | None = Field(None, description="atlas only: render size (default: the first 2-D texture's)")
+
+    @model_validator(mode="after")
+    def _atlas(self) -> "Case":
+        if self.kind == "atlas" and not self.vertex:
+            raise ValueError(f"atlas case {self.name!r} needs vertex: a vertex shader that places vertices at their texture coordinate")
+        if self.size is not None and (self.kind != "atlas" or min(self.size) < 1):
+            raise ValueError(f"case {self.name!r}: size is for atlas cases only, and positive")
+        return self
+
+    @property
+    def is_atlas(self) -> bool:
+        return self.kind == "atlas"
 
 
 class Scoring(_Model):

@@ -107,6 +107,9 @@ class Renderer:
         self._buffers: dict[str, moderngl.Buffer] = {}
         self._textures: dict[tuple[str, str | None], moderngl.Texture] = {}
         self._index = self.ctx.buffer(self.mesh.indices.tobytes())
+        # texture-space cases draw at their own size, into the corner of one framebuffer
+        self._atlas_sizes = {c.name: self._atlas_size(c) for c in self.spec.cases if c.is_atlas}
+        self._fb_size = tuple(max([self.size[i], *(s[i] for s in self._atlas_sizes.values())]) for i in (0, 1))
         self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms})
         self._initial_uniforms: dict[int, dict] = {}
         self._vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> its vertex array
@@ -119,17 +122,36 @@ class Renderer:
         info = self.ctx.info
         return f"{info['GL_RENDERER']} | {info['GL_VERSION']}"
 
+    def _atlas_size(self, case: Case) -> tuple[int, int]:
+        """An atlas case's render size: declared, or the first 2-D texture's resolution (one
+        fragment per texel)."""
+        if case.size is not None:
+            return tuple(case.size)
+        tex = next((t for t in self.spec.textures if not t.is_cube), None)
+        if tex is None:
+            raise ValueError(f"atlas case {case.name!r} needs size: the assignment has no 2-D texture")
+        h, w = assets_mod.texture_pixels(self.asset_set, tex).shape[:2]
+        return (w, h)
+
+    def case_size(self, case: Case) -> tuple[int, int]:
+        """The frame size ``case`` is drawn at: the renderer's, or an atlas case's own."""
+        if not case.is_atlas:
+            return self.size
+        size = self._atlas_sizes.get(case.name)
+        return size if size is not None else self._atlas_size(case)
+
     # --- resources, created on first use -------------------------------------------------------
 
     def _framebuffers(self):
-        color = self.ctx.renderbuffer(self.size, 4, dtype="f4", samples=self.samples)
-        depth = self.ctx.depth_renderbuffer(self.size, samples=self.samples)
+        size = self._fb_size
+        color = self.ctx.renderbuffer(size, 4, dtype="f4", samples=self.samples)
+        depth = self.ctx.depth_renderbuffer(size, samples=self.samples)
         fbo = self.ctx.framebuffer([color], depth)
         self._attachments = [color, depth]
         resolve = None
         if self.samples:
-            rcolor = self.ctx.renderbuffer(self.size, 4, dtype="f4")
-            rdepth = self.ctx.depth_renderbuffer(self.size)
+            rcolor = self.ctx.renderbuffer(size, 4, dtype="f4")
+            rdepth = self.ctx.depth_renderbuffer(size)
             resolve = self.ctx.framebuffer([rcolor], rdepth)
             self._attachments += [rcolor, rdepth]
         return fbo, resolve
@@ -227,20 +249,27 @@ class Renderer:
                 program[tex.sampler].value = tex.unit
                 self._texture(tex.sampler, case).use(location=tex.unit)
         vao = self._vertex_array(program, members)
-        width, height = self.size
+        size = self.case_size(case)
+        width, height = size
         rows, cols = region or (slice(0, height), slice(0, width))
         viewport = (int(cols.start), int(height - rows.stop), int(cols.stop - cols.start), int(rows.stop - rows.start))
         depth = coverage is None or self.samples > 0
         rs = self.spec.render
         (self._fbo if depth else self._colour_framebuffer()).use()
-        ctx.viewport = (0, 0, *self.size)
+        ctx.viewport = (0, 0, *size)
         ctx.scissor = viewport  # nothing outside the region is read: neither clear nor shade it
         if depth:
             ctx.clear(*rs.clear_color, depth=1.0)
         else:
             ctx.clear(*rs.clear_color)
         flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
-        if rs.cull_face != "none":
+        # An atlas draw shades both hemispheres (no culling) and tests no depth: its triangles
+        # do not overlap in texture space. The test stays enabled, passing always, only so that
+        # depth is written and read back as coverage.
+        ctx.depth_func = "1" if case.is_atlas else "<"
+        if case.is_atlas:
+            flags = moderngl.DEPTH_TEST if depth else 0
+        elif rs.cull_face != "none":
             flags |= moderngl.CULL_FACE
             ctx.cull_face = rs.cull_face
         if rs.blend == "alpha":

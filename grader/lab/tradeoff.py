@@ -19,6 +19,7 @@ from grader.sandbox import PoolConfig, WorkerPool
 
 EXTRA_POSES = (0.05, 0.25, 0.35, 0.55, 0.75, 0.85)
 TIMEOUT_S = 60.0  # CPU seconds per submission: the gold configuration renders 2x with 4x MSAA
+MEMORY_MB = 4096  # per worker: rendering the gold's references (2x, 4x MSAA, 11 cases) outgrows the default 2 GB
 ITERATION_TIMEOUT_S = 120.0  # the iteration sweep's largest counts are slow by design
 ITERATION_REPEATS = 5  # timed grades per iteration count (after one untimed)
 
@@ -30,6 +31,12 @@ class Config:
     samples: int = 0
     cases: str = "default"  # "visible", "default" or "many"
     metric: str = "ssim+low"
+    # texture-space cases added to the case set (docs/TRADEOFF.md): the first at the course's
+    # light, the second at the light of the first case that moves it; needs the assignment's
+    # atlas vertex shader (:func:`atlas_vertex`)
+    atlas: int = 0
+    atlas_size: tuple[int, int] | None = None  # None: the texture's resolution
+    atlas_hidden: bool = False  # also each hidden case (its light and texture overrides) as an atlas case
 
 
 GOLD = Config("gold: 2x, 4x MSAA, 11 cases", 2.0, 4, "many")
@@ -39,6 +46,16 @@ SWEEP = [
     Config("1x visible cases only (3)", cases="visible"), Config("1x 11 cases", cases="many"),
     Config("1x SSIM mean only", metric="ssim"), Config("1x FLIP", metric="flip"), Config("0.5x FLIP", 0.5, metric="flip"),
 ]
+# texture-space ("atlas") cases, for assignments that ship an atlas vertex shader
+ATLAS_SWEEP = [
+    Config("1x visible + 1 atlas", cases="visible", atlas=1),
+    Config("1x visible + 2 atlas (two lights)", cases="visible", atlas=2),
+    Config("1x visible + 2 atlas 512x256", cases="visible", atlas=2, atlas_size=(512, 256)),
+    Config("1x default + 2 atlas", atlas=2),
+    Config("1x visible + hidden cases as atlas", cases="visible", atlas_hidden=True),
+    Config("1x visible + hidden as atlas 512x256", cases="visible", atlas_hidden=True, atlas_size=(512, 256)),
+]
+ATLAS_SUFFIX = "_atlas"  # the atlas variant of the vertex shader: <vertex stem>_atlas.vert beside it
 
 
 _NN = "  vec3 nn = normalize(texture(normal, tc).xyz * 2.0 - 1.0);"
@@ -92,12 +109,45 @@ def submissions(a: assignment_mod.Assignment) -> dict[str, bytes]:
     return subs
 
 
+def atlas_vertex(a: assignment_mod.Assignment) -> str | None:
+    """The assignment's atlas vertex shader (relative to its folder), or None without one."""
+    vertex = a.folder / a.spec.shaders.vertex
+    path = vertex.with_name(vertex.stem + ATLAS_SUFFIX + vertex.suffix)
+    return str(path.relative_to(a.folder)) if path.is_file() else None
+
+
+def atlas_cases(a: assignment_mod.Assignment, n: int, size: tuple[int, int] | None = None) -> list[dict]:
+    """``n`` texture-space cases at the first case's pose: the course's light, then the light of
+    the first case that moves one (every vector-valued case uniform it sets)."""
+    vertex = atlas_vertex(a)
+    if vertex is None:
+        raise ValueError(f"{a.name}: no atlas vertex shader beside {a.spec.shaders.vertex}")
+    moved = next(({k: v for k, v in c.uniforms.items() if isinstance(v, list)} for c in a.spec.cases
+                  if any(isinstance(v, list) for v in c.uniforms.values())), {})
+    lights = [{}, moved][:n]
+    out = []
+    for i, uniforms in enumerate(lights):
+        case = {"name": f"atlas-{i + 1}", "t": a.spec.cases[0].t, "visible": False, "kind": "atlas", "vertex": vertex}
+        if uniforms:
+            case["uniforms"] = uniforms
+        if size:
+            case["size"] = list(size)
+        out.append(case)
+    return out
+
+
 def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
     cases = [c.model_dump(exclude_defaults=True) for c in a.spec.cases]
     if cfg.cases == "visible":
         cases = [c for c, full in zip(cases, a.spec.cases) if full.visible]
     elif cfg.cases == "many":
         cases += [{"name": f"extra-{t:g}", "t": t, "visible": True} for t in EXTRA_POSES]
+    if cfg.atlas:
+        cases += atlas_cases(a, cfg.atlas, cfg.atlas_size)
+    if cfg.atlas_hidden:
+        cases += [dict(c.model_dump(exclude_defaults=True), name=f"{c.name}-atlas", kind="atlas", vertex=atlas_vertex(a),
+                       **({"size": list(cfg.atlas_size)} if cfg.atlas_size else {}))
+                  for c in a.spec.cases if not c.visible]
     return {"cases": cases, "scoring": {"metric": cfg.metric}}
 
 
@@ -105,7 +155,7 @@ def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], a
     w, h = a.spec.render.size
     size = (max(int(w * cfg.scale), 16), max(int(h * cfg.scale), 16))
     pool_cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=size, samples=cfg.samples,
-                          overrides=json.dumps(_overrides(a, cfg)), timeout_s=TIMEOUT_S)
+                          overrides=json.dumps(_overrides(a, cfg)), timeout_s=TIMEOUT_S, memory_mb=MEMORY_MB)
     with WorkerPool(pool_cfg) as pool:
         pool.grade(next(iter(subs.values())))
         scores, times = {}, []
@@ -119,12 +169,14 @@ def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], a
 def run(assignment: str = "ggsample09", assets: str | None = None, configs=None, echo=print,
         gold_config: Config = GOLD) -> list[dict]:
     """Grade :func:`submissions` under ``gold_config`` and each of ``configs`` (default
-    :data:`SWEEP`): a row per configuration with its median time and its error against the gold."""
+    :data:`SWEEP`, and :data:`ATLAS_SWEEP` for an assignment with an atlas vertex shader): a row per configuration with its median time and its error against the gold."""
     a = assignment_mod.load(assignment)
     subs = submissions(a)
+    if configs is None:
+        configs = SWEEP + (ATLAS_SWEEP if atlas_vertex(a) else [])
     gold = measure(a, gold_config, subs, assets)
     rows = [{"config": gold_config.name, "median_ms": gold["median_ms"], "mean_err": 0.0, "max_err": 0.0, "worst": ""}]
-    for cfg in configs or SWEEP:
+    for cfg in configs:
         m = measure(a, cfg, subs, assets)
         errs = {k: abs(m["scores"][k] - gold["scores"][k]) for k in subs}
         worst = max(errs, key=errs.get)
