@@ -23,6 +23,7 @@ import httpx
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from grader.sandbox import proc_stat  # noqa: E402
 from tests.service_helpers import Server, cli  # noqa: E402
 
 
@@ -37,14 +38,8 @@ def _cpu_s(pgid: int) -> dict[str, float]:
     tick = os.sysconf("SC_CLK_TCK")
     out = {"web": 0.0, "workers": 0.0}
     for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        f = stat[stat.rindex(")") + 2:].split()
-        if int(f[2]) != pgid:
+        f = proc_stat(d / "stat") if d.name.isdigit() else None
+        if f is None or int(f[2]) != pgid:
             continue
         out["web" if int(d.name) == pgid else "workers"] += (int(f[11]) + int(f[12])) / tick
     return out

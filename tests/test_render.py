@@ -13,7 +13,7 @@ from grader.engine import intake
 from grader.engine.render import Frame
 from grader.engine.result import Status
 from grader.lab import samples
-from grader.sandbox import DEMOTED_NICE, PoolConfig, WorkerPool
+from grader.sandbox import DEMOTED_NICE, PoolConfig, WorkerPool, proc_stat
 
 from .conftest import ENDLESS, shader
 
@@ -95,11 +95,9 @@ def _nice_values(pid: int) -> list[int]:
 def _nice_by_thread(pid: int) -> dict[int, int]:
     out = {}
     for task in Path(f"/proc/{pid}/task").iterdir():
-        try:
-            stat = (task / "stat").read_text()
-        except OSError:
-            continue
-        out[int(task.name)] = int(stat[stat.rindex(")") + 2:].split()[16])  # field 19: nice
+        fields = proc_stat(task / "stat")
+        if fields is not None:
+            out[int(task.name)] = int(fields[16])  # field 19: nice
     return out
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from grader.engine.result import Status
-from grader.sandbox import PoolConfig, WorkerPool
+from grader.sandbox import PoolConfig, WorkerPool, proc_stat
 
 from .conftest import ENDLESS, shader
 from .service_helpers import Server, cli
@@ -24,23 +24,15 @@ SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 def _children(pid: int) -> set[int]:
     out = set()
     for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        if int(stat[stat.rindex(")") + 2:].split()[1]) == pid:  # field 4: ppid
+        fields = proc_stat(entry / "stat") if entry.name.isdigit() else None
+        if fields is not None and int(fields[1]) == pid:  # field 4: ppid
             out.add(int(entry.name))
     return out
 
 
 def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat[stat.rindex(")") + 2] != "Z"
+    fields = proc_stat(f"/proc/{pid}/stat")
+    return fields is not None and fields[0] != "Z"
 
 
 @pytest.mark.server

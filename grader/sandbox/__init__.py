@@ -3,7 +3,7 @@ warm state (:mod:`.pool`, :mod:`.worker`), what passes between them (:mod:`.prot
 same grading on Celery workers (:mod:`.celery`, imported on demand: it needs the
 ``distributed`` extra)."""
 
-from grader.sandbox.pool import DEMOTED_NICE, WorkerPool, cpu_seconds
+from grader.sandbox.pool import DEMOTED_NICE, WorkerPool, cpu_seconds, proc_stat
 from grader.sandbox.protocol import GradingPool, Outcome, PoolConfig, Task, stream
 
-__all__ = ["DEMOTED_NICE", "GradingPool", "Outcome", "PoolConfig", "Task", "WorkerPool", "cpu_seconds", "stream"]
+__all__ = ["DEMOTED_NICE", "GradingPool", "Outcome", "PoolConfig", "Task", "WorkerPool", "cpu_seconds", "proc_stat", "stream"]

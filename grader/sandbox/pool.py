@@ -76,16 +76,24 @@ _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 DEMOTED_NICE = 10  # yields to every normal-priority process; raised back to 0 well before the backstop
 
 
+def proc_stat(path: str | os.PathLike) -> list[str] | None:
+    """The fields of a ``/proc/<pid>/stat`` (or ``/proc/<pid>/task/<tid>/stat``) file after the
+    command name, so index 0 is field 3 (state), 1 field 4 (ppid), 11 and 12 fields 14 and 15
+    (utime, stime), 16 field 19 (nice); None when it cannot be read (gone, or no ``/proc``). The
+    command name is skipped by its last ``)``, since a name may hold spaces and parentheses."""
+    try:
+        with open(path, "rb") as fh:
+            stat = fh.read().decode("ascii", "replace")
+    except OSError:
+        return None
+    return stat[stat.rindex(")") + 2:].split()
+
+
 def cpu_seconds(pid: int) -> float | None:
     """User plus system CPU time of process ``pid``, all its threads together (``/proc/<pid>/stat``
     fields 14 and 15), or None where there is no ``/proc``."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            stat = fh.read()
-    except OSError:
-        return None
-    fields = stat[stat.rindex(b")") + 2:].split()
-    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
+    fields = proc_stat(f"/proc/{pid}/stat")
+    return None if fields is None else (int(fields[11]) + int(fields[12])) / _CLK_TCK
 
 
 def _may_raise_priority() -> bool:
