@@ -35,12 +35,17 @@ class Server:
         self.env = {**os.environ, "GRADER_WORKERS": "2", "GRADER_TIMEOUT": "3", **env}
         self.env.pop("GRADER_ASSETS", None)
         self.proc: subprocess.Popen | None = None
+        self.log = data.parent / f"server-{self.port}.log"  # its stderr: a pipe nobody reads could fill and stall it
+
+    def log_tail(self, n: int = 4000) -> str:
+        return self.log.read_text(errors="replace")[-n:] if self.log.exists() else ""
 
     def spawn(self) -> "Server":
         """Start the process without waiting for it (the start-up tests talk to it meanwhile)."""
-        self.proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "serve", "--port", str(self.port),
-                                      "--data", str(self.data)], cwd=ROOT, env=self.env,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        with open(self.log, "ab") as log:
+            self.proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "serve", "--port", str(self.port),
+                                          "--data", str(self.data)], cwd=ROOT, env=self.env,
+                                         stdout=subprocess.DEVNULL, stderr=log, start_new_session=True)
         return self
 
     def start(self, ready_timeout: float = 90.0) -> "Server":
@@ -49,7 +54,7 @@ class Server:
         deadline = time.time() + ready_timeout
         while time.time() < deadline:
             if self.proc.poll() is not None:
-                raise RuntimeError(f"server exited: {self.proc.stderr.read().decode()[-2000:]}")
+                raise RuntimeError(f"server exited: {self.log_tail(2000)}")
             try:
                 if httpx.get(self.url + "/readyz", timeout=1).status_code == 200:
                     return self

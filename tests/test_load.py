@@ -77,3 +77,31 @@ def test_a_worker_the_machine_never_schedules_gives_no_verdict():
         assert not worker.proc.is_alive()
         r = pool.grade(variant("vec3 nl = normalize(l);", "vec3 nl = normalize(l)")).result  # a fresh worker
         assert r.status == Status.compile_error
+
+
+def test_a_slowed_worker_is_not_given_up_at_the_backstop():
+    """Reproduces the CI failure of the 8x wall rule: a worker that the machine schedules, only
+    slowly, reached the backstop short of its budget and was given up (graded again later).
+    Here the backstop is 2 s and the endless loop needs 1 CPU s, but beside six busy processes
+    (one rasterizer thread) it gets about a third of a core: it must run on to its ``timeout``."""
+    config = PoolConfig(workers=1, timeout_s=1.0, backstop_factor=2, demote_after_s=0, lp_threads=1)
+    with WorkerPool(config) as pool, saturated(BUSY_PROCESSES):
+        t = time.perf_counter()
+        out = pool.grade(ENDLESS)
+        wall = time.perf_counter() - t
+    assert not out.abandoned and out.result.status == Status.timeout, out.result.message
+    assert wall > config.backstop_s  # it really ran past the backstop, and still got its verdict
+
+
+def test_a_worker_that_never_gets_its_budget_is_given_up_at_the_limit():
+    """However little is taken as "scheduled", a submission holds its worker at most
+    ``giveup_factor`` times its budget (here: a stopped worker, and no share counted as stalled)."""
+    config = PoolConfig(workers=1, timeout_s=0.5, backstop_factor=2, min_share=0.0, giveup_factor=6)
+    with WorkerPool(config) as pool:
+        (worker,) = pool._workers
+        os.kill(worker.proc.pid, signal.SIGSTOP)
+        t = time.perf_counter()
+        out = pool.grade(ENDLESS)
+        wall = time.perf_counter() - t
+    assert out.abandoned and out.result.message.startswith("the grading machine was too busy to grade this submission in 3 s")
+    assert config.giveup_s <= wall < config.giveup_s + 2

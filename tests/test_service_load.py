@@ -86,4 +86,5 @@ def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_pat
     got = {sid: (rows[sid][1], rows[sid][2]) for sid in accepted}
     want = {sid: alone[name] for sid, name in accepted.items()}
     assert got == want
-    assert all(state == "done" and attempts == 1 for state, _, _, attempts in rows.values())
+    again = {sid: (accepted[sid], *row) for sid, row in rows.items() if row[0] != "done" or row[3] != 1}
+    assert not again, f"not graded exactly once: {again}\n{server.log_tail()}"

@@ -47,8 +47,8 @@ _settings: Settings  # what this process grades with (configure)
 
 def task_time_limit(timeout_s: float) -> float:
     """Backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its
-    own wall-clock backstop, PoolConfig.backstop_s) before this."""
-    return PoolConfig(timeout_s=timeout_s).backstop_s + 30
+    own wall-clock limit, PoolConfig.giveup_s) before this."""
+    return PoolConfig(timeout_s=timeout_s).giveup_s + 30
 
 
 def configure(settings: Settings) -> None:

@@ -5,8 +5,9 @@ assignment's references once, and then grades submissions sent over a pipe. The 
 imports moderngl. A submission is budgeted by the CPU time its worker spends (every thread,
 llvmpipe's rasterizer threads included), so its verdict does not depend on what else the machine
 is doing: one that spends more than its budget gets ``timeout`` and its worker is killed and
-replaced. A wall-clock backstop several times the budget ends a worker that is not scheduled at
-all; that says nothing about the shader, so it gives no verdict (the outcome is ``abandoned`` and
+replaced. A worker that the machine stops scheduling (past a backstop several times the budget),
+or that is still short of its budget at a wall-clock limit many times longer, is given up;
+that says nothing about the shader, so it gives no verdict (the outcome is ``abandoned`` and
 the caller grades it again later). A worker that dies is replaced and the submission graded once
 more on another worker (a second death gives ``crashed``); workers retire after ``max_tasks``
 submissions so nothing a driver leaks can accumulate. Workers die with the process that started
@@ -22,6 +23,7 @@ import os
 import queue
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from typing import Iterable, Iterator
 
@@ -196,17 +198,26 @@ class _Worker:
         used ``demote_after_s`` of it yields the CPU (nice :data:`DEMOTED_NICE`) so the rest of the
         class goes on grading, and gets normal priority back at a quarter of the backstop, so it
         has its fair share of the machine for the rest: demotion slows a verdict, it never
-        changes it. The wall-clock backstop (``backstop_factor`` times the budget) ends a worker
-        the machine did not schedule enough to use its budget: "starved", no verdict."""
+        changes it.
+
+        A worker is given up ("starved", no verdict) only when the machine, not the shader, is
+        why it has no verdict yet: past the backstop (``backstop_factor`` times the budget) when
+        it got less than ``min_share`` of one core over the last quarter of the backstop (it is
+        not being scheduled: stopped, or a machine overloaded past use), and in any case at
+        ``giveup_factor`` times the budget. A worker that is merely slowed by its neighbours
+        keeps going: on a saturated two-core CI machine a fixed 8x wall limit gave up on
+        submissions a few CPU seconds short of their budget, and graded them twice."""
         self.tasks += 1
         cfg = self.config
-        backstop = timeout_s * cfg.backstop_factor
+        backstop, giveup = timeout_s * cfg.backstop_factor, timeout_s * max(cfg.giveup_factor, cfg.backstop_factor)
+        window = backstop / 4  # the last quarter before the backstop: after any demotion was undone
         can_demote = cfg.demote_after_s > 0 and _may_raise_priority()
         try:
             self.conn.send(task)
             t0 = time.monotonic()
             cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
             step = min(0.2, timeout_s, cfg.demote_after_s if can_demote else 0.2)
+            trail: deque[tuple[float, float]] = deque()  # (wall, used), reaching back one window
             while not self.conn.poll(step):
                 used, wall = self._used(cpu0, t0), time.monotonic() - t0
                 if used >= timeout_s:
@@ -215,15 +226,19 @@ class _Worker:
                             if self.cpu_clock else
                             N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
                     return "timeout", text % {"limit": f"{timeout_s:g}"}, None
-                if wall >= backstop:
+                trail.append((wall, used))
+                while len(trail) > 1 and trail[1][0] <= wall - window:
+                    trail.popleft()
+                stalled = wall >= backstop and used - trail[0][1] < cfg.min_share * (wall - trail[0][0])
+                if stalled or wall >= giveup:
                     self.kill()
-                    return "starved", (f"the grading machine was too busy to grade this submission in {backstop:g} s "
+                    return "starved", (f"the grading machine was too busy to grade this submission in {wall:.0f} s "
                                        f"(it had used {used:.1f} of its {timeout_s:g} s); it will be graded again"), None
                 if can_demote and not self.demoted and used >= cfg.demote_after_s and wall < backstop / 4:
                     self.demoted = self._demote()
                 elif self.demoted and wall >= backstop / 4 and self._restore():
                     self.demoted = False
-                step = min(0.05, max(backstop - wall, 0.001))
+                step = min(0.05, max(giveup - wall, 0.001))
             msg = self.conn.recv()
             if self.demoted and self._restore():  # back to normal priority (permitted: see _may_raise_priority)
                 self.demoted = False               # otherwise alive() retires it

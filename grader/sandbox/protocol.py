@@ -20,7 +20,9 @@ class PoolConfig:
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
     workers: int = 0  # 0: one per core, plus one (see worker_count)
     timeout_s: float = DEFAULT_TIMEOUT_S  # CPU seconds per submission (all the worker's threads), from when it receives it
-    backstop_factor: float = 8.0  # wall-clock backstop: this many times timeout_s (a worker not scheduled at all)
+    backstop_factor: float = 8.0  # past this many times timeout_s (wall), a worker the machine no longer schedules is given up
+    min_share: float = 0.02  # "no longer scheduled": under this share of one core over the last quarter of the backstop
+    giveup_factor: float = 32.0  # a worker still short of its budget at this many times timeout_s (wall) is given up
     clock: str = "auto"  # "cpu", "wall", or "auto": CPU time for software rasterizers, wall clock for GPUs
     demote_after_s: float = 1.0  # CPU seconds after which a submission yields the CPU (nice DEMOTED_NICE) for a while
     startup_timeout_s: float = 120.0
@@ -36,7 +38,13 @@ class PoolConfig:
 
     @property
     def backstop_s(self) -> float:
+        """From here on a worker that the machine does not schedule is given up (no verdict)."""
         return self.timeout_s * self.backstop_factor
+
+    @property
+    def giveup_s(self) -> float:
+        """The longest a submission can hold a worker, however the machine schedules it."""
+        return self.timeout_s * max(self.giveup_factor, self.backstop_factor)
 
     def worker_count(self) -> int:
         """``workers``, or one per core plus one: a worker whose submission runs past
