@@ -22,7 +22,7 @@ class PoolConfig:
     timeout_s: float = DEFAULT_TIMEOUT_S  # CPU seconds per submission (all the worker's threads), from when it receives it
     backstop_factor: float = 8.0  # past this many times timeout_s (wall), a worker the machine no longer schedules is given up
     min_share: float = 0.02  # "no longer scheduled": under this share of one core over the last quarter of the backstop
-    giveup_factor: float = 32.0  # a worker still short of its budget at this many times timeout_s (wall) is given up
+    giveup_factor: float = 16.0  # a worker still short of its budget at this many times timeout_s (wall) is given up
     clock: str = "auto"  # "cpu", "wall", or "auto": CPU time for software rasterizers, wall clock for GPUs
     demote_after_s: float = 1.0  # CPU seconds after which a submission yields the CPU (nice DEMOTED_NICE) for a while
     startup_timeout_s: float = 120.0
