@@ -453,7 +453,7 @@ class Grader:
             if m.excluded_px:
                 flags.add("reference_nonfinite")
             scores.append(s)
-            cases.append(CaseResult(name=ref.case.name, visible=ref.case.visible, score=round(s, 4),
+            cases.append(CaseResult(name=ref.case.name, visible=ref.case.visible, score=round(s, 4), weight=ref.case.weight,
                                     ssim=round(m.ssim, 5), ssim_low=round(m.ssim_low, 5),
                                     relief=_r(m.relief), progress=_r(m.progress), flip=_r(m.flip),
                                     nonfinite_pixels=n_nonfinite, out_of_range_pixels=n_out, coverage=round(m.coverage, 4),
@@ -476,7 +476,8 @@ class Grader:
                 cases = [c.model_copy(update={"score": round(p, 4)}) for c, p in zip(cases, plain)]
         g = self.spec.grading
         max_score = self.spec.assignment.max_score
-        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score)
+        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score,
+                           weights=[ref.case.weight for ref in refs])
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
                         message=summary_text(pts, max_score, flags))
         graded.result.render_sha256 = render_hash.hexdigest()

@@ -343,9 +343,11 @@ def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float,
     return float(max(similarity(metrics, starter, metric), partial))
 
 
-def points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float) -> float:
-    """Mean case score mapped linearly from [zero_at, full_at] to [0, max_score]."""
+def points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float,
+           weights: list[float] | None = None) -> float:
+    """Mean case score (weighted by the cases' ``weights``, default equal) mapped linearly from
+    [zero_at, full_at] to [0, max_score]."""
     if not case_scores:
         return 0.0
-    raw = float(np.mean(case_scores))
+    raw = float(np.average(case_scores, weights=weights))
     return float(np.clip((raw - zero_at) / (full_at - zero_at), 0.0, 1.0) * max_score)

@@ -85,6 +85,7 @@ class CaseResult(BaseModel):
     name: str
     visible: bool
     score: float = Field(description="0..1 credit for this case")
+    weight: float = Field(1.0, description="the case's weight in the grade's mean case score")
     ssim: float | None = Field(None, description="mean SSIM over the object's footprint")
     ssim_low: float | None = Field(None, description="low percentile of the SSIM map over the footprint")
     relief: float | None = Field(None, description="correlation of high-pass change magnitudes vs the reference's")

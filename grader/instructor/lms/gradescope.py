@@ -39,8 +39,7 @@ PASSED_AT = 0.9  # a case earning this share of its points "passed" (the feedbac
 def results_json(result: Result, output: str, *, execution_time: float | None = None) -> dict:
     """The results.json object for one graded submission."""
     graded = result.status == Status.graded
-    n = max(len(result.cases), 1)
-    per_case = result.max_score / n
+    total_weight = sum(c.weight for c in result.cases) or 1.0  # a case's points are its weight's share
     diag = "\n".join(f"{d.severity} {d.located()}" for d in result.diagnostics)
     compiled = result.status not in (Status.compile_error, Status.link_error, Status.rejected)
     tests = [{"name": "Compiles and links", "score": 0.0, "max_score": 0.0,
@@ -54,6 +53,7 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
         else:
             hidden_n += 1
             name, vis, detail = f"hidden case {hidden_n}", HIDDEN, ""
+        per_case = result.max_score * c.weight / total_weight
         tests.append({"name": name, "score": round(c.score * per_case, 2), "max_score": round(per_case, 2),
                       "status": "passed" if graded and c.score >= PASSED_AT else "failed",
                       "visibility": vis, "output": detail})

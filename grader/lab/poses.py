@@ -1,0 +1,207 @@
+"""``grader tradeoff --poses``: how much of a grade is the choice of poses (issue 17).
+
+A case is a *condition* (its light, its texture overrides, its tilt: everything but where the spin
+has the object) at one *pose* (the spin angle). The rubric weighs conditions: ggsample09's five
+cases are three poses of the course's condition, one of a moved light with a stronger bump and
+one of a glossy surface, so the course's condition carries 3/5 of the grade. A pose-free grade of
+the same rubric integrates each condition over the whole spin: this module grades every
+submission at ``n`` spin angles evenly spaced over 360 degrees for each condition (one grading,
+``n`` cases per condition), and from those per-case scores computes
+
+* the **spin gold**: each condition's mean case score over the spin, weighted as the default case
+  set weighs the conditions, mapped to points by the spec's ramp; it does not depend on any choice
+  of poses, and with the SSIM window scaled with the render (``scale``) a 2x spin gold measures
+  what the 1x grade measures, on better-resolved pictures;
+* the grade of any **selection** of those poses (the default's count per condition), so choosing
+  poses is a search over the per-case score matrix, not a re-render per candidate: for each
+  condition the subset of its count whose mean case score stays closest to the condition's spin
+  mean for every submission (max over submissions first, mean second).
+
+The score of a grading is the spec's ramp of the mean case score (``grader.engine.metrics.points``),
+which is linear below the clip, so these sums are exact for the grades the engine gives.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from grader.engine import assignment as assignment_mod
+from grader.sandbox import PoolConfig, WorkerPool
+
+POSE_KEYS = {"name", "t", "visible", "angle_offset_deg", "weight"}  # what makes a case a pose; the rest is its condition
+
+
+@dataclass(frozen=True)
+class Condition:
+    label: str  # the first default case of the condition
+    base: dict  # that case, less its pose
+    count: int  # default cases of this condition
+    weight: float  # their weights together: the condition's share of the grade
+    visible: bool
+    default_angles: tuple[float, ...]  # the default cases' spin angles, degrees in [0, 360)
+
+
+def spin_angle(a: assignment_mod.Assignment, case: assignment_mod.Case) -> float:
+    """Where the spin has the object in ``case``, in degrees [0, 360)."""
+    return (math.degrees(a.spec.animation.radians_per_cycle * case.t) + case.angle_offset_deg) % 360.0
+
+
+def conditions(a: assignment_mod.Assignment) -> list[Condition]:
+    """The default cases grouped by everything but their pose, in case order."""
+    groups: dict[str, list[assignment_mod.Case]] = {}
+    for c in a.spec.cases:
+        key = json.dumps(c.model_dump(exclude=POSE_KEYS, exclude_defaults=True), sort_keys=True)
+        groups.setdefault(key, []).append(c)
+    return [Condition(cs[0].name, cs[0].model_dump(exclude=POSE_KEYS, exclude_defaults=True), len(cs),
+                      sum(c.weight for c in cs), cs[0].visible, tuple(round(spin_angle(a, c), 3) for c in cs)) for cs in groups.values()]
+
+
+def spin_cases(conds: list[Condition], n: int) -> list[dict]:
+    """Each condition at ``n`` spin angles 360/n apart, starting at 0 (t = 0, the angle as offset)."""
+    return [dict(c.base, name=f"{c.label}@{360.0 * k / n:g}", t=0.0, visible=c.visible, angle_offset_deg=360.0 * k / n)
+            for c in conds for k in range(n)]
+
+
+def pose_cases(conds: list[Condition], angles: dict[str, tuple[float, ...]]) -> list[dict]:
+    """A case set with the given spin angles per condition (its label -> angles)."""
+    return [dict(c.base, name=f"{c.label}" if i == 0 else f"{c.label}-{i + 1}", t=0.0, visible=c.visible,
+                 angle_offset_deg=float(angle), weight=c.weight / len(angles[c.label]))
+            for c in conds for i, angle in enumerate(angles[c.label])]
+
+
+def scoring_scaled(a: assignment_mod.Assignment, scale: float) -> dict:
+    """The spec's pixel-sized scoring parameters scaled with the render, so the SSIM window and the
+    high-pass cover the same part of the object at every resolution."""
+    sc = a.spec.scoring
+    return {"ssim_sigma": sc.ssim_sigma * scale, "highpass_sigma": sc.highpass_sigma * scale}
+
+
+def case_matrix(a: assignment_mod.Assignment, subs: dict[str, bytes], n: int, assets: str | None, *,
+                scale: float = 1.0, scaled_window: bool = True, timeout_s: float = 120.0,
+                memory_mb: int = 4096) -> dict[str, np.ndarray]:
+    """Per submission, its case scores at ``n`` spin angles per condition: an array
+    ``[condition, angle]`` in :func:`conditions` order."""
+    conds = conditions(a)
+    w, h = a.spec.render.size
+    overrides = {"cases": spin_cases(conds, n)}
+    if scaled_window and scale != 1.0:
+        overrides["scoring"] = scoring_scaled(a, scale)
+    cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=(int(w * scale), int(h * scale)),
+                     overrides=json.dumps(overrides), timeout_s=timeout_s, memory_mb=memory_mb)
+    out = {}
+    with WorkerPool(cfg) as pool:
+        for name, data in subs.items():
+            r = pool.grade(data).result
+            if len(r.cases) != len(conds) * n:  # not graded (a calibration shader always compiles)
+                raise RuntimeError(f"{name}: {r.status.value}: {r.message}")
+            out[name] = np.array([c.score for c in r.cases], dtype=np.float64).reshape(len(conds), n)
+    return out
+
+
+def points(a: assignment_mod.Assignment, raw: np.ndarray | float) -> np.ndarray:
+    """The spec's ramp: mean case score -> points (``grader.engine.metrics.points``)."""
+    g = a.spec.grading
+    return np.clip((np.asarray(raw) - g.zero_at) / (g.full_at - g.zero_at), 0.0, 1.0) * a.spec.assignment.max_score
+
+
+def weights(conds: list[Condition]) -> np.ndarray:
+    """The conditions' shares of the grade, as the default case set gives them."""
+    total = sum(c.weight for c in conds)
+    return np.array([c.weight / total for c in conds])
+
+
+def spin_gold(a: assignment_mod.Assignment, m: dict[str, np.ndarray]) -> dict[str, float]:
+    """Each submission's pose-free grade: conditions weighted as the default weighs them, each at
+    its mean over the spin."""
+    wts = weights(conditions(a))
+    return {k: float(points(a, wts @ v.mean(axis=1))) for k, v in m.items()}
+
+
+def selection_points(a: assignment_mod.Assignment, m: dict[str, np.ndarray], pick: list[list[int]]) -> dict[str, float]:
+    """Each submission's grade when the case set is the picked angle indices of each condition."""
+    wts = weights(conditions(a))
+    return {k: float(points(a, sum(wt * v[c, idx].mean() for c, (wt, idx) in enumerate(zip(wts, pick)))))
+            for k, v in m.items()}
+
+
+def search(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list[int] | None = None
+           ) -> list[list[int]]:
+    """For each condition, the ``count`` spin angles (indices) whose mean case score is closest to
+    the condition's spin mean over every submission of every matrix given (several asset sets:
+    the poses must serve both): least max deviation, then least mean deviation."""
+    conds = conditions(a)
+    counts = counts or [c.count for c in conds]
+    stack = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, angle]
+    n = stack.shape[2]
+    pick = []
+    for c, k in enumerate(counts):
+        rows = stack[:, c, :]
+        target = rows.mean(axis=1)
+        best = None
+        for combo in itertools.combinations(range(n), k):
+            dev = np.abs(rows[:, combo].mean(axis=1) - target)
+            key = (float(dev.max()), float(dev.mean()))
+            if best is None or key < best[0]:
+                best = (key, list(combo))
+        pick.append(best[1])
+    return pick
+
+
+def errors(got: dict[str, float], gold: dict[str, float]) -> dict:
+    d = {k: abs(got[k] - gold[k]) for k in gold}
+    worst = max(d, key=d.get)
+    return {"mean_err": float(np.mean(list(d.values()))), "max_err": d[worst], "worst": worst}
+
+
+def spearman(x: dict[str, float], y: dict[str, float]) -> float:
+    """Rank correlation of two grade sets over the same submissions (ties ranked by average)."""
+    from scipy.stats import spearmanr
+
+    keys = sorted(x)
+    return float(spearmanr([x[k] for k in keys], [y[k] for k in keys]).statistic)
+
+
+def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list[int] | None = None,
+                 case_weights: list[float] | None = None) -> tuple[list[list[int]], tuple[float, float]]:
+    """The selection (``counts[c]`` angle indices of each condition) whose grades are closest to
+    the spin gold in points, over every submission of every matrix given: least max error, then
+    least mean error. Conditions are searched together, so one condition's deviation may offset
+    another's only where it does so for every submission. ``case_weights`` weighs the conditions
+    (default: as the default case set does). Returns the selection and its (max, mean) error."""
+    conds = conditions(a)
+    counts = counts or [c.count for c in conds]
+    wts = np.asarray(case_weights, dtype=np.float64) if case_weights is not None else weights(conds)
+    stack = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, angle]
+    gold = points(a, np.einsum("c,sc->s", weights(conds), stack.mean(axis=2)))
+    options = []  # per condition: (combos, [combo, submission] mean case score)
+    for c, k in enumerate(counts):
+        combos = list(itertools.combinations(range(stack.shape[2]), k))
+        options.append((combos, np.stack([stack[:, c, list(cb)].mean(axis=1) for cb in combos])))
+    # the largest condition is scanned one combination at a time; the others as a grid
+    order = sorted(range(len(conds)), key=lambda c: -len(options[c][0]))
+    big, rest = order[0], order[1:]
+    grid = np.zeros((1, stack.shape[0]))
+    grid_idx: list[tuple[int, ...]] = [()]
+    for c in rest:
+        _, means = options[c]
+        grid = (grid[:, None, :] + wts[c] * means[None, :, :]).reshape(-1, stack.shape[0])
+        grid_idx = [gi + (j,) for gi in grid_idx for j in range(len(means))]
+    best = None
+    for i, row in enumerate(options[big][1]):
+        err = np.abs(points(a, grid + wts[big] * row) - gold)
+        mx, mn = err.max(axis=1), err.mean(axis=1)
+        j = int(np.lexsort((mn, mx))[0])
+        key = (float(mx[j]), float(mn[j]))
+        if best is None or key < best[0]:
+            best = (key, i, grid_idx[j])
+    (key, i, gj) = best
+    pick: list[list[int]] = [[] for _ in conds]
+    pick[big] = list(options[big][0][i])
+    for c, j in zip(rest, gj):
+        pick[c] = list(options[c][0][j])
+    return pick, key
