@@ -84,7 +84,7 @@ def test_run_autograder_grades_the_shader_not_the_readme(autograder, tmp_path):
     check_spec(body)
     assert body["score"] == 100 and body["extra_data"]["status"] == "graded"
     cases = [t for t in body["tests"] if t["name"] != "Compiles and links"]
-    assert len(cases) == 5 and sum(t["max_score"] for t in cases) == pytest.approx(100)
+    assert [t["max_score"] for t in cases] == [20.0] * 5  # a case's points are its weight's share (all 1 here)
     assert sorted(t["visibility"] for t in cases) == ["hidden", "hidden", "visible", "visible", "visible"]
     assert all(t["status"] == "passed" for t in body["tests"])
     assert not any(h in json.dumps(body) for h in HIDDEN)  # hidden cases are never named

@@ -168,7 +168,7 @@ def test_pictures_are_stored_once_however_many_submissions_show_them(pool, tmp_p
         store.finish(sub.id, out.result.model_dump_json(), out.result.status.value, out.result.score,
                      out.result.elapsed_s, out.images)
         ids.append(sub.id)
-    case = "front"
+    case = "sea-highlight"
     ref_a, ref_b = (store.image_path(i, case, "reference") for i in ids)
     assert ref_a.read_bytes() == ref_b.read_bytes() and ref_a.stat().st_ino == ref_b.stat().st_ino
     perfect, flawed = (store.image_path(i, case, "student") for i in ids)

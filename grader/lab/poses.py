@@ -82,13 +82,19 @@ def scoring_scaled(a: assignment_mod.Assignment, scale: float) -> dict:
 
 
 def case_matrix(a: assignment_mod.Assignment, subs: dict[str, bytes], n: int, assets: str | None, *,
-                scale: float = 1.0, scaled_window: bool = True, timeout_s: float = 120.0,
+                scale: float = 1.0, scaled_window: bool = True, noise_lsb: int = 0, timeout_s: float = 120.0,
                 memory_mb: int = 4096) -> dict[str, np.ndarray]:
     """Per submission, its case scores at ``n`` spin angles per condition: an array
-    ``[condition, angle]`` in :func:`conditions` order."""
+    ``[condition, angle]`` in :func:`conditions` order. ``noise_lsb``: every texture with that
+    much uniform noise (as ``grader stress``'s stability check adds it)."""
     conds = conditions(a)
     w, h = a.spec.render.size
-    overrides = {"cases": spin_cases(conds, n)}
+    cases = spin_cases(conds, n)
+    if noise_lsb:
+        for c in cases:
+            c["textures"] = {t.sampler: dict(c.get("textures", {}).get(t.sampler, {}), noise_lsb=noise_lsb, seed=7)
+                             for t in a.spec.textures}
+    overrides = {"cases": cases}
     if scaled_window and scale != 1.0:
         overrides["scoring"] = scoring_scaled(a, scale)
     cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=(int(w * scale), int(h * scale)),
@@ -167,18 +173,25 @@ def spearman(x: dict[str, float], y: dict[str, float]) -> float:
 
 
 def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list[int] | None = None,
-                 case_weights: list[float] | None = None) -> tuple[list[list[int]], tuple[float, float]]:
+                 stable: list[tuple[dict[str, np.ndarray], dict[str, np.ndarray]]] = (), tolerance: float = 1.0
+                 ) -> tuple[list[list[int]], tuple[float, float]]:
     """The selection (``counts[c]`` angle indices of each condition) whose grades are closest to
     the spin gold in points, over every submission of every matrix given: least max error, then
     least mean error. Conditions are searched together, so one condition's deviation may offset
-    another's only where it does so for every submission. ``case_weights`` weighs the conditions
-    (default: as the default case set does). Returns the selection and its (max, mean) error."""
+    another's only where it does so for every submission. ``stable`` pairs (unperturbed, perturbed:
+    the same submissions with the textures' noise, say) rule out a selection under which a
+    submission's grade moves more than ``tolerance`` points between the two. Conditions keep
+    the default case set's weights. Returns the selection and its (max, mean) error."""
     conds = conditions(a)
     counts = counts or [c.count for c in conds]
-    wts = np.asarray(case_weights, dtype=np.float64) if case_weights is not None else weights(conds)
-    stack = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, angle]
-    gold = points(a, np.einsum("c,sc->s", weights(conds), stack.mean(axis=2)))
-    options = []  # per condition: (combos, [combo, submission] mean case score)
+    wts = weights(conds)
+    main = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, angle]
+    base = [v for b, _ in stable for v in b.values()]
+    pert = [p[k] for b, p in stable for k in b]
+    stack = np.concatenate([main] + ([np.stack(base), np.stack(pert)] if base else []))
+    n_main, n_pair = main.shape[0], len(base)
+    gold = points(a, np.einsum("c,sc->s", wts, main.mean(axis=2)))
+    options = []  # per condition: (combos, [combo, row] mean case score)
     for c, k in enumerate(counts):
         combos = list(itertools.combinations(range(stack.shape[2]), k))
         options.append((combos, np.stack([stack[:, c, list(cb)].mean(axis=1) for cb in combos])))
@@ -193,8 +206,12 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
         grid_idx = [gi + (j,) for gi in grid_idx for j in range(len(means))]
     best = None
     for i, row in enumerate(options[big][1]):
-        err = np.abs(points(a, grid + wts[big] * row) - gold)
+        pts = points(a, grid + wts[big] * row)
+        err = np.abs(pts[:, :n_main] - gold)
         mx, mn = err.max(axis=1), err.mean(axis=1)
+        if n_pair:
+            moved = np.abs(pts[:, n_main:n_main + n_pair] - pts[:, n_main + n_pair:]).max(axis=1)
+            mx = np.where(moved <= tolerance, mx, np.inf)
         j = int(np.lexsort((mn, mx))[0])
         key = (float(mx[j]), float(mn[j]))
         if best is None or key < best[0]:

@@ -119,7 +119,7 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
         for c in base:
             c = dict(c)
             if "angle_offset_deg" in kw:
-                c["angle_offset_deg"] = kw["angle_offset_deg"]
+                c["angle_offset_deg"] = c.get("angle_offset_deg", 0.0) + kw["angle_offset_deg"]  # jitter about its own pose
             if "noise_lsb" in kw:
                 tex = {t.sampler: dict(c.get("textures", {}).get(t.sampler, {})) for t in a.spec.textures}
                 for sampler, o in tex.items():
