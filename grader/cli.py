@@ -364,11 +364,27 @@ def gradescope_run(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt =
 
 @app.command()
 def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
-             plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None) -> None:
+             plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None,
+             poses: Annotated[bool, typer.Option("--poses", help="instead: the pose study (grades over the whole spin, pose search)")] = False,
+             spin: Annotated[int, typer.Option("--spin", help="--poses: spin angles per condition")] = 24) -> None:
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
     from grader.lab import tradeoff as tradeoff_mod
 
     a = _load(assignment, assets)
+    if poses:
+        from grader.lab import poses as poses_mod
+
+        study = poses_mod.study(a, [None] + ([assets] if assets else []), spin, echo=console.print)
+        t = Table("assets", "cases", "median ms", "mean |d| vs spin gold", "max |d|", "worst", "max move under +-1 LSB noise",
+                  title=f"{a.name}: grades against each condition over the whole spin ({spin} angles)")
+        for kind, s in study["sets"].items():
+            d, p = s["default_err"], s["pick_err"]
+            t.add_row(kind, "the spec's", f"{s['default']['median_ms']:.1f}", f"{d['mean_err']:.2f}", f"{d['max_err']:.2f}", d["worst"], "")
+            t.add_row(kind, "searched", "", f"{p['mean_err']:.2f}", f"{p['max_err']:.2f}", p["worst"], f"{s['pick_noise_moved']:.2f}")
+        console.print(t)
+        console.print("searched poses (degrees of spin): " + "; ".join(f"{k}: {', '.join(f'{v:g}' for v in vs)}"
+                                                                     for k, vs in study["pick"].items()))
+        return
     if a.spec.iteration is not None:
         it = tradeoff_mod.iteration_sweep(a, assets, echo=console.print)
         t_it = Table(a.spec.iteration.uniform, "median ms per submission", "score against the gold count", "min case SSIM",

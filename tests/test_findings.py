@@ -100,7 +100,7 @@ def test_out_of_range_with_a_range_check(pool):
     src = variant("  fc = texture(color, tc)", "  fc = 2.0 * texture(color, tc)")
     r = pool.grade(src, range_check=True).result
     (f,) = kinds(r)["out_of_range"]
-    assert f.cases == VISIBLE and "outside [0, 1]" in f.message and "front" in f.message
+    assert f.cases == VISIBLE and "outside [0, 1]" in f.message and VISIBLE[0] in f.message
     assert "out_of_range" not in kinds(pool.grade(src).result)  # counted only when asked
 
 

@@ -222,3 +222,37 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
     for c, j in zip(rest, gj):
         pick[c] = list(options[c][0][j])
     return pick, key
+
+
+def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 24, echo=print) -> dict:
+    """``grader tradeoff --poses``: per asset set, the spec's own cases graded for real (time and
+    error against the spin gold), and the selection :func:`search_joint` picks over all sets for
+    the calibration shaders, with every calibration shader's grade held within 1 point under
+    +-1 LSB texture noise. Returns ``{"sets": {kind: {...}}, "pick": {label: angles}}``."""
+    from grader.engine.assets import resolve
+    from grader.lab import tradeoff
+
+    subs = tradeoff.submissions(a)
+    calib = {b.file for b in a.calibration.shaders}
+    conds = conditions(a)
+    out: dict = {"sets": {}}
+    mats, stable = [], []
+    for assets in asset_sets:
+        kind = resolve(assets).kind
+        echo(f"  {kind}: {len(subs)} submissions at {n} spin angles per condition ...")
+        m = case_matrix(a, subs, n, assets)
+        noisy = case_matrix(a, {k: subs[k] for k in calib}, n, assets, noise_lsb=1)
+        default = tradeoff.measure(a, tradeoff.Config("default"), subs, assets)
+        gold = spin_gold(a, m)
+        out["sets"][kind] = {"matrix": m, "noisy": noisy, "gold": gold, "default": default,
+                             "default_err": errors(default["scores"], gold)}
+        mats.append({k: v for k, v in m.items() if k in calib})
+        stable.append(({k: m[k] for k in noisy}, noisy))
+    pick, key = search_joint(a, mats, stable=stable, tolerance=1.0)
+    out["pick"] = {c.label: [360.0 * i / n for i in idx] for c, idx in zip(conds, pick)}
+    for kind, s in out["sets"].items():
+        got = selection_points(a, s["matrix"], pick)
+        s["pick_err"] = errors(got, s["gold"])
+        moved = selection_points(a, s["noisy"], pick)
+        s["pick_noise_moved"] = max(abs(moved[k] - got[k]) for k in moved)
+    return out
