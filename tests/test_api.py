@@ -67,7 +67,7 @@ def test_healthz_is_200_and_readyz_503_until_workers_start(api):
 def test_without_a_valid_token_every_api_call_is_401(api):
     sid = api.submit("s1").json()["id"]
     calls = [("get", "/api/v1/submissions"), ("get", f"/api/v1/submissions/{sid}"),
-             ("get", f"/api/v1/submissions/{sid}/images/front/student"), ("post", SUBMIT.format("ggsample09")),
+             ("get", f"/api/v1/submissions/{sid}/images/sea-highlight/student"), ("post", SUBMIT.format("ggsample09")),
              ("get", "/api/v1/assignments/ggsample09/rate"), ("get", SUBMIT.format("ggsample09")),
              ("get", "/api/v1/assignments/ggsample09/grades.csv"), ("post", f"/api/v1/submissions/{sid}/regrade")]
     for method, url in calls:
@@ -87,7 +87,7 @@ def test_another_students_submission_is_404_like_one_that_does_not_exist(api):
     for url in (f"/api/v1/submissions/{sid}", "/api/v1/submissions/not-a-real-id"):
         r = api.get(url, "s2")
         assert (r.status_code, r.json()) == (404, {"detail": "no such submission"}), url
-    assert api.get(f"/api/v1/submissions/{sid}/images/front/student", "s2").status_code == 404
+    assert api.get(f"/api/v1/submissions/{sid}/images/sea-highlight/student", "s2").status_code == 404
     assert api.get("/api/v1/submissions", "s2").json() == {"submissions": []}
     assert api.get(f"/api/v1/submissions/{sid}", "teacher").status_code == 200  # instructors see everyone's
 
