@@ -427,13 +427,17 @@ def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stre
     bad = [r.case for r in rows if not r.finite] + [n for n, r in edges if not stress_mod.finite_and_meaningful(r)]
     if stability:
         st = stress_mod.stability(a, assets)
-        t3 = Table("calibration shader", "score", "max |d|", "worst perturbation", title="score stability (points)")
+        t3 = Table("calibration shader", "score", "max |d|", "worst perturbation", "pose-free grade's change under noise",
+                   "max |d| the grader adds", title="score stability (points)")
         for r in st:
-            t3.add_row(r["file"], f"{r['baseline']:.2f}", f"{r['max_delta']:.2f}", r["worst"])
+            t3.add_row(r["file"], f"{r['baseline']:.2f}", f"{r['max_delta']:.2f}", r["worst"], f"{r['gold_moved']:+.2f}",
+                       f"{r['max_excess']:.2f}")
         console.print(t3)
         worst = max(st, key=lambda r: r["max_delta"])
         console.print(f"worst change: {worst['max_delta']:.2f} points ({worst['file']}, {worst['worst']})")
-        if worst["max_delta"] > stress_mod.MAX_STABLE_DELTA:
+        worst = max(st, key=lambda r: r["max_excess"])
+        console.print(f"worst change the grader adds: {worst['max_excess']:.2f} points ({worst['file']}, {worst['worst_excess']})")
+        if worst["max_excess"] > stress_mod.MAX_STABLE_DELTA:
             bad.append(f"stability {worst['file']}")
     if bad:
         err.print(f"[red]unstable:[/red] {', '.join(bad)}")

@@ -73,7 +73,12 @@ def test_grades_are_stable_under_jitter_and_texture_noise():
     files = ["good/g03_helper.frag", "bad/b02_no_remap.frag", "bad/b04_diffuse_only_bump.frag", "bad/b06_no_specular.frag",
              "good/g01_no_normalize.frag"]
     rows = {r["file"]: r for r in stress.stability(a, files=files)}
+    # The grader adds at most 1 point to what a perturbation does to the grade over the whole spin.
     # g01 skips normalize(): +-1 LSB on the normal map is +-1 % of normal length, which pow(., 40)
-    # turns into +-40 % of the highlight; full marks start at the known-good noise floor, so it holds too
+    # turns into +-40 % of the highlight, so its pose-free grade itself drops under the noise
+    # (about 6 points on the built-in textures); a grade that stayed put would be the wrong one.
     for f in files:
-        assert rows[f]["max_delta"] <= 1.0, rows[f]
+        assert rows[f]["max_excess"] <= 1.0, rows[f]
+        assert all(rows[f]["deltas"][k] <= 1.0 for k in ("+0.5 deg", "-0.5 deg")), rows[f]  # jitter moves no pose-free grade
+    assert rows["good/g01_no_normalize.frag"]["gold_moved"] < -3  # the noise really changes how right g01 is
+    assert rows["good/g03_helper.frag"]["gold_moved"] == 0.0  # a normalizing shader's does not

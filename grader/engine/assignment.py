@@ -125,6 +125,10 @@ class Case(_Model):
     # surface, front and back, is shaded once; no culling, no depth test, drawn at ``size``.
     kind: Literal["pose", "atlas"] = "pose"
     size: tuple[int, int] | None = Field(None, description="atlas only: render size (default: the first 2-D texture's)")
+    # A pose drawn at a share of the render size, its SSIM window and high-pass scaled alike, so it
+    # measures what a full-size case measures on a coarser picture (docs/TRADEOFF.md: at 0.5 the
+    # grade over the whole spin moves 0.1 points on average, 1.07 at most): a cheap extra pose.
+    scale: float = Field(1.0, gt=0, le=1, description="pose only: render at this share of the render size")
 
     @model_validator(mode="after")
     def _atlas(self) -> "Case":
@@ -132,6 +136,8 @@ class Case(_Model):
             raise ValueError(f"atlas case {self.name!r} needs vertex: a vertex shader that places vertices at their texture coordinate")
         if self.size is not None and (self.kind != "atlas" or min(self.size) < 1):
             raise ValueError(f"case {self.name!r}: size is for atlas cases only, and positive")
+        if self.scale != 1.0 and self.kind == "atlas":
+            raise ValueError(f"case {self.name!r}: scale is for pose cases (an atlas case has size)")
         return self
 
     @property

@@ -175,10 +175,11 @@ class Grader:
         refs = []
         for case in self.spec.cases:
             a = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith(case.name + "/")}
-            region = self._region(a["geometry"])
+            region = self._region(a["geometry"], case.scale)
             prep = score.prepare(a["ref/rgb"][region], a["starter/rgb"][region], a["ref/cov"][region],
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
-                                 sigma=sc.ssim_sigma, percentile=sc.ssim_percentile, highpass_sigma=sc.highpass_sigma,
+                                 sigma=sc.ssim_sigma * case.scale, percentile=sc.ssim_percentile,
+                                 highpass_sigma=sc.highpass_sigma * case.scale,
                                  with_flip=similarity.lookup(sc.metric).needs_flip)
             side = findings_mod.CaseSide.of(
                 findings_mod.small_luma(a["ref/rgb"][region]), findings_mod.small_mask(a["ref/cov"][region]),
@@ -187,10 +188,10 @@ class Grader:
                                   probe=self._probe_case(case)))
         return refs
 
-    def _region(self, geometry: np.ndarray) -> tuple[slice, slice]:
-        """The geometry's bounding box plus the widest filter's reach."""
+    def _region(self, geometry: np.ndarray, scale: float = 1.0) -> tuple[slice, slice]:
+        """The geometry's bounding box plus the widest filter's reach (filters scale with a pose's ``scale``)."""
         sc = self.spec.scoring
-        pad = score.kernel_radius(max(sc.ssim_sigma, sc.highpass_sigma)) + 1
+        pad = score.kernel_radius(max(sc.ssim_sigma, sc.highpass_sigma) * scale) + 1
         shape = geometry.shape
         return score.bbox(geometry, pad, shape) or (slice(0, shape[0]), slice(0, shape[1]))
 
@@ -241,7 +242,7 @@ class Grader:
                     vs = self.vertex[case.name]
                     if vs not in programs:
                         programs[vs] = self.renderer.build(text, vs)
-                    region = self._region(arrays[f"{case.name}/geometry"])
+                    region = self._region(arrays[f"{case.name}/geometry"], case.scale)
                     frame = self.renderer.draw(programs[vs], drawn, region=region)
                     out[f"{case.name}/{key}/small"] = findings_mod.small_luma(frame.to_8bit())
             except BuildError:  # a calibration shader that no longer builds is no known mistake

@@ -134,9 +134,12 @@ class Renderer:
         return (w, h)
 
     def case_size(self, case: Case) -> tuple[int, int]:
-        """The frame size ``case`` is drawn at: the renderer's, or an atlas case's own."""
+        """The frame size ``case`` is drawn at: the renderer's (times a pose's ``scale``), or an
+        atlas case's own."""
         if not case.is_atlas:
-            return self.size
+            if case.scale == 1.0:
+                return self.size
+            return (max(round(self.size[0] * case.scale), 16), max(round(self.size[1] * case.scale), 16))
         size = self._atlas_sizes.get(case.name)
         return size if size is not None else self._atlas_size(case)
 

@@ -33,7 +33,7 @@ import numpy as np
 from grader.engine import assignment as assignment_mod
 from grader.sandbox import PoolConfig, WorkerPool
 
-POSE_KEYS = {"name", "t", "visible", "angle_offset_deg", "weight"}  # what makes a case a pose; the rest is its condition
+POSE_KEYS = {"name", "t", "visible", "angle_offset_deg", "weight", "scale"}  # what makes a case a pose; the rest is its condition
 
 
 @dataclass(frozen=True)

@@ -108,8 +108,19 @@ def metric_edges(a: assignment_mod.Assignment, assets: str | None = None) -> lis
 
 
 def stability(a: assignment_mod.Assignment, assets: str | None = None, files: list[str] | None = None,
-              jitter_deg: float = 0.5, noise_lsb: int = 1) -> list[dict]:
-    """Grade change of calibration shaders under pose jitter and texture noise (points)."""
+              jitter_deg: float = 0.5, noise_lsb: int = 1, spin: int = 24) -> list[dict]:
+    """Grade change of calibration shaders under pose jitter and texture noise (points), and how
+    much of it the grader adds (``excess``).
+
+    A perturbation can change how right a shader is: +-1 LSB on the normal map leaves a shader
+    that normalizes the fetched normal where it was, but one that does not (``g01_no_normalize``)
+    has its highlight off by up to 40 % wherever the highlight is, so its grade over the whole spin
+    (docs/TRADEOFF.md, :func:`grader.lab.poses.spin_gold`) drops by itself. What the grader must
+    not do is move a grade *more* than that: ``excess`` is |change of the grade - change of the
+    pose-free grade| (``spin`` angles per condition; 0 skips it, and ``excess`` is the change).
+    A pose jitter changes no pose-free grade, so there the excess is the change."""
+    from grader.lab import poses
+
     files = files or [b.file for b in a.calibration.shaders]
     subs = {f: (a.folder / "calibration" / f).read_bytes() for f in files}
     base = [c.model_dump(exclude_defaults=True) for c in a.spec.cases]
@@ -128,17 +139,28 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
             out.append(c)
         return out
 
+    noise = f"+-{noise_lsb} LSB texture noise"
     variants = {"baseline": base, f"+{jitter_deg:g} deg": with_(angle_offset_deg=jitter_deg),
-                f"-{jitter_deg:g} deg": with_(angle_offset_deg=-jitter_deg), f"+-{noise_lsb} LSB texture noise": with_(noise_lsb=noise_lsb)}
+                f"-{jitter_deg:g} deg": with_(angle_offset_deg=-jitter_deg), noise: with_(noise_lsb=noise_lsb)}
     scores: dict[str, dict[str, float]] = {}
     for name, cases in variants.items():
         with _pool(a, assets, cases) as pool:
             scores[name] = {f: pool.grade(d).result.score for f, d in subs.items()}
+    moved = {f: 0.0 for f in files}  # the pose-free grade's own change under the noise
+    if spin:
+        g0 = poses.spin_gold(a, poses.case_matrix(a, subs, spin, assets))
+        gn = poses.spin_gold(a, poses.case_matrix(a, subs, spin, assets, noise_lsb=noise_lsb))
+        moved = {f: gn[f] - g0[f] for f in files}
     rows = []
     for f in files:
-        deltas = {k: abs(scores[k][f] - scores["baseline"][f]) for k in variants if k != "baseline"}
+        changes = {k: scores[k][f] - scores["baseline"][f] for k in variants if k != "baseline"}
+        deltas = {k: abs(v) for k, v in changes.items()}
+        excess = {k: abs(v - (moved[f] if k == noise else 0.0)) for k, v in changes.items()}
         worst = max(deltas, key=deltas.get)
-        rows.append({"file": f, "baseline": scores["baseline"][f], "max_delta": deltas[worst], "worst": worst, "deltas": deltas})
+        worst_excess = max(excess, key=excess.get)
+        rows.append({"file": f, "baseline": scores["baseline"][f], "max_delta": deltas[worst], "worst": worst,
+                     "deltas": deltas, "gold_moved": moved[f], "max_excess": excess[worst_excess],
+                     "worst_excess": worst_excess})
     return rows
 
 
