@@ -375,15 +375,15 @@ def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
         from grader.lab import poses as poses_mod
 
         study = poses_mod.study(a, [None] + ([assets] if assets else []), spin, echo=console.print)
-        t = Table("assets", "cases", "median ms", "mean |d| vs spin gold", "max |d|", "worst", "max move under +-1 LSB noise",
+        t = Table("assets", "cases", "median ms", "mean |d| vs spin gold", "max |d|", "worst",
                   title=f"{a.name}: grades against each condition over the whole spin ({spin} angles)")
         for kind, s in study["sets"].items():
             d, p = s["default_err"], s["pick_err"]
-            t.add_row(kind, "the spec's", f"{s['default']['median_ms']:.1f}", f"{d['mean_err']:.2f}", f"{d['max_err']:.2f}", d["worst"], "")
-            t.add_row(kind, "searched", "", f"{p['mean_err']:.2f}", f"{p['max_err']:.2f}", p["worst"], f"{s['pick_noise_moved']:.2f}")
+            t.add_row(kind, "the spec's", f"{s['default']['median_ms']:.1f}", f"{d['mean_err']:.2f}", f"{d['max_err']:.2f}", d["worst"])
+            t.add_row(kind, "searched", "", f"{p['mean_err']:.2f}", f"{p['max_err']:.2f}", p["worst"])
         console.print(t)
-        console.print("searched poses (degrees of spin): " + "; ".join(f"{k}: {', '.join(f'{v:g}' for v in vs)}"
-                                                                     for k, vs in study["pick"].items()))
+        console.print("searched poses (degrees of spin, at scale): " + "; ".join(
+            f"{k}: {', '.join(f'{ang:g}' + ('' if sc == 1.0 else f' at {sc:g}') for ang, sc in vs)}" for k, vs in study["pick"].items()))
         return
     if a.spec.iteration is not None:
         it = tradeoff_mod.iteration_sweep(a, assets, echo=console.print)

@@ -20,10 +20,11 @@ A = assignment_mod.load("ggsample09")
 
 def test_the_default_cases_are_three_conditions_weighted_3_1_1():
     conds = poses.conditions(A)
-    assert [(c.label, c.count, c.weight, c.default_angles) for c in conds] == [
-        ("sea-highlight", 3, 3.0, (120.0, 210.0, 330.0)), ("hidden-variant", 1, 1.0, (30.0,)),
-        ("hidden-glossy", 1, 1.0, (270.0,))]
-    assert poses.weights(conds).tolist() == [0.6, 0.2, 0.2]
+    assert [(c.label, c.count, round(c.weight, 9), c.default_angles) for c in conds] == [
+        ("front-right", 5, 3.0, (60.0, 105.0, 300.0, 15.0, 195.0)), ("hidden-variant", 2, 1.0, (135.0, 330.0)),
+        ("hidden-glossy", 2, 1.0, (30.0, 90.0))]
+    assert poses.weights(conds).round(9).tolist() == [0.6, 0.2, 0.2]
+    assert poses.layout(A, (1.0, 0.5)) == [(3, 2), (0, 2), (0, 2)]  # shown poses at full size, hidden at half
     cases = poses.spin_cases(conds, 4)
     assert [c["angle_offset_deg"] for c in cases[:4]] == [0.0, 90.0, 180.0, 270.0] and len(cases) == 12
     assert cases[4]["uniforms"] == {"lightDirection": [-6.0, 3.0, 4.0]} and cases[4]["textures"] == {"normal": {"nz": 3.0}}
@@ -44,8 +45,16 @@ def test_the_search_finds_the_subset_whose_mean_is_the_spin_mean():
     # a stability pair that moves angle 1 by 0.5 in s1 rules it out: angle 3 remains
     noisy = {"s1": row.copy()}
     noisy["s1"][0, 1] = 0.05
-    pick, _ = poses.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy)], tolerance=1.0)
+    pick, _ = poses.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy, {"s1": 0.0})], tolerance=1.0)
     assert pick[0] == [3]
+    # ... unless the pose-free grade itself moves that much under the perturbation
+    moved = poses.selection_points(A, noisy, [[1], [0], [0]])["s1"] - poses.selection_points(A, {"s1": row}, [[1], [0], [0]])["s1"]
+    pick, _ = poses.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy, {"s1": moved})], tolerance=1.0)
+    assert pick[0] == [1]
+    # two blocks side by side (the same angles at two sizes): one column from each
+    both = {k: np.concatenate([v, v], axis=1) for k, v in m.items()}
+    pick, (mx, _) = poses.search_joint(A, [both], counts=[(1, 1), (1, 0), (1, 0)], groups=2)
+    assert len(pick[0]) == 2 and pick[0][0] < 4 <= pick[0][1] and mx == pytest.approx(0.0, abs=1e-9)
 
 
 @pytest.mark.egl
@@ -54,7 +63,7 @@ def test_a_case_weight_is_its_share_of_the_grade():
     moved light (where it is wrong): weighting the first 3 : 1 raises its grade exactly as the
     weighted mean says."""
     base = [c.model_dump(exclude_defaults=True) for c in A.spec.cases]
-    two = [base[0], base[3]]
+    two = [dict(base[0], weight=1.0), dict(base[5], weight=1.0, scale=1.0)]
     src = shader("calibration/bad/b10_fixed_light.frag")
     got = {}
     for w in (1.0, 3.0):
@@ -66,3 +75,19 @@ def test_a_case_weight_is_its_share_of_the_grade():
     g = A.spec.grading
     want = points(s, zero_at=g.zero_at, full_at=g.full_at, max_score=100, weights=[3, 1])
     assert got[3.0].score == round(want, 2) and got[3.0].score > got[1.0].score
+
+
+@pytest.mark.egl
+def test_a_half_size_case_scores_as_the_whole_frame_at_half_size():
+    """A pose case at ``scale = 0.5`` is the same picture and the same score as that pose on a
+    renderer of half the size with the SSIM window and high-pass halved (what the pose study's
+    half-size matrix measures)."""
+    pose = {"name": "p", "t": 0.0, "angle_offset_deg": 105.0}
+    src = shader("calibration/bad/b04_diffuse_only_bump.frag")
+    w, h = A.spec.render.size
+    with WorkerPool(PoolConfig(workers=1, overrides=json.dumps({"cases": [dict(pose, scale=0.5)]}))) as pool:
+        scaled = pool.grade(src).result.cases[0]
+    whole = json.dumps({"cases": [pose], "scoring": poses.scoring_scaled(A, 0.5)})
+    with WorkerPool(PoolConfig(workers=1, size=(w // 2, h // 2), overrides=whole)) as pool:
+        small = pool.grade(src).result.cases[0]
+    assert 0 < scaled.score < 1 and (scaled.score, scaled.ssim, scaled.footprint_px) == (small.score, small.ssim, small.footprint_px)

@@ -172,30 +172,43 @@ def spearman(x: dict[str, float], y: dict[str, float]) -> float:
     return float(spearmanr([x[k] for k in keys], [y[k] for k in keys]).statistic)
 
 
-def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list[int] | None = None,
-                 stable: list[tuple[dict[str, np.ndarray], dict[str, np.ndarray]]] = (), tolerance: float = 1.0
-                 ) -> tuple[list[list[int]], tuple[float, float]]:
-    """The selection (``counts[c]`` angle indices of each condition) whose grades are closest to
-    the spin gold in points, over every submission of every matrix given: least max error, then
-    least mean error. Conditions are searched together, so one condition's deviation may offset
-    another's only where it does so for every submission. ``stable`` pairs (unperturbed, perturbed:
-    the same submissions with the textures' noise, say) rule out a selection under which a
-    submission's grade moves more than ``tolerance`` points between the two. Conditions keep
-    the default case set's weights. Returns the selection and its (max, mean) error."""
+def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list | None = None,
+                 stable: list[tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, float]]] = (),
+                 tolerance: float = 1.0, groups: int = 1, top: int = 50) -> tuple[list[list[int]], tuple[float, float]]:
+    """The selection of spin angles (column indices) per condition whose grades are closest to the
+    spin gold in points over every submission of every matrix given: least max error, then least
+    mean error.
+
+    A matrix may hold ``groups`` blocks of angle columns side by side (the same angles at full
+    size, then at half size, ...); the gold is the first block's. ``counts[c]`` is the number of
+    columns condition ``c`` takes (from the first block), or a tuple of numbers per block. Each
+    condition's ``top`` subsets closest to its own spin mean (max deviation over submissions) are
+    kept, and the conditions are then searched together, so one condition's deviation may offset
+    another's only where it does so for every submission. ``stable`` triples (matrices, the same
+    submissions perturbed, each one's pose-free grade change under that perturbation) rule out a
+    selection that moves a grade more than ``tolerance`` points beyond that change. Conditions
+    keep the default case set's weights. Returns the selection and its (max, mean) error."""
     conds = conditions(a)
-    counts = counts or [c.count for c in conds]
+    counts = [c if isinstance(c, tuple) else (c,) for c in (counts or [c.count for c in conds])]
     wts = weights(conds)
-    main = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, angle]
-    base = [v for b, _ in stable for v in b.values()]
-    pert = [p[k] for b, p in stable for k in b]
+    main = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, column]
+    n = main.shape[2] // groups
+    base = [v for b, _, _ in stable for v in b.values()]
+    pert = [p[k] for b, p, _ in stable for k in b]
+    allowed = np.array([mv[k] for b, _, mv in stable for k in b])
     stack = np.concatenate([main] + ([np.stack(base), np.stack(pert)] if base else []))
     n_main, n_pair = main.shape[0], len(base)
-    gold = points(a, np.einsum("c,sc->s", wts, main.mean(axis=2)))
-    options = []  # per condition: (combos, [combo, row] mean case score)
-    for c, k in enumerate(counts):
-        combos = list(itertools.combinations(range(stack.shape[2]), k))
+    gold = points(a, np.einsum("c,sc->s", wts, main[:, :, :n].mean(axis=2)))
+    options = []  # per condition: (column lists, [option, row] mean case score)
+    for c, per_group in enumerate(counts):
+        blocks = [list(itertools.combinations(range(g * n, (g + 1) * n), k)) for g, k in enumerate(per_group)]
+        combos = [sum(parts, ()) for parts in itertools.product(*blocks)]
+        rows = main[:, c, :]
+        target = rows[:, :n].mean(axis=1)
+        dev = np.stack([np.abs(rows[:, list(cb)].mean(axis=1) - target) for cb in combos])
+        keep = np.lexsort((dev.mean(axis=1), dev.max(axis=1)))[:top]
+        combos = [combos[i] for i in keep]
         options.append((combos, np.stack([stack[:, c, list(cb)].mean(axis=1) for cb in combos])))
-    # the largest condition is scanned one combination at a time; the others as a grid
     order = sorted(range(len(conds)), key=lambda c: -len(options[c][0]))
     big, rest = order[0], order[1:]
     grid = np.zeros((1, stack.shape[0]))
@@ -210,12 +223,14 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
         err = np.abs(pts[:, :n_main] - gold)
         mx, mn = err.max(axis=1), err.mean(axis=1)
         if n_pair:
-            moved = np.abs(pts[:, n_main:n_main + n_pair] - pts[:, n_main + n_pair:]).max(axis=1)
-            mx = np.where(moved <= tolerance, mx, np.inf)
+            moved = pts[:, n_main + n_pair:] - pts[:, n_main:n_main + n_pair]
+            mx = np.where(np.abs(moved - allowed).max(axis=1) <= tolerance, mx, np.inf)
         j = int(np.lexsort((mn, mx))[0])
         key = (float(mx[j]), float(mn[j]))
         if best is None or key < best[0]:
             best = (key, i, grid_idx[j])
+    if best is None or not np.isfinite(best[0][0]):
+        raise ValueError("no selection keeps every grade within the tolerance")
     (key, i, gj) = best
     pick: list[list[int]] = [[] for _ in conds]
     pick[big] = list(options[big][0][i])
@@ -224,35 +239,62 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
     return pick, key
 
 
+def layout(a: assignment_mod.Assignment, scales: tuple[float, ...]) -> list[tuple[int, ...]]:
+    """How many cases each condition of the spec has at each of ``scales``."""
+    return [tuple(sum(1 for case in a.spec.cases if case.scale == sc and _condition_key(case) == _condition_key(first))
+                  for sc in scales) for first in _firsts(a)]
+
+
+def _condition_key(case: assignment_mod.Case) -> str:
+    return json.dumps(case.model_dump(exclude=POSE_KEYS, exclude_defaults=True), sort_keys=True)
+
+
+def _firsts(a: assignment_mod.Assignment) -> list[assignment_mod.Case]:
+    seen: dict[str, assignment_mod.Case] = {}
+    for c in a.spec.cases:
+        seen.setdefault(_condition_key(c), c)
+    return list(seen.values())
+
+
 def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 24, echo=print) -> dict:
     """``grader tradeoff --poses``: per asset set, the spec's own cases graded for real (time and
     error against the spin gold), and the selection :func:`search_joint` picks over all sets for
-    the calibration shaders, with every calibration shader's grade held within 1 point under
-    +-1 LSB texture noise. Returns ``{"sets": {kind: {...}}, "pick": {label: angles}}``."""
+    the calibration shaders with the spec's layout (how many cases each condition has at each
+    case scale), the grader adding at most 1 point to any calibration shader's pose-free grade
+    change under +-1 LSB texture noise. Returns ``{"sets": {kind: {...}}, "pick": {label: [(angle,
+    scale)]}, "layout": ...}``."""
     from grader.engine.assets import resolve
     from grader.lab import tradeoff
 
     subs = tradeoff.submissions(a)
     calib = {b.file for b in a.calibration.shaders}
     conds = conditions(a)
-    out: dict = {"sets": {}}
+    scales = tuple(sorted({c.scale for c in a.spec.cases}, reverse=True))
+    if scales[0] != 1.0:
+        scales = (1.0, *scales)  # the gold is at full size
+    plan = layout(a, scales)
+    out: dict = {"sets": {}, "layout": plan, "scales": scales}
     mats, stable = [], []
     for assets in asset_sets:
         kind = resolve(assets).kind
-        echo(f"  {kind}: {len(subs)} submissions at {n} spin angles per condition ...")
-        m = case_matrix(a, subs, n, assets)
-        noisy = case_matrix(a, {k: subs[k] for k in calib}, n, assets, noise_lsb=1)
+        echo(f"  {kind}: {len(subs)} submissions at {n} spin angles per condition, scales {', '.join(map(str, scales))} ...")
+        m = _side_by_side([case_matrix(a, subs, n, assets, scale=sc) for sc in scales])
+        cs = {k: subs[k] for k in calib}
+        noisy = _side_by_side([case_matrix(a, cs, n, assets, scale=sc, noise_lsb=1) for sc in scales])
         default = tradeoff.measure(a, tradeoff.Config("default"), subs, assets)
-        gold = spin_gold(a, m)
+        gold = spin_gold(a, {k: v[:, :n] for k, v in m.items()})
+        gold_noisy = spin_gold(a, {k: v[:, :n] for k, v in noisy.items()})
         out["sets"][kind] = {"matrix": m, "noisy": noisy, "gold": gold, "default": default,
                              "default_err": errors(default["scores"], gold)}
         mats.append({k: v for k, v in m.items() if k in calib})
-        stable.append(({k: m[k] for k in noisy}, noisy))
-    pick, key = search_joint(a, mats, stable=stable, tolerance=1.0)
-    out["pick"] = {c.label: [360.0 * i / n for i in idx] for c, idx in zip(conds, pick)}
+        stable.append(({k: m[k] for k in noisy}, noisy, {k: gold_noisy[k] - gold[k] for k in noisy}))
+    pick, key = search_joint(a, mats, plan, stable=stable, tolerance=1.0, groups=len(scales))
+    out["pick"] = {c.label: [(360.0 * (i % n) / n, scales[i // n]) for i in idx] for c, idx in zip(conds, pick)}
     for kind, s in out["sets"].items():
         got = selection_points(a, s["matrix"], pick)
         s["pick_err"] = errors(got, s["gold"])
-        moved = selection_points(a, s["noisy"], pick)
-        s["pick_noise_moved"] = max(abs(moved[k] - got[k]) for k in moved)
     return out
+
+
+def _side_by_side(ms: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([m[k] for m in ms], axis=1) for k in ms[0]}
