@@ -15,6 +15,8 @@ import zipfile
 
 import pytest
 
+from grader.engine.assignment import load as load_assignment
+
 from .conftest import ROOT, shader, variant
 
 VISIBILITY = {"hidden", "after_due_date", "after_published", "visible"}
@@ -22,7 +24,7 @@ TOP_KEYS = {"score", "execution_time", "output", "output_format", "test_output_f
             "visibility", "stdout_visibility", "extra_data", "tests", "leaderboard"}
 TEST_KEYS = {"score", "max_score", "status", "name", "name_format", "number", "output", "output_format", "tags",
              "visibility", "extra_data"}
-HIDDEN = ("hidden-variant", "hidden-glossy")
+HIDDEN = tuple(c.name for c in load_assignment("ggsample09").spec.cases if not c.visible)  # never named to a student
 
 
 def check_spec(body: dict) -> None:
@@ -84,8 +86,9 @@ def test_run_autograder_grades_the_shader_not_the_readme(autograder, tmp_path):
     check_spec(body)
     assert body["score"] == 100 and body["extra_data"]["status"] == "graded"
     cases = [t for t in body["tests"] if t["name"] != "Compiles and links"]
-    assert [t["max_score"] for t in cases] == [20.0] * 5  # a case's points are its weight's share (all 1 here)
-    assert sorted(t["visibility"] for t in cases) == ["hidden", "hidden", "visible", "visible", "visible"]
+    # a case's points are its weight's share: five poses of the course's light at 0.6, four other cases at 0.5
+    assert [t["max_score"] for t in cases] == [12.0] * 5 + [10.0] * 4
+    assert sorted(t["visibility"] for t in cases) == ["hidden"] * 6 + ["visible"] * 3
     assert all(t["status"] == "passed" for t in body["tests"])
     assert not any(h in json.dumps(body) for h in HIDDEN)  # hidden cases are never named
     assert "README" not in body["output"]

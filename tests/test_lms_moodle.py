@@ -14,6 +14,8 @@ from decimal import ROUND_HALF_UP, Decimal
 
 import pytest
 
+from grader.engine.assignment import load as load_assignment
+
 from . import moodle_fixtures as mf
 from .conftest import ROOT, shader, variant
 
@@ -21,7 +23,7 @@ REF = shader("reference.frag")
 STARTER = shader("starter.frag")
 FLIPPED = shader("calibration/bad/b05_flipped_y.frag")
 BROKEN = variant("normalize(h);", "normalize(nm);")  # a compile error on line 31
-HIDDEN = ("hidden-variant", "hidden-glossy")
+HIDDEN = tuple(c.name for c in load_assignment("ggsample09").spec.cases if not c.visible)  # never named to a student
 
 
 def bulk(*args, expect: int = 0) -> subprocess.CompletedProcess:
