@@ -55,8 +55,7 @@ def conditions(a: assignment_mod.Assignment) -> list[Condition]:
     """The default cases grouped by everything but their pose, in case order."""
     groups: dict[str, list[assignment_mod.Case]] = {}
     for c in a.spec.cases:
-        key = json.dumps(c.model_dump(exclude=POSE_KEYS, exclude_defaults=True), sort_keys=True)
-        groups.setdefault(key, []).append(c)
+        groups.setdefault(condition_key(c), []).append(c)
     return [Condition(cs[0].name, cs[0].model_dump(exclude=POSE_KEYS, exclude_defaults=True), len(cs),
                       sum(c.weight for c in cs), cs[0].visible, tuple(round(spin_angle(a, c), 3) for c in cs)) for cs in groups.values()]
 
@@ -241,18 +240,20 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
 
 def layout(a: assignment_mod.Assignment, scales: tuple[float, ...]) -> list[tuple[int, ...]]:
     """How many cases each condition of the spec has at each of ``scales``."""
-    return [tuple(sum(1 for case in a.spec.cases if case.scale == sc and _condition_key(case) == _condition_key(first))
-                  for sc in scales) for first in _firsts(a)]
+    return [tuple(sum(1 for case in a.spec.cases if case.scale == sc and condition_key(case) == condition_key(first))
+                  for sc in scales) for first in first_cases(a)]
 
 
-def _condition_key(case: assignment_mod.Case) -> str:
+def condition_key(case: assignment_mod.Case) -> str:
+    """What makes ``case`` the condition it is: everything but its pose."""
     return json.dumps(case.model_dump(exclude=POSE_KEYS, exclude_defaults=True), sort_keys=True)
 
 
-def _firsts(a: assignment_mod.Assignment) -> list[assignment_mod.Case]:
+def first_cases(a: assignment_mod.Assignment) -> list[assignment_mod.Case]:
+    """The first case of each condition, in case order."""
     seen: dict[str, assignment_mod.Case] = {}
     for c in a.spec.cases:
-        seen.setdefault(_condition_key(c), c)
+        seen.setdefault(condition_key(c), c)
     return list(seen.values())
 
 

@@ -2,8 +2,8 @@
 
 Each configuration (render scale, MSAA samples, case set, similarity metric) grades the same
 submissions, the calibration set and generated student-like variants, on one warm worker; its
-error is |score - gold score| per submission, where the gold configuration renders at twice the
-resolution with 4x MSAA and many more poses.
+error is |score - gold score| per submission, where the gold is the pose-free grade: each condition
+of the spec over the whole spin (:mod:`grader.lab.poses`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from grader.engine import assignment as assignment_mod
 from grader.lab.samples import at_end_of_main
 from grader.sandbox import PoolConfig, WorkerPool
 
-EXTRA_POSES = (0.05, 0.25, 0.35, 0.55, 0.75, 0.85)
+EXTRA_POSES = (0.05, 0.1, 0.2, 0.3, 0.35, 0.4)  # 36 to 288 degrees, six distinct angles (t and t + 0.5 are one at 4 pi per cycle)
 TIMEOUT_S = 60.0  # CPU seconds per submission: the gold configuration renders 2x with 4x MSAA
 MEMORY_MB = 4096  # per worker: rendering the gold's references (2x, 4x MSAA, 11 cases) outgrows the default 2 GB
 ITERATION_TIMEOUT_S = 120.0  # the iteration sweep's largest counts are slow by design
@@ -39,11 +39,11 @@ class Config:
     atlas_hidden: bool = False  # also each hidden case (its light and texture overrides) as an atlas case
 
 
-GOLD = Config("gold: 2x, 4x MSAA, 11 cases", 2.0, 4, "many")
+GOLD = Config("2x, 4x MSAA, default + 6 poses", 2.0, 4, "many")  # the gold before the spin gold, now a row
 SWEEP = [
     Config("0.25x", 0.25), Config("0.5x", 0.5), Config("1x (default)", 1.0), Config("2x", 2.0),
     Config("0.5x 4xMSAA", 0.5, 4), Config("1x 2xMSAA", 1.0, 2), Config("1x 4xMSAA", 1.0, 4),
-    Config("1x visible cases only (3)", cases="visible"), Config("1x 11 cases", cases="many"),
+    Config("1x visible cases only", cases="visible"), Config("1x default + 6 poses", cases="many"),
     Config("1x SSIM mean only", metric="ssim"), Config("1x FLIP", metric="flip"), Config("0.5x FLIP", 0.5, metric="flip"),
 ]
 # texture-space ("atlas") cases, for assignments that ship an atlas vertex shader
@@ -141,14 +141,31 @@ def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
     if cfg.cases == "visible":
         cases = [c for c, full in zip(cases, a.spec.cases) if full.visible]
     elif cfg.cases == "many":
-        cases += [{"name": f"extra-{t:g}", "t": t, "visible": True} for t in EXTRA_POSES]
+        # extra poses of the first case's condition, which keeps its share of the grade
+        from grader.lab import poses
+
+        first = poses.condition_key(a.spec.cases[0])
+        mine = [i for i, c in enumerate(a.spec.cases) if poses.condition_key(c) == first]
+        w = sum(a.spec.cases[i].weight for i in mine) / (len(mine) + len(EXTRA_POSES))
+        for i in mine:
+            cases[i] = dict(cases[i], weight=w)
+        cases += [{"name": f"extra-{t:g}", "t": t, "visible": True, "weight": w} for t in EXTRA_POSES]
     if cfg.atlas:
         cases += atlas_cases(a, cfg.atlas, cfg.atlas_size)
-    if cfg.atlas_hidden:
-        cases += [dict(c.model_dump(exclude_defaults=True), name=f"{c.name}-atlas", kind="atlas", vertex=atlas_vertex(a),
-                       **({"size": list(cfg.atlas_size)} if cfg.atlas_size else {}))
-                  for c in a.spec.cases if not c.visible]
-    return {"cases": cases, "scoring": {"metric": cfg.metric}}
+    if cfg.atlas_hidden:  # one atlas case per condition that only hidden cases have (its first case's pose)
+        from grader.lab import poses
+
+        shown = {poses.condition_key(c) for c in a.spec.cases if c.visible}
+        firsts = [c for c in poses.first_cases(a) if poses.condition_key(c) not in shown]
+        cases += [dict(c.model_dump(exclude_defaults=True, exclude={"scale"}), name=f"{c.name}-atlas", kind="atlas",
+                       vertex=atlas_vertex(a), **({"size": list(cfg.atlas_size)} if cfg.atlas_size else {}))
+                  for c in firsts]
+    scoring = {"metric": cfg.metric}
+    if cfg.scale != 1.0:  # the SSIM window and the high-pass cover the same part of the object at every size
+        from grader.lab import poses
+
+        scoring.update(poses.scoring_scaled(a, cfg.scale))
+    return {"cases": cases, "scoring": scoring}
 
 
 def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], assets: str | None) -> dict:
@@ -166,16 +183,31 @@ def measure(a: assignment_mod.Assignment, cfg: Config, subs: dict[str, bytes], a
     return {"scores": scores, "median_ms": statistics.median(times) * 1000}
 
 
+SPIN_ANGLES = 24  # the spin gold's angles per condition (docs/TRADEOFF.md: 12 at 2x agrees to 0.13 points)
+SPIN_GOLD = "gold: each condition over the whole spin (24 angles)"
+
+
 def run(assignment: str = "ggsample09", assets: str | None = None, configs=None, echo=print,
-        gold_config: Config = GOLD) -> list[dict]:
-    """Grade :func:`submissions` under ``gold_config`` and each of ``configs`` (default
-    :data:`SWEEP`, and :data:`ATLAS_SWEEP` for an assignment with an atlas vertex shader): a row per configuration with its median time and its error against the gold."""
+        gold_config: Config | None = None) -> list[dict]:
+    """Grade :func:`submissions` under each of ``configs`` (default :data:`SWEEP`, the old gold
+    configuration :data:`GOLD` among them, and :data:`ATLAS_SWEEP` for an assignment with an atlas
+    vertex shader): a row per configuration with its median time and its error against the gold.
+    The gold is the spin gold (:func:`grader.lab.poses.spin_gold`: every condition of the spec
+    over the whole spin, pose-free), or the grades under ``gold_config`` where one is given."""
+    from grader.lab import poses
+
     a = assignment_mod.load(assignment)
     subs = submissions(a)
     if configs is None:
-        configs = SWEEP + (ATLAS_SWEEP if atlas_vertex(a) else [])
-    gold = measure(a, gold_config, subs, assets)
-    rows = [{"config": gold_config.name, "median_ms": gold["median_ms"], "mean_err": 0.0, "max_err": 0.0, "worst": ""}]
+        configs = [GOLD] + SWEEP + (ATLAS_SWEEP if atlas_vertex(a) else [])
+    if gold_config is None:
+        t0 = time.perf_counter()
+        gold = {"scores": poses.spin_gold(a, poses.case_matrix(a, subs, SPIN_ANGLES, assets)),
+                "median_ms": (time.perf_counter() - t0) / len(subs) * 1000}
+        name = SPIN_GOLD
+    else:
+        gold, name = measure(a, gold_config, subs, assets), gold_config.name
+    rows = [{"config": name, "median_ms": gold["median_ms"], "mean_err": 0.0, "max_err": 0.0, "worst": ""}]
     for cfg in configs:
         m = measure(a, cfg, subs, assets)
         errs = {k: abs(m["scores"][k] - gold["scores"][k]) for k in subs}
