@@ -366,7 +366,9 @@ def gradescope_run(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt =
 def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
              plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None,
              poses: Annotated[bool, typer.Option("--poses", help="instead: the pose study (grades over the whole spin, pose search)")] = False,
-             spin: Annotated[int, typer.Option("--spin", help="--poses: spin angles per condition")] = 24) -> None:
+             spin: Annotated[int, typer.Option("--spin", help="--poses: spin angles per condition")] = 24,
+             shown_between: Annotated[Optional[tuple[float, float]], typer.Option(
+                 "--shown-between", help="--poses: one shown pose of the first condition within these degrees")] = None) -> None:
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
     from grader.lab import tradeoff as tradeoff_mod
 
@@ -374,7 +376,8 @@ def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
     if poses:
         from grader.lab import poses as poses_mod
 
-        study = poses_mod.study(a, [None] + ([assets] if assets else []), spin, echo=console.print)
+        study = poses_mod.study(a, [None] + ([assets] if assets else []), spin, echo=console.print,
+                                shown_between=shown_between)
         t = Table("assets", "cases", "median ms", "mean |d| vs spin gold", "max |d|", "worst",
                   title=f"{a.name}: grades against each condition over the whole spin ({spin} angles)")
         for kind, s in study["sets"].items():

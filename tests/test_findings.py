@@ -139,7 +139,7 @@ def test_for_student_never_names_a_hidden_case():
     f = Finding(kind="nonfinite", message="m", cases=["front", "secret"], hidden_cases=0)
     s = Result(assignment="ggsample09", status=Status.graded, cases=cases, findings=[f]).for_student()
     assert s.findings[0].cases == ["front"] and s.findings[0].hidden_cases == 1
-    assert "secret" not in json.dumps([f.model_dump() for f in s.findings])
+    assert "secret" not in s.model_dump_json() and [c.name for c in s.cases] == ["front", "hidden case 1"]
 
 
 def test_the_student_page_shows_findings_above_the_pictures():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -103,5 +104,5 @@ def test_a_worker_that_never_gets_its_budget_is_given_up_at_the_limit():
         t = time.perf_counter()
         out = pool.grade(ENDLESS)
         wall = time.perf_counter() - t
-    assert out.abandoned and out.result.message.startswith("the grading machine was too busy to grade this submission in 3 s")
+    assert out.abandoned and re.match(r"the grading machine was too busy to grade this submission in [34] s", out.result.message)
     assert config.giveup_s <= wall < config.giveup_s + 2

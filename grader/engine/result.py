@@ -160,9 +160,12 @@ class Result(BaseModel):
     findings: list[Finding] = Field([], description="what the grader noticed: known mistakes, unread inputs, ...")
 
     def for_student(self) -> "Result":
-        """A copy with hidden cases reduced to their name and score; findings kept, naming
-        visible cases only."""
-        cases = [c if c.visible else CaseResult(name=c.name, visible=False, score=c.score)
+        """A copy with hidden cases reduced to a number, their score and weight ("hidden case 2":
+        a hidden case's own name says what it tests, the moved light or the glossy surface);
+        findings kept, naming visible cases only."""
+        numbers = iter(range(1, len(self.cases) + 1))
+        cases = [c if c.visible else CaseResult(name=f"hidden case {next(numbers)}", visible=False, score=c.score,
+                                                weight=c.weight)
                  for c in self.cases]
         hidden = {c.name for c in self.cases if not c.visible}
         findings = [f if not hidden.intersection(f.cases) else

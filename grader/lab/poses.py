@@ -173,7 +173,8 @@ def spearman(x: dict[str, float], y: dict[str, float]) -> float:
 
 def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list | None = None,
                  stable: list[tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, float]]] = (),
-                 tolerance: float = 1.0, groups: int = 1, top: int = 50) -> tuple[list[list[int]], tuple[float, float]]:
+                 tolerance: float = 1.0, groups: int = 1, top: int = 50,
+                 shown_between: tuple[float, float] | None = None) -> tuple[list[list[int]], tuple[float, float]]:
     """The selection of spin angles (column indices) per condition whose grades are closest to the
     spin gold in points over every submission of every matrix given: least max error, then least
     mean error.
@@ -183,7 +184,9 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
     columns condition ``c`` takes (from the first block), or a tuple of numbers per block. Each
     condition's ``top`` subsets closest to its own spin mean (max deviation over submissions) are
     kept, and the conditions are then searched together, so one condition's deviation may offset
-    another's only where it does so for every submission. ``stable`` triples (matrices, the same
+    another's only where it does so for every submission. ``shown_between`` (degrees): the first
+    condition's first-block (full-size, shown) poses must include one in that range, so the
+    pictures a student sees show what that range shows. ``stable`` triples (matrices, the same
     submissions perturbed, each one's pose-free grade change under that perturbation) rule out a
     selection that moves a grade more than ``tolerance`` points beyond that change. Conditions
     keep the default case set's weights. Returns the selection and its (max, mean) error."""
@@ -202,6 +205,9 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
     for c, per_group in enumerate(counts):
         blocks = [list(itertools.combinations(range(g * n, (g + 1) * n), k)) for g, k in enumerate(per_group)]
         combos = [sum(parts, ()) for parts in itertools.product(*blocks)]
+        if c == 0 and shown_between is not None:
+            lo, hi = shown_between
+            combos = [cb for cb in combos if any(lo <= 360.0 * i / n <= hi for i in cb if i < n)]
         rows = main[:, c, :]
         target = rows[:, :n].mean(axis=1)
         dev = np.stack([np.abs(rows[:, list(cb)].mean(axis=1) - target) for cb in combos])
@@ -257,7 +263,8 @@ def first_cases(a: assignment_mod.Assignment) -> list[assignment_mod.Case]:
     return list(seen.values())
 
 
-def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 24, echo=print) -> dict:
+def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 24, echo=print,
+          shown_between: tuple[float, float] | None = None) -> dict:
     """``grader tradeoff --poses``: per asset set, the spec's own cases graded for real (time and
     error against the spin gold), and the selection :func:`search_joint` picks over all sets for
     the calibration shaders with the spec's layout (how many cases each condition has at each
@@ -270,6 +277,9 @@ def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 2
     subs = tradeoff.submissions(a)
     calib = {b.file for b in a.calibration.shaders}
     conds = conditions(a)
+    for cond in conds:  # the search means a condition's columns with equal weights
+        if len({c.weight for c in a.spec.cases if condition_key(c) == condition_key(first_cases(a)[conds.index(cond)])}) > 1:
+            raise ValueError(f"{a.name}: the cases of condition {cond.label!r} differ in weight; the pose search needs them equal")
     scales = tuple(sorted({c.scale for c in a.spec.cases}, reverse=True))
     if scales[0] != 1.0:
         scales = (1.0, *scales)  # the gold is at full size
@@ -289,7 +299,7 @@ def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 2
                              "default_err": errors(default["scores"], gold)}
         mats.append({k: v for k, v in m.items() if k in calib})
         stable.append(({k: m[k] for k in noisy}, noisy, {k: gold_noisy[k] - gold[k] for k in noisy}))
-    pick, key = search_joint(a, mats, plan, stable=stable, tolerance=1.0, groups=len(scales))
+    pick, key = search_joint(a, mats, plan, stable=stable, tolerance=1.0, groups=len(scales), shown_between=shown_between)
     out["pick"] = {c.label: [(360.0 * (i % n) / n, scales[i // n]) for i in idx] for c, idx in zip(conds, pick)}
     for kind, s in out["sets"].items():
         got = selection_points(a, s["matrix"], pick)

@@ -19,7 +19,7 @@ from grader.sandbox import PoolConfig, WorkerPool
 
 EXTRA_POSES = (0.05, 0.1, 0.2, 0.3, 0.35, 0.4)  # 36 to 288 degrees, six distinct angles (t and t + 0.5 are one at 4 pi per cycle)
 TIMEOUT_S = 60.0  # CPU seconds per submission: the gold configuration renders 2x with 4x MSAA
-MEMORY_MB = 4096  # per worker: rendering the gold's references (2x, 4x MSAA, 11 cases) outgrows the default 2 GB
+MEMORY_MB = 4096  # per worker: rendering the references of the 2x, 4x MSAA row (or the spin gold's 72 cases) outgrows the default 2 GB
 ITERATION_TIMEOUT_S = 120.0  # the iteration sweep's largest counts are slow by design
 ITERATION_REPEATS = 5  # timed grades per iteration count (after one untimed)
 
@@ -127,7 +127,9 @@ def atlas_cases(a: assignment_mod.Assignment, n: int, size: tuple[int, int] | No
     lights = [{}, moved][:n]
     out = []
     for i, uniforms in enumerate(lights):
-        case = {"name": f"atlas-{i + 1}", "t": a.spec.cases[0].t, "visible": False, "kind": "atlas", "vertex": vertex}
+        first = a.spec.cases[0]
+        case = {"name": f"atlas-{i + 1}", "t": first.t, "angle_offset_deg": first.angle_offset_deg, "visible": False,
+                "kind": "atlas", "vertex": vertex}
         if uniforms:
             case["uniforms"] = uniforms
         if size:
@@ -149,7 +151,8 @@ def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
         w = sum(a.spec.cases[i].weight for i in mine) / (len(mine) + len(EXTRA_POSES))
         for i in mine:
             cases[i] = dict(cases[i], weight=w)
-        cases += [{"name": f"extra-{t:g}", "t": t, "visible": True, "weight": w} for t in EXTRA_POSES]
+        base = poses.conditions(a)[0].base  # its light and texture overrides
+        cases += [dict(base, name=f"extra-{t:g}", t=t, visible=True, weight=w) for t in EXTRA_POSES]
     if cfg.atlas:
         cases += atlas_cases(a, cfg.atlas, cfg.atlas_size)
     if cfg.atlas_hidden:  # one atlas case per condition that only hidden cases have (its first case's pose)

@@ -27,7 +27,6 @@ import time
 from typing import Iterable, Iterator
 
 from celery import Celery, signals
-from celery.exceptions import SoftTimeLimitExceeded, TimeLimitExceeded
 
 from grader.engine.result import Result, Status
 from grader.sandbox import Outcome, PoolConfig, WorkerPool, stream
@@ -47,8 +46,10 @@ _settings: Settings  # what this process grades with (configure)
 
 def task_time_limit(timeout_s: float) -> float:
     """Backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its
-    own wall-clock limit, PoolConfig.giveup_s) before this."""
-    return PoolConfig(timeout_s=timeout_s).giveup_s + 30
+    own wall-clock limit, PoolConfig.giveup_s, once per try: a worker that dies is replaced and the
+    submission graded once more) before this."""
+    cfg = PoolConfig(timeout_s=timeout_s)
+    return cfg.giveup_s * (1 + cfg.crash_retries) + 30
 
 
 def configure(settings: Settings) -> None:
@@ -124,14 +125,16 @@ class CeleryPool:
     """The :class:`~grader.sandbox.WorkerPool` interface over Celery: same results, same JSON."""
 
     def __init__(self, broker_url: str, *, assignment: str = "ggsample09", concurrency: int = 16,
-                 timeout_s: float = DEFAULT_TIMEOUT_S, wait_s: float = 600.0, result_url: str | None = None):
-        """``result_url``: Celery's result backend; None: GRADER_RESULT_URL, else the broker."""
+                 timeout_s: float = DEFAULT_TIMEOUT_S, wait_s: float | None = None, result_url: str | None = None):
+        """``result_url``: Celery's result backend; None: GRADER_RESULT_URL, else the broker.
+        ``wait_s``: how long :meth:`grade` waits for a result; None: a task's time limit plus
+        ten minutes in the queue, so a client never gives up on a task its worker still runs."""
         app.conf.broker_url = broker_url
         app.conf.result_backend = result_url or _settings.result_url or broker_url
         self.assignment = assignment
         self.size = concurrency  # how many tasks this client keeps in flight
         self.timeout_s = timeout_s
-        self.wait_s = wait_s
+        self.wait_s = wait_s if wait_s is not None else task_time_limit(timeout_s) + 600
 
     def grade(self, data: bytes, *, assignment: str | None = None, task_id: str | None = None, **options) -> Outcome:
         start = time.perf_counter()
@@ -149,10 +152,12 @@ class CeleryPool:
             from grader.engine.assignment import load
 
             spec = load(name).spec
-            status = Status.timeout if isinstance(exc, (TimeLimitExceeded, SoftTimeLimitExceeded)) else Status.crashed
-            return Outcome(Result(assignment=name, status=status, max_score=spec.assignment.max_score,
+            # No verdict: the sandbox answers `timeout` itself well before Celery's time limit, so
+            # reaching it (or the broker going away, or no result in time) says nothing about the
+            # shader; the caller grades it again, as for a starved local worker.
+            return Outcome(Result(assignment=name, status=Status.crashed, max_score=spec.assignment.max_score,
                                   message=f"grading failed in the worker farm: {type(exc).__name__}",
-                                  elapsed_s=round(time.perf_counter() - start, 4)))
+                                  elapsed_s=round(time.perf_counter() - start, 4)), abandoned=True)
         finally:
             async_result.forget() if hasattr(async_result, "forget") else None
         result = Result.model_validate(payload["result"])
