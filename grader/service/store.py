@@ -30,6 +30,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 from urllib.parse import urlsplit
 
 from grader.fileio import atomic_write
@@ -264,17 +265,24 @@ class Store:
         with self._lock:
             self._db.close()
 
-    def _tx(self, sql: str, args: tuple = ()) -> sqlite3.Cursor:
+    @contextlib.contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """One ``BEGIN IMMEDIATE`` transaction under the store's lock: committed when the block
+        ends, rolled back when it raises, unless SQLite has rolled back itself (it does on a
+        full disk, and a second ROLLBACK would replace the disk's error with its own)."""
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
-                cur = self._db.execute(sql, args)
+                yield self._db
                 self._db.execute("COMMIT")
-                return cur
             except BaseException:
-                if self._db.in_transaction:  # SQLite has rolled back itself on a full disk
+                if self._db.in_transaction:
                     self._db.execute("ROLLBACK")
                 raise
+
+    def _tx(self, sql: str, args: tuple = ()) -> sqlite3.Cursor:
+        with self._transaction() as db:
+            return db.execute(sql, args)
 
     def _query(self, sql: str, args: tuple = ()) -> list[sqlite3.Row]:
         with self._lock:
@@ -306,17 +314,11 @@ class Store:
         """A new token for ``user``; only its hash is stored. This is rotation: the user's earlier
         tokens, and every page session opened with them, stop working."""
         token = secrets.token_urlsafe(24)
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                self._db.execute("DELETE FROM tokens WHERE user_id = ?", (user.id,))
-                self._db.execute("DELETE FROM sessions WHERE user_id = ?", (user.id,))
-                self._db.execute("INSERT INTO tokens (token_hash, user_id, created_at) VALUES (?, ?, ?)",
-                                 (hash_token(token), user.id, time.time()))
-                self._db.execute("COMMIT")
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            self._db.execute("DELETE FROM tokens WHERE user_id = ?", (user.id,))
+            self._db.execute("DELETE FROM sessions WHERE user_id = ?", (user.id,))
+            self._db.execute("INSERT INTO tokens (token_hash, user_id, created_at) VALUES (?, ?, ?)",
+                             (hash_token(token), user.id, time.time()))
         return token
 
     # --- page sessions: the cookie holds a random session id, never the token ------------------
@@ -325,16 +327,10 @@ class Store:
         """A new session id for ``user`` (only its hash is stored), valid for ``ttl_s`` seconds."""
         session = secrets.token_urlsafe(32)
         now = time.time()
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                self._db.execute("DELETE FROM sessions WHERE expires_at <= ?", (now,))
-                self._db.execute("INSERT INTO sessions (session_hash, user_id, created_at, expires_at) VALUES (?, ?, ?, ?)",
-                                 (hash_token(session), user.id, now, now + ttl_s))
-                self._db.execute("COMMIT")
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            self._db.execute("DELETE FROM sessions WHERE expires_at <= ?", (now,))
+            self._db.execute("INSERT INTO sessions (session_hash, user_id, created_at, expires_at) VALUES (?, ?, ?, ?)",
+                             (hash_token(session), user.id, now, now + ttl_s))
         return session
 
     def user_for_session(self, session: str) -> User | None:
@@ -410,19 +406,13 @@ class Store:
         the INSERT are one ``BEGIN IMMEDIATE`` transaction, so concurrent uploads cannot all pass
         a count taken before any of them was stored: over a cap raises :class:`RateLimited`."""
         sid = secrets.token_urlsafe(16)
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                now = time.time()
-                self._check_limits(user, assignment, limit, total_limit, window_s, now)
-                sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
-                self._db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
-                                 "VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
-                                 (sid, user.id, assignment, sha, filename[:200], len(data), now))
-                self._db.execute("COMMIT")
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            now = time.time()
+            self._check_limits(user, assignment, limit, total_limit, window_s, now)
+            sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
+            self._db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
+                             "VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
+                             (sid, user.id, assignment, sha, filename[:200], len(data), now))
         return self.get(sid)  # type: ignore[return-value]
 
     def check_limits(self, user: User, assignment: str, *, limit: int = 0, total_limit: int = 0,
@@ -632,36 +622,29 @@ class Store:
         one has it yet, else ``hint@host`` of the issuer, else ``lti-`` and a hash of (iss, sub):
         a launch never takes over an account it did not create (a roster student with the same id
         keeps theirs)."""
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                row = self._db.execute("SELECT user_id FROM lti_users WHERE iss = ? AND sub = ?", (iss, sub)).fetchone()
-                now = time.time()
-                if row is not None:
-                    uid = row["user_id"]
-                    self._db.execute("UPDATE users SET name=CASE WHEN ? != '' THEN ? ELSE name END, "
-                                     "email=CASE WHEN ? != '' THEN ? ELSE email END, role=? WHERE id=?",
-                                     (name, name, email, email, role, uid))
-                else:
-                    host = urlsplit(iss).hostname or "lms"
-                    digest = hashlib.sha256(f"{iss}\0{sub}".encode()).hexdigest()[:12]
-                    hint = "".join(ch for ch in hint.strip() if ch.isprintable())[:64]
-                    candidates = ([hint, f"{hint}@{host}"] if hint else []) + [f"lti-{digest}"]
-                    candidates += [f"lti-{digest}-{i}" for i in range(2, 10)]
-                    taken = {r["student_id"] for r in self._db.execute(
-                        f"SELECT student_id FROM users WHERE student_id IN ({','.join('?' * len(candidates))})",
-                        candidates)}
-                    student_id = next(c for c in candidates if c not in taken)
-                    uid = self._db.execute("INSERT INTO users (student_id, name, email, role, created_at) "
-                                           "VALUES (?, ?, ?, ?, ?)", (student_id, name, email, role, now)).lastrowid
-                    self._db.execute("INSERT INTO lti_users (iss, sub, user_id, created_at) VALUES (?, ?, ?, ?)",
-                                     (iss, sub, uid, now))
-                user = _user(self._db.execute("SELECT * FROM users WHERE id = ?", (uid,)).fetchone())
-                self._db.execute("COMMIT")
-            except BaseException:
-                if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            row = self._db.execute("SELECT user_id FROM lti_users WHERE iss = ? AND sub = ?", (iss, sub)).fetchone()
+            now = time.time()
+            if row is not None:
+                uid = row["user_id"]
+                self._db.execute("UPDATE users SET name=CASE WHEN ? != '' THEN ? ELSE name END, "
+                                 "email=CASE WHEN ? != '' THEN ? ELSE email END, role=? WHERE id=?",
+                                 (name, name, email, email, role, uid))
+            else:
+                host = urlsplit(iss).hostname or "lms"
+                digest = hashlib.sha256(f"{iss}\0{sub}".encode()).hexdigest()[:12]
+                hint = "".join(ch for ch in hint.strip() if ch.isprintable())[:64]
+                candidates = ([hint, f"{hint}@{host}"] if hint else []) + [f"lti-{digest}"]
+                candidates += [f"lti-{digest}-{i}" for i in range(2, 10)]
+                taken = {r["student_id"] for r in self._db.execute(
+                    f"SELECT student_id FROM users WHERE student_id IN ({','.join('?' * len(candidates))})",
+                    candidates)}
+                student_id = next(c for c in candidates if c not in taken)
+                uid = self._db.execute("INSERT INTO users (student_id, name, email, role, created_at) "
+                                       "VALUES (?, ?, ?, ?, ?)", (student_id, name, email, role, now)).lastrowid
+                self._db.execute("INSERT INTO lti_users (iss, sub, user_id, created_at) VALUES (?, ?, ?, ?)",
+                                 (iss, sub, uid, now))
+            user = _user(self._db.execute("SELECT * FROM users WHERE id = ?", (uid,)).fetchone())
         return user
 
     def lti_upsert_link(self, user: User, assignment: str, *, iss: str, client_id: str, deployment_id: str, sub: str,
@@ -719,26 +702,19 @@ class Store:
         replaced (its revision bumped, so a poster that is sending the older one does not mark the
         newer one posted): the LMS gets the newest score, once."""
         now = time.time()
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                row = self._db.execute("SELECT id FROM lti_scores WHERE link_id = ? AND state = 'pending' "
-                                       "ORDER BY id DESC LIMIT 1", (link_id,)).fetchone()
-                if row is not None:
-                    pid = row["id"]
-                    self._db.execute("UPDATE lti_scores SET submission_id=?, score_given=?, score_maximum=?, comment=?, "
-                                     "timestamp=?, rev=rev+1, next_try_at=?, attempts=0, last_error=NULL WHERE id=?",
-                                     (submission_id, score_given, score_maximum, comment, timestamp, now, pid))
-                else:
-                    pid = self._db.execute(
-                        "INSERT INTO lti_scores (link_id, submission_id, score_given, score_maximum, comment, timestamp, "
-                        "state, next_try_at, created_at) VALUES (?, ?, ?, ?, ?, ?, 'pending', ?, ?)",
-                        (link_id, submission_id, score_given, score_maximum, comment, timestamp, now, now)).lastrowid
-                self._db.execute("COMMIT")
-            except BaseException:
-                if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            row = self._db.execute("SELECT id FROM lti_scores WHERE link_id = ? AND state = 'pending' "
+                                   "ORDER BY id DESC LIMIT 1", (link_id,)).fetchone()
+            if row is not None:
+                pid = row["id"]
+                self._db.execute("UPDATE lti_scores SET submission_id=?, score_given=?, score_maximum=?, comment=?, "
+                                 "timestamp=?, rev=rev+1, next_try_at=?, attempts=0, last_error=NULL WHERE id=?",
+                                 (submission_id, score_given, score_maximum, comment, timestamp, now, pid))
+            else:
+                pid = self._db.execute(
+                    "INSERT INTO lti_scores (link_id, submission_id, score_given, score_maximum, comment, timestamp, "
+                    "state, next_try_at, created_at) VALUES (?, ?, ?, ?, ?, ?, 'pending', ?, ?)",
+                    (link_id, submission_id, score_given, score_maximum, comment, timestamp, now, now)).lastrowid
         return pid
 
     def lti_due_scores(self, now: float | None = None, limit: int = 50) -> list[ScorePost]:
@@ -794,33 +770,19 @@ class Store:
 
     def kv_put(self, key: str, value: str, ttl_s: float) -> None:
         now = time.time()
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                self._db.execute("DELETE FROM lti_kv WHERE expires_at <= ?", (now,))
-                self._db.execute("INSERT INTO lti_kv (key, value, expires_at) VALUES (?, ?, ?) ON CONFLICT(key) DO UPDATE "
-                                 "SET value=excluded.value, expires_at=excluded.expires_at", (key, value, now + ttl_s))
-                self._db.execute("COMMIT")
-            except BaseException:
-                if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            self._db.execute("DELETE FROM lti_kv WHERE expires_at <= ?", (now,))
+            self._db.execute("INSERT INTO lti_kv (key, value, expires_at) VALUES (?, ?, ?) ON CONFLICT(key) DO UPDATE "
+                             "SET value=excluded.value, expires_at=excluded.expires_at", (key, value, now + ttl_s))
 
     def kv_add(self, key: str, value: str, ttl_s: float) -> bool:
         """Store ``key`` only if it is not there (unexpired): True if this call stored it. Atomic,
         so of two concurrent calls exactly one wins (a nonce is used once)."""
         now = time.time()
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                self._db.execute("DELETE FROM lti_kv WHERE expires_at <= ?", (now,))
-                cur = self._db.execute("INSERT OR IGNORE INTO lti_kv (key, value, expires_at) VALUES (?, ?, ?)",
-                                       (key, value, now + ttl_s))
-                self._db.execute("COMMIT")
-            except BaseException:
-                if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            self._db.execute("DELETE FROM lti_kv WHERE expires_at <= ?", (now,))
+            cur = self._db.execute("INSERT OR IGNORE INTO lti_kv (key, value, expires_at) VALUES (?, ?, ?)",
+                                   (key, value, now + ttl_s))
         return cur.rowcount == 1
 
     def kv_get(self, key: str) -> str | None:
@@ -829,17 +791,10 @@ class Store:
 
     def kv_pop(self, key: str) -> str | None:
         """Take ``key`` away and return its value (None if absent or expired): one caller gets it."""
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                row = self._db.execute("SELECT value FROM lti_kv WHERE key = ? AND expires_at > ?",
-                                       (key, time.time())).fetchone()
-                self._db.execute("DELETE FROM lti_kv WHERE key = ?", (key,))
-                self._db.execute("COMMIT")
-            except BaseException:
-                if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
-                raise
+        with self._transaction():
+            row = self._db.execute("SELECT value FROM lti_kv WHERE key = ? AND expires_at > ?",
+                                   (key, time.time())).fetchone()
+            self._db.execute("DELETE FROM lti_kv WHERE key = ?", (key,))
         return row["value"] if row else None
 
 
