@@ -40,10 +40,21 @@ POSE_KEYS = {"name", "t", "visible", "angle_offset_deg", "weight", "scale"}  # w
 class Condition:
     label: str  # the first default case of the condition
     base: dict  # that case, less its pose
-    count: int  # default cases of this condition
-    weight: float  # their weights together: the condition's share of the grade
-    visible: bool
-    default_angles: tuple[float, ...]  # the default cases' spin angles, degrees in [0, 360)
+    cases: tuple[assignment_mod.Case, ...]  # the default cases of this condition, in case order
+    default_angles: tuple[float, ...]  # their spin angles, degrees in [0, 360)
+
+    @property
+    def count(self) -> int:
+        return len(self.cases)
+
+    @property
+    def weight(self) -> float:
+        """The cases' weights together: the condition's share of the grade."""
+        return sum(c.weight for c in self.cases)
+
+    @property
+    def visible(self) -> bool:
+        return self.cases[0].visible
 
 
 def spin_angle(a: assignment_mod.Assignment, case: assignment_mod.Case) -> float:
@@ -56,21 +67,14 @@ def conditions(a: assignment_mod.Assignment) -> list[Condition]:
     groups: dict[str, list[assignment_mod.Case]] = {}
     for c in a.spec.cases:
         groups.setdefault(condition_key(c), []).append(c)
-    return [Condition(cs[0].name, cs[0].model_dump(exclude=POSE_KEYS, exclude_defaults=True), len(cs),
-                      sum(c.weight for c in cs), cs[0].visible, tuple(round(spin_angle(a, c), 3) for c in cs)) for cs in groups.values()]
+    return [Condition(cs[0].name, cs[0].model_dump(exclude=POSE_KEYS, exclude_defaults=True), tuple(cs),
+                      tuple(round(spin_angle(a, c), 3) for c in cs)) for cs in groups.values()]
 
 
 def spin_cases(conds: list[Condition], n: int) -> list[dict]:
     """Each condition at ``n`` spin angles 360/n apart, starting at 0 (t = 0, the angle as offset)."""
     return [dict(c.base, name=f"{c.label}@{360.0 * k / n:g}", t=0.0, visible=c.visible, angle_offset_deg=360.0 * k / n)
             for c in conds for k in range(n)]
-
-
-def pose_cases(conds: list[Condition], angles: dict[str, tuple[float, ...]]) -> list[dict]:
-    """A case set with the given spin angles per condition (its label -> angles)."""
-    return [dict(c.base, name=f"{c.label}" if i == 0 else f"{c.label}-{i + 1}", t=0.0, visible=c.visible,
-                 angle_offset_deg=float(angle), weight=c.weight / len(angles[c.label]))
-            for c in conds for i, angle in enumerate(angles[c.label])]
 
 
 def scoring_scaled(a: assignment_mod.Assignment, scale: float) -> dict:
@@ -134,41 +138,10 @@ def selection_points(a: assignment_mod.Assignment, m: dict[str, np.ndarray], pic
             for k, v in m.items()}
 
 
-def search(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list[int] | None = None
-           ) -> list[list[int]]:
-    """For each condition, the ``count`` spin angles (indices) whose mean case score is closest to
-    the condition's spin mean over every submission of every matrix given (several asset sets:
-    the poses must serve both): least max deviation, then least mean deviation."""
-    conds = conditions(a)
-    counts = counts or [c.count for c in conds]
-    stack = np.stack([v for m in matrices for v in m.values()])  # [submission, condition, angle]
-    n = stack.shape[2]
-    pick = []
-    for c, k in enumerate(counts):
-        rows = stack[:, c, :]
-        target = rows.mean(axis=1)
-        best = None
-        for combo in itertools.combinations(range(n), k):
-            dev = np.abs(rows[:, combo].mean(axis=1) - target)
-            key = (float(dev.max()), float(dev.mean()))
-            if best is None or key < best[0]:
-                best = (key, list(combo))
-        pick.append(best[1])
-    return pick
-
-
 def errors(got: dict[str, float], gold: dict[str, float]) -> dict:
     d = {k: abs(got[k] - gold[k]) for k in gold}
     worst = max(d, key=d.get)
     return {"mean_err": float(np.mean(list(d.values()))), "max_err": d[worst], "worst": worst}
-
-
-def spearman(x: dict[str, float], y: dict[str, float]) -> float:
-    """Rank correlation of two grade sets over the same submissions (ties ranked by average)."""
-    from scipy.stats import spearmanr
-
-    keys = sorted(x)
-    return float(spearmanr([x[k] for k in keys], [y[k] for k in keys]).statistic)
 
 
 def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarray]], counts: list | None = None,
@@ -246,21 +219,12 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
 
 def layout(a: assignment_mod.Assignment, scales: tuple[float, ...]) -> list[tuple[int, ...]]:
     """How many cases each condition of the spec has at each of ``scales``."""
-    return [tuple(sum(1 for case in a.spec.cases if case.scale == sc and condition_key(case) == condition_key(first))
-                  for sc in scales) for first in first_cases(a)]
+    return [tuple(sum(1 for case in cond.cases if case.scale == sc) for sc in scales) for cond in conditions(a)]
 
 
 def condition_key(case: assignment_mod.Case) -> str:
     """What makes ``case`` the condition it is: everything but its pose."""
     return json.dumps(case.model_dump(exclude=POSE_KEYS, exclude_defaults=True), sort_keys=True)
-
-
-def first_cases(a: assignment_mod.Assignment) -> list[assignment_mod.Case]:
-    """The first case of each condition, in case order."""
-    seen: dict[str, assignment_mod.Case] = {}
-    for c in a.spec.cases:
-        seen.setdefault(condition_key(c), c)
-    return list(seen.values())
 
 
 def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 24, echo=print,
@@ -278,7 +242,7 @@ def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 2
     calib = {b.file for b in a.calibration.shaders}
     conds = conditions(a)
     for cond in conds:  # the search means a condition's columns with equal weights
-        if len({c.weight for c in a.spec.cases if condition_key(c) == condition_key(first_cases(a)[conds.index(cond)])}) > 1:
+        if len({c.weight for c in cond.cases}) > 1:
             raise ValueError(f"{a.name}: the cases of condition {cond.label!r} differ in weight; the pose search needs them equal")
     scales = tuple(sorted({c.scale for c in a.spec.cases}, reverse=True))
     if scales[0] != 1.0:

@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 
 from grader.engine import assignment as assignment_mod
+from grader.lab import poses
 from grader.lab.samples import at_end_of_main
 from grader.sandbox import PoolConfig, WorkerPool
 
@@ -144,29 +145,19 @@ def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
         cases = [c for c, full in zip(cases, a.spec.cases) if full.visible]
     elif cfg.cases == "many":
         # extra poses of the first case's condition, which keeps its share of the grade
-        from grader.lab import poses
-
-        first = poses.condition_key(a.spec.cases[0])
-        mine = [i for i, c in enumerate(a.spec.cases) if poses.condition_key(c) == first]
-        w = sum(a.spec.cases[i].weight for i in mine) / (len(mine) + len(EXTRA_POSES))
-        for i in mine:
-            cases[i] = dict(cases[i], weight=w)
-        base = poses.conditions(a)[0].base  # its light and texture overrides
-        cases += [dict(base, name=f"extra-{t:g}", t=t, visible=True, weight=w) for t in EXTRA_POSES]
+        first = poses.conditions(a)[0]
+        w = first.weight / (first.count + len(EXTRA_POSES))
+        cases = [dict(c, weight=w) if full in first.cases else c for c, full in zip(cases, a.spec.cases)]
+        cases += [dict(first.base, name=f"extra-{t:g}", t=t, visible=True, weight=w) for t in EXTRA_POSES]
     if cfg.atlas:
         cases += atlas_cases(a, cfg.atlas, cfg.atlas_size)
     if cfg.atlas_hidden:  # one atlas case per condition that only hidden cases have (its first case's pose)
-        from grader.lab import poses
-
-        shown = {poses.condition_key(c) for c in a.spec.cases if c.visible}
-        firsts = [c for c in poses.first_cases(a) if poses.condition_key(c) not in shown]
+        firsts = [cond.cases[0] for cond in poses.conditions(a) if not any(c.visible for c in cond.cases)]
         cases += [dict(c.model_dump(exclude_defaults=True, exclude={"scale"}), name=f"{c.name}-atlas", kind="atlas",
                        vertex=atlas_vertex(a), **({"size": list(cfg.atlas_size)} if cfg.atlas_size else {}))
                   for c in firsts]
     scoring = {"metric": cfg.metric}
     if cfg.scale != 1.0:  # the SSIM window and the high-pass cover the same part of the object at every size
-        from grader.lab import poses
-
         scoring.update(poses.scoring_scaled(a, cfg.scale))
     return {"cases": cases, "scoring": scoring}
 
@@ -197,8 +188,6 @@ def run(assignment: str = "ggsample09", assets: str | None = None, configs=None,
     vertex shader): a row per configuration with its median time and its error against the gold.
     The gold is the spin gold (:func:`grader.lab.poses.spin_gold`: every condition of the spec
     over the whole spin, pose-free), or the grades under ``gold_config`` where one is given."""
-    from grader.lab import poses
-
     a = assignment_mod.load(assignment)
     subs = submissions(a)
     if configs is None:
