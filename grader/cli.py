@@ -366,13 +366,24 @@ def gradescope_run(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt =
 def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
              plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None,
              poses: Annotated[bool, typer.Option("--poses", help="instead: the pose study (grades over the whole spin, pose search)")] = False,
-             spin: Annotated[int, typer.Option("--spin", help="--poses: spin angles per condition")] = 24,
+             golds: Annotated[bool, typer.Option("--golds", help="instead: the spin gold at 2x and 0.5x against the 1x one")] = False,
+             spin: Annotated[int, typer.Option("--spin", help="--poses, --golds: spin angles per condition")] = 24,
              shown_between: Annotated[Optional[tuple[float, float]], typer.Option(
                  "--shown-between", help="--poses: one shown pose of the first condition within these degrees")] = None) -> None:
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
     from grader.lab import tradeoff as tradeoff_mod
 
     a = _load(assignment, assets)
+    if golds:
+        from grader.lab import poses as poses_mod
+
+        t = Table("assets", "spin gold", "mean |d| vs 1x", "max |d|", "worst", "Spearman",
+                  title=f"{a.name}: spin golds at other resolutions against the 1x one ({spin} angles)")
+        for r in poses_mod.golds(a, [None] + ([assets] if assets else []), spin, echo=console.print):
+            t.add_row(r["assets"], f"{r['scale']:g}x, {r['angles']} angles", f"{r['mean_err']:.2f}", f"{r['max_err']:.2f}",
+                      r["worst"], f"{r['spearman']:.4f}")
+        console.print(t)
+        return
     if poses:
         from grader.lab import poses as poses_mod
 

@@ -95,6 +95,21 @@ def test_run_autograder_grades_the_shader_not_the_readme(autograder, tmp_path):
 
 
 @pytest.mark.egl
+def test_a_partial_grade_is_the_sum_of_its_tests(autograder, tmp_path):
+    """Each case is ramped on its own (``grading.ramp = "case"``), so the per-case tests a
+    student sees add up to the grade: the diffuse-only bump loses its points in the hidden glossy
+    cases, not spread over cases it gets right."""
+    body = run_autograder(autograder, tmp_path, {"ggsample09.frag": shader("calibration/bad/b04_diffuse_only_bump.frag")})
+    check_spec(body)
+    cases = [t for t in body["tests"] if t["name"] != "Compiles and links"]
+    assert 80 <= body["score"] < 95 and len(cases) == 9
+    assert abs(sum(t["score"] for t in cases) - body["score"]) <= 0.005 * len(cases)  # each rounded to 0.01
+    assert all(0 <= t["score"] <= t["max_score"] for t in cases)
+    lost = [t for t in cases if t["score"] < t["max_score"] - 2]
+    assert lost and all(t["visibility"] == "hidden" for t in lost)
+
+
+@pytest.mark.egl
 def test_run_autograder_reports_compile_errors_once_with_line_numbers(autograder, tmp_path):
     body = run_autograder(autograder, tmp_path, {"GGSample09.frag": variant("normalize(h);", "normalize(nm);")})
     check_spec(body)

@@ -35,6 +35,20 @@ def test_points_weigh_cases():
     assert points([1.0, 0.5], zero_at=0.0, full_at=1.0, max_score=100, weights=[3, 1]) == 87.5
 
 
+def test_each_case_is_ramped_on_its_own_so_a_perfect_case_buys_back_nothing():
+    """Full marks at 0.9: a case at 1.0 earns its half and no more, the case at 0.45 half of its
+    half, so 75. Ramping the mean once (the old rule, still ``grading.ramp = "mean"``) lets the
+    first case's 0.1 above full marks pay for part of the second's defect: 0.725 ramps to 0.8056."""
+    assert points([1.0, 0.45], zero_at=0.0, full_at=0.9, max_score=100) == pytest.approx(75.0)
+    assert points([1.0, 0.45], zero_at=0.0, full_at=0.9, max_score=100, per_case=False) == pytest.approx(80.5556, abs=1e-4)
+    assert A.spec.grading.ramp == "case" and assignment_mod.Grading().ramp == "case"
+    # the pose study's matrices hold those ramped values, and its points are their weighted mean
+    g = A.spec.grading
+    v = poses.case_values(A, [1.0, 0.5, g.zero_at, g.full_at])
+    assert v.round(9).tolist() == [1.0, round((0.5 - g.zero_at) / (g.full_at - g.zero_at), 9), 0.0, 1.0]
+    assert float(poses.points(A, 0.5)) == 50.0
+
+
 def test_the_search_finds_the_subset_whose_mean_is_the_spin_mean():
     """One case per condition, four angles, two submissions: the course-light scores' spin means
     are 0.55 and 0.4, and only angles 1 and 3 give both exactly (the other conditions are flat)."""
@@ -91,3 +105,16 @@ def test_a_half_size_case_scores_as_the_whole_frame_at_half_size():
     with WorkerPool(PoolConfig(workers=1, size=(w // 2, h // 2), overrides=whole)) as pool:
         small = pool.grade(src).result.cases[0]
     assert 0 < scaled.score < 1 and (scaled.score, scaled.ssim, scaled.footprint_px) == (small.score, small.ssim, small.footprint_px)
+
+
+@pytest.mark.egl
+def test_the_golds_table_compares_spin_golds_at_two_resolutions():
+    """``grader tradeoff --golds`` on three submissions and four angles: the reference is 100 at
+    every resolution, so the rows measure the partial solutions; the ranking is a rank correlation."""
+    subs = {name: shader(f"calibration/bad/{name}.frag") for name in ("b04_diffuse_only_bump", "b10_fixed_light")}
+    subs["reference"] = shader("reference.frag")
+    rows = poses.golds(A, [None], n=4, echo=lambda *_: None, subs=subs)
+    assert [(r["assets"], r["scale"], r["angles"]) for r in rows] == [("builtin", 2.0, 2), ("builtin", 0.5, 4)]
+    for r in rows:
+        assert 0 <= r["mean_err"] <= r["max_err"] < 10 and r["worst"] in subs and -1 <= r["spearman"] <= 1
+        assert r["spearman"] == pytest.approx(1.0)  # 100, ~89 and ~33 points keep their order at any resolution

@@ -128,3 +128,23 @@ def test_ssim_constants_are_wangs():
     c1, c2 = score.ssim_constants(1.0)
     assert (c1, c2) == (np.float32(0.01 ** 2), np.float32(0.03 ** 2))
     assert score.kernel_radius(1.5) == 5 and score.gaussian_kernel(1.5).size == 11
+
+
+def test_flip_sees_a_half_size_case_at_half_the_pixels_per_degree():
+    """FLIP's filters are sized in degrees of visual angle. The grader's default is FLIP's own
+    (67.02 pixels per degree, passed as no parameter at all, so full-size cases score as they
+    always did); a case drawn at ``scale`` 0.5 and shown as large is prepared at half of it, and
+    an edge a pixel wide then spans twice the visual angle, so it costs more."""
+    rng = np.random.RandomState(3)
+    ref = rng.randint(0, 256, (48, 48, 3)).astype(np.uint8)
+    test = ref.copy()
+    test[:, 24:] = np.clip(test[:, 24:].astype(int) + 40, 0, 255).astype(np.uint8)
+    default = score.flip_map(ref, test)
+    assert score.FLIP_PPD == pytest.approx(67.0206, abs=1e-4)
+    assert np.array_equal(score.flip_map(ref, test, score.FLIP_PPD), default)
+    half = score.flip_map(ref, test, score.FLIP_PPD * 0.5)
+    assert not np.array_equal(half, default)
+    cov = np.ones((48, 48), bool)
+    prep = score.prepare(ref, ref, cov, cov, flip_ppd=score.FLIP_PPD * 0.5, with_flip=True)
+    m = score.measure(test, cov, prep, with_flip=True)
+    assert prep.flip_ppd == score.FLIP_PPD * 0.5 and m.flip == pytest.approx(float(half.mean()), rel=1e-6)

@@ -167,6 +167,9 @@ class Scoring(_Model):
 class Grading(_Model):
     zero_at: float = 0.05
     full_at: float = 0.97
+    # "case": each case ramped, then the weighted mean (a case earns at most its share); "mean":
+    # the weighted mean of case scores ramped once (metrics.points).
+    ramp: Literal["case", "mean"] = "case"
 
     @field_validator("full_at")
     @classmethod

@@ -180,7 +180,7 @@ class Grader:
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
                                  sigma=sc.ssim_sigma * case.scale, percentile=sc.ssim_percentile,
                                  highpass_sigma=sc.highpass_sigma * case.scale,
-                                 with_flip=similarity.lookup(sc.metric).needs_flip)
+                                 with_flip=similarity.lookup(sc.metric).needs_flip, flip_ppd=score.FLIP_PPD * case.scale)
             side = findings_mod.CaseSide.of(
                 findings_mod.small_luma(a["ref/rgb"][region]), findings_mod.small_mask(a["ref/cov"][region]),
                 {m: a[f"mistake/{m}/small"] for m in self.mistakes if f"mistake/{m}/small" in a}, a.get("probe/small"))
@@ -439,7 +439,7 @@ class Grader:
             picture = options.images and ref.case.visible
             flip_error = None
             if with_flip or (picture and options.flip):  # one FLIP map serves the metric and the picture
-                flip_error = score.flip_map(ref.prepared.reference, rgb8)
+                flip_error = score.flip_map(ref.prepared.reference, rgb8, ref.prepared.flip_ppd)
             m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=with_flip, flip_error=flip_error)
             s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric)
             plain.append(score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric,
@@ -477,8 +477,12 @@ class Grader:
                 cases = [c.model_copy(update={"score": round(p, 4)}) for c, p in zip(cases, plain)]
         g = self.spec.grading
         max_score = self.spec.assignment.max_score
-        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score,
-                           weights=[ref.case.weight for ref in refs])
+        wts = [ref.case.weight for ref in refs]
+        per_case = g.ramp == "case"
+        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score, weights=wts, per_case=per_case)
+        if per_case:  # each case's earned share, so a breakdown (Gradescope's tests) adds up to the grade
+            shares = score.ramp(scores, zero_at=g.zero_at, full_at=g.full_at) * np.asarray(wts) / sum(wts) * max_score
+            cases = [c.model_copy(update={"points": round(float(p), 2)}) for c, p in zip(cases, shares)]
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
                         message=summary_text(pts, max_score, flags))
         graded.result.render_sha256 = render_hash.hexdigest()

@@ -6,6 +6,7 @@ evaluated only on the object's footprint, inside its bounding box.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -121,11 +122,16 @@ def luminance(img: np.ndarray) -> np.ndarray:
     return img[..., 0] * _LUMA[0] + img[..., 1] * _LUMA[1] + img[..., 2] * _LUMA[2]
 
 
-def flip_map(reference: np.ndarray, test: np.ndarray) -> np.ndarray:
+FLIP_PPD = 3840 * math.pi / 180  # FLIP's default viewing (67.02): a 0.7 m wide 3840-pixel monitor seen from 0.7 m
+
+
+def flip_map(reference: np.ndarray, test: np.ndarray, ppd: float = FLIP_PPD) -> np.ndarray:
     """NVIDIA FLIP (Andersson et al., "FLIP: A Difference Evaluator for Alternating Images",
     HPG 2020) error map, in [0, 1] per pixel, for LDR sRGB images: float in [0, 1] or 8-bit
-    (read as value / 255), at the default 67 pixels per degree. Identical images give zeros
-    without running FLIP (about 0.2 s for a 300x300 crop on one core)."""
+    (read as value / 255), at ``ppd`` pixels per degree of visual angle (FLIP's filters are sized
+    in degrees: a case drawn at half size and seen as large as a full one has half the pixels per
+    degree). Identical images give zeros without running FLIP (about 0.2 s for a 300x300 crop on
+    one core)."""
     reference, test = (im.astype(np.float32) / np.float32(255.0) if im.dtype == np.uint8 else im
                        for im in (reference, test))
     if np.array_equal(reference, test):
@@ -134,7 +140,8 @@ def flip_map(reference: np.ndarray, test: np.ndarray) -> np.ndarray:
 
     err, _, _ = flip_evaluator.evaluate(np.ascontiguousarray(reference, dtype=np.float32),
                                         np.ascontiguousarray(test, dtype=np.float32), "LDR",
-                                        applyMagma=False, computeMeanError=False)
+                                        applyMagma=False, computeMeanError=False,
+                                        parameters={} if ppd == FLIP_PPD else {"ppd": float(ppd)})
     return np.asarray(err, dtype=np.float32).reshape(reference.shape[:2])
 
 
@@ -192,6 +199,7 @@ class Prepared:
     signed_r: np.ndarray  # luminance(reference - starter)
     hp_kernel: np.ndarray
     percentile: float
+    flip_ppd: float = FLIP_PPD  # pixels per degree FLIP assumes for this case (scaled with a half-size case)
     starter_metrics: CaseMetrics | None = None
     # the footprint of a student whose coverage equals the reference's, and the sides on it
     own_idx: np.ndarray | None = None  # flat indices of reference_cov & ~excluded
@@ -227,7 +235,8 @@ _LUMA8 = (_LUMA / np.float32(255.0)).reshape(1, 3).astype(np.float32)
 
 def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndarray, starter_cov: np.ndarray,
             excluded: np.ndarray | None = None, *, sigma: float = 1.5, percentile: float = 5.0,
-            highpass_sigma: float = 2.0, data_range: float = 1.0, with_flip: bool = False) -> Prepared:
+            highpass_sigma: float = 2.0, data_range: float = 1.0, with_flip: bool = False,
+            flip_ppd: float = FLIP_PPD) -> Prepared:
     """Precompute the reference side of :func:`measure` for one case (crops already taken)."""
     ref = reference8.astype(np.float32) / np.float32(255.0)
     hk = gaussian_kernel(highpass_sigma)
@@ -236,7 +245,7 @@ def prepare(reference8: np.ndarray, starter8: np.ndarray, reference_cov: np.ndar
     dr = ref_lum - st_lum
     prep = Prepared(ref, np.ascontiguousarray(reference8), Moments.of(ref_lum, gaussian_kernel(sigma), data_range),
                     reference_cov, excluded if excluded is not None else np.zeros_like(reference_cov),
-                    st_lum, np.abs(dr - _blur(dr, hk)), dr, hk, percentile)
+                    st_lum, np.abs(dr - _blur(dr, hk)), dr, hk, percentile, flip_ppd)
     prep.starter_metrics = measure(starter8, starter_cov, prep, with_flip=with_flip)
     return prep
 
@@ -284,7 +293,7 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     flip = None
     if with_flip:
         if flip_error is None:
-            flip_error = flip_map(prep.reference, student8)
+            flip_error = flip_map(prep.reference, student8, prep.flip_ppd)
         flip = float(np.take(flip_error, idx).mean())
     return CaseMetrics(float(smap.mean(dtype=np.float64)), low_percentile(smap, prep.percentile),
                        relief, signed, flip, False, coverage, n, n_excluded, correlation)
@@ -343,11 +352,26 @@ def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float,
     return float(max(similarity(metrics, starter, metric), partial))
 
 
+def ramp(score: float | np.ndarray, *, zero_at: float, full_at: float) -> np.ndarray:
+    """A score in [0, 1] mapped linearly from [zero_at, full_at] to [0, 1], clipped."""
+    return np.clip((np.asarray(score, dtype=np.float64) - zero_at) / (full_at - zero_at), 0.0, 1.0)
+
+
 def points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float,
-           weights: list[float] | None = None) -> float:
-    """Mean case score (weighted by the cases' ``weights``, default equal) mapped linearly from
-    [zero_at, full_at] to [0, max_score]."""
+           weights: list[float] | None = None, per_case: bool = True) -> float:
+    """The grade: each case's score ramped from [zero_at, full_at] to [0, 1], then the cases'
+    mean (weighted by their ``weights``, default equal) times ``max_score``.
+
+    Ramping each case before the mean (``per_case``, the default) gives every case its own share of
+    the points: a case can earn at most its share, so a case scored above ``full_at`` does not
+    buy back a defect another case shows. With ``per_case=False`` the mean is taken first and
+    ramped once, so near-perfect cases hide part of another case's defect: a shader whose one
+    mistake shows in one condition out of five (ggsample09's ``b04_diffuse_only_bump``) kept 3.5
+    of the points it lost there (docs/TRADEOFF.md, "One case, one share").
+    """
     if not case_scores:
         return 0.0
+    if per_case:
+        return float(np.average(ramp(case_scores, zero_at=zero_at, full_at=full_at), weights=weights) * max_score)
     raw = float(np.average(case_scores, weights=weights))
-    return float(np.clip((raw - zero_at) / (full_at - zero_at), 0.0, 1.0) * max_score)
+    return float(ramp(raw, zero_at=zero_at, full_at=full_at) * max_score)

@@ -86,6 +86,9 @@ class CaseResult(BaseModel):
     visible: bool
     score: float = Field(description="0..1 credit for this case")
     weight: float = Field(1.0, description="the case's weight in the grade's mean case score")
+    points: float | None = Field(None, description="the points this case earned: its share of max_score (weight over all "
+                                 "weights) times its own ramped score; they add up to the grade. None where the "
+                                 "assignment ramps the mean once (grading.ramp = \"mean\")")
     ssim: float | None = Field(None, description="mean SSIM over the object's footprint")
     ssim_low: float | None = Field(None, description="low percentile of the SSIM map over the footprint")
     relief: float | None = Field(None, description="correlation of high-pass change magnitudes vs the reference's")
@@ -160,12 +163,12 @@ class Result(BaseModel):
     findings: list[Finding] = Field([], description="what the grader noticed: known mistakes, unread inputs, ...")
 
     def for_student(self) -> "Result":
-        """A copy with hidden cases reduced to a number, their score and weight ("hidden case 2":
+        """A copy with hidden cases reduced to a number, their score, weight and points ("hidden case 2":
         a hidden case's own name says what it tests, the moved light or the glossy surface);
         findings kept, naming visible cases only."""
         numbers = iter(range(1, len(self.cases) + 1))
         cases = [c if c.visible else CaseResult(name=f"hidden case {next(numbers)}", visible=False, score=c.score,
-                                                weight=c.weight)
+                                                weight=c.weight, points=c.points)
                  for c in self.cases]
         hidden = {c.name for c in self.cases if not c.visible}
         findings = [f if not hidden.intersection(f.cases) else

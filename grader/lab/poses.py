@@ -17,8 +17,10 @@ submission at ``n`` spin angles evenly spaced over 360 degrees for each conditio
   condition the subset of its count whose mean case score stays closest to the condition's spin
   mean for every submission (max over submissions first, mean second).
 
-The score of a grading is the spec's ramp of the mean case score (``grader.engine.metrics.points``),
-which is linear below the clip, so these sums are exact for the grades the engine gives.
+The matrices hold each case's *value*: its score ramped on its own where the spec ramps per
+case (``grading.ramp = "case"``, the default: a grade is then the weighted mean of those values,
+``grader.engine.metrics.points``), its raw score where it ramps the mean once. Either way a grade is
+linear in the values (below the one clip), so these sums are exact for the grades the engine gives.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grader.engine import assignment as assignment_mod
+from grader.engine import metrics
 from grader.sandbox import PoolConfig, WorkerPool
 
 POSE_KEYS = {"name", "t", "visible", "angle_offset_deg", "weight", "scale"}  # what makes a case a pose; the rest is its condition
@@ -87,8 +90,8 @@ def scoring_scaled(a: assignment_mod.Assignment, scale: float) -> dict:
 def case_matrix(a: assignment_mod.Assignment, subs: dict[str, bytes], n: int, assets: str | None, *,
                 scale: float = 1.0, scaled_window: bool = True, noise_lsb: int = 0, timeout_s: float = 120.0,
                 memory_mb: int = 4096) -> dict[str, np.ndarray]:
-    """Per submission, its case scores at ``n`` spin angles per condition: an array
-    ``[condition, angle]`` in :func:`conditions` order. ``noise_lsb``: every texture with that
+    """Per submission, its case values (:func:`case_values`) at ``n`` spin angles per condition: an
+    array ``[condition, angle]`` in :func:`conditions` order. ``noise_lsb``: every texture with that
     much uniform noise (as ``grader stress``'s stability check adds it)."""
     conds = conditions(a)
     w, h = a.spec.render.size
@@ -108,14 +111,24 @@ def case_matrix(a: assignment_mod.Assignment, subs: dict[str, bytes], n: int, as
             r = pool.grade(data).result
             if len(r.cases) != len(conds) * n:  # not graded (a calibration shader always compiles)
                 raise RuntimeError(f"{name}: {r.status.value}: {r.message}")
-            out[name] = np.array([c.score for c in r.cases], dtype=np.float64).reshape(len(conds), n)
+            out[name] = case_values(a, [c.score for c in r.cases]).reshape(len(conds), n)
     return out
 
 
-def points(a: assignment_mod.Assignment, raw: np.ndarray | float) -> np.ndarray:
-    """The spec's ramp: mean case score -> points (``grader.engine.metrics.points``)."""
+def case_values(a: assignment_mod.Assignment, scores) -> np.ndarray:
+    """What a case adds to the mean a grade is made of: its ramped score where the spec ramps each
+    case, its score where it ramps the mean."""
     g = a.spec.grading
-    return np.clip((np.asarray(raw) - g.zero_at) / (g.full_at - g.zero_at), 0.0, 1.0) * a.spec.assignment.max_score
+    if g.ramp == "case":
+        return metrics.ramp(scores, zero_at=g.zero_at, full_at=g.full_at)
+    return np.asarray(scores, dtype=np.float64)
+
+
+def points(a: assignment_mod.Assignment, mean: np.ndarray | float) -> np.ndarray:
+    """Points from a weighted mean of case values (``grader.engine.metrics.points``)."""
+    g = a.spec.grading
+    unit = np.clip(np.asarray(mean), 0.0, 1.0) if g.ramp == "case" else metrics.ramp(mean, zero_at=g.zero_at, full_at=g.full_at)
+    return unit * a.spec.assignment.max_score
 
 
 def weights(conds: list[Condition]) -> np.ndarray:
@@ -269,6 +282,34 @@ def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 2
         got = selection_points(a, s["matrix"], pick)
         s["pick_err"] = errors(got, s["gold"])
     return out
+
+
+def golds(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 24, echo=print,
+          subs: dict[str, bytes] | None = None) -> list[dict]:
+    """``grader tradeoff --golds``: is the spin gold pose-limited or resolution-limited? Per asset
+    set, the spin gold at 2x (``n / 2`` angles: a 2x render costs four times as much) and at 0.5x
+    (``n`` angles), the SSIM window and high-pass scaled with the render, against the 1x gold at
+    ``n`` angles: mean and max difference in points, and Spearman's rank correlation over the
+    submissions (default: the calibration set and the generated variants). Rows ``{"assets",
+    "scale", "angles", "mean_err", "max_err", "worst", "spearman"}``."""
+    from scipy.stats import spearmanr
+
+    from grader.engine.assets import resolve
+    from grader.lab import tradeoff
+
+    subs = subs or tradeoff.submissions(a)
+    rows = []
+    for assets in asset_sets:
+        kind = resolve(assets).kind
+        echo(f"  {kind}: the 1x spin gold ({n} angles) ...")
+        base = spin_gold(a, case_matrix(a, subs, n, assets))
+        for scale, angles in ((2.0, max(1, n // 2)), (0.5, n)):
+            echo(f"  {kind}: the {scale:g}x spin gold ({angles} angles) ...")
+            other = spin_gold(a, case_matrix(a, subs, angles, assets, scale=scale))
+            keys = sorted(base)
+            rho = float(spearmanr([base[k] for k in keys], [other[k] for k in keys]).statistic)
+            rows.append({"assets": kind, "scale": scale, "angles": angles, **errors(other, base), "spearman": rho})
+    return rows
 
 
 def _side_by_side(ms: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:

@@ -54,7 +54,8 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
             hidden_n += 1
             name, vis, detail = f"hidden case {hidden_n}", HIDDEN, ""
         per_case = result.max_score * c.weight / total_weight
-        tests.append({"name": name, "score": round(c.score * per_case, 2), "max_score": round(per_case, 2),
+        earned = c.points if c.points is not None else c.score * per_case  # ramped per case, or the raw share
+        tests.append({"name": name, "score": round(earned, 2), "max_score": round(per_case, 2),
                       "status": "passed" if graded and c.score >= PASSED_AT else "failed",
                       "visibility": vis, "output": detail})
     if not result.cases:  # nothing rendered: the case tests still add up to the assignment's points, all failed
