@@ -374,6 +374,8 @@ def tradeoff(assignment: AssignmentOpt = "ggsample09", assets: AssetsOpt = None,
     from grader.lab import tradeoff as tradeoff_mod
 
     a = _load(assignment, assets)
+    if golds and poses:
+        raise typer.BadParameter("--golds and --poses are two studies: run one at a time")
     if golds:
         from grader.lab import poses as poses_mod
 

@@ -28,6 +28,9 @@ def _check_calibration(p):
     outside = [(r.file, r.result.status.value, r.result.score, (r.low, r.high)) for r in report.rows if not r.inside]
     assert not outside, outside
     assert report.gap is not None and report.gap >= report.margin, report.gap
+    # issue 17: the worst known-good and the best known-bad at least 11 points apart on both asset
+    # sets (11.3 / 14.6 on llvmpipe; the calibration margin keeps a point for other renderers)
+    assert report.gap >= 11.0, report.gap
     assert len([r for r in report.rows if r.good]) >= 12 and len([r for r in report.rows if not r.good]) >= 10
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 
 from grader.engine.result import CaseResult, Diagnostic, Result, Status
+from grader.instructor import feedback
 from grader.instructor.lms import gradescope, moodle, worksheet
 from grader.instructor.lms.base import Entry
 from grader.instructor.lms.onlinetext import html_to_text
@@ -145,3 +146,22 @@ def test_results_json_has_the_specs_fields_and_hides_hidden_cases():
                     diagnostics=[Diagnostic(line=31, message="'nm' undeclared")])
     body = gradescope.results_json(broken, "compile error")
     assert body["score"] == 0 and str(body).count("line 31") == 1 and body["tests"][0]["status"] == "failed"
+
+
+def test_per_case_points_reach_gradescope_and_the_feedback():
+    """A result whose cases carry their earned points (each case ramped on its own): the tests
+    score those points, out of shares that add up to max_score, and the feedback text says them;
+    the student's copy keeps a hidden case's points and nothing else."""
+    cases = [CaseResult(name="front", visible=True, score=0.99, ssim=0.995, weight=1.0, points=33.34),
+             CaseResult(name="side", visible=True, score=0.5, ssim=0.8, weight=1.0, points=16.67),
+             CaseResult(name="secret-case", visible=False, score=0.3, ssim=0.7, weight=1.0, points=9.26)]
+    graded = Result(assignment="a", status=Status.graded, score=59.27, max_score=100, cases=cases)
+    body = gradescope.results_json(graded, "59.27/100")
+    tests = body["tests"][1:]
+    assert [(t["score"], t["max_score"]) for t in tests] == [(33.34, 33.34), (16.67, 33.33), (9.26, 33.33)]
+    assert round(sum(t["score"] for t in tests), 2) == body["score"] == 59.27
+    assert [t["status"] for t in tests] == ["passed", "failed", "failed"]
+    lines = feedback.feedback_lines(graded, Entry("p", "p", "file", chosen="ggsample09.frag", data=b"void main() {}"))
+    assert "front: 33.3 of 33.3 points (match 99%, SSIM 0.9950)" in lines and "side: 16.7 of 33.3 points (match 50%, SSIM 0.8000)" in lines
+    hidden = graded.for_student().cases[2]
+    assert (hidden.name, hidden.points, hidden.ssim) == ("hidden case 1", 9.26, None)

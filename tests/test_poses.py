@@ -46,7 +46,10 @@ def test_each_case_is_ramped_on_its_own_so_a_perfect_case_buys_back_nothing():
     g = A.spec.grading
     v = poses.case_values(A, [1.0, 0.5, g.zero_at, g.full_at])
     assert v.round(9).tolist() == [1.0, round((0.5 - g.zero_at) / (g.full_at - g.zero_at), 9), 0.0, 1.0]
-    assert float(poses.points(A, 0.5)) == 50.0
+    # the spin gold of a one-angle matrix is the engine's grade of those cases, weighted 3 : 1 : 1
+    m = {"s": poses.case_values(A, [[0.9], [0.3], [0.7]])}
+    want = points([0.9, 0.3, 0.7], zero_at=g.zero_at, full_at=g.full_at, max_score=100, weights=[3, 1, 1])
+    assert poses.spin_gold(A, m)["s"] == pytest.approx(want, abs=1e-9) and round(want, 2) == 76.67
 
 
 def test_the_search_finds_the_subset_whose_mean_is_the_spin_mean():

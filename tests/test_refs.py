@@ -74,7 +74,7 @@ def test_calibration_gate_fails_when_a_band_is_left(copy):
 @pytest.mark.egl
 def test_calibration_gate_fails_when_the_margin_is_too_small(copy):
     cal = copy / "ggsample09" / "calibration" / "calibration.toml"
-    cal.write_text(cal.read_text().replace("margin = 11.0", "margin = 40.0"))
+    cal.write_text(cal.read_text().replace("margin = 10.0", "margin = 40.0"))
     proc = grader("calibrate", "--check", env={"GRADER_ASSIGNMENTS": str(copy)})
     assert proc.returncode == 1 and "margin 40" in proc.stdout
 

@@ -141,10 +141,27 @@ def test_flip_sees_a_half_size_case_at_half_the_pixels_per_degree():
     test[:, 24:] = np.clip(test[:, 24:].astype(int) + 40, 0, 255).astype(np.uint8)
     default = score.flip_map(ref, test)
     assert score.FLIP_PPD == pytest.approx(67.0206, abs=1e-4)
-    assert np.array_equal(score.flip_map(ref, test, score.FLIP_PPD), default)
+    import flip_evaluator  # FLIP told the same ppd explicitly gives the same map: the default is FLIP's own
+
+    told, _, used = flip_evaluator.evaluate(ref.astype(np.float32) / 255, test.astype(np.float32) / 255, "LDR", applyMagma=False,
+                                            computeMeanError=False, parameters={"ppd": score.FLIP_PPD})
+    assert used["ppd"] == pytest.approx(score.FLIP_PPD) and np.allclose(told.reshape(default.shape), default, atol=1e-6)
     half = score.flip_map(ref, test, score.FLIP_PPD * 0.5)
     assert not np.array_equal(half, default)
     cov = np.ones((48, 48), bool)
     prep = score.prepare(ref, ref, cov, cov, flip_ppd=score.FLIP_PPD * 0.5, with_flip=True)
     m = score.measure(test, cov, prep, with_flip=True)
     assert prep.flip_ppd == score.FLIP_PPD * 0.5 and m.flip == pytest.approx(float(half.mean()), rel=1e-6)
+
+
+def test_case_points_add_up_to_the_grade():
+    """Each case ramped on its own (0.05 -> 0, 0.95 -> full), weighted 3 : 1 : 1, out of 100: the
+    parts are 100 * 3/5 * 0.9444.. = 56.67, 100 * 1/5 * 0.2778.. = 5.56 and 14.44, which add up to
+    the grade, 76.67; three equal cases out of 10 split the rounding step instead of losing it."""
+    grade, parts = score.case_points([0.9, 0.3, 0.7], zero_at=0.05, full_at=0.95, max_score=100, weights=[3, 1, 1])
+    assert (grade, parts) == (76.67, [56.67, 5.56, 14.44]) and round(sum(parts), 2) == grade
+    assert grade == round(score.points([0.9, 0.3, 0.7], zero_at=0.05, full_at=0.95, max_score=100, weights=[3, 1, 1]), 2)
+    assert score.case_points([1.0] * 3, zero_at=0.05, full_at=0.95, max_score=10) == (10.0, [3.34, 3.33, 3.33])
+    assert score.case_points([0.0, 0.01], zero_at=0.05, full_at=0.95, max_score=100) == (0.0, [0.0, 0.0])
+    assert score.shares([0.6] * 5 + [0.5] * 4, 100) == [12.0] * 5 + [10.0] * 4
+    assert score.shares([1, 1, 1], 1.0) == [0.34, 0.33, 0.33]

@@ -76,7 +76,7 @@ def test_grades_are_stable_under_jitter_and_texture_noise():
     # The grader adds at most 1 point to what a perturbation does to the grade over the whole spin.
     # g01 skips normalize(): +-1 LSB on the normal map is +-1 % of normal length, which pow(., 40)
     # turns into +-40 % of the highlight, so its pose-free grade itself drops under the noise
-    # (about 6 points on the built-in textures); a grade that stayed put would be the wrong one.
+    # (7.7 points on the built-in textures); a grade that stayed put would be the wrong one.
     for f in files:
         assert rows[f]["max_excess"] <= 1.0, rows[f]
         assert all(rows[f]["deltas"][k] <= 1.0 for k in ("+0.5 deg", "-0.5 deg")), rows[f]  # jitter moves no pose-free grade

@@ -117,7 +117,7 @@ class Case(_Model):
     angle_offset_deg: float = Field(0.0, description="spin angle in degrees added to the animation's at t (a pose by its angle, or jitter)")
     # The case's share of the grade against the other cases' (docs/TRADEOFF.md): a condition
     # (a light, a texture override) drawn at more poses than another keeps the rubric's weight.
-    weight: float = Field(1.0, gt=0, description="this case's weight in the grade's mean case score")
+    weight: float = Field(1.0, gt=0, description="this case's weight: its share of the grade is weight over all weights")
     uniforms: dict[str, int | float | list[float]] = Field({}, description="values for uniforms the program declares")
     # "atlas": a texture-space case (docs/TRADEOFF.md). The mesh is drawn with the varyings its
     # ``vertex`` shader computes for this case's pose, but that shader places each vertex at its

@@ -154,6 +154,12 @@ class Grader:
             digest.update((here / name).read_bytes())
         return digest.hexdigest()[:32]
 
+    def _flip_ppd(self, case) -> float:
+        """FLIP's pixels per degree for ``case``: FLIP's default for a full-size case on the
+        spec's render size, in proportion for a smaller picture of the same view (a half-size
+        case, or a renderer at another size, as the sweeps use) seen as large."""
+        return score.FLIP_PPD * case.scale * self.renderer.size[0] / self.spec.render.size[0]
+
     def _references(self, use_cache: bool) -> list[Reference]:
         path = cache_dir() / f"{self.assignment.name}-{self.cache_key()}.npz"
         arrays: dict[str, np.ndarray] = {}
@@ -180,7 +186,7 @@ class Grader:
                                  a["starter/cov"][region], a["ref/nonfinite"][region] & a["ref/cov"][region],
                                  sigma=sc.ssim_sigma * case.scale, percentile=sc.ssim_percentile,
                                  highpass_sigma=sc.highpass_sigma * case.scale,
-                                 with_flip=similarity.lookup(sc.metric).needs_flip, flip_ppd=score.FLIP_PPD * case.scale)
+                                 with_flip=similarity.lookup(sc.metric).needs_flip, flip_ppd=self._flip_ppd(case))
             side = findings_mod.CaseSide.of(
                 findings_mod.small_luma(a["ref/rgb"][region]), findings_mod.small_mask(a["ref/cov"][region]),
                 {m: a[f"mistake/{m}/small"] for m in self.mistakes if f"mistake/{m}/small" in a}, a.get("probe/small"))
@@ -478,11 +484,11 @@ class Grader:
         g = self.spec.grading
         max_score = self.spec.assignment.max_score
         wts = [ref.case.weight for ref in refs]
-        per_case = g.ramp == "case"
-        pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score, weights=wts, per_case=per_case)
-        if per_case:  # each case's earned share, so a breakdown (Gradescope's tests) adds up to the grade
-            shares = score.ramp(scores, zero_at=g.zero_at, full_at=g.full_at) * np.asarray(wts) / sum(wts) * max_score
-            cases = [c.model_copy(update={"points": round(float(p), 2)}) for c, p in zip(cases, shares)]
+        if g.ramp == "case":  # each case's earned part, rounded so the parts add up to the grade
+            pts, parts = score.case_points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score, weights=wts)
+            cases = [c.model_copy(update={"points": p}) for c, p in zip(cases, parts)]
+        else:
+            pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score, weights=wts, per_case=False)
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
                         message=summary_text(pts, max_score, flags))
         graded.result.render_sha256 = render_hash.hexdigest()

@@ -357,6 +357,30 @@ def ramp(score: float | np.ndarray, *, zero_at: float, full_at: float) -> np.nda
     return np.clip((np.asarray(score, dtype=np.float64) - zero_at) / (full_at - zero_at), 0.0, 1.0)
 
 
+def shares(weights: list[float], total: float, *, decimals: int = 2) -> list[float]:
+    """``total`` split in proportion to ``weights``, each part rounded to ``decimals`` so that the
+    parts add up to ``total`` rounded alike (largest remainder: the parts that lost most to
+    rounding down get the leftover steps), so a breakdown shown to a student sums to its total."""
+    step = 10.0 ** -decimals
+    w = np.asarray(weights, dtype=np.float64)
+    exact = w / w.sum() * total / step if w.size and w.sum() > 0 else np.zeros_like(w)
+    floor = np.floor(exact + 1e-9)
+    left = int(round(round(total / step) - floor.sum()))
+    order = np.argsort(-(exact - floor), kind="stable")
+    floor[order[:max(left, 0)]] += 1
+    return [round(float(v) * step, decimals) for v in floor]
+
+
+def case_points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float,
+                weights: list[float] | None = None) -> tuple[float, list[float]]:
+    """The grade under the per-case rule and each case's part of it, rounded to 0.01 so that the
+    parts add up to the grade: case i earns ``ramp(score_i) * weight_i / sum(weights) * max_score``."""
+    w = np.ones(len(case_scores)) if weights is None else np.asarray(weights, dtype=np.float64)
+    exact = ramp(case_scores, zero_at=zero_at, full_at=full_at) * w / w.sum() * max_score if len(case_scores) else np.zeros(0)
+    grade = round(float(exact.sum()), 2)
+    return grade, (shares(list(exact), grade) if grade > 0 else [0.0] * len(case_scores))
+
+
 def points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float,
            weights: list[float] | None = None, per_case: bool = True) -> float:
     """The grade: each case's score ramped from [zero_at, full_at] to [0, 1], then the cases'

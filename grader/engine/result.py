@@ -84,10 +84,10 @@ class Diagnostic(BaseModel):
 class CaseResult(BaseModel):
     name: str
     visible: bool
-    score: float = Field(description="0..1 credit for this case")
-    weight: float = Field(1.0, description="the case's weight in the grade's mean case score")
+    score: float = Field(description="0..1: how well this case matches the reference (before the grading ramp)")
+    weight: float = Field(1.0, description="the case's weight: its share of the grade is weight over all weights")
     points: float | None = Field(None, description="the points this case earned: its share of max_score (weight over all "
-                                 "weights) times its own ramped score; they add up to the grade. None where the "
+                                 "weights) times its own ramped score, rounded so that they add up to the grade. None where the "
                                  "assignment ramps the mean once (grading.ramp = \"mean\")")
     ssim: float | None = Field(None, description="mean SSIM over the object's footprint")
     ssim_low: float | None = Field(None, description="low percentile of the SSIM map over the footprint")

@@ -72,10 +72,15 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
     else:
         lines = [feedback(result, entry)]
     if result.status == Status.graded:
+        total_weight = sum(c.weight for c in result.cases)
         for c in result.cases:
             if c.visible:
                 ssim = f", SSIM {c.ssim:.4f}" if c.ssim is not None else ""
-                lines.append(f"{c.name}: {c.score * 100:.0f}% of its points{ssim}")
+                if c.points is not None:  # each case ramped on its own: what it earned of its share
+                    share = result.max_score * c.weight / total_weight
+                    lines.append(f"{c.name}: {c.points:.1f} of {share:.1f} points (match {c.score * 100:.0f}%{ssim})")
+                else:
+                    lines.append(f"{c.name}: match {c.score * 100:.0f}%{ssim}")
         hidden = [c for c in result.cases if not c.visible]
         if hidden:
             ok = sum(c.score >= WEAK for c in hidden)

@@ -8,13 +8,13 @@ the same rubric integrates each condition over the whole spin: this module grade
 submission at ``n`` spin angles evenly spaced over 360 degrees for each condition (one grading,
 ``n`` cases per condition), and from those per-case scores computes
 
-* the **spin gold**: each condition's mean case score over the spin, weighted as the default case
+* the **spin gold**: each condition's mean case value over the spin, weighted as the default case
   set weighs the conditions, mapped to points by the spec's ramp; it does not depend on any choice
   of poses, and with the SSIM window scaled with the render (``scale``) a 2x spin gold measures
   what the 1x grade measures, on better-resolved pictures;
 * the grade of any **selection** of those poses (the default's count per condition), so choosing
   poses is a search over the per-case score matrix, not a re-render per candidate: for each
-  condition the subset of its count whose mean case score stays closest to the condition's spin
+  condition the subset of its count whose mean case value stays closest to the condition's spin
   mean for every submission (max over submissions first, mean second).
 
 The matrices hold each case's *value*: its score ramped on its own where the spec ramps per
@@ -187,7 +187,7 @@ def search_joint(a: assignment_mod.Assignment, matrices: list[dict[str, np.ndarr
     stack = np.concatenate([main] + ([np.stack(base), np.stack(pert)] if base else []))
     n_main, n_pair = main.shape[0], len(base)
     gold = points(a, np.einsum("c,sc->s", wts, main[:, :, :n].mean(axis=2)))
-    options = []  # per condition: (column lists, [option, row] mean case score)
+    options = []  # per condition: (column lists, [option, row] mean case value)
     for c, per_group in enumerate(counts):
         blocks = [list(itertools.combinations(range(g * n, (g + 1) * n), k)) for g, k in enumerate(per_group)]
         combos = [sum(parts, ()) for parts in itertools.product(*blocks)]

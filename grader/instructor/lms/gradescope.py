@@ -28,34 +28,34 @@ import zipfile
 from importlib import metadata
 from pathlib import Path
 
+from grader.engine import metrics
 from grader.engine.result import Result, Status
 from grader.instructor.lms.base import Entry, ExportContext, Exporter
 
 DEFAULT_ROOT = "/autograder"
 VISIBLE, HIDDEN = "visible", "hidden"
-PASSED_AT = 0.9  # a case earning this share of its points "passed" (the feedback's "differs" threshold)
+PASSED_AT = 0.9  # a case whose score (its match, before the ramp) reaches this "passed" (the feedback's "differs" threshold)
 
 
 def results_json(result: Result, output: str, *, execution_time: float | None = None) -> dict:
     """The results.json object for one graded submission."""
     graded = result.status == Status.graded
-    total_weight = sum(c.weight for c in result.cases) or 1.0  # a case's points are its weight's share
     diag = "\n".join(f"{d.severity} {d.located()}" for d in result.diagnostics)
     compiled = result.status not in (Status.compile_error, Status.link_error, Status.rejected)
     tests = [{"name": "Compiles and links", "score": 0.0, "max_score": 0.0,
               "status": "passed" if compiled else "failed", "visibility": VISIBLE,
               "output": diag or ("compiled and linked" if compiled else result.message)}]
     hidden_n = 0
-    for c in result.cases:
+    worth = metrics.shares([c.weight for c in result.cases], result.max_score)  # each case's share, adding up to max_score
+    for c, per_case in zip(result.cases, worth):
         if c.visible:
             name, vis = c.name, VISIBLE
             detail = (f"SSIM {c.ssim:.4f}" if c.ssim is not None else "") + (f", relief {c.relief:.2f}" if c.relief is not None else "")
         else:
             hidden_n += 1
             name, vis, detail = f"hidden case {hidden_n}", HIDDEN, ""
-        per_case = result.max_score * c.weight / total_weight
-        earned = c.points if c.points is not None else c.score * per_case  # ramped per case, or the raw share
-        tests.append({"name": name, "score": round(earned, 2), "max_score": round(per_case, 2),
+        earned = c.points if c.points is not None else c.score * per_case  # ramped per case, or (ramp = "mean") the raw share
+        tests.append({"name": name, "score": round(earned, 2), "max_score": per_case,
                       "status": "passed" if graded and c.score >= PASSED_AT else "failed",
                       "visibility": vis, "output": detail})
     if not result.cases:  # nothing rendered: the case tests still add up to the assignment's points, all failed
