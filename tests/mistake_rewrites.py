@@ -1,9 +1,12 @@
 """Rewrites of ggsample09's known mistakes that are not the calibration files: different code,
 the same visible mistake. Each is a list of (old, new) replacements on reference.frag.
-tests/test_findings.py checks the finding each gets; ``python -m tests.mistake_rewrites``
-prints the table of docs/FEEDBACK.md (every rewrite and calibration shader, both asset sets)."""
+tests/test_findings.py checks the finding each gets; ``python -m tests.mistake_rewrites [ASSETS]``
+prints the table of docs/FEEDBACK.md (every rewrite and calibration shader, both asset sets), and
+``python -m tests.mistake_rewrites --margins [ASSETS]`` how far the evidence clears the naming test."""
 
 from __future__ import annotations
+
+import numpy as np
 
 NN = "  vec3 nn = normalize(texture(normal, tc).xyz * 2.0 - 1.0);"
 NL = "  vec3 nl = normalize(l);"
@@ -141,5 +144,51 @@ def _table() -> None:  # pragma: no cover - the docs' table
         print(f"| {want} | {got} | {n} |")
 
 
+def _margins() -> None:  # pragma: no cover - the docs' margin table
+    """For every calibration mistake and rewrite, every case where the mistake's render differs
+    from the reference's: how far the render's low-res SSIM to the mistake clears the naming
+    test (``min(ssim - MATCH_SSIM, ssim - ssim_to_reference - CLOSER_BY)``), by case size."""
+    import sys
+    from collections import defaultdict
+
+    from grader.engine import assets, grading, intake
+    from grader.engine import assignment as assignment_mod
+    from grader.engine import findings as F
+
+    a = assignment_mod.load("ggsample09")
+    size = {c.name: c.scale for c in a.spec.cases}
+    rows = [(F.mistake_id(b.file.split("/")[-1][:-5]), (a.folder / "calibration" / b.file).read_bytes())
+            for b in a.calibration.shaders if b.file.startswith("bad/")]
+    rows += [(m, t.encode()) for m, _n, t in rewrites(a.read("reference.frag"))]
+    seen: dict = {}
+    match = F.match
+
+    def recording(students, sides, names):
+        for s, side, name in zip(students, sides, names):
+            mid = seen["want"]
+            if s is not None and side.idx.size and side.informative.get(mid):
+                st = F.Student.of(s, side.idx)
+                sm = side.mistakes[mid].ssim(st)
+                seen["cases"].append((name, min(sm - F.MATCH_SSIM, sm - side.reference.ssim(st) - F.CLOSER_BY)))
+        return match(students, sides, names)
+
+    grading.findings_mod.match = recording
+    margins: dict = defaultdict(list)
+    for folder in [None] + sys.argv[2:]:
+        g = grading.Grader(a, assets.resolve(folder))
+        for mid, text in rows:
+            seen.update(want=mid, cases=[])
+            r = g.grade(intake.decode(text)).result
+            if any(f.mistake == mid for f in r.findings):
+                for name, m in seen["cases"]:
+                    margins[(folder or "builtin", size[name])].append(m)
+        g.close()
+    for (kind, scale), ms in sorted(margins.items()):
+        ms = np.array(ms)
+        print(f"| {kind} | {scale:g} | {ms.size} | {(ms >= 0).sum()} | {ms.min():.4f} | {np.median(ms):.4f} |")
+
+
 if __name__ == "__main__":  # pragma: no cover
-    _table()
+    import sys
+
+    _margins() if sys.argv[1:2] == ["--margins"] else _table()
