@@ -165,3 +165,33 @@ def test_case_points_add_up_to_the_grade():
     assert score.case_points([0.0, 0.01], zero_at=0.05, full_at=0.95, max_score=100) == (0.0, [0.0, 0.0])
     assert score.shares([0.6] * 5 + [0.5] * 4, 100) == [12.0] * 5 + [10.0] * 4
     assert score.shares([1, 1, 1], 1.0) == [0.34, 0.33, 0.33]
+
+
+def test_the_tradeoff_plot_stacks_labels_of_points_that_coincide(tmp_path):
+    """Configurations of nearly equal time and error (the MSAA rows) are named one above the
+    other, not printed on top of each other; a point with room keeps the plain offset."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from grader.lab import tradeoff
+
+    rows = [dict(config="gold", median_ms=900.0, mean_err=0.0, pareto=False),
+            dict(config="1x 2xMSAA", median_ms=140.0, mean_err=0.38, pareto=False),
+            dict(config="1x 4xMSAA", median_ms=128.0, mean_err=0.38, pareto=False),
+            dict(config="1x default + 6 poses", median_ms=110.0, mean_err=0.38, pareto=False),
+            dict(config="0.25x", median_ms=14.0, mean_err=1.7, pareto=True)]
+    fig, ax = plt.subplots(figsize=(8, 5), dpi=120)
+    for r in rows[1:]:
+        ax.scatter(r["median_ms"], r["mean_err"])
+    ax.set_xscale("log")
+    ax.autoscale_view()
+    tradeoff._labels(ax, rows[1:], fig.dpi)
+    offsets = {t.get_text(): t.xyann[1] for t in ax.texts}
+    plt.close(fig)
+    assert offsets["0.25x"] == 4.0
+    stacked = sorted(offsets[n] for n in ("1x 2xMSAA", "1x 4xMSAA", "1x default + 6 poses"))
+    assert stacked == pytest.approx([4.0, 4.0 + 9.6, 4.0 + 2 * 9.6])  # one line (1.2 em of 8 pt) apart
+    tradeoff.plot(rows, tmp_path / "t.png")
+    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -223,6 +223,28 @@ def pareto(rows: list[dict]) -> set[str]:
     return out
 
 
+def _labels(ax, pts: list[dict], dpi: float, size: int = 8) -> None:
+    """Name every point, each label raised in steps of one line until it overlaps no label
+    already placed (configurations of nearly equal time and error, e.g. the MSAA rows, would
+    otherwise print on top of each other). Sizes are estimated in display pixels from the font
+    size; a label's box is its text's width at about 0.55 em per character."""
+    em = size * dpi / 72
+    placed: list[tuple[float, float, float, float]] = []
+    for r in sorted(pts, key=lambda r: (r["mean_err"], r["median_ms"])):
+        x, y = ax.transData.transform((r["median_ms"], r["mean_err"]))
+        w, h = 0.55 * em * len(r["config"]), 1.1 * em
+        dy = 4.0
+        while True:
+            box = (x + 5 * dpi / 72, y + dy * dpi / 72, w, h)
+            if not any(box[0] < b[0] + b[2] and b[0] < box[0] + box[2] and box[1] < b[1] + b[3] and b[1] < box[1] + box[3]
+                       for b in placed):
+                break
+            dy += 1.2 * size  # a line plus a gap, so stacked boxes do not touch
+        placed.append(box)
+        ax.annotate(r["config"], (r["median_ms"], r["mean_err"]), textcoords="offset points", xytext=(5, dy),
+                    fontsize=size, arrowprops=dict(arrowstyle="-", lw=0.4, color="#888") if dy > 4 else None)
+
+
 def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
     import matplotlib
 
@@ -233,10 +255,11 @@ def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
     pts = rows[1:]  # the first row is the gold configuration
     for r in pts:
         ax.scatter(r["median_ms"], r["mean_err"], color="#c62828" if r["pareto"] else "#5b6ee1", zorder=3)
-        ax.annotate(r["config"], (r["median_ms"], r["mean_err"]), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    ax.set_xscale("log")
+    ax.autoscale_view()
+    _labels(ax, pts, fig.dpi)
     front = sorted((r for r in pts if r["pareto"]), key=lambda r: r["median_ms"])
     ax.plot([r["median_ms"] for r in front], [r["mean_err"] for r in front], color="#c62828", lw=1, label="Pareto front")
-    ax.set_xscale("log")
     ax.set_xlabel("median time per submission, ms (one warm worker, log scale)")
     ax.set_ylabel("mean |score - gold score|, points of 100")
     ax.set_title(f"Grading error against run time ({assignment}, llvmpipe)")
