@@ -144,7 +144,7 @@ def test_over_the_hourly_limit_is_429_with_retry_after(api):
 def test_students_get_404_on_instructor_endpoints(api):
     sid = api.submit("s1").json()["id"]
     for method, url in (("get", SUBMIT.format("ggsample09")), ("get", "/api/v1/assignments/ggsample09/grades.csv"),
-                        ("post", f"/api/v1/submissions/{sid}/regrade")):
+                        ("post", f"/api/v1/submissions/{sid}/regrade"), ("post", "/api/v1/assignments/ggsample09/regrade")):
         r = getattr(api, method)(url, "s1")
         assert (r.status_code, r.json()) == (404, {"detail": "not found"}), url
     page = api.http.get("/instructor", headers=api.as_("s1"))  # the page uses the same dependency
@@ -156,6 +156,29 @@ def test_students_get_404_on_instructor_endpoints(api):
     assert csv.status_code == 200 and csv.text.startswith("\ufeffstudent_id,name,")
     assert api.post(f"/api/v1/submissions/{sid}/regrade", "teacher").status_code == 202
     assert api.http.get("/instructor", headers=api.as_("teacher")).status_code == 200
+
+
+def test_an_assignment_regrade_queues_every_finished_submission_once(api):
+    """After a spec or rule change an instructor regrades the class in one call: every finished
+    submission is queued again, one still queued is left to its one grading, another
+    assignment's are untouched, and an unknown assignment is a 404. (Nothing grades here: the
+    store's own finish() stands in for the workers that would have finished them.)"""
+    done = [api.submit(who).json()["id"] for who in ("s1", "s2")]
+    waiting = api.submit("s1").json()["id"]
+    other = api.submit("s2", assignment="phong").json()["id"]
+    for sid in (*done, other):
+        assert api.store.mark_running(sid) == 1
+        assert api.store.finish(sid, "{}", "graded", 50.0, 0.1, attempt=1)
+    r = api.post("/api/v1/assignments/ggsample09/regrade", "teacher")
+    assert (r.status_code, r.json()) == (202, {"assignment": "ggsample09", "requeued": 2, "unfinished": 1})
+    assert [api.store.get(s).state for s in (*done, waiting, other)] == ["queued", "queued", "queued", "done"]
+    assert api.store.get(done[0]).score is None and api.store.get(other).score == 50.0
+    r = api.post("/api/v1/assignments/ggsample09/regrade", "teacher")  # a double click: nothing finished to queue
+    assert r.json() == {"assignment": "ggsample09", "requeued": 0, "unfinished": 3}
+    r = api.post("/api/v1/assignments/nonexistent/regrade", "teacher")
+    assert r.status_code == 404
+    r = api.http.post("/api/v1/assignments/ggsample09/regrade")
+    assert (r.status_code, r.json()) == (401, NO_TOKEN)
 
 
 def test_state_changing_calls_take_a_bearer_token_not_the_page_session(api):

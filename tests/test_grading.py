@@ -303,9 +303,10 @@ def test_flag_wording_is_one_table():
     from grader.instructor.lms.moodle import Entry
 
     flags = {"empty_render", "nonfinite", "missing_object"}
-    assert summary_text(41.04, 100, flags) == ("41.0 / 100; some pixels are NaN or infinite (check normalize() of zero "
+    assert summary_text(41.04, 100, flags) == ("41.04 / 100; some pixels are NaN or infinite (check normalize() of zero "
                                                "vectors and divisions); nothing was drawn")
-    assert summary_text(100, 100, set()) == "100.0 / 100"
+    assert summary_text(100, 100, set()) == "100 / 100"
+    assert summary_text(88.6666, 100, set()) == "88.67 / 100"  # the grade's own precision: its cases' points add up to it
     r = Result(assignment="ggsample09", status=Status.graded, score=41, flags=sorted(flags))
     assert feedback(r, Entry("s1", "S", "file")) == "41/100; some pixels are NaN/Inf; nothing was drawn"
     assert set(FLAG_TEXT) == set(FLAGS) >= {"nonfinite", "empty_render", "missing_object", "reference_nonfinite",

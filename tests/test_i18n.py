@@ -92,7 +92,7 @@ def test_result_localized_keeps_fields_and_translates_texts():
     assert set(ja.model_dump()) == set(r.model_dump()) and r.localized("en") is r
     graded = Result(assignment="ggsample09", status="graded", score=40,
                     message=summary_text(40, 100, ["nonfinite"]), flags=["nonfinite"])
-    assert graded.localized("ja").message == "40.0 / 100。一部のピクセルが NaN または無限大です（ゼロベクトルの normalize() や除算を確認してください）"
+    assert graded.localized("ja").message == "40 / 100。一部のピクセルが NaN または無限大です（ゼロベクトルの normalize() や除算を確認してください）"
     assert "NaN" in flag_text("nonfinite", "ja") and "ゼロ除算" in flag_text("nonfinite", "ja")
     assert flag_text("nonfinite") == flag_text("nonfinite", "en") and "division by zero" in flag_text("nonfinite")
 

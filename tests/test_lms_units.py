@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pytest
 
+from grader.engine import metrics
 from grader.engine.result import CaseResult, Diagnostic, Result, Status
 from grader.instructor import feedback
 from grader.instructor.lms import gradescope, moodle, worksheet
@@ -152,9 +153,9 @@ def test_per_case_points_reach_gradescope_and_the_feedback():
     """A result whose cases carry their earned points (each case ramped on its own): the tests
     score those points, out of shares that add up to max_score, and the feedback text says them;
     the student's copy keeps a hidden case's points and nothing else."""
-    cases = [CaseResult(name="front", visible=True, score=0.99, ssim=0.995, weight=1.0, points=33.34),
-             CaseResult(name="side", visible=True, score=0.5, ssim=0.8, weight=1.0, points=16.67),
-             CaseResult(name="secret-case", visible=False, score=0.3, ssim=0.7, weight=1.0, points=9.26)]
+    cases = [CaseResult(name="front", visible=True, score=0.99, ssim=0.995, weight=1.0, points=33.34, max_points=33.34),
+             CaseResult(name="side", visible=True, score=0.5, ssim=0.8, weight=1.0, points=16.67, max_points=33.33),
+             CaseResult(name="secret-case", visible=False, score=0.3, ssim=0.7, weight=1.0, points=9.26, max_points=33.33)]
     graded = Result(assignment="a", status=Status.graded, score=59.27, max_score=100, cases=cases)
     body = gradescope.results_json(graded, "59.27/100")
     tests = body["tests"][1:]
@@ -162,6 +163,26 @@ def test_per_case_points_reach_gradescope_and_the_feedback():
     assert round(sum(t["score"] for t in tests), 2) == body["score"] == 59.27
     assert [t["status"] for t in tests] == ["passed", "failed", "failed"]
     lines = feedback.feedback_lines(graded, Entry("p", "p", "file", chosen="ggsample09.frag", data=b"void main() {}"))
-    assert "front: 33.3 of 33.3 points (match 99%, SSIM 0.9950)" in lines and "side: 16.7 of 33.3 points (match 50%, SSIM 0.8000)" in lines
+    assert "front: 33.34 of 33.34 points (match 99%, SSIM 0.9950)" in lines and "side: 16.67 of 33.33 points (match 50%, SSIM 0.8000)" in lines
+    assert "hidden cases: 0 of 1 match the reference, 9.26 of 33.33 points" in lines  # where the rest of the grade went
     hidden = graded.for_student().cases[2]
-    assert (hidden.name, hidden.points, hidden.ssim) == ("hidden case 1", 9.26, None)
+    assert (hidden.name, hidden.points, hidden.max_points, hidden.ssim) == ("hidden case 1", 9.26, 33.33, None)
+    page = feedback.feedback_page(graded, Entry("p", "p", "file", chosen="ggsample09.frag", data=b""), title="t")
+    assert "front: 99% · 33.34 of 33.34 points · SSIM 0.9950" in page and "secret" not in page
+
+
+def test_a_full_case_shows_its_worth_and_no_case_more():
+    """The per-case points are rounded within each case's worth (the "of Y" every surface shows):
+    a perfect case shows exactly its worth, and the leftover hundredth of the rounding goes to a
+    case with room, not to a perfect one (three equal cases at worths 33.34 / 33.33 / 33.33)."""
+    assert metrics.shares([1, 1, 1], 100) == [33.34, 33.33, 33.33]
+    assert metrics.case_points([0.3, 1, 1], zero_at=0, full_at=1, max_score=100) == (76.67, [10.01, 33.33, 33.33])
+    assert metrics.case_points([1.0, 0.12, 0.35], zero_at=0.05, full_at=0.95, max_score=100,
+                               weights=[3, 1, 1]) == (68.22, [60.0, 1.55, 6.67])
+    # the grade a hundredth below the full cases' worths, the rest to the partial case (23.5712 exact)
+    assert metrics.case_points([1.0, 0.0, 0.707], zero_at=0, full_at=1, max_score=100) == (56.9, [33.34, 0.0, 23.56])
+    cases = [CaseResult(name=n, visible=True, score=s, points=p, max_points=m)
+             for n, s, p, m in [("a", 0.3, 10.01, 33.34), ("b", 1.0, 33.33, 33.33), ("c", 1.0, 33.33, 33.33)]]
+    body = gradescope.results_json(Result(assignment="a", status=Status.graded, score=76.67, max_score=100, cases=cases), "")
+    assert [(t["score"], t["max_score"], t["status"]) for t in body["tests"][1:]] == [
+        (10.01, 33.34, "failed"), (33.33, 33.33, "passed"), (33.33, 33.33, "passed")]

@@ -169,7 +169,8 @@ def test_case_points_add_up_to_the_grade():
 
 def test_the_tradeoff_plot_stacks_labels_of_points_that_coincide(tmp_path):
     """Configurations of nearly equal time and error (the MSAA rows) are named one above the
-    other, not printed on top of each other; a point with room keeps the plain offset."""
+    other, not printed on top of each other; a point with room keeps the plain offset, and one
+    at the right edge is named on its left, inside the axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -181,7 +182,8 @@ def test_the_tradeoff_plot_stacks_labels_of_points_that_coincide(tmp_path):
             dict(config="1x 2xMSAA", median_ms=140.0, mean_err=0.38, pareto=False),
             dict(config="1x 4xMSAA", median_ms=128.0, mean_err=0.38, pareto=False),
             dict(config="1x default + 6 poses", median_ms=110.0, mean_err=0.38, pareto=False),
-            dict(config="0.25x", median_ms=14.0, mean_err=1.7, pareto=True)]
+            dict(config="0.25x", median_ms=14.0, mean_err=1.7, pareto=True),
+            dict(config="2x, 4x MSAA, default + 6 poses", median_ms=2000.0, mean_err=0.3, pareto=False)]
     fig, ax = plt.subplots(figsize=(8, 5), dpi=120)
     for r in rows[1:]:
         ax.scatter(r["median_ms"], r["mean_err"])
@@ -189,8 +191,10 @@ def test_the_tradeoff_plot_stacks_labels_of_points_that_coincide(tmp_path):
     ax.autoscale_view()
     tradeoff._labels(ax, rows[1:], fig.dpi)
     offsets = {t.get_text(): t.xyann[1] for t in ax.texts}
+    sides = {t.get_text(): t.get_ha() for t in ax.texts}
     plt.close(fig)
-    assert offsets["0.25x"] == 4.0
+    assert offsets["0.25x"] == 4.0 and sides["0.25x"] == "left"
+    assert sides["2x, 4x MSAA, default + 6 poses"] == "right"  # at the right edge: named on its left
     stacked = sorted(offsets[n] for n in ("1x 2xMSAA", "1x 4xMSAA", "1x default + 6 poses"))
     assert stacked == pytest.approx([4.0, 4.0 + 9.6, 4.0 + 2 * 9.6])  # one line (1.2 em of 8 pt) apart
     tradeoff.plot(rows, tmp_path / "t.png")

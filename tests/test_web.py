@@ -43,8 +43,9 @@ def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_pa
     # each case shows the points it earned of its share; they add up to the score shown
     shown = [t.split(" of ") for t in page.locator(".case-points").all_inner_texts()]
     assert len(shown) == 9 and all(t[1].endswith(" points") for t in shown)
-    assert abs(sum(float(got) for got, _ in shown) - float(score.split("/")[0])) <= 0.05 * len(shown)
-    assert sum(float(of.split()[0]) for _, of in shown) == pytest.approx(100.0, abs=0.05 * len(shown))
+    assert round(sum(float(got) for got, _ in shown), 2) == float(score.split("/")[0])  # to the hundredth
+    assert round(sum(float(of.split()[0]) for _, of in shown), 2) == 100.0
+    assert all(float(got) <= float(of.split()[0]) for got, of in shown)
     images = page.locator("img")
     assert images.count() == 9  # three visible cases x (yours, reference, difference)
     # the score shows before every picture has arrived: wait (bounded) until all have loaded

@@ -157,7 +157,10 @@ class Grader:
     def _flip_ppd(self, case) -> float:
         """FLIP's pixels per degree for ``case``: FLIP's default for a full-size case on the
         spec's render size, in proportion for a smaller picture of the same view (a half-size
-        case, or a renderer at another size, as the sweeps use) seen as large."""
+        case, or a renderer at another size, as the sweeps use) seen as large. An atlas case is
+        no view and keeps its own size whatever the renderer's: FLIP's default."""
+        if case.kind == "atlas":
+            return score.FLIP_PPD
         return score.FLIP_PPD * case.scale * self.renderer.size[0] / self.spec.render.size[0]
 
     def _references(self, use_cache: bool) -> list[Reference]:
@@ -484,11 +487,13 @@ class Grader:
         g = self.spec.grading
         max_score = self.spec.assignment.max_score
         wts = [ref.case.weight for ref in refs]
-        if g.ramp == "case":  # each case's earned part, rounded so the parts add up to the grade
+        worth = score.shares(wts, max_score)  # each case's "of Y points", adding up to max_score
+        if g.ramp == "case":  # each case's earned part, within its worth, the parts adding up to the grade
             pts, parts = score.case_points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score, weights=wts)
-            cases = [c.model_copy(update={"points": p}) for c, p in zip(cases, parts)]
+            cases = [c.model_copy(update={"points": p, "max_points": m}) for c, p, m in zip(cases, parts, worth)]
         else:
             pts = score.points(scores, zero_at=g.zero_at, full_at=g.full_at, max_score=max_score, weights=wts, per_case=False)
+            cases = [c.model_copy(update={"max_points": m}) for c, m in zip(cases, worth)]
         graded = finish(status=Status.graded, score=round(pts, 2), cases=cases, flags=sorted(flags),
                         message=summary_text(pts, max_score, flags))
         graded.result.render_sha256 = render_hash.hexdigest()

@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import BaseModel, Field
 
 from grader import i18n
+from grader.engine.rounding import shares
 from grader.i18n import N_, translator
 
 
@@ -54,11 +55,12 @@ def flag_text(name: str, lang: str | None = None) -> str:
 
 
 def summary_text(points: float, max_score: float, flags, lang: str | None = None) -> str:
-    """A graded result's message: the score, then a clause for each flag that has one (in
-    ``lang``; English without one, the CLI's and the stored results' language)."""
+    """A graded result's message: the score (to 0.01, as ``score`` and the cases' points are, so
+    that it reads as their sum), then a clause for each flag that has one (in ``lang``; English
+    without one, the CLI's and the stored results' language)."""
     _ = translator(lang)
     sep = _(N_("; "))
-    return sep.join([f"{points:.1f} / {max_score:g}", *(_(f.message) for n, f in FLAGS.items() if n in flags and f.message)])
+    return sep.join([f"{round(points, 2):g} / {max_score:g}", *(_(f.message) for n, f in FLAGS.items() if n in flags and f.message)])
 
 
 def feedback_clauses(flags) -> list[str]:
@@ -89,6 +91,8 @@ class CaseResult(BaseModel):
     points: float | None = Field(None, description="the points this case earned: its share of max_score (weight over all "
                                  "weights) times its own ramped score, rounded so that they add up to the grade. None where the "
                                  "assignment ramps the mean once (grading.ramp = \"mean\")")
+    max_points: float | None = Field(None, description="the most this case can earn: its share of max_score (weight over all "
+                                     "weights), rounded so that the cases' add up to max_score")
     ssim: float | None = Field(None, description="mean SSIM over the object's footprint")
     ssim_low: float | None = Field(None, description="low percentile of the SSIM map over the footprint")
     relief: float | None = Field(None, description="correlation of high-pass change magnitudes vs the reference's")
@@ -100,6 +104,14 @@ class CaseResult(BaseModel):
     footprint_px: int = 0
     excluded_px: int = Field(0, description="footprint pixels where the reference itself is non-finite")
     identical: bool = False
+
+    def short(self, threshold: float = 0.9) -> bool:
+        """Whether this case fell short of the reference: it earned less than its worth where each
+        case is ramped on its own, else (``ramp = "mean"``, or a result stored before points
+        existed) its match is below ``threshold``, the feedback's "differs" line."""
+        if self.points is not None and self.max_points is not None:
+            return self.points < self.max_points
+        return self.score < threshold
 
 
 FINDING_KINDS = ("known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit")
@@ -162,13 +174,19 @@ class Result(BaseModel):
     elapsed_s: float = 0.0
     findings: list[Finding] = Field([], description="what the grader noticed: known mistakes, unread inputs, ...")
 
+    def worths(self) -> list[float]:
+        """Each case's "of Y points": the engine's ``max_points``, else (a result stored before
+        cases had them) the same split of ``max_score`` by weight."""
+        split = shares([c.weight for c in self.cases], self.max_score)
+        return [c.max_points if c.max_points is not None else m for c, m in zip(self.cases, split)]
+
     def for_student(self) -> "Result":
         """A copy with hidden cases reduced to a number, their score, weight and points ("hidden case 2":
         a hidden case's own name says what it tests, the moved light or the glossy surface);
         findings kept, naming visible cases only."""
         numbers = iter(range(1, len(self.cases) + 1))
         cases = [c if c.visible else CaseResult(name=f"hidden case {next(numbers)}", visible=False, score=c.score,
-                                                weight=c.weight, points=c.points)
+                                                weight=c.weight, points=c.points, max_points=c.max_points)
                  for c in self.cases]
         hidden = {c.name for c in self.cases if not c.visible}
         findings = [f if not hidden.intersection(f.cases) else

@@ -20,7 +20,7 @@ from grader.instructor.lms.base import Entry
 if TYPE_CHECKING:  # bulk imports this module: the type only, never at run time
     from grader.instructor.bulk import Row
 
-WEAK = 0.9  # a case scored below this "differs from the reference"
+WEAK = 0.9  # where a result has no per-case points (ramp = "mean"): a case matched below this "differs from the reference"
 
 
 def feedback(result: Result, entry: Entry) -> str:
@@ -28,8 +28,8 @@ def feedback(result: Result, entry: Entry) -> str:
     notes = "; ".join(entry.notes)
     tail = f" ({notes})" if notes else ""
     if result.status == Status.graded:
-        weak = [c.name for c in result.cases if c.score < WEAK and c.visible]
-        weak_hidden = sum(1 for c in result.cases if c.score < WEAK and not c.visible)
+        weak = [c.name for c in result.cases if c.short(WEAK) and c.visible]
+        weak_hidden = sum(1 for c in result.cases if c.short(WEAK) and not c.visible)
         if weak_hidden:  # hidden cases are counted, never named
             weak.append(f"{weak_hidden} hidden case{'s' if weak_hidden > 1 else ''}")
         parts = [f"{result.score:g}/{result.max_score:g}"]
@@ -72,19 +72,22 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
     else:
         lines = [feedback(result, entry)]
     if result.status == Status.graded:
-        total_weight = sum(c.weight for c in result.cases)
-        for c in result.cases:
+        worth = result.worths()
+        for c, of in zip(result.cases, worth):
             if c.visible:
                 ssim = f", SSIM {c.ssim:.4f}" if c.ssim is not None else ""
-                if c.points is not None:  # each case ramped on its own: what it earned of its share
-                    share = result.max_score * c.weight / total_weight
-                    lines.append(f"{c.name}: {c.points:.1f} of {share:.1f} points (match {c.score * 100:.0f}%{ssim})")
+                if c.points is not None:  # each case ramped on its own: what it earned of its worth
+                    lines.append(f"{c.name}: {c.points:g} of {of:g} points (match {c.score * 100:.0f}%{ssim})")
                 else:
                     lines.append(f"{c.name}: match {c.score * 100:.0f}%{ssim}")
-        hidden = [c for c in result.cases if not c.visible]
+        hidden = [(c, of) for c, of in zip(result.cases, worth) if not c.visible]
         if hidden:
-            ok = sum(c.score >= WEAK for c in hidden)
-            lines.append(f"hidden cases: {ok} of {len(hidden)} match the reference")
+            ok = sum(not c.short(WEAK) for c, _ in hidden)
+            line = f"hidden cases: {ok} of {len(hidden)} match the reference"
+            if all(c.points is not None for c, _ in hidden):  # where the rest of the grade went, in one sum
+                got = round(sum(c.points for c, _ in hidden), 2)
+                line += f", {got:g} of {round(sum(of for _, of in hidden), 2):g} points"
+            lines.append(line)
         lines += [FLAG_TEXT[f] for f in result.flags if f in FLAG_TEXT]
         lines += [f.message for f in result.findings]
     else:
@@ -133,12 +136,13 @@ def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None
                    + f" · {e(result.status.value.replace('_', ' '))}</p>")
         out += [f"<p>{e(line)}</p>" for line in feedback_lines(result, entry)[1:]
                 if not any(line.startswith(c.name + ":") for c in result.cases)]
-    for c in result.cases:
+    for c, of in zip(result.cases, result.worths()):
         if not c.visible:
             continue
         pics = pictures.get(c.name, {})
         ssim = f" · SSIM {c.ssim:.4f}" if c.ssim is not None else ""
-        out.append(f"<section><h2>{e(c.name)}: {c.score * 100:.0f}%{ssim}</h2>")
+        pts = f" · {c.points:g} of {of:g} points" if c.points is not None else ""
+        out.append(f"<section><h2>{e(c.name)}: {c.score * 100:.0f}%{pts}{ssim}</h2>")
         for kind, label in (("student", "your render"), ("reference", "reference"), ("diff", "difference")):
             data = pics.get(kind)
             if data:

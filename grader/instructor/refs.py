@@ -150,7 +150,7 @@ def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | 
             png = a.folder / "goldens" / "builtin" / f"{case.name}-{role}.png"
             if asset_kind == "builtin" and png.is_file():
                 golden = np.asarray(Image.open(png).convert("RGB"))
-                _compare_pixels(c, rgb8, cov, golden, tol)
+                _compare_pixels(c, rgb8, cov, golden, tol, ppd=score.FLIP_PPD * (case.scale if case.kind == "pose" else 1.0))
                 if same_renderer and c.ok and not c.hash_equal:
                     c.ok, c.reason = False, f"changed on the goldens' own renderer, which is bit-stable (max {c.max_abs} LSB)"
                 if not c.ok and out is not None:
@@ -169,7 +169,10 @@ def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | 
     return results
 
 
-def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarray, tol: dict) -> None:
+def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarray, tol: dict,
+                    ppd: float = score.FLIP_PPD) -> None:
+    """``c``'s pixel statistics of ``new`` against its golden; FLIP at ``ppd`` pixels per degree
+    (the case's, as grading uses: half FLIP's default for a half-size case)."""
     if golden.shape != new.shape:
         c.ok, c.reason = False, f"size changed: golden {golden.shape[1]}x{golden.shape[0]}, now {new.shape[1]}x{new.shape[0]}"
         return
@@ -179,7 +182,7 @@ def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarr
     c.share_over_1 = float((diff[foot] > 1).mean()) if foot.any() else 0.0
     box = score.bbox(foot, 6, foot.shape) or (slice(0, new.shape[0]), slice(0, new.shape[1]))
     c.ssim = float(score.ssim_map(score.luma8(new[box]), score.luma8(golden[box]))[foot[box]].mean()) if foot.any() else 1.0
-    c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box], new[box])[foot[box]].mean())
+    c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box], new[box], ppd)[foot[box]].mean())
     problems = []
     if c.max_abs > tol["max_abs"]:
         problems.append(f"max difference {c.max_abs} LSB > {tol['max_abs']}")

@@ -229,20 +229,22 @@ def _labels(ax, pts: list[dict], dpi: float, size: int = 8) -> None:
     otherwise print on top of each other). Sizes are estimated in display pixels from the font
     size; a label's box is its text's width at about 0.55 em per character."""
     em = size * dpi / 72
+    right = ax.get_window_extent().x1
     placed: list[tuple[float, float, float, float]] = []
     for r in sorted(pts, key=lambda r: (r["mean_err"], r["median_ms"])):
         x, y = ax.transData.transform((r["median_ms"], r["mean_err"]))
         w, h = 0.55 * em * len(r["config"]), 1.1 * em
+        dx = 5.0 if x + 5 * dpi / 72 + w <= right else -5.0  # a label that would leave the axes goes left
         dy = 4.0
         while True:
-            box = (x + 5 * dpi / 72, y + dy * dpi / 72, w, h)
+            box = (x + 5 * dpi / 72 if dx > 0 else x - 5 * dpi / 72 - w, y + dy * dpi / 72, w, h)
             if not any(box[0] < b[0] + b[2] and b[0] < box[0] + box[2] and box[1] < b[1] + b[3] and b[1] < box[1] + box[3]
                        for b in placed):
                 break
             dy += 1.2 * size  # a line plus a gap, so stacked boxes do not touch
         placed.append(box)
-        ax.annotate(r["config"], (r["median_ms"], r["mean_err"]), textcoords="offset points", xytext=(5, dy),
-                    fontsize=size, arrowprops=dict(arrowstyle="-", lw=0.4, color="#888") if dy > 4 else None)
+        ax.annotate(r["config"], (r["median_ms"], r["mean_err"]), textcoords="offset points", xytext=(dx, dy),
+                    fontsize=size, ha="left" if dx > 0 else "right", arrowprops=dict(arrowstyle="-", lw=0.4, color="#888") if dy > 4 else None)
 
 
 def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
@@ -256,8 +258,6 @@ def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
     for r in pts:
         ax.scatter(r["median_ms"], r["mean_err"], color="#c62828" if r["pareto"] else "#5b6ee1", zorder=3)
     ax.set_xscale("log")
-    ax.autoscale_view()
-    _labels(ax, pts, fig.dpi)
     front = sorted((r for r in pts if r["pareto"]), key=lambda r: r["median_ms"])
     ax.plot([r["median_ms"] for r in front], [r["mean_err"] for r in front], color="#c62828", lw=1, label="Pareto front")
     ax.set_xlabel("median time per submission, ms (one warm worker, log scale)")
@@ -265,7 +265,9 @@ def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
     ax.set_title(f"Grading error against run time ({assignment}, llvmpipe)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
+    fig.tight_layout()  # before the labels, which are placed in the final axes' pixels
+    ax.autoscale_view()
+    _labels(ax, pts, fig.dpi)
     fig.savefig(path)
 
 

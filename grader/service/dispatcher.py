@@ -130,11 +130,13 @@ class GradingService:
         self._enqueue(sub.id)
         return sub
 
-    def regrade(self, sid: str) -> None:
-        """Grade a finished submission again. One still queued or being graded is left alone: it
-        is graded once, as it would be anew (two quick regrades are one grading)."""
+    def regrade(self, sid: str) -> bool:
+        """Grade a finished submission again (True). One still queued or being graded is left
+        alone (False): it is graded once, as it would be anew (two quick regrades are one grading)."""
         if self.store.requeue(sid):
             self._enqueue(sid)
+            return True
+        return False
 
     async def wait_verdict(self, sid: str, timeout: float) -> bool:
         """Wait (without holding a thread) until ``sid`` is graded (True), or ``timeout`` seconds

@@ -29,6 +29,12 @@ class SubmissionList(BaseModel):
     submissions: list[SubmissionOut]
 
 
+class Regraded(BaseModel):
+    assignment: str
+    requeued: int = Field(description="finished submissions queued to be graded again")
+    unfinished: int = Field(description="submissions still queued or being graded: graded once, by the current rules")
+
+
 class RateInfo(BaseModel):
     limit: int = Field(description="submissions per student, assignment and window")
     remaining: int = Field(description="what the caller may still submit to this assignment now (both caps counted)")

@@ -28,6 +28,7 @@ from grader.service.models import (
     Problem,
     RateInfo,
     Ready,
+    Regraded,
     SubmissionList,
     SubmissionOut,
 )
@@ -151,6 +152,19 @@ def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceD
     owned(store, sid, user)
     service.regrade(sid)
     return view(store.get(sid), user, lang)  # type: ignore[arg-type]
+
+
+@router.post("/assignments/{assignment}/regrade", status_code=202, response_model=Regraded)
+def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep, service: ServiceDep):
+    """Instructor: grade every finished submission of an assignment again, e.g. after its spec,
+    its references or the grading rule changed (a stored grade keeps the rules it was graded
+    under until then). Each is queued as one regrade would be; those still queued or being
+    graded are left to finish, by the current rules. A launched student's new score is sent to
+    the LMS as after any grading."""
+    name = known_assignment(assignment)
+    subs = store.for_assignment(name)
+    requeued = sum(service.regrade(s.id) for s in subs)
+    return Regraded(assignment=name, requeued=requeued, unfinished=len(subs) - requeued)
 
 
 @probes.get("/healthz", response_model=Health)

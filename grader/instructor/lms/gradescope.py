@@ -28,13 +28,11 @@ import zipfile
 from importlib import metadata
 from pathlib import Path
 
-from grader.engine import metrics
 from grader.engine.result import Result, Status
 from grader.instructor.lms.base import Entry, ExportContext, Exporter
 
 DEFAULT_ROOT = "/autograder"
 VISIBLE, HIDDEN = "visible", "hidden"
-PASSED_AT = 0.9  # a case whose score (its match, before the ramp) reaches this "passed" (the feedback's "differs" threshold)
 
 
 def results_json(result: Result, output: str, *, execution_time: float | None = None) -> dict:
@@ -46,8 +44,7 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
               "status": "passed" if compiled else "failed", "visibility": VISIBLE,
               "output": diag or ("compiled and linked" if compiled else result.message)}]
     hidden_n = 0
-    worth = metrics.shares([c.weight for c in result.cases], result.max_score)  # each case's share, adding up to max_score
-    for c, per_case in zip(result.cases, worth):
+    for c, per_case in zip(result.cases, result.worths()):  # each case's share, adding up to max_score
         if c.visible:
             name, vis = c.name, VISIBLE
             detail = (f"SSIM {c.ssim:.4f}" if c.ssim is not None else "") + (f", relief {c.relief:.2f}" if c.relief is not None else "")
@@ -56,7 +53,7 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
             name, vis, detail = f"hidden case {hidden_n}", HIDDEN, ""
         earned = c.points if c.points is not None else c.score * per_case  # ramped per case, or (ramp = "mean") the raw share
         tests.append({"name": name, "score": round(earned, 2), "max_score": per_case,
-                      "status": "passed" if graded and c.score >= PASSED_AT else "failed",
+                      "status": "passed" if graded and not c.short() else "failed",  # full marks for the case
                       "visibility": vis, "output": detail})
     if not result.cases:  # nothing rendered: the case tests still add up to the assignment's points, all failed
         tests.append({"name": "Render and compare", "score": 0.0, "max_score": round(result.max_score, 2),
