@@ -192,6 +192,8 @@ def test_state_changing_calls_take_a_bearer_token_not_the_page_session(api):
     assert (r.status_code, r.json()) == (401, NO_TOKEN)
     r = api.http.post(f"/api/v1/submissions/{sid}/regrade")
     assert (r.status_code, r.json()) == (401, NO_TOKEN)
+    r = api.http.post("/api/v1/assignments/ggsample09/regrade")
+    assert (r.status_code, r.json()) == (401, NO_TOKEN)
     assert api.http.get(f"/api/v1/submissions/{sid}").status_code == 200  # the page's reads
     assert api.post(f"/api/v1/submissions/{sid}/regrade", "teacher").status_code == 202
 

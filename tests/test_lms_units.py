@@ -181,6 +181,11 @@ def test_a_full_case_shows_its_worth_and_no_case_more():
                                weights=[3, 1, 1]) == (68.22, [60.0, 1.55, 6.67])
     # the grade a hundredth below the full cases' worths, the rest to the partial case (23.5712 exact)
     assert metrics.case_points([1.0, 0.0, 0.707], zero_at=0, full_at=1, max_score=100) == (56.9, [33.34, 0.0, 23.56])
+    # nothing to absorb the full cases' rounding: the grade is the parts' sum, a hundredth off 66.67 / 33.33
+    assert metrics.case_points([0, 1, 1], zero_at=0, full_at=1, max_score=100) == (66.66, [0.0, 33.33, 33.33])
+    assert metrics.case_points([1, 0, 0], zero_at=0, full_at=1, max_score=100) == (33.34, [33.34, 0.0, 0.0])
+    # a case just short of full marks shows less than its worth, so it is not "passed"
+    assert metrics.case_points([0.9999, 0.5], zero_at=0, full_at=1, max_score=100) == (75.0, [49.99, 25.01])
     cases = [CaseResult(name=n, visible=True, score=s, points=p, max_points=m)
              for n, s, p, m in [("a", 0.3, 10.01, 33.34), ("b", 1.0, 33.33, 33.33), ("c", 1.0, 33.33, 33.33)]]
     body = gradescope.results_json(Result(assignment="a", status=Status.graded, score=76.67, max_score=100, cases=cases), "")

@@ -125,6 +125,40 @@ def test_the_score_queue_keeps_the_newest_score_once(tmp_path):
     assert store.lti_open_scores() == [] and store.lti_last_score(link.id).state == "posted"
 
 
+def test_no_score_is_queued_while_the_student_has_a_submission_being_graded(tmp_path):
+    """A class regrade queues a student's submissions together: under "best" the newest is
+    regraded first, and queueing each finish would send its (lower) score before the best one's.
+    While any of them waits, nothing is queued; the last to finish queues the one that counts."""
+    from grader.engine.result import Result, Status
+    from grader.service.lti.scores import ScorePoster
+
+    store = Store(tmp_path)
+    user = store.lti_upsert_user("https://lms", "u1", hint="s1", name="S", email="", role="student")
+    link = store.lti_upsert_link(user, "ggsample09", iss="https://lms", client_id="c", deployment_id="d", sub="u1",
+                                 resource_link_id="rl", lineitem="https://lms/li/1", scopes="score")
+    store.set_lti_policy("ggsample09", "best")
+    poster = ScorePoster(Settings(data_dir=tmp_path), store, conf=lambda: None)  # not started: nothing is sent
+
+    def finish(sid, score):
+        assert store.mark_running(sid) is not None
+        msg = Result(assignment="ggsample09", status=Status.graded, score=score, message=f"{score:g} / 100")
+        assert store.finish(sid, msg.model_dump_json(), "graded", score, 0.1)
+
+    best = store.create_submission(user, "ggsample09", b"void main() {}").id
+    newest = store.create_submission(user, "ggsample09", b"void main() { }").id
+    finish(best, 90.0)
+    finish(newest, 60.0)
+    assert poster.queue_link(link) and store.lti_last_score(link.id).score_given == 90.0
+    assert store.requeue_assignment("ggsample09") == [best, newest]  # oldest first, in one transaction
+    finish(newest, 61.0)  # regraded first (say): best is still queued
+    assert store.has_unfinished(user.id, "ggsample09") and not poster.queue_link(link)
+    assert store.lti_last_score(link.id).score_given == 90.0  # the 61 was never queued
+    finish(best, 91.0)
+    assert not store.has_unfinished(user.id, "ggsample09")
+    assert poster.queue_link(link) and store.lti_last_score(link.id).score_given == 91.0
+    store.close()
+
+
 def test_short_lived_values_are_taken_once(tmp_path):
     store = Store(tmp_path)
     assert store.kv_add("nonce-used:n", "1", 60) and not store.kv_add("nonce-used:n", "1", 60)

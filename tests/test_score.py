@@ -199,3 +199,22 @@ def test_the_tradeoff_plot_stacks_labels_of_points_that_coincide(tmp_path):
     assert stacked == pytest.approx([4.0, 4.0 + 9.6, 4.0 + 2 * 9.6])  # one line (1.2 em of 8 pt) apart
     tradeoff.plot(rows, tmp_path / "t.png")
     assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_an_assignment_whose_points_cannot_be_shown_to_the_hundredth_is_refused():
+    """Grades and case points are shown to 0.01 and add up there: a max_score of 0.005, an
+    infinite weight or a NaN one would break the sum (or the arithmetic), and the spec says so."""
+    import pydantic
+
+    from grader.engine import assignment
+
+    with pytest.raises(pydantic.ValidationError, match="not a whole number of hundredths"):
+        assignment.load("ggsample09", {"assignment": {"max_score": 0.005}})
+    with pytest.raises(pydantic.ValidationError, match="greater than 0"):
+        assignment.load("ggsample09", {"assignment": {"max_score": 0}})
+    spec = assignment.load("ggsample09").spec
+    cases = [c.model_dump(exclude_defaults=True) for c in spec.cases]
+    cases[0]["weight"] = float("inf")
+    with pytest.raises(pydantic.ValidationError, match="finite"):
+        assignment.load("ggsample09", {"cases": cases})
+    assert assignment.load("ggsample09", {"assignment": {"max_score": 7.5}}).spec.assignment.max_score == 7.5

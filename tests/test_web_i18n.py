@@ -55,7 +55,7 @@ def test_japanese_browser_gets_japanese_and_the_switch_changes_it(site, browser)
     assert page.inner_text("#status").startswith("採点済み")
     assert "テクスチャ" in page.content() and "あなたの結果" in page.content()
     points = page.locator(".case-points").all_inner_texts()
-    assert len(points) == 9 and all(re.fullmatch(r"\d+\.\d 点中 \d+\.\d 点", t) for t in points), points
+    assert len(points) == 9 and all(re.fullmatch(r"\d+(\.\d{1,2})? 点中 \d+(\.\d{1,2})? 点", t) for t in points), points
     here = page.url
     page.click("#lang-en")  # the switch: back on the same submission, in English
     assert page.url == here and page.get_attribute("html", "lang") == "en"

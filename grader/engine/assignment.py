@@ -28,7 +28,15 @@ class Info(_Model):
     name: str
     title: str = ""
     student_file: str
-    max_score: float = 100.0
+    max_score: float = Field(100.0, gt=0, allow_inf_nan=False, description="the grade's scale; whole hundredths, as grades are shown")
+
+    @field_validator("max_score")
+    @classmethod
+    def _hundredths(cls, v: float) -> float:
+        # every grade and case point is shown to 0.01 and adds up at that precision (metrics.case_points)
+        if abs(v * 100 - round(v * 100)) > 1e-6:
+            raise ValueError(f"max_score {v:g} is not a whole number of hundredths (e.g. 100, 10, 7.5)")
+        return v
     # Read by nothing (the shaders' own #version line rules), kept only so that assignments
     # written before it was dropped still load.
     glsl_version: int | None = Field(None, deprecated=True)
@@ -117,7 +125,7 @@ class Case(_Model):
     angle_offset_deg: float = Field(0.0, description="spin angle in degrees added to the animation's at t (a pose by its angle, or jitter)")
     # The case's share of the grade against the other cases' (docs/TRADEOFF.md): a condition
     # (a light, a texture override) drawn at more poses than another keeps the rubric's weight.
-    weight: float = Field(1.0, gt=0, description="this case's weight: its share of the grade is weight over all weights")
+    weight: float = Field(1.0, gt=0, allow_inf_nan=False, description="this case's weight: its share of the grade is weight over all weights")
     uniforms: dict[str, int | float | list[float]] = Field({}, description="values for uniforms the program declares")
     # "atlas": a texture-space case (docs/TRADEOFF.md). The mesh is drawn with the varyings its
     # ``vertex`` shader computes for this case's pose, but that shader places each vertex at its

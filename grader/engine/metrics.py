@@ -360,33 +360,32 @@ def ramp(score: float | np.ndarray, *, zero_at: float, full_at: float) -> np.nda
 
 def case_points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float,
                 weights: list[float] | None = None) -> tuple[float, list[float]]:
-    """The grade under the per-case rule and each case's part of it, rounded to 0.01 so that the
-    parts add up to the grade: case i earns ``ramp(score_i) * weight_i / sum(weights) * max_score``.
+    """The grade under the per-case rule and each case's part of it, to 0.01: case i earns
+    ``ramp(score_i) * weight_i / sum(weights) * max_score``, the grade is their sum.
 
-    No part exceeds its case's worth, ``shares(weights, max_score)`` (the "of Y points" every
-    surface shows), so a case at full marks shows exactly its worth and one below never shows
-    more. The grade is the exact sum rounded, so the parts cannot always be both: a case at full
-    marks gets its worth and the others share what is left. Where only a hundredth that breaks
-    this is left (the grade a hundredth off the full cases' worths and no other case with earned
-    points to give or room to take: two of three equal cases perfect at worths 33.33, the third
-    0, the grade 66.67), a case that earned nothing shows 0.01, or a full case a hundredth below
-    its worth; a part is never outside 0..worth and never more than 0.02 off its exact value
-    (checked on 40,000 random results). A NaN score (never
-    produced by the grader, whose case scores are clipped) counts as 0."""
+    What a student reads must check out on a calculator, so the parts are rounded together,
+    within each case's worth (``shares(weights, max_score)``, the "of Y points" every surface
+    shows): a case at full marks shows exactly its worth, a case that earned nothing 0, and any
+    other case less than its worth (so "full marks for this case" is ``points == max_points``);
+    the parts add up to the grade, which is the exact sum rounded. Where no rounding can do all
+    of that (the full cases' worths alone a hundredth off the rounded sum, and no other case to
+    give or take it: two of three equal cases perfect at worths 33.33, the third 0, the exact sum
+    66.67), the grade is the sum of the parts (66.66), a hundredth from the exact sum; the
+    shipped assignments' worths are whole hundredths of equal weights, where this never happens.
+    A NaN score (never produced by the grader, whose case scores are clipped) counts as 0."""
     w = np.ones(len(case_scores)) if weights is None else np.asarray(weights, dtype=np.float64)
     if not len(case_scores):
         return 0.0, []
     r = np.nan_to_num(ramp(case_scores, zero_at=zero_at, full_at=full_at), nan=0.0)
-    exact = r * w / w.sum() * max_score
-    grade = round(float(exact.sum()), 2)
+    exact = r * w / w.sum() * max_score * 100  # in hundredths
     worth = np.round(np.asarray(shares(list(w), max_score)) * 100)
-    full = r >= 1.0
-    rest = _steps(np.where(full, 0.0, exact * 100), int(round(grade * 100 - worth[full].sum())), cap=np.where(full, 0, worth))
-    if rest is None:  # the full cases' worths alone exceed the grade and nothing else can give: round all alike
-        rest = _steps(exact * 100, int(round(grade * 100)), cap=worth)
-    else:
-        rest[full] = worth[full]
-    return grade, [round(float(v) / 100, 2) for v in rest]
+    full, partial = r >= 1.0, (r > 0.0) & (r < 1.0)
+    below = np.where(partial, np.maximum(worth - 1, 0), 0)  # a partial case stays below its worth
+    parts = _steps(np.where(partial, exact, 0.0), int(round(round(float(exact.sum())) - worth[full].sum())), cap=below)
+    if parts is None:  # nothing can absorb the full cases' rounding: each part on its own, the grade their sum
+        parts = np.clip(np.round(np.where(partial, exact, 0.0)), 0, below)
+    parts = np.where(full, worth, parts)
+    return round(float(parts.sum()) / 100, 2), [round(float(v) / 100, 2) for v in parts]
 
 
 def points(case_scores: list[float], *, zero_at: float, full_at: float, max_score: float,

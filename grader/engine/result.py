@@ -89,7 +89,8 @@ class CaseResult(BaseModel):
     score: float = Field(description="0..1: how well this case matches the reference (before the grading ramp)")
     weight: float = Field(1.0, description="the case's weight: its share of the grade is weight over all weights")
     points: float | None = Field(None, description="the points this case earned: its share of max_score (weight over all "
-                                 "weights) times its own ramped score, rounded so that they add up to the grade. None where the "
+                                 "weights) times its own ramped score, rounded within max_points so that they add up to the grade (equal to "
+                                 "max_points exactly when the case earned full marks). None where the "
                                  "assignment ramps the mean once (grading.ramp = \"mean\")")
     max_points: float | None = Field(None, description="the most this case can earn: its share of max_score (weight over all "
                                      "weights), rounded so that the cases' add up to max_score")

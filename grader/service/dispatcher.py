@@ -138,6 +138,13 @@ class GradingService:
             return True
         return False
 
+    def regrade_assignment(self, assignment: str) -> int:
+        """Grade every finished submission of ``assignment`` again, oldest first: how many."""
+        sids = self.store.requeue_assignment(assignment)
+        for sid in sids:
+            self._enqueue(sid)
+        return len(sids)
+
     async def wait_verdict(self, sid: str, timeout: float) -> bool:
         """Wait (without holding a thread) until ``sid`` is graded (True), or ``timeout`` seconds
         pass, or its result could not be stored and it waits for another try (False)."""

@@ -158,13 +158,18 @@ def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceD
 def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep, service: ServiceDep):
     """Instructor: grade every finished submission of an assignment again, e.g. after its spec,
     its references or the grading rule changed (a stored grade keeps the rules it was graded
-    under until then). Each is queued as one regrade would be; those still queued or being
-    graded are left to finish, by the current rules. A launched student's new score is sent to
-    the LMS as after any grading."""
+    under until then; the workers read a spec once, so restart the service, and every Celery
+    worker, after editing one). Each is queued as one regrade would be, oldest first, in one
+    transaction; those still queued or being graded are left to their one grading. A launched
+    student's score is sent to the LMS once all of their submissions are graded again."""
     name = known_assignment(assignment)
-    subs = store.for_assignment(name)
-    requeued = sum(service.regrade(s.id) for s in subs)
-    return Regraded(assignment=name, requeued=requeued, unfinished=len(subs) - requeued)
+    try:  # the spec as the workers will read it: a broken edit is refused, not 'crashed' for a class
+        assignment_mod.load(name)
+    except Exception as exc:
+        raise HTTPException(422, f"{name} does not load, nothing was regraded: {exc}") from exc
+    requeued = service.regrade_assignment(name)
+    return Regraded(assignment=name, requeued=requeued,
+                    unfinished=sum(s.state != "done" for s in store.for_assignment(name)) - requeued)
 
 
 @probes.get("/healthz", response_model=Health)

@@ -529,6 +529,21 @@ class Store:
                        "started_at=NULL, finished_at=NULL, detail=NULL WHERE id=? AND state='done'", (sid,))
         return cur.rowcount == 1
 
+    def requeue_assignment(self, assignment: str) -> list[str]:
+        """Queue every finished submission of ``assignment`` for grading again, in one transaction
+        (a class of thousands is one commit, not one each): their ids, oldest first. Those still
+        queued or being graded are left as they are, as :meth:`requeue` leaves them."""
+        with self._transaction() as db:
+            rows = db.execute("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "
+                              "started_at=NULL, finished_at=NULL, detail=NULL WHERE assignment=? AND state='done' "
+                              "RETURNING id, created_at", (assignment,)).fetchall()
+        return [r["id"] for r in sorted(rows, key=lambda r: r["created_at"])]
+
+    def has_unfinished(self, user_id: int, assignment: str) -> bool:
+        """Whether this student has a submission of ``assignment`` still queued or being graded."""
+        return bool(self._query("SELECT 1 FROM submissions WHERE user_id = ? AND assignment = ? AND state != 'done' LIMIT 1",
+                                (user_id, assignment)))
+
     def set_retrying(self, sid: str, detail: str) -> None:
         """Put an unfinished submission back in the queue with ``detail`` (why it waits) for the
         student to read. Never raises: if the disk refuses even this, it is held in memory."""

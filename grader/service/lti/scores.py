@@ -153,7 +153,14 @@ class ScorePoster:
             self.wake()
 
     def queue_link(self, link: LtiLink) -> bool:
-        """Queue the score that counts for ``link`` unless it is what was queued last. True if queued."""
+        """Queue the score that counts for ``link`` unless it is what was queued last. True if queued.
+        Not while the student has a submission of it still queued or being graded: which one
+        counts is known only when all are (a class regrade, or uploads in quick succession, would
+        otherwise send a score that the next grading replaces: under ``best``, the newest
+        regraded first; under ``latest``, an older one finishing first). The last to finish
+        queues it."""
+        if self.store.has_unfinished(link.user_id, link.assignment):
+            return False
         sub = self.store.lti_counting(link.user_id, link.assignment, self.store.lti_policy(link.assignment))
         if sub is None or sub.score is None:
             return False
