@@ -129,6 +129,28 @@ def test_two_quick_regrades_grade_once(pair):
 
 
 @pytest.mark.server
+def test_a_class_regrade_grades_everything_again_once_and_waits_behind_uploads(pair):
+    """POST /assignments/{a}/regrade queues every finished submission again (one grading each),
+    behind any upload: one sent just after the regrade is graded while most of the class still
+    waits, not after all of it (it would be last in a first-come queue)."""
+    server, teacher = pair
+    with server.client(teacher) as t:
+        sids = [t.post(SUBMIT, content=shader("reference.frag") + f"\n// {i}\n".encode()).json()["id"] for i in range(24)]
+        assert all(wait_done(t, sid)["score"] == 100 for sid in sids)
+        settle(server, 0.2)
+        before = {s["id"]: attempts(server.data, s["id"]) for s in t.get(SUBMIT).json()["submissions"]}
+        r = t.post("/api/v1/assignments/ggsample09/regrade")
+        assert r.status_code == 202 and r.json()["requeued"] == len(before) >= 24
+        late = t.post(SUBMIT + "?wait=true", content=shader("calibration/bad/b05_flipped_y.frag"))
+        assert late.status_code == 200 and late.json()["state"] == "done"
+        waiting = sum(s["state"] != "done" for s in t.get(SUBMIT).json()["submissions"])
+        assert waiting >= len(before) // 2, waiting  # two workers: a few regrades ran beside it, not the class
+        assert all(wait_done(t, sid)["score"] == 100 for sid in sids)
+        settle(server)
+        assert {sid: attempts(server.data, sid) for sid in before} == {sid: n + 1 for sid, n in before.items()}
+
+
+@pytest.mark.server
 def test_upload_while_the_server_starts_is_graded_once(tmp_path):
     """The API accepts uploads while the workers start; start-up then queued every unfinished
     row, including those uploads, which were queued already, and both dispatchers graded it."""

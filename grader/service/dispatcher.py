@@ -17,6 +17,7 @@ a future that the dispatcher thread resolves through the event loop.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import logging
 import queue
 import sqlite3
@@ -41,6 +42,7 @@ BUSY_RETRY = N_("the grading machine was too busy to grade it; it will be graded
 class Starved(Exception):
     """The pool gave no verdict: its worker was not scheduled enough to use its CPU budget."""
 GRADE_RETRY = "the grader could not grade it this time; it will be retried"
+STOP, URGENT, BACKGROUND = -1, 0, 1  # queue priorities: a stop, an upload or single regrade, a class regrade
 DISK_CHECK_S = 1.0  # how long a readiness look at the data directory is reused
 
 
@@ -51,7 +53,10 @@ class GradingService:
         self.pool: GradingPool | None = None  # a WorkerPool, or a CeleryPool when a broker is configured
         self.ready = threading.Event()
         self.error: str | None = None
-        self._queue: queue.Queue[str | None] = queue.Queue()
+        # (priority, order, id): uploads (and one submission's regrade) before a class's regrades,
+        # first come first served within each; None stops a dispatcher
+        self._queue: queue.PriorityQueue[tuple[int, int, str | None]] = queue.PriorityQueue()
+        self._order = itertools.count()
         self._lock = threading.Lock()  # guards the four below
         self._queued: set[str] = set()  # ids in _queue, so that none is in it twice
         self._waiters: dict[str, list[asyncio.Future]] = {}  # requests waiting for a verdict
@@ -105,7 +110,7 @@ class GradingService:
         for timer in timers:
             timer.cancel()
         for _ in self._threads:
-            self._queue.put(None)
+            self._queue.put((STOP, next(self._order), None))
         for t in self._threads:
             t.join(timeout=self.settings.timeout_s + 5)
         if self.pool is not None:
@@ -139,10 +144,12 @@ class GradingService:
         return False
 
     def regrade_assignment(self, assignment: str) -> int:
-        """Grade every finished submission of ``assignment`` again, oldest first: how many."""
+        """Grade every finished submission of ``assignment`` again, oldest first: how many. They
+        wait behind every upload, so that a student who submits during a class regrade is
+        answered as fast as without it."""
         sids = self.store.requeue_assignment(assignment)
         for sid in sids:
-            self._enqueue(sid)
+            self._enqueue(sid, BACKGROUND)
         return len(sids)
 
     async def wait_verdict(self, sid: str, timeout: float) -> bool:
@@ -182,12 +189,12 @@ class GradingService:
                 self._disk = (time.monotonic(), problem)
             return problem
 
-    def _enqueue(self, sid: str) -> None:
+    def _enqueue(self, sid: str, priority: int = URGENT) -> None:
         with self._lock:
             if sid in self._queued:
                 return
             self._queued.add(sid)
-        self._queue.put(sid)
+        self._queue.put((priority, next(self._order), sid))
 
     def _settle(self, sid: str) -> None:
         """Answer the requests waiting for ``sid`` (from a dispatcher thread)."""
@@ -202,7 +209,7 @@ class GradingService:
     def _dispatch(self) -> None:
         assert self.pool is not None
         while not self._stopping:
-            sid = self._queue.get()
+            _, _, sid = self._queue.get()
             if sid is None:
                 return
             with self._lock:

@@ -160,7 +160,8 @@ def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep,
     its references or the grading rule changed (a stored grade keeps the rules it was graded
     under until then; the workers read a spec once, so restart the service, and every Celery
     worker, after editing one). Each is queued as one regrade would be, oldest first, in one
-    transaction; those still queued or being graded are left to their one grading. A launched
+    transaction, and behind every upload (a student submitting meanwhile waits for no class);
+    those still queued or being graded are left to their one grading. A launched
     student's score is sent to the LMS once all of their submissions are graded again."""
     name = known_assignment(assignment)
     try:  # the spec as the workers will read it: a broken edit is refused, not 'crashed' for a class
