@@ -368,11 +368,14 @@ def _finished(log: str, task: str) -> list[str]:
 
 
 def _slow_reference() -> bytes:
-    """A correct shader that shades for about 3 CPU seconds: still 100, long enough to kill its worker."""
+    """A correct shader that shades for about 4.6 CPU seconds (2.4 s on two cores, measured on this
+    VM; 4000 iterations took 1.1 s since the hidden cases are half size, which the kill below,
+    1 s after the worker logs receiving it, sometimes missed): still 100, within the 10 CPU s
+    budget, and long enough to kill its worker."""
     text = REFERENCE.read_text()
     line = "  fc = texture(color, tc)"
     assert text.count(line) == 1
-    return text.replace(line, "  float x = tc.x;\n  for (int i = 0; i < 4000; ++i) x = fract(x * 1.0001 + 0.1);\n"
+    return text.replace(line, "  float x = tc.x;\n  for (int i = 0; i < 9000; ++i) x = fract(x * 1.0001 + 0.1);\n"
                               "  fc = (1.0 + 1e-6 * x) * texture(color, tc)").encode()
 
 
@@ -412,7 +415,7 @@ def test_the_compose_stack_grades_survives_a_killed_worker_and_keeps_its_data(do
                 victim = next((w for w in workers if received in stack.logs(w)), None)
                 assert time.monotonic() < deadline, "no worker took the slow submission"
                 time.sleep(0.2)
-            time.sleep(1.0)  # it is shading now (about 3 CPU s)
+            time.sleep(1.0)  # it is shading now (about 2.4 s on two cores)
             assert not _finished(stack.logs(victim), received), "the slow submission was done before the kill"
             _run(["docker", "kill", victim], env)
             killed_at = time.monotonic()
