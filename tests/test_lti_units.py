@@ -266,6 +266,27 @@ def test_an_entry_code_works_only_in_the_browser_that_launched(tool):
     assert tool.store._query("SELECT COUNT(*) FROM sessions")[0][0] == sessions
     assert attacker.get(enter).status_code == 401  # consumed by the refused try as well
     assert tool.store._query("SELECT COUNT(*) FROM sessions")[0][0] == sessions
+    japanese = tool.browser()  # a student whose browser asks for Japanese reads what happened in it
+    japanese.headers["Accept-Language"] = "ja,en;q=0.5"
+    r = japanese.get(enter)
+    assert (r.status_code, _check(r)) == (401, "entry")
+    assert "この起動リンクはすでに使われたか、期限切れです。" in r.text and "コースからの起動が拒否されました" in r.text
+
+
+def test_every_refusal_says_what_it_means_in_japanese_and_english():
+    """Each check a launch can fail (every name raised in the LTI code) has a sentence for the
+    student, and it is translated: a new check without one fails here."""
+    import pathlib
+
+    from grader import i18n
+    from grader.service.lti import routes
+
+    src = "".join(p.read_text() for p in pathlib.Path(routes.__file__).parent.glob("*.py"))
+    names = set(re.findall(r'LaunchRefused\("([a-z-]+)"', src)) | set(re.findall(r'refused\(request, "([a-z-]+)"', src))
+    names |= set(re.findall(r'_check\("([a-z-]+)"', src))
+    assert names and names <= set(routes.MEANING), names - set(routes.MEANING)
+    ja = i18n.translator("ja")
+    assert all(ja(text) != text and ja(text) for text in routes.MEANING.values())
 
 
 def test_an_instructor_launch_the_operator_did_not_allow_is_a_student(tool):

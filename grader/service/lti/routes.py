@@ -48,6 +48,7 @@ from pylti1p3.lineitem import LineItem
 from pylti1p3.roles import TeacherRole, TeachingAssistantRole
 
 from grader.engine import assignment as assignment_mod
+from grader.i18n import N_
 from grader.service.deps import COOKIE, InstructorUser, SettingsDep, StoreDep
 from grader.service.lti.adapters import GraderOIDCLogin, LtiCookies, lti_parts
 from grader.service.lti.launch import (
@@ -85,8 +86,31 @@ def _hash(code: str) -> str:
     return hashlib.sha256(code.encode()).hexdigest()
 
 
+# What each refusal means for the student who sees it, in the page's language (the detail after it
+# is the check's own words, often a library's, for whoever they report it to: it stays as it is).
+MEANING = {
+    "login": N_("The course's login request was incomplete."),
+    "state": N_("This launch was not started in this browser, or its start has expired. Open the activity from your course again."),
+    "format": N_("The course sent a launch the grader cannot read."),
+    "nonce": N_("This launch was used already. Open the activity from your course again."),
+    "issuer": N_("Your course's site is not registered with this grader."),
+    "audience": N_("The launch was meant for another tool."),
+    "deployment": N_("This course's installation of the tool is not registered with this grader."),
+    "message": N_("The course sent a kind of launch the grader does not accept."),
+    "signature": N_("The launch's signature does not verify: it may not come from your course's site."),
+    "exp": N_("The launch expired before it arrived. Open the activity from your course again."),
+    "iat": N_("The launch's time is not valid: the clocks of the course's site and the grader may differ."),
+    "role": N_("Your role in the course does not allow this."),
+    "assignment": N_("The activity names an assignment this grader does not have."),
+    "browser": N_("This launch link belongs to the browser that opened the activity: open the activity there, or from your course again here."),
+    "deep-link": N_("This choice has expired or was used already. Start again from the course."),
+    "entry": N_("This launch link was used already or has expired. Open the activity from your course again."),
+}
+
+
 def refused(request: Request, check: str, detail: str, status_code: int) -> HTMLResponse:
-    return templates.TemplateResponse(request, "lti_refused.html", {"user": None, "check": check, "detail": detail},
+    return templates.TemplateResponse(request, "lti_refused.html",
+                                      {"user": None, "check": check, "detail": detail, "meaning": MEANING.get(check)},
                                       status_code=status_code, headers=NO_STORE)
 
 
