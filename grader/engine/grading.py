@@ -155,13 +155,8 @@ class Grader:
         return digest.hexdigest()[:32]
 
     def _flip_ppd(self, case) -> float:
-        """FLIP's pixels per degree for ``case``: FLIP's default for a full-size case on the
-        spec's render size, in proportion for a smaller picture of the same view (a half-size
-        case, or a renderer at another size, as the sweeps use) seen as large. An atlas case is
-        no view and keeps its own size whatever the renderer's: FLIP's default."""
-        if case.kind == "atlas":
-            return score.FLIP_PPD
-        return score.FLIP_PPD * case.scale * self.renderer.size[0] / self.spec.render.size[0]
+        """FLIP's pixels per degree for ``case`` on this renderer (``metrics.case_flip_ppd``)."""
+        return score.case_flip_ppd(case, self.renderer.size[0] / self.spec.render.size[0])
 
     def _references(self, use_cache: bool) -> list[Reference]:
         path = cache_dir() / f"{self.assignment.name}-{self.cache_key()}.npz"

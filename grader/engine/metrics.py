@@ -126,6 +126,16 @@ def luminance(img: np.ndarray) -> np.ndarray:
 FLIP_PPD = 3840 * math.pi / 180  # FLIP's default viewing (67.02): a 0.7 m wide 3840-pixel monitor seen from 0.7 m
 
 
+def case_flip_ppd(case, frame_ratio: float = 1.0) -> float:
+    """FLIP's pixels per degree for an assignment ``case`` (its ``kind`` and ``scale``): FLIP's
+    default for a full-size case, in proportion for a smaller picture of the same view seen as
+    large (a half-size case, or ``frame_ratio``: the renderer's width over the spec's, as the
+    sweeps use). An atlas case is no view and keeps its own size whatever the renderer's."""
+    if case.kind == "atlas":
+        return FLIP_PPD
+    return FLIP_PPD * case.scale * frame_ratio
+
+
 def flip_map(reference: np.ndarray, test: np.ndarray, ppd: float = FLIP_PPD) -> np.ndarray:
     """NVIDIA FLIP (Andersson et al., "FLIP: A Difference Evaluator for Alternating Images",
     HPG 2020) error map, in [0, 1] per pixel, for LDR sRGB images: float in [0, 1] or 8-bit

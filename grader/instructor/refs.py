@@ -150,7 +150,7 @@ def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | 
             png = a.folder / "goldens" / "builtin" / f"{case.name}-{role}.png"
             if asset_kind == "builtin" and png.is_file():
                 golden = np.asarray(Image.open(png).convert("RGB"))
-                _compare_pixels(c, rgb8, cov, golden, tol, ppd=score.FLIP_PPD * (case.scale if case.kind == "pose" else 1.0))
+                _compare_pixels(c, rgb8, cov, golden, tol, ppd=score.case_flip_ppd(case))
                 if same_renderer and c.ok and not c.hash_equal:
                     c.ok, c.reason = False, f"changed on the goldens' own renderer, which is bit-stable (max {c.max_abs} LSB)"
                 if not c.ok and out is not None:

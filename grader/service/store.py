@@ -525,8 +525,7 @@ class Store:
     def requeue(self, sid: str) -> bool:
         """Queue a finished submission for grading again (True); one still queued or being graded
         is left as it is (False): it is graded once, as it would be anew."""
-        cur = self._tx("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "
-                       "started_at=NULL, finished_at=NULL, detail=NULL WHERE id=? AND state='done'", (sid,))
+        cur = self._tx(_REQUEUE + "WHERE id=? AND state='done'", (sid,))
         return cur.rowcount == 1
 
     def requeue_assignment(self, assignment: str) -> list[str]:
@@ -534,9 +533,8 @@ class Store:
         (a class of thousands is one commit, not one each): their ids, oldest first. Those still
         queued or being graded are left as they are, as :meth:`requeue` leaves them."""
         with self._transaction() as db:
-            rows = db.execute("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "
-                              "started_at=NULL, finished_at=NULL, detail=NULL WHERE assignment=? AND state='done' "
-                              "RETURNING id, created_at", (assignment,)).fetchall()
+            rows = db.execute(_REQUEUE + "WHERE assignment=? AND state='done' RETURNING id, created_at",
+                              (assignment,)).fetchall()
         return [r["id"] for r in sorted(rows, key=lambda r: r["created_at"])]
 
     def has_unfinished(self, user_id: int, assignment: str) -> bool:
@@ -857,6 +855,9 @@ _SUBMISSIONS = "SELECT s.*, u.student_id, u.name FROM submissions s JOIN users u
 
 
 # every read of score posts: the post, its link and its student
+# a finished submission back in the queue, its verdict cleared (requeue, requeue_assignment add the WHERE)
+_REQUEUE = ("UPDATE submissions SET state='queued', status=NULL, score=NULL, result_json=NULL, "
+            "started_at=NULL, finished_at=NULL, detail=NULL ")
 _SCORES = ("SELECT p.*, l.assignment, l.iss, l.client_id, l.sub, l.lineitem, l.lineitems, l.scopes, u.student_id, u.name "
            "FROM lti_scores p JOIN lti_links l ON l.id = p.link_id JOIN users u ON u.id = l.user_id")
 
