@@ -118,6 +118,18 @@ def test_hostile_samples_get_their_verdicts_on_every_assignment(name):
     assert got["syntax-error"].diagnostics[0].line == syntax.index(f"  {out} = {out}") + 1
 
 
+def test_shaders_at_the_limits_grade_inside_the_budget():
+    """A shader at each pre-check limit (and at the shared one) gets a grade, not a timeout, on
+    the default budget: the limits the README states are limits a shader can reach. Those one
+    step over are refused before any worker sees them."""
+    from grader.lab import samples
+
+    limits = samples.limit_samples(assignment.load("ggsample09"))
+    with WorkerPool(PoolConfig(assignment="ggsample09", workers=1)) as pool:
+        got = {s.name: pool.grade(s.data).result for s in limits}
+    assert {n: r.status.value for n, r in got.items()} == {s.name: s.expect.value for s in limits}
+
+
 def test_tradeoff_variants_for_every_assignment():
     for name in NAMES:
         a = assignment.load(name)

@@ -2,7 +2,8 @@
 
 import pytest
 
-from grader.engine import intake
+from grader.engine import assignment, intake, precheck
+from grader.lab import samples
 
 VERTEX = (
     "#version 410 core\nout vec3 l;\nout vec3 h;\nout vec2 tc;\nvoid main(){}\n"
@@ -107,12 +108,13 @@ def test_function_like_macro_bomb_refused_at_its_definition():
 @pytest.mark.parametrize("decl,elements,line", [
     ("float big[100000000];", 100_000_000, 3), ("const int N = 1000;\nvec4 grid[N][N];", 1_000_000, 4),
     ("#define SIZE (0x100 * 64)\nfloat a[SIZE];", 16_384, 4), ("float[5000] b;", 5_000, 3),
+    ("const float t[1024] = float[1024](0.0);", 1_024, 3),
 ])
 def test_absurd_arrays_refused(decl, elements, line):
     text = f"#version 410 core\nout vec4 fc;\n{decl}\nvoid main(){{ fc = vec4(1.0); }}\n"
     with pytest.raises(intake.Rejected) as why:
         intake.decode(text.encode())
-    assert str(why.value) == f"line {line}: an array of {elements:,} elements; the grader accepts at most 4,096"
+    assert str(why.value) == f"line {line}: an array of {elements:,} elements; the grader accepts at most 512"
 
 
 def test_sound_arrays_and_unknown_sizes_pass():
@@ -178,4 +180,122 @@ def test_a_long_driver_message_is_clipped_and_the_diagnostics_are_bounded():
     many = "\n".join(f"0:{i}(1): error: `x{i}' undeclared" for i in range(1, 200))
     assert len(intake.parse_log(many)) == 50
     padded = "int n = 1 " * 20000 + "; int m = 4;"  # no ';' for 200 KB: each match attempt is bounded
-    assert intake._INT_CONST.findall(padded)[-1] == ("m", "4")
+    assert precheck._INT_CONST.findall(padded)[-1] == ("m", "4")
+
+
+BODY = "#version 410 core\nin vec2 tc;\nout vec4 fc;\n"
+
+
+def _calls(levels: int, per_level: int = 2, vary: bool = False) -> str:
+    """``levels`` functions, each calling the one before ``per_level`` times: per_level**levels
+    calls of f0 once inlined."""
+    text = BODY + "float f0(float x) { return x * 0.5 + 0.25; }\n"
+    for k in range(1, levels + 1):
+        calls = " + ".join(f"f{k - 1}(x{f' + {j}.0' if vary else ''})" for j in range(per_level))
+        text += f"float f{k}(float x) {{ return {calls}; }}\n"
+    return text + f"void main(void) {{ fc = vec4(f{levels}(tc.x)); }}\n"
+
+
+def test_a_call_bomb_is_refused_before_the_compiler_sees_it():
+    """21 functions, each calling the previous twice: 2**20 calls once inlined, which crashed
+    Mesa (signal 11) on two workers per upload. The count is the inlined size, exactly."""
+    with pytest.raises(intake.Rejected) as why:
+        intake.decode(_calls(20).encode())
+    # f0's body (return x * 0 . 5 + 0 . 25 ;) and every f_k's (return f ( x ) + f ( x ) ;) are 11
+    # tokens: f_k inlined is 11 + 2 f_(k-1); main's body is 12 plus f20; outside the bodies: the 8
+    # of the declarations, 7 per function (float f_k ( float x ) {), 6 for void main ( void ) {
+    inlined = [11]
+    for _ in range(20):
+        inlined.append(11 + 2 * inlined[-1])
+    total = 8 + 21 * 7 + 6 + sum(inlined) + 12 + inlined[-1]
+    assert total == 69_205_925
+    assert str(why.value) == (f"the shader is {total:,} tokens once its function calls are inlined (as the compiler "
+                              "does); the grader accepts at most 32,768")
+
+
+def test_calls_through_macros_and_overloads_count_and_sound_helpers_pass():
+    """Calls a macro writes count as written calls do (``##`` pasting included), an overloaded
+    name counts as its largest body, a prototype adds nothing, recursion does not hang the check,
+    and a shader with helpers called a few times each is far below the limit."""
+    pasted = BODY + "#define CALL(n, x) f ## n(x) + f ## n(x)\nfloat f0(float x) { return x; }\n" + "".join(
+        f"float f{k}(float x) {{ return CALL({k - 1}, x); }}\n" for k in range(1, 21)) + "void main(){ fc = vec4(f20(tc.x)); }\n"
+    with pytest.raises(intake.Rejected, match="once its function calls are inlined"):
+        intake.decode(pasted.encode())
+    overloaded = BODY + "float g(float x);\nfloat g(float x) { return x; }\nfloat g(vec2 v) { return v.x + v.y + 1.0; }\n" \
+        "float f(float x) { return g(x) + g(x); }\nvoid main(){ fc = vec4(f(tc.x)); }\n"
+    tokens = precheck._program_tokens(precheck.strip_comments(overloaded))
+    bodies, _ = precheck._functions(tokens)
+    assert {n: [len(b) for b in o] for n, o in bodies.items()} == {"g": [3, 13], "f": [11], "main": [12]}
+    intake.decode(overloaded.encode())
+    recursive = BODY + "float f(float x) { return f(x) + f(x); }\nvoid main(){ fc = vec4(f(tc.x)); }\n"
+    intake.decode(recursive.encode())  # the compiler refuses recursion itself, with a line
+    intake.decode(_calls(8).encode())  # 256 calls of a small helper: 16,873 tokens inlined
+
+
+@pytest.mark.parametrize("name", assignment.available())
+def test_each_limit_is_reachable_and_one_step_over_it_is_refused(name):
+    """The lab's shaders at each limit pass the pre-check on every assignment, and one step over
+    it (one more call level, case label or array element) is refused: the shaders that
+    benchmarks/limits.py times (docs/PERFORMANCE.md) are exactly at the limits the README states,
+    and tests/test_assignments.py grades them."""
+    verdicts = {}
+    for sample in samples.limit_samples(assignment.load(name)):
+        try:
+            intake.decode(sample.data)
+            verdicts[sample.name] = "graded"
+        except intake.Rejected:
+            verdicts[sample.name] = "rejected"
+    assert verdicts == {s.name: s.expect.value for s in samples.limit_samples(assignment.load(name))}
+    assert set(verdicts.values()) == {"graded", "rejected"}
+
+
+def test_case_labels_over_all_switches_are_bounded():
+    cases = "".join(f"  case {k}: x = {k}.0; break;\n" for k in range(129))
+    one = BODY + "void main(){ float x = 0.0;\n switch (int(tc.x)) {\n" + cases + " default: break; }\n fc = vec4(x); }\n"
+    intake.decode(one.encode())  # 130 labels
+    two = one.replace("fc = vec4(x);", "switch (int(tc.y)) {\n" + cases + " }\n fc = vec4(x);")
+    with pytest.raises(intake.Rejected) as why:
+        intake.decode(two.encode())
+    assert str(why.value) == "the shader's switch statements have 259 case labels; the grader accepts at most 256"
+    macro = BODY + "#define C(k) case k: x = 1.0; break;\nvoid main(){ float x = 0.0; switch (int(tc.x)) {\n" + \
+        "".join(f"C({k})\n" for k in range(300)) + "}\n fc = vec4(x); }\n"
+    with pytest.raises(intake.Rejected, match="300 case labels"):
+        intake.decode(macro.encode())
+
+
+def test_array_elements_count_over_the_whole_shader_and_once_per_array():
+    """Four 4,096-element constant arrays timed out within the old per-array limit: now every
+    array of the shader counts toward one limit, an array once however often it is indexed or
+    built (``float[512](...)`` names no array), and the line is where the total passed it."""
+    fine = BODY + "const float a[256] = float[256](0.0);\nuniform float w[200];\n" \
+               "void main(){ float b[56]; b[55] = a[255] + w[199]; fc = vec4(b[55] + a[3]); }\n"
+    intake.decode(fine.encode())  # 256 + 200 + 56 = 512
+    over = fine.replace("float b[56]; b[55]", "float b[57]; b[56]")
+    with pytest.raises(intake.Rejected) as why:
+        intake.decode(over.encode())
+    assert str(why.value) == "line 6: the shader's arrays have 513 elements in all; the grader accepts at most 512"
+
+
+def test_case_labels_and_array_elements_share_one_budget():
+    """Either may be used up alone, but not both at once: together they are one limit's worth."""
+    cases = "".join(f"  case {k}: x = {k}.0; break;\n" for k in range(200))
+    labels = BODY + "void main(){ float x = 0.0;\n switch (int(tc.x)) {\n" + cases + " }\n fc = vec4(x); }\n"
+    intake.decode(labels.encode())  # 200 of 256
+    both = labels.replace("void main(){", "const float t[300] = float[300](0.0);\nvoid main(){").replace(
+        "fc = vec4(x);", "fc = vec4(x + t[int(tc.y)]);")
+    with pytest.raises(intake.Rejected) as why:
+        intake.decode(both.encode())
+    assert str(why.value) == ("together, the shader's 200 case labels (limit 256) and 300 array elements (limit 512) are "
+                              "more than the grader accepts: they share one budget")
+
+
+def test_every_shipped_shader_is_far_inside_the_limits():
+    """Every reference and calibration shader of every assignment passes, at under a tenth of
+    the token limit (the largest is about 500 tokens)."""
+    for name in assignment.available():
+        a = assignment.load(name)
+        for path in [a.folder / a.spec.shaders.reference, a.folder / a.spec.shaders.starter,
+                     *(a.folder / "calibration" / s.file for s in a.calibration.shaders)]:
+            text = path.read_bytes().decode("utf-8", "surrogateescape")
+            intake.decode(path.read_bytes())
+            assert precheck.inlined_tokens(text) < precheck.MAX_INLINED_TOKENS / 10, path
