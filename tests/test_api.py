@@ -211,3 +211,42 @@ def test_api_errors_answer_in_the_callers_language(api):
     unknown = api.submit("s1", assignment="nope", headers={"Accept-Language": "ja"})
     assert unknown.status_code == 404 and "nope" in unknown.json()["detail"]
     assert unknown.json()["detail"] != "no assignment 'nope'"
+
+
+def test_an_assignment_whose_spec_does_not_load_refuses_uploads_and_keeps_grades(api, tmp_path, monkeypatch):
+    """After a typo in an assignment.toml (and a restart), uploads to it are refused with 503
+    and Retry-After, in the caller's language, nothing stored and no submission counted; a
+    single regrade answers 422 like the class regrade and keeps the stored result (it used to
+    answer 202, wipe the result and retry for ever). Other assignments are unaffected."""
+    import shutil
+
+    from grader.engine import assignment
+
+    sid = api.submit("s1").json()["id"]
+    assert api.store.mark_running(sid) == 1 and api.store.finish(sid, "{}", "graded", 77.0, 0.1, attempt=1)
+    root = tmp_path / "override"
+    shutil.copytree(assignment.load("ggsample09").folder, root / "ggsample09")
+    spec = root / "ggsample09" / "assignment.toml"
+    spec.write_text(spec.read_text().replace("[assignment]", "[assignment\n", 1))
+    monkeypatch.setenv("GRADER_ASSIGNMENTS", str(root))
+    before = api.stored()
+    r = api.submit("s2")
+    assert r.status_code == 503 and r.headers["Retry-After"] == "300"
+    assert r.json() == {"detail": "ggsample09 cannot be graded right now: its specification has an error that the "
+                                  "instructor must fix; your file was not accepted, try again later"}
+    r = api.submit("s2", headers={"Accept-Language": "ja"})
+    assert r.status_code == 503 and r.json()["detail"].startswith("ggsample09 は")
+    assert api.stored() == before
+    assert api.get("/api/v1/assignments/ggsample09/rate", "s2").json()["remaining"] == 3  # no upload counted
+    r = api.post(f"/api/v1/submissions/{sid}/regrade", "teacher")
+    assert r.status_code == 422 and r.json()["detail"].startswith("ggsample09 does not load, nothing was regraded: ")
+    assert str(spec) in r.json()["detail"]
+    kept = api.store.get(sid)
+    assert (kept.state, kept.score) == ("done", 77.0)
+    r = api.post("/api/v1/assignments/ggsample09/regrade", "teacher")
+    assert r.status_code == 422 and api.store.get(sid).score == 77.0
+    assert api.submit("s2", assignment="phong").status_code == 202
+    listed = [a["name"] for a in api.get("/api/v1/assignments", "s2").json()["assignments"]]
+    assert "ggsample09" not in listed and "phong" in listed  # the list leaves the broken one out, no 500
+    monkeypatch.delenv("GRADER_ASSIGNMENTS")
+    assert api.submit("s2").status_code == 202  # mended: accepted again

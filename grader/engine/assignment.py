@@ -8,6 +8,7 @@ to one homework.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import tomllib
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from grader.engine import similarity
+from grader.errors import GraderError
 
 Vec3 = tuple[float, float, float]
 
@@ -275,6 +277,15 @@ class Assignment:
         return digest.hexdigest()
 
 
+class UnknownAssignment(GraderError, FileNotFoundError):
+    """No installed assignment (nor folder) of that name."""
+
+
+class SpecError(GraderError, ValueError):
+    """An assignment's ``assignment.toml`` or calibration file does not parse or validate: the
+    file and what is wrong with it, for the instructor who edited it."""
+
+
 def shaders_roots() -> list[Path]:
     """Folders holding one sub-folder per assignment, searched in order (the first folder that
     has a name wins): each folder of ``GRADER_ASSIGNMENTS`` (``os.pathsep``-separated), which add
@@ -305,6 +316,19 @@ def available() -> list[str]:
     return sorted(names)
 
 
+def catalogue() -> list[Assignment]:
+    """Every installed assignment whose spec loads, by name. One whose spec does not load is
+    left out (and logged): a typo in one assignment must not take every page that lists them
+    down; uploads to it are refused by name (the service's ``gradable_assignment``)."""
+    out = []
+    for name in available():
+        try:
+            out.append(load(name))
+        except SpecError as exc:
+            logging.getLogger("grader").error("assignment %s left out: %s", name, exc)
+    return out
+
+
 def _merge(base: dict, over: dict) -> dict:
     out = dict(base)
     for k, v in over.items():
@@ -324,13 +348,19 @@ def load(name_or_folder: str | Path, overrides: dict | None = None) -> Assignmen
     spec_file = folder / "assignment.toml"
     if not spec_file.is_file():
         known = ", ".join(available()) or "none"
-        raise FileNotFoundError(f"no assignment {str(name_or_folder)!r} (installed: {known})")
-    with spec_file.open("rb") as fh:
-        data = tomllib.load(fh)
-    spec = Spec.model_validate(_merge(data, overrides) if overrides else data)
+        raise UnknownAssignment(f"no assignment {str(name_or_folder)!r} (installed: {known})")
+    try:
+        with spec_file.open("rb") as fh:
+            data = tomllib.load(fh)
+        spec = Spec.model_validate(_merge(data, overrides) if overrides else data)
+    except (tomllib.TOMLDecodeError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
+        raise SpecError(f"{spec_file}: {exc}") from exc
     cal_file = folder / "calibration" / "calibration.toml"
     calibration = Calibration()
     if cal_file.is_file():
-        with cal_file.open("rb") as fh:
-            calibration = Calibration.model_validate(tomllib.load(fh))
+        try:
+            with cal_file.open("rb") as fh:
+                calibration = Calibration.model_validate(tomllib.load(fh))
+        except (tomllib.TOMLDecodeError, ValueError) as exc:
+            raise SpecError(f"{cal_file}: {exc}") from exc
     return Assignment(folder.resolve(), spec, calibration, str(name_or_folder))

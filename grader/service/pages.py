@@ -30,7 +30,7 @@ from grader.service.deps import (
 from grader.service.lti.scores import open_posts
 from grader.service.store import DiskFull, RateLimited, Store, Submission, User
 from grader.service.uploads import upload_bytes
-from grader.service.views import check_rate, known_assignment, owned, rate_info, view
+from grader.service.views import check_rate, gradable_assignment, owned, rate_info, view
 from grader.settings import Settings
 
 router = APIRouter(include_in_schema=False)
@@ -87,7 +87,7 @@ def _row(s: Submission) -> dict:
 
 
 def _assignments() -> list[dict]:
-    return [{"name": n, "title": assignment_mod.load(n).spec.assignment.title} for n in assignment_mod.available()]
+    return [{"name": a.loaded_as, "title": a.spec.assignment.title} for a in assignment_mod.catalogue()]
 
 
 def _home(request: Request, user: User, store: Store, settings: Settings, assignment: str | None = None,
@@ -190,7 +190,7 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
         return _refused(request, user, store, settings, None, str(exc.detail), exc.status_code)
     assignment = str(form.get("assignment") or settings.default_assignment)
     try:
-        check_rate(store, settings, user, known_assignment(assignment))
+        check_rate(store, settings, user, gradable_assignment(assignment))
     except HTTPException as exc:
         known = assignment if exc.status_code != 404 else None
         return _refused(request, user, store, settings, known, exc.detail, exc.status_code,

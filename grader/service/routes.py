@@ -37,7 +37,9 @@ from grader.service.uploads import upload_bytes
 from grader.service.views import (
     IMAGE_KINDS,
     check_rate,
+    gradable_assignment,
     known_assignment,
+    loadable_spec,
     owned,
     rate_info,
     too_many,
@@ -51,12 +53,13 @@ probes = APIRouter()
 @router.post("/assignments/{assignment}/submissions", status_code=202, response_model=SubmissionOut,
              responses={200: {"model": SubmissionOut}, 401: {"model": Problem}, 404: {"model": Problem},
                         413: {"model": Problem}, 422: {"model": Problem}, 429: {"model": Problem},
+                        503: {"model": Problem, "description": "the assignment's spec does not load; nothing was accepted"},
                         507: {"model": Problem, "description": "the grader's disk is full; nothing was accepted"}})
 async def submit(assignment: str, request: Request, user: BearerUser, store: StoreDep, service: ServiceDep,
                  settings: SettingsDep, lang: ApiLang,
                  wait: Annotated[bool, Query(description="answer with the finished result")] = False):
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
-    known_assignment(assignment)
+    gradable_assignment(assignment)
     info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
     try:
@@ -103,13 +106,9 @@ def my_submissions(user: CurrentUser, store: StoreDep, lang: ApiLang, assignment
 
 @router.get("/assignments")
 def assignments():
-    """Installed assignments."""
-    out = []
-    for name in assignment_mod.available():
-        a = assignment_mod.load(name)
-        out.append({"name": name, "title": a.spec.assignment.title, "student_file": a.spec.assignment.student_file,
-                    "max_score": a.spec.assignment.max_score})
-    return {"assignments": out}
+    """Installed assignments (those whose spec loads)."""
+    return {"assignments": [{"name": a.loaded_as, "title": a.spec.assignment.title, "student_file": a.spec.assignment.student_file,
+                             "max_score": a.spec.assignment.max_score} for a in assignment_mod.catalogue()]}
 
 
 @router.get("/assignments/{assignment}/rate", response_model=RateInfo)
@@ -148,8 +147,9 @@ def grades_csv(assignment: str, user: InstructorUser, store: StoreDep):
 
 @router.post("/submissions/{sid}/regrade", status_code=202, response_model=SubmissionOut)
 def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceDep, lang: ApiLang):
-    """Instructor: grade a submission again (after a reference or spec change)."""
-    owned(store, sid, user)
+    """Instructor: grade a submission again (after a reference or spec change); 422, and the
+    stored result kept, if the assignment's spec does not load."""
+    loadable_spec(owned(store, sid, user).assignment)
     service.regrade(sid)
     return view(store.get(sid), user, lang)  # type: ignore[arg-type]
 
@@ -163,11 +163,7 @@ def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep,
     transaction, and behind every upload (a student submitting meanwhile waits for no class);
     those still queued or being graded are left to their one grading. A launched
     student's score is sent to the LMS once all of their submissions are graded again."""
-    name = known_assignment(assignment)
-    try:  # the spec as the workers will read it: a broken edit is refused, not 'crashed' for a class
-        assignment_mod.load(name)
-    except Exception as exc:
-        raise HTTPException(422, f"{name} does not load, nothing was regraded: {exc}") from exc
+    name = loadable_spec(known_assignment(assignment))  # a broken edit is refused, not retried for a class
     requeued = service.regrade_assignment(name)
     return Regraded(assignment=name, requeued=requeued,
                     unfinished=sum(s.state != "done" for s in store.for_assignment(name)) - requeued)

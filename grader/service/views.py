@@ -3,6 +3,7 @@ ownership (another student's submission is 404), known assignments, and the hour
 
 from __future__ import annotations
 
+import logging
 import time
 
 from fastapi import HTTPException, status
@@ -14,6 +15,8 @@ from grader.i18n import N_
 from grader.service.models import RateInfo, SubmissionOut
 from grader.service.store import RateLimited, Store, Submission, User, retry_after
 from grader.settings import Settings
+
+log = logging.getLogger("grader.service")
 
 IMAGE_KINDS = ("student", "reference", "diff")
 
@@ -57,6 +60,37 @@ def check_rate(store: Store, settings: Settings, user: User, assignment: str, la
 def known_assignment(name: str) -> str:
     if name not in assignment_mod.available():
         raise HTTPException(status.HTTP_404_NOT_FOUND, N_("no assignment %(name)s") % {"name": repr(name)})
+    return name
+
+
+SPEC_RETRY_S = 300  # Retry-After while an assignment's spec does not load: an instructor must mend it
+
+
+def gradable_assignment(name: str) -> str:
+    """``name``, if it is installed and its spec loads as the workers will load it. Otherwise an
+    upload would be accepted only to fail in every worker and be retried for ever: it is
+    refused (503, nothing stored, no submission counted), and the error is logged for the
+    instructor, who sees it in full from the regrade calls (:func:`loadable_spec`)."""
+    known_assignment(name)
+    try:
+        assignment_mod.load(name)
+    except assignment_mod.SpecError as exc:
+        log.error("uploads to %s refused: its spec does not load: %s", name, exc)
+        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
+                            N_("%(name)s cannot be graded right now: its specification has an error that the instructor "
+                               "must fix; your file was not accepted, try again later") % {"name": name},
+                            headers={"Retry-After": str(SPEC_RETRY_S)}) from None
+    return name
+
+
+def loadable_spec(name: str) -> str:
+    """``name``, if its spec loads; else 422 with the error, before a regrade takes any stored
+    result away (a broken edit must not turn a class's grades into an endless retry)."""
+    try:
+        assignment_mod.load(name)
+    except assignment_mod.SpecError as exc:
+        raise HTTPException(422,
+                            f"{name} does not load, nothing was regraded: {exc}") from exc
     return name
 
 

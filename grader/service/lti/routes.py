@@ -300,11 +300,8 @@ def lti_enter(request: Request, store: StoreDep, settings: SettingsDep, code: st
 # --- deep linking ----------------------------------------------------------------------------------
 
 def _assignments() -> list[dict]:
-    out = []
-    for name in assignment_mod.available():
-        spec = assignment_mod.load(name).spec.assignment
-        out.append({"name": name, "title": spec.title, "max_score": spec.max_score})
-    return out
+    return [{"name": a.loaded_as, "title": a.spec.assignment.title, "max_score": a.spec.assignment.max_score}
+            for a in assignment_mod.catalogue()]
 
 
 def _deep_link_start(request: Request, tool: LtiTool, launch: GraderMessageLaunch, body: dict) -> Response:
