@@ -61,6 +61,9 @@ class Settings(BaseSettings):
     min_free_mb: int = 64  # GRADER_MIN_FREE_MB
     # seconds between tries to store a result the disk refused; the last one repeats while it lasts
     store_retry_s: Annotated[tuple[float, ...], NoDecode] = Field((1.0, 5.0, 30.0, 60.0), validation_alias="GRADER_STORE_RETRY")
+    # how long a write waits for the database's write lock (another process holding it) before the
+    # request is answered 503 with Retry-After; reads never wait for it (WAL)
+    db_busy_s: float = Field(5.0, validation_alias="GRADER_DB_BUSY")
     # a connection must send a whole request head within this many seconds (slow or stuck clients)
     header_timeout_s: float = Field(10.0, validation_alias="GRADER_HEADER_TIMEOUT")
 

@@ -250,3 +250,35 @@ def test_an_assignment_whose_spec_does_not_load_refuses_uploads_and_keeps_grades
     assert "ggsample09" not in listed and "phong" in listed  # the list leaves the broken one out, no 500
     monkeypatch.delenv("GRADER_ASSIGNMENTS")
     assert api.submit("s2").status_code == 202  # mended: accepted again
+
+
+def test_pages_cannot_be_framed_outside_lti_and_nothing_personal_is_cached(api):
+    """Every page outside /lti/ refuses framing (X-Frame-Options and CSP frame-ancestors, both,
+    for old and new browsers); /lti/ may be framed by this site and the registered LMS only
+    (Moodle's embedded launch); every personal answer (pages, API, pictures, CSV) is no-store,
+    and what is the same for everyone (the tool's public key, the probes) keeps its own."""
+    from grader.service.lti.config import Platform, add_platform
+    from grader.service.lti.tool import LtiTool
+
+    api.app.state.settings, api.app.state.lti = api.settings, LtiTool(api.settings, api.store)  # never started
+    add_platform(api.settings.data_dir, Platform(issuer="https://moodle.example.edu", client_id="c1",
+                                                 auth_url="https://moodle.example.edu/mod/lti/auth.php",
+                                                 token_url="https://auth.example.edu:8443/token.php",
+                                                 jwks_url="https://moodle.example.edu/mod/lti/certs.php",
+                                                 deployment_ids=["1"]))
+    student = api.store.user("s1")
+    api.http.cookies.update({"grader_session": api.store.create_session(student, 3600)})
+    sid = api.submit("s1").json()["id"]
+    for url in ("/", f"/s/{sid}", "/api/v1/submissions", f"/api/v1/submissions/{sid}", "/login-not-a-page"):
+        r = api.http.get(url)
+        assert (r.headers["x-frame-options"], r.headers["content-security-policy"]) == ("DENY", "frame-ancestors 'none'"), url
+        assert r.headers["cache-control"] == "no-store", url
+    csv = api.get("/api/v1/assignments/ggsample09/grades.csv", "teacher")
+    assert csv.status_code == 200 and csv.headers["cache-control"] == "no-store"
+    lti = api.http.get("/lti/login", params={"iss": "https://unknown.example"})
+    assert "x-frame-options" not in lti.headers
+    assert lti.headers["content-security-policy"] == ("frame-ancestors 'self' https://moodle.example.edu "
+                                                      "https://auth.example.edu:8443")
+    keys = api.http.get("/lti/jwks.json")
+    assert keys.status_code == 200 and keys.headers.get("cache-control") != "no-store"
+    assert api.http.get("/healthz").headers.get("cache-control") is None

@@ -381,3 +381,61 @@ def test_full_disk_is_reported_retried_and_graded_once_there_is_room(small_disk)
             assert readyz(server) == (200, {"ready": True, "workers": 1, "queued": 0, "detail": ""})
     finally:
         server.stop()
+
+
+# --- another process holds the database's write lock --------------------------------------------
+
+@pytest.mark.server
+def test_a_held_write_lock_gives_a_clear_503_and_reads_do_not_wait(tmp_path):
+    """A backup or a sqlite3 shell holding grader.db's write lock longer than GRADER_DB_BUSY: an
+    upload is answered 503 with Retry-After within about that long (it used to hang 30 s and
+    then 500), nothing of it is stored; a page log-in is 503 too; reads of another student's
+    own submissions answer while the upload still waits (they used to queue behind it); and
+    once the lock is gone everything works and is graded."""
+    data = tmp_path / "data"
+    cli("token", "create", "--student", "s1", data=data)
+    s1 = cli("token", "create", "--student", "s1", "--rotate", data=data).split()[-1]
+    s2 = cli("token", "create", "--student", "s2", data=data).split()[-1]
+    server = Server(data, GRADER_DB_BUSY="3").start()
+    try:
+        with server.client(s2) as c2:
+            mine = c2.post(SUBMIT, content=shader("reference.frag")).json()["id"]
+            wait_done(c2, mine)
+        holder = sqlite3.connect(data / "grader.db", isolation_level=None)
+        holder.execute("BEGIN IMMEDIATE")  # another process's writer, held for the whole block
+        try:
+            answered: dict[str, object] = {}
+
+            def upload():
+                with server.client(s1) as c1:
+                    answered["upload"] = c1.post(SUBMIT, content=shader("starter.frag"))
+                    answered["upload_done"] = time.monotonic()
+
+            t = threading.Thread(target=upload)
+            started = time.monotonic()
+            t.start()
+            time.sleep(0.5)  # the upload is waiting for the lock now
+            with server.client(s2) as c2:
+                listed = c2.get("/api/v1/submissions")
+                read_at = time.monotonic()
+                one = c2.get(f"/api/v1/submissions/{mine}")
+            login = httpx.post(server.url + "/login", data={"token": s2}, follow_redirects=False, timeout=30)
+            t.join(60)
+            r = answered["upload"]
+            assert (listed.status_code, [s["id"] for s in listed.json()["submissions"]]) == (200, [mine])
+            assert one.status_code == 200 and one.json()["result"]["score"] == 100
+            assert read_at < answered["upload_done"]  # the reads did not queue behind the waiting write
+            assert r.status_code == 503 and r.headers["Retry-After"] == "5", r.text
+            assert r.json() == {"detail": "the grader's database is busy; nothing was changed, try again in a few seconds"}
+            assert answered["upload_done"] - started < 15  # about GRADER_DB_BUSY (3 s), twice at most
+            assert login.status_code == 503 and login.headers["Retry-After"] == "5"
+            assert holder.execute("SELECT COUNT(*) FROM submissions").fetchone()[0] == 1  # nothing half-stored
+        finally:
+            holder.execute("ROLLBACK")
+            holder.close()
+        with server.client(s1) as c1:
+            r = c1.post(SUBMIT, content=shader("starter.frag"))
+            assert r.status_code == 202
+            assert wait_done(c1, r.json()["id"])["state"] == "done"
+    finally:
+        server.stop()

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, Response
 from fastapi.exception_handlers import http_exception_handler
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, PlainTextResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from grader import i18n
 from grader.service import pages as web
 from grader.service import routes
 from grader.service.dispatcher import GradingService
+from grader.service.headers import SecurityHeaders, origins
 from grader.service.lti import routes as lti_routes
+from grader.service.lti.config import load_platforms
 from grader.service.lti.tool import LtiTool
-from grader.service.store import DiskFull, Store
+from grader.service.store import DiskFull, Store, StoreBusy
 from grader.settings import Settings
 
 
@@ -24,7 +26,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        store = Store(settings.data_dir)
+        store = Store(settings.data_dir, busy_s=settings.db_busy_s)
         service = GradingService(settings, store)
         lti = LtiTool(settings, store)  # LTI 1.3: launches from an LMS, scores back to its gradebook
         service.finished_hooks.append(lti.poster.submission_finished)
@@ -50,6 +52,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """An upload the full data directory could not take: 507 Insufficient Storage, not a bare 500."""
         return JSONResponse({"detail": i18n.translate_message(exc.message, _language(request))}, status_code=507)
 
+    @app.exception_handler(StoreBusy)
+    async def store_busy(request: Request, exc: StoreBusy) -> Response:
+        """Another process held the database's write lock past GRADER_DB_BUSY: 503 with
+        Retry-After, nothing half-stored, instead of a request that hangs and then 500s."""
+        lang = _language(request) if request.url.path.startswith("/api/") else i18n.request_language(
+            request.headers.get("accept-language"), request.cookies.get("lang"))
+        text = i18n.translate_message(exc.message, lang)
+        headers = {"Retry-After": str(exc.retry_after)}
+        if request.url.path.startswith("/api/"):
+            return JSONResponse({"detail": text}, status_code=503, headers=headers)
+        return PlainTextResponse(text, status_code=503, headers=headers)
+
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException):
         """The API's 4xx answers in the caller's language (``Accept-Language``; none: English, as
@@ -59,6 +73,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                          headers=exc.headers)
         return await http_exception_handler(request, exc)
 
+    def lms_origins() -> list[str]:  # read when an /lti/ page is answered: a newly added platform counts at once
+        return origins([u for p in load_platforms(settings.data_dir) for u in (p.issuer, p.auth_url, p.token_url)])
+
+    app.add_middleware(SecurityHeaders, lms_origins=lms_origins)
     app.include_router(routes.probes)
     app.include_router(routes.router)
     app.include_router(web.router)

@@ -28,7 +28,7 @@ from grader.service.deps import (
     page_language,
 )
 from grader.service.lti.scores import open_posts
-from grader.service.store import DiskFull, RateLimited, Store, Submission, User
+from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
 from grader.service.uploads import upload_bytes
 from grader.service.views import check_rate, gradable_assignment, owned, rate_info, view
 from grader.settings import Settings
@@ -201,6 +201,8 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
         return _refused(request, user, store, settings, assignment, exc.message, 429, str(exc.retry_after))
     except DiskFull as exc:  # nothing was accepted: the student is told so, and to try later
         return _refused(request, user, store, settings, assignment, exc.message, 507)
+    except StoreBusy as exc:  # another process holds the database: nothing was stored
+        return _refused(request, user, store, settings, assignment, exc.message, 503, str(exc.retry_after))
     await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
     return RedirectResponse(f"/s/{sub.id}", status_code=303)
 

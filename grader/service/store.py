@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Iterator
 from urllib.parse import urlsplit
 
+from grader.errors import GraderError
 from grader.fileio import atomic_write
 from grader.i18n import N_
 from grader.settings import Settings
@@ -242,13 +243,22 @@ def _write_once(path: Path, data: bytes, *, durable: bool) -> bool:
 class Store:
     """Thread-safe access to one data directory."""
 
-    def __init__(self, root: str | os.PathLike | None = None):
-        self.root = Path(root) if root is not None else Settings().data_dir
+    def __init__(self, root: str | os.PathLike | None = None, *, busy_s: float | None = None):
+        settings = Settings() if root is None or busy_s is None else None
+        self.root = Path(root) if root is not None else settings.data_dir  # type: ignore[union-attr]
         self.root.mkdir(parents=True, exist_ok=True)
         (self.root / "sources").mkdir(exist_ok=True)
         (self.root / "images").mkdir(exist_ok=True)
+        # Writes go through one connection under this lock; each thread reads through a connection
+        # of its own, which in WAL mode never waits for a writer (here or in another process).
+        # A write waits at most busy_s for the lock and as long for SQLite's, then StoreBusy.
+        self._busy_s = busy_s if busy_s is not None else settings.db_busy_s  # type: ignore[union-attr]
         self._lock = threading.RLock()
-        self._db = sqlite3.connect(self.root / "grader.db", check_same_thread=False, isolation_level=None, timeout=30)
+        self._readers = threading.local()
+        self._reader_conns: list[sqlite3.Connection] = []
+        self._readers_lock = threading.Lock()
+        self._db = sqlite3.connect(self.root / "grader.db", check_same_thread=False, isolation_level=None,
+                                   timeout=self._busy_s)
         self._db.row_factory = sqlite3.Row
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
@@ -264,14 +274,36 @@ class Store:
     def close(self) -> None:
         with self._lock:
             self._db.close()
+            with self._readers_lock:
+                for conn in self._reader_conns:
+                    conn.close()
+                self._reader_conns.clear()
+
+    @contextlib.contextmanager
+    def _writing(self) -> Iterator[None]:
+        """The store's write lock, or :class:`StoreBusy` after ``busy_s``: a request waits for
+        another request's write, never for ever behind one stuck on another process's lock."""
+        if not self._lock.acquire(timeout=self._busy_s):
+            raise StoreBusy()
+        try:
+            yield
+        finally:
+            self._lock.release()
 
     @contextlib.contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
         """One ``BEGIN IMMEDIATE`` transaction under the store's lock: committed when the block
         ends, rolled back when it raises, unless SQLite has rolled back itself (it does on a
-        full disk, and a second ROLLBACK would replace the disk's error with its own)."""
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
+        full disk, and a second ROLLBACK would replace the disk's error with its own). Another
+        process holding the database's write lock past ``busy_s`` is :class:`StoreBusy`, and
+        nothing was written."""
+        with self._writing():
+            try:
+                self._db.execute("BEGIN IMMEDIATE")
+            except sqlite3.OperationalError as exc:
+                if exc.sqlite_errorcode in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED):
+                    raise StoreBusy() from exc
+                raise
             try:
                 yield self._db
                 self._db.execute("COMMIT")
@@ -284,16 +316,28 @@ class Store:
         with self._transaction() as db:
             return db.execute(sql, args)
 
+    def _reader(self) -> sqlite3.Connection:
+        """This thread's read connection (made on its first read): reads take no lock."""
+        conn = getattr(self._readers, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(self.root / "grader.db", check_same_thread=False, isolation_level=None,
+                                   timeout=self._busy_s)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA query_only=ON")
+            self._readers.conn = conn
+            with self._readers_lock:  # not the write lock: a reader never waits for a writer
+                self._reader_conns.append(conn)
+        return conn
+
     def _query(self, sql: str, args: tuple = ()) -> list[sqlite3.Row]:
-        with self._lock:
-            return self._db.execute(sql, args).fetchall()
+        return self._reader().execute(sql, args).fetchall()
 
     # --- accounts ----------------------------------------------------------------------------
 
     def upsert_user(self, student_id: str, name: str = "", email: str = "", role: str = "student") -> User:
         """Create the user, or update an existing one. An empty ``name`` or ``email`` keeps what is
         stored: issuing a token or importing a roster without those columns must not wipe them."""
-        with self._lock:
+        with self._writing():
             self._tx("INSERT INTO users (student_id, name, email, role, created_at) VALUES (?, ?, ?, ?, ?) "
                      "ON CONFLICT(student_id) DO UPDATE SET "
                      "name=CASE WHEN excluded.name != '' THEN excluded.name ELSE users.name END, "
@@ -408,7 +452,7 @@ class Store:
         sid = secrets.token_urlsafe(16)
         with self._transaction():
             now = time.time()
-            self._check_limits(user, assignment, limit, total_limit, window_s, now)
+            self._check_limits(self._db, user, assignment, limit, total_limit, window_s, now)
             sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
             self._db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
                              "VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
@@ -419,14 +463,13 @@ class Store:
                      window_s: float = 3600.0) -> None:
         """Raise :class:`RateLimited` if a submission now would be over a cap. A plain read, for a
         quick answer before an upload is read; the check that holds is create_submission's."""
-        with self._lock:
-            self._check_limits(user, assignment, limit, total_limit, window_s, time.time())
+        self._check_limits(self._reader(), user, assignment, limit, total_limit, window_s, time.time())
 
-    def _check_limits(self, user: User, assignment: str, limit: int, total_limit: int, window_s: float,
-                      now: float) -> None:
+    def _check_limits(self, db: sqlite3.Connection, user: User, assignment: str, limit: int, total_limit: int,
+                      window_s: float, now: float) -> None:
         if limit <= 0 and total_limit <= 0:
             return
-        rows = self._db.execute("SELECT assignment, created_at FROM submissions WHERE user_id = ? AND created_at >= ? "
+        rows = db.execute("SELECT assignment, created_at FROM submissions WHERE user_id = ? AND created_at >= ? "
                                 "ORDER BY created_at", (user.id, now - window_s)).fetchall()
         mine = [r["created_at"] for r in rows if r["assignment"] == assignment]
         every = [r["created_at"] for r in rows]
@@ -463,7 +506,7 @@ class Store:
         """Claim a queued submission for grading: the attempt number, or None when it is not
         queued (finished, or another dispatcher has it). The UPDATE is conditional, so however
         often an id was queued, one grading wins it."""
-        with self._lock:
+        with self._writing():
             # a held note means queued in truth, though the row may still say running
             cond = "state != 'done'" if sid in self._notes else "state = 'queued'"
             cur = self._tx(f"UPDATE submissions SET state='running', started_at=?, attempts=attempts+1 WHERE id=? AND {cond}",
@@ -486,7 +529,7 @@ class Store:
         this call wrote are removed again and the error is raised; the row is not touched."""
         cond, args = ("state = 'running' AND attempts = ?", (attempt,)) if attempt is not None else ("state != 'done'", ())
         folder = self.root / "images" / sid
-        with self._lock:  # pictures and row together: no requeue or second grading in between
+        with self._writing():  # pictures and row together: no requeue or second grading in between
             if not self._query(f"SELECT 1 FROM submissions WHERE id = ? AND {cond}", (sid, *args)):
                 return False
             placed: list[Path] = []  # pictures linked at folder/ by this call
@@ -544,13 +587,14 @@ class Store:
 
     def set_retrying(self, sid: str, detail: str) -> None:
         """Put an unfinished submission back in the queue with ``detail`` (why it waits) for the
-        student to read. Never raises: if the disk refuses even this, it is held in memory."""
-        with self._lock:
-            try:
+        student to read. Never raises: if the disk (or a busy database) refuses even this, it is
+        held in memory."""
+        try:
+            with self._writing():
                 self._tx("UPDATE submissions SET state='queued', detail=? WHERE id=? AND state != 'done'", (detail, sid))
                 self._notes.pop(sid, None)
-            except sqlite3.Error:
-                self._notes[sid] = detail
+        except sqlite3.Error:  # StoreBusy is one too
+            self._notes[sid] = detail
 
     def recover(self) -> int:
         """At start-up, before any grading: rows a stopped run left ``running`` are queued again."""
@@ -620,7 +664,7 @@ class Store:
     def lti_allow_instructor(self, iss: str, sub: str) -> bool:
         """Let the LMS user (``iss``, ``sub``) become an instructor of this grader when they launch
         with the Instructor role (no LTI launch grants it otherwise); False if they were allowed already."""
-        with self._lock:
+        with self._writing():
             cur = self._db.execute("INSERT OR IGNORE INTO lti_instructors (iss, sub, created_at) VALUES (?, ?, ?)",
                                    (iss, sub, time.time()))
         return cur.rowcount > 0
@@ -665,7 +709,7 @@ class Store:
                         scopes: str = "") -> LtiLink:
         """Record (or refresh: the AGS endpoint may change) that ``user`` launched ``assignment`` from
         a resource link; its scores go to the link's line item."""
-        with self._lock:
+        with self._writing():
             self._tx("INSERT INTO lti_links (user_id, assignment, iss, client_id, deployment_id, sub, resource_link_id, "
                      "context_title, lineitem, lineitems, scopes, launched_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
                      "ON CONFLICT(user_id, assignment, iss, client_id, resource_link_id) DO UPDATE SET "
@@ -827,6 +871,19 @@ def retry_after(times: list[float], limit: int, window_s: float, now: float) -> 
 
 
 DISK_FULL = N_("the grader's disk is full; your file was not accepted, try again later")
+STORE_BUSY = N_("the grader's database is busy; nothing was changed, try again in a few seconds")
+
+
+class StoreBusy(GraderError, sqlite3.OperationalError):
+    """Another process held the database's write lock past the busy timeout; nothing was
+    written (HTTP 503 with Retry-After). A :class:`sqlite3.OperationalError` too, so that what
+    retries on a database error (the dispatcher, set_retrying) retries on this."""
+
+    retry_after = 5
+
+    def __init__(self, message: str = STORE_BUSY):
+        super().__init__(message)
+        self.message = message
 
 
 class DiskFull(Exception):
