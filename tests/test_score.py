@@ -208,13 +208,13 @@ def test_an_assignment_whose_points_cannot_be_shown_to_the_hundredth_is_refused(
 
     from grader.engine import assignment
 
-    with pytest.raises(pydantic.ValidationError, match="not a whole number of hundredths"):
+    with pytest.raises(assignment.SpecError, match="not a whole number of hundredths"):
         assignment.load("ggsample09", {"assignment": {"max_score": 0.005}})
-    with pytest.raises(pydantic.ValidationError, match="greater than 0"):
+    with pytest.raises(assignment.SpecError, match="greater than 0"):
         assignment.load("ggsample09", {"assignment": {"max_score": 0}})
     spec = assignment.load("ggsample09").spec
     cases = [c.model_dump(exclude_defaults=True) for c in spec.cases]
     cases[0]["weight"] = float("inf")
-    with pytest.raises(pydantic.ValidationError, match="finite"):
+    with pytest.raises(assignment.SpecError, match="finite"):
         assignment.load("ggsample09", {"cases": cases})
     assert assignment.load("ggsample09", {"assignment": {"max_score": 7.5}}).spec.assignment.max_score == 7.5
