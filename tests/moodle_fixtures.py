@@ -21,14 +21,24 @@ Each function names the Moodle source it follows (moodle/moodle):
   ``php_fgetcsv``.
 - ``moodle_import_feedback_zip``: mod/assign/feedback/file/importziplib.php
   (``is_valid_filename_for_import``, ``get_participant_mapping``).
+
+And one ZIP that is not Moodle's: ``explorer_zip`` writes a ZIP as Windows Explorer's "Send to
+compressed (zipped) folder" does on Japanese Windows (names in the OEM code page, cp932, and
+no UTF-8 flag: PKWARE APPNOTE.TXT 4.4.4 bit 11 clear, "version made by" MS-DOS), and
+``unpack_keeping_bytes`` unpacks a ZIP the way an unpacker that converts no code page leaves it
+on Linux: each name's stored bytes as the file's name.
 """
 
 from __future__ import annotations
 
 import io
+import os
 import re
+import struct
 import zipfile
+import zlib
 from dataclasses import dataclass, field
+from pathlib import Path
 
 PARAM_FILE = re.compile(r"[\x00-\x1f\x7f]|[&<>\"`|':\\/]")
 HIDDENUSER = "Participant "  # get_string('hiddenuser', 'assign')
@@ -128,12 +138,49 @@ def download_40(students: list[Student], *, blind: bool = False, team: bool = Fa
     return out
 
 
-def zip_bytes(files: dict[str, bytes]) -> bytes:
+def zip_bytes(files: dict[str, bytes], *, level: int | None = None) -> bytes:
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=level) as zf:
         for name, data in files.items():
             zf.writestr(name, data)
     return buf.getvalue()
+
+
+def explorer_zip(files: dict[str, bytes], codepage: str = "cp932") -> bytes:
+    """A ZIP as Japanese Windows Explorer writes it: each local header and central directory
+    record (APPNOTE 4.3.7, 4.3.12) with the name's bytes in ``codepage``, the general purpose
+    flags 0 (no UTF-8 flag), deflated data, "version made by" 20 on MS-DOS (host 0) and the
+    archive attribute. A name given as bytes is written as those bytes."""
+    out, central = io.BytesIO(), []
+    for name, data in files.items():
+        raw = name if isinstance(name, bytes) else name.encode(codepage)
+        packer = zlib.compressobj(6, zlib.DEFLATED, -15)  # raw deflate, as the format stores it
+        packed = packer.compress(data) + packer.flush()
+        crc, offset, dos_time, dos_date = zlib.crc32(data), out.tell(), 0, (2024 - 1980) << 9 | 1 << 5 | 1
+        out.write(struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 8, dos_time, dos_date, crc, len(packed), len(data),
+                              len(raw), 0) + raw + packed)
+        central.append(struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 8, dos_time, dos_date, crc, len(packed),
+                                   len(data), len(raw), 0, 0, 0, 0, 0x20, offset) + raw)
+    start, body = out.tell(), b"".join(central)
+    out.write(body + struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(central), len(central), len(body), start, 0))
+    return out.getvalue()
+
+
+def unpack_keeping_bytes(data: bytes, dest: Path) -> list[bytes]:
+    """Every member of the ZIP ``data`` written under ``dest`` with its name's stored bytes (a
+    UTF-8 name as UTF-8, any other as the bytes the ZIP holds: cp932 stays cp932). Returns the
+    names written, as bytes."""
+    names = []
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for info in zf.infolist():
+            raw = info.filename.encode("utf-8" if info.flag_bits & 0x800 else "cp437")  # zipfile read them as cp437
+            target = os.path.join(os.fsencode(dest), raw)
+            os.makedirs(os.path.dirname(target), exist_ok=True)
+            if not info.is_dir():
+                with open(target, "wb") as fh:
+                    fh.write(zf.read(info))
+            names.append(raw)
+    return names
 
 
 def macos_rezip(files: dict[str, bytes], wrapper: str) -> dict[str, bytes]:

@@ -15,6 +15,7 @@ import pytest
 
 from grader.instructor.lms import moodle
 
+from . import moodle_fixtures as mf
 from .conftest import ENDLESS, ROOT, shader, variant
 
 pytestmark = pytest.mark.egl
@@ -249,3 +250,21 @@ def test_ctrl_c_leaves_consistent_partial_output_and_resume_finishes(tmp_path):
 
     reused = int(re.search(r"(\d+) reused", stdout).group(1))
     assert reused >= len(done)  # everything graded before Ctrl-C was kept, not graded again
+
+
+def test_a_folder_with_names_that_are_not_utf8_writes_every_output(tmp_path):
+    """A class zipped on Japanese Windows (cp932 names, no UTF-8 flag) and unpacked by a tool
+    that keeps the names' bytes: every entry is graded and every output written, each name
+    decoded as cp932, or shown with its byte escaped when it is no cp932."""
+    japanese = {"山田太郎.frag": REF, "ソース.frag": shader("starter.frag"), b"k\xffk.frag": REF}
+    mf.unpack_keeping_bytes(mf.explorer_zip(japanese), tmp_path / "class")
+    out = tmp_path / "out"
+    stdout = run_bulk(tmp_path / "class", "--out", out, "--gradescope")
+    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig"))}
+    assert {k: (r["status"], r["file"]) for k, r in rows.items()} == {
+        "山田太郎": ("graded", "山田太郎.frag"), "ソース": ("graded", "ソース.frag"), "k\\xffk": ("graded", "k\\xffk.frag")}
+    assert float(rows["山田太郎"]["score"]) == 100 and float(rows["ソース"]["score"]) <= 5
+    assert sorted(p.name for p in (out / "json").iterdir()) == ["k_xffk.json", "ソース.json", "山田太郎.json"]
+    assert json.loads((out / "gradescope" / "ソース" / "results.json").read_text(encoding="utf-8"))["score"] <= 5
+    assert "ソース" in (out / "report.html").read_text(encoding="utf-8") and "3 entries: 3 graded" in stdout
+

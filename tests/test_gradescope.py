@@ -17,6 +17,7 @@ import pytest
 
 from grader.engine.assignment import load as load_assignment
 
+from . import moodle_fixtures as mf
 from .conftest import ROOT, shader, variant
 
 VISIBILITY = {"hidden", "after_due_date", "after_published", "visible"}
@@ -130,3 +131,18 @@ def test_run_with_nothing_to_grade_says_why(tmp_path):
     check_spec(body)
     assert body["score"] == 0 and "notes.pdf" in body["output"] and "ggsample09.frag" in body["output"]
     assert stat.S_ISREG((tmp_path / "results" / "results.json").stat().st_mode)
+
+
+@pytest.mark.egl
+def test_run_with_names_that_are_not_utf8_writes_results(tmp_path):
+    """A student's ZIP made on Japanese Windows, unpacked into submission/ with its cp932 bytes:
+    the shader is graded and results.json written, its name decoded in the feedback."""
+    files = {"課題9.frag": shader("reference.frag"), "メモ.txt": "シェーダの説明".encode("cp932")}
+    mf.unpack_keeping_bytes(mf.explorer_zip(files), tmp_path / "submission")
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "gradescope", "run", "--root", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    body = json.loads((tmp_path / "results" / "results.json").read_text(encoding="utf-8"))
+    check_spec(body)
+    assert body["score"] == 100 and body["extra_data"]["status"] == "graded"
+    assert "graded 課題9.frag: the only shader file (the assignment's file is ggsample09.frag)" in body["output"]

@@ -9,12 +9,14 @@ import html
 import json
 import subprocess
 import sys
+import tracemalloc
 import zipfile
 from decimal import ROUND_HALF_UP, Decimal
 
 import pytest
 
 from grader.engine.assignment import load as load_assignment
+from grader.instructor.lms import moodle
 
 from . import moodle_fixtures as mf
 from .conftest import ROOT, shader, variant
@@ -305,3 +307,50 @@ def test_help_shows_flags_outputs_and_exit_codes():
     for word in ("--resume", "--overwrite", "--missing-as-zero", "--encoding", "grades.csv", "feedback.zip", "manifest.json",
                  "Exit codes", "130"):
         assert word in proc.stdout, word
+
+
+# --- a big class: a PDF beside every shader, a lecture recording ----------------------------------------
+
+PDF = b"%PDF-1.7\n" + b"\0" * 3_600_000  # a 3.6 MB report (zeros: the download stays small)
+PDF_CLASS = [mf.Student(1000 + i, f"Student {i}", {"/ggsample09.frag": REF, "/report.pdf": PDF}) for i in range(150)]
+RECORDING = "Student 0_1000_assignsubmission_file/lecture.mp4"  # 608 MiB: over every limit
+
+
+@pytest.fixture(scope="module")
+def pdf_download(tmp_path_factory):
+    """Moodle's download of 150 students, each with the shader and a 3.6 MB PDF (540 MB in all,
+    more than the 512 MiB a download could once unpack to), and one with a 608 MiB recording."""
+    path = tmp_path_factory.mktemp("pdfs") / "download.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, data in mf.download_41(PDF_CLASS).items():
+            zf.writestr(name, data)
+        with zf.open(RECORDING, "w", force_zip64=True) as fh:
+            for _ in range(38):
+                fh.write(bytes(16 * 1024 * 1024))
+    return path
+
+
+def test_files_beside_the_shader_are_never_read(pdf_download):
+    """Choosing reads the shader of each entry and nothing else: 1.2 GB of PDFs and video in the
+    download, a few MiB of memory at most, and nothing skipped (the recording, over every
+    limit, is never opened, so it is over none)."""
+    tracemalloc.start()
+    try:
+        got = moodle.collect(pdf_download, "ggsample09.frag")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert len(got.entries) == 150 and got.skipped == []
+    assert all(e.chosen == "ggsample09.frag" and e.data == REF for e in got.entries)
+    assert peak < 16 * 1024 * 1024, peak
+
+
+@pytest.mark.egl
+def test_a_class_with_a_pdf_each_is_graded(pdf_download, tmp_path):
+    out = tmp_path / "out"
+    proc = bulk(pdf_download, "--out", out)
+    got = scores(out)
+    assert len(got) == 150 and {(r["status"], float(r["score"])) for r in got.values()} == {("graded", 100.0)}
+    assert "150 entries: 150 graded" in proc.stdout
+    assert "graded ggsample09.frag (of 3 file(s))" in got["1000"]["feedback"]
+

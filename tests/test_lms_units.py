@@ -1,6 +1,7 @@
 """The LMS pieces on their own (no rendering): the worksheet's CSV against PHP's fputcsv and
 fgetcsv as tests/moodle_fixtures.py models them, online text, choosing the file, entry names,
-feedback-folder names against Moodle's importer, and the results.json fields."""
+feedback-folder names against Moodle's importer, the results.json fields and names that are not
+UTF-8."""
 
 from __future__ import annotations
 
@@ -191,3 +192,35 @@ def test_a_full_case_shows_its_worth_and_no_case_more():
     body = gradescope.results_json(Result(assignment="a", status=Status.graded, score=76.67, max_score=100, cases=cases), "")
     assert [(t["score"], t["max_score"], t["status"]) for t in body["tests"][1:]] == [
         (10.01, 33.34, "failed"), (33.33, 33.33, "passed"), (33.33, 33.33, "passed")]
+
+
+# --- names that are not UTF-8 ----------------------------------------------------------------------
+
+JAPANESE_CLASS = {"山田太郎.frag": b"void main() { }\n", "ソース.frag": b"void main() { }\n",  # ソ is 0x83 0x5C
+                  "佐藤/課題.frag": b"void main() { }\n", b"k\xffk.frag": b"void main() { }\n"}
+
+
+def test_names_of_a_zip_made_on_japanese_windows_are_read_as_cp932(tmp_path):
+    """Explorer writes cp932 names without the UTF-8 flag; zipfile reads them as cp437, where
+    the second byte of "ソ" is a backslash that would split "ソース.frag" into a folder. A name
+    that is no cp932 stays as zipfile reads it; a UTF-8 name without the flag is read as UTF-8."""
+    (tmp_path / "class.zip").write_bytes(mf.explorer_zip(JAPANESE_CLASS))
+    got = moodle.collect(tmp_path / "class.zip", "ggsample09.frag")
+    assert sorted((e.identifier, e.chosen) for e in got.entries) == [
+        ("k\xa0k", "k\xa0k.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
+    assert got.skipped == []
+    utf8 = {"Müller/ggsample09.frag": b"void main() { }\n", "Zoë.frag": b"void main() { }\n"}
+    (tmp_path / "utf8.zip").write_bytes(mf.explorer_zip(utf8, codepage="utf-8"))
+    assert [e.identifier for e in moodle.collect(tmp_path / "utf8.zip", "ggsample09.frag").entries] == ["Müller", "Zoë"]
+
+
+def test_a_folder_unpacked_with_cp932_names_is_read_as_text(tmp_path):
+    """The same ZIP unpacked by a tool that keeps the names' bytes: cp932 bytes on disk, and one
+    name that is neither UTF-8 nor clean cp932, shown with its byte escaped."""
+    written = mf.unpack_keeping_bytes(mf.explorer_zip(JAPANESE_CLASS), tmp_path / "class")
+    assert b"\x83\\\x81[\x83X.frag" in written  # ソース.frag as Explorer stored it
+    got = moodle.collect(tmp_path / "class", "ggsample09.frag")
+    assert sorted((e.identifier, e.chosen) for e in got.entries) == [
+        ("k\\xffk", "k\\xffk.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
+    assert all(e.data == b"void main() { }\n" for e in got.entries)
+

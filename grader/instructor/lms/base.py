@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from grader.instructor.lms.archive import Files, read_source, unwrap
+from grader.instructor.lms.archive import Files, Member, open_source, unwrap
 from grader.instructor.lms.pick import Pick, pick
 
 if TYPE_CHECKING:
@@ -27,7 +27,7 @@ class Entry:
     identifier: str  # Moodle participant or group id, a group's name when it has no id, or the file's stem
     full_name: str
     kind: str  # "participant" (a student, or a Moodle 4.1+ group: only the worksheet tells), "blind", "group", "file"
-    files: dict[str, bytes] = field(default_factory=dict)  # name inside the entry -> bytes (capped)
+    files: dict[str, Member] = field(default_factory=dict)  # name inside the entry -> the file, read only if chosen
     onlinetext: bytes | None = None  # a Moodle online-text submission's onlinetext.html
     chosen: str | None = None
     data: bytes | None = None
@@ -77,15 +77,16 @@ def collectors() -> list[Collector]:
 
 
 def collect(source: Path, student_file: str) -> Collected:
-    """Entries of a Moodle ZIP, an unpacked Moodle folder or a folder of shader files; raises
+    """Entries of a Moodle ZIP, an unpacked Moodle folder or a folder of shader files, each with
+    its file chosen while the source is open (nothing else of it is read); raises
     :class:`~grader.instructor.lms.archive.SourceError` for input that is none of these."""
-    files, skipped = read_source(source)
-    for collector in collectors():
-        unwrapped = unwrap(files, collector.is_entry)
-        if collector.accepts(unwrapped):
-            entries = collector.entries(unwrapped, skipped, student_file)
-            entries.sort(key=lambda e: (e.full_name.lower(), e.identifier))
-            return Collected(entries, skipped, collector.name)
+    with open_source(source) as (files, skipped):
+        for collector in collectors():
+            unwrapped = unwrap(files, collector.is_entry)
+            if collector.accepts(unwrapped):
+                entries = collector.entries(unwrapped, skipped, student_file)
+                entries.sort(key=lambda e: (e.full_name.lower(), e.identifier))
+                return Collected(entries, skipped, collector.name)
     return Collected([], skipped)
 
 

@@ -18,16 +18,16 @@ class FolderCollector(Collector):
     def entries(self, files: Files, skipped: list[str], student_file: str) -> list[Entry]:
         by_key: dict[str, Entry] = {}
         singles: set[str] = set()
-        for name, data in files:
+        for name, member in files:
             top, _, inner = name.partition("/")
             if "/" in name:  # a file in a sub-folder (or the folder itself, empty): the folder is the student
                 entry = by_key.setdefault(top, Entry(top, top, "file"))
                 if inner and not inner.endswith("/"):
-                    entry.files[inner] = data
+                    entry.files[inner] = member
             else:
                 stem = PurePosixPath(top).stem
                 entry = by_key.setdefault(stem, Entry(stem, stem, "file"))
-                entry.files[top] = data
+                entry.files[top] = member
                 singles.add(stem)
         for key, entry in by_key.items():
             entry.choose(student_file, named=key not in singles)

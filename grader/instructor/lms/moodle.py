@@ -100,7 +100,7 @@ class MoodleCollector(Collector):
     def entries(self, files: Files, skipped: list[str], student_file: str) -> list[Entry]:
         entries: dict[tuple[str, str], Entry] = {}
         strangers: set[str] = set()
-        for path, data in files:
+        for path, member in files:
             top, _, inner = path.partition("/")
             parts = parse_name(top)
             if parts is None:
@@ -116,9 +116,9 @@ class MoodleCollector(Collector):
                 continue
             if parts.plugin == "onlinetext":  # onlinetext.html; files embedded in the text are not the shader
                 if PurePosixPath(inner).name == "onlinetext.html":
-                    entry.onlinetext = data
+                    entry.onlinetext = member.read()  # None (said in skipped) when it cannot be read
             elif parts.plugin == "file":
-                entry.files[inner] = data
+                entry.files[inner] = member
         skipped += [f"{s}: not a Moodle submission (no <name>_<id>_assignsubmission_<plugin>)" for s in sorted(strangers)]
         for entry in entries.values():
             entry.choose(student_file)
