@@ -16,6 +16,7 @@ from decimal import ROUND_HALF_UP, Decimal
 import pytest
 
 from grader.engine.assignment import load as load_assignment
+from grader.engine.result import Result
 from grader.instructor.lms import moodle
 
 from . import moodle_fixtures as mf
@@ -309,7 +310,7 @@ def test_help_shows_flags_outputs_and_exit_codes():
         assert word in proc.stdout, word
 
 
-# --- a big class: a PDF beside every shader, a lecture recording ----------------------------------------
+# --- a big class: a PDF beside every shader, a lecture recording; the feedback ZIP streamed -------------
 
 PDF = b"%PDF-1.7\n" + b"\0" * 3_600_000  # a 3.6 MB report (zeros: the download stays small)
 PDF_CLASS = [mf.Student(1000 + i, f"Student {i}", {"/ggsample09.frag": REF, "/report.pdf": PDF}) for i in range(150)]
@@ -354,3 +355,35 @@ def test_a_class_with_a_pdf_each_is_graded(pdf_download, tmp_path):
     assert "150 entries: 150 graded" in proc.stdout
     assert "graded ggsample09.frag (of 3 file(s))" in got["1000"]["feedback"]
 
+
+@pytest.mark.egl
+def test_the_feedback_zip_is_streamed_to_its_file(moodle41, tmp_path):
+    """The feedback pages go to the ZIP's file one at a time: ten times the entries, about the
+    same peak memory (one page), where a ZIP built in memory holds every page. The pages are
+    Alice's real ones (her graded result and pictures), one per participant."""
+    from grader.instructor.bulk import Row, Summary, pictures_of
+    from grader.instructor.lms.base import Entry, ExportContext
+    from grader.instructor.lms.moodle import MoodleFeedbackZipExporter
+
+    _, out, _ = moodle41
+    result = Result.model_validate_json((out / "json" / "101.json").read_text())
+    pictures = pictures_of(out, "101")
+
+    def peak(n: int) -> int:
+        rows = [Row(Entry(str(2000 + i), f"Student {i}", "participant", chosen="ggsample09.frag", data=REF,
+                          moodle_name=f"Student {i}", moodle_id=str(2000 + i)), result=result) for i in range(n)]
+        ctx = ExportContext(Summary(rows, []), load_assignment("ggsample09"), tmp_path)
+        ctx.shared["pictures_of"] = lambda key: pictures
+        tracemalloc.start()
+        try:
+            MoodleFeedbackZipExporter().write(ctx)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    small, large = peak(30), peak(300)
+    data = (tmp_path / "ggsample09-moodle-feedback.zip").read_bytes()
+    assert len(data) > 300 * 50_000  # each page holds its pictures
+    assert large - small < 2 * 1024 * 1024, (small, large)
+    got = mf.moodle_import_feedback_zip(data, {2000 + i: [f"Student {i}"] for i in range(300)})
+    assert got == {f"Student {i}": ["/ggsample09-feedback.html"] for i in range(300)}

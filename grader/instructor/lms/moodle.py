@@ -31,7 +31,6 @@ the member's own row for a pre-4.1 ``<group>-<full name>_<id>`` entry.
 
 from __future__ import annotations
 
-import io
 import re
 import zipfile
 from collections import defaultdict
@@ -332,15 +331,17 @@ class MoodleFeedbackZipExporter(Exporter):
         return ctx.options.get("feedback_zip", True) and any(row.entry.moodle_id for row in ctx.summary.rows)
 
     def write(self, ctx: ExportContext) -> None:
-        from grader.fileio import atomic_write
+        """Each page is built, compressed and written to the file in turn (zipfile streams to
+        the open file), so memory holds one page however big the class."""
+        from grader.fileio import atomic_open
         from grader.instructor.feedback import feedback_page
 
         a = ctx.assignment.name
         grades = ctx.shared.get("grades", {})
         pictures_of = ctx.shared.get("pictures_of", lambda key: {})
-        buf = io.BytesIO()
+        path = ctx.wrote(ctx.out / f"{a}-moodle-feedback.zip")
         written, without = 0, []
-        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        with atomic_open(path, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as zf:
             for row in ctx.summary.rows:
                 folder = feedback_folder(row.entry)
                 if row.result is None:
@@ -352,8 +353,6 @@ class MoodleFeedbackZipExporter(Exporter):
                                      grade=grades.get(id(row.entry)), pictures=pictures_of(row.key))
                 zf.writestr(f"{folder}/{a}-feedback.html", page.encode("utf-8"))
                 written += 1
-        path = ctx.wrote(ctx.out / f"{a}-moodle-feedback.zip")
-        atomic_write(path, buf.getvalue())
         ctx.shared["feedback_zip"] = path
         ctx.messages.append(f"feedback files: {path} ({written} entries; upload with \"Upload multiple feedback files in a zip\")")
         if without:
