@@ -268,3 +268,24 @@ def test_a_folder_with_names_that_are_not_utf8_writes_every_output(tmp_path):
     assert json.loads((out / "gradescope" / "ソース" / "results.json").read_text(encoding="utf-8"))["score"] <= 5
     assert "ソース" in (out / "report.html").read_text(encoding="utf-8") and "3 entries: 3 graded" in stdout
 
+
+def test_identifiers_that_share_their_first_100_characters_keep_their_own_files(tmp_path):
+    """Two students whose file names share 100 characters: each has its own JSON and results.json,
+    named by the cut name and ten hex digits of the full identifier's SHA-256."""
+    import hashlib
+
+    src = tmp_path / "class"
+    src.mkdir()
+    alice, bob = "s" * 100 + "-alice", "s" * 100 + "-bob"
+    (src / f"{alice}.frag").write_bytes(REF)
+    (src / f"{bob}.frag").write_bytes(shader("starter.frag"))
+    out = tmp_path / "out"
+    run_bulk(src, "--out", out, "--gradescope")
+    rows = {r["identifier"]: r for r in csv.DictReader((out / "grades.csv").open(encoding="utf-8-sig"))}
+    keys = {who: "s" * 89 + "-" + hashlib.sha256(who.encode()).hexdigest()[:10] for who in (alice, bob)}
+    assert sorted(p.name for p in (out / "json").iterdir()) == sorted(f"{k}.json" for k in keys.values())
+    for who, key in keys.items():
+        mine = json.loads((out / "json" / f"{key}.json").read_text())
+        assert (mine["source_sha256"], mine["score"]) == (rows[who]["source_sha256"], float(rows[who]["score"]))
+        assert json.loads((out / "gradescope" / key / "results.json").read_text())["score"] == round(mine["score"], 2)
+    assert float(rows[alice]["score"]) == 100 and float(rows[bob]["score"]) <= 5

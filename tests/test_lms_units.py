@@ -1,15 +1,17 @@
 """The LMS pieces on their own (no rendering): the worksheet's CSV against PHP's fputcsv and
 fgetcsv as tests/moodle_fixtures.py models them, online text, choosing the file, entry names,
-feedback-folder names against Moodle's importer, the results.json fields and names that are not
-UTF-8."""
+feedback-folder names against Moodle's importer, the results.json fields, names that are not
+UTF-8 and the names of each entry's files."""
 
 from __future__ import annotations
+
+import hashlib
 
 import pytest
 
 from grader.engine import metrics
 from grader.engine.result import CaseResult, Diagnostic, Result, Status
-from grader.instructor import feedback
+from grader.instructor import bulk, feedback
 from grader.instructor.lms import gradescope, moodle, worksheet
 from grader.instructor.lms.base import Entry
 from grader.instructor.lms.onlinetext import html_to_text
@@ -194,7 +196,7 @@ def test_a_full_case_shows_its_worth_and_no_case_more():
         (10.01, 33.34, "failed"), (33.33, 33.33, "passed"), (33.33, 33.33, "passed")]
 
 
-# --- names that are not UTF-8 ----------------------------------------------------------------------
+# --- names that are not UTF-8, and files of their own for every entry ------------------------------
 
 JAPANESE_CLASS = {"山田太郎.frag": b"void main() { }\n", "ソース.frag": b"void main() { }\n",  # ソ is 0x83 0x5C
                   "佐藤/課題.frag": b"void main() { }\n", b"k\xffk.frag": b"void main() { }\n"}
@@ -224,3 +226,21 @@ def test_a_folder_unpacked_with_cp932_names_is_read_as_text(tmp_path):
         ("k\\xffk", "k\\xffk.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
     assert all(e.data == b"void main() { }\n" for e in got.entries)
 
+
+def test_every_entry_gets_files_of_its_own():
+    """Keys are the identifier made a safe file name; one that is longer than 100 characters (or
+    255 bytes with its suffix) is cut and followed by ten hex digits of the identifier's SHA-256,
+    and so is one a safe name already stands for, or a name the output folders reserve."""
+    def digest(identifier: str) -> str:
+        return hashlib.sha256(identifier.encode()).hexdigest()[:10]
+
+    long_a, long_b = "s" * 100 + "-alice", "s" * 100 + "-bob"
+    entries = [Entry(i, i, "file") for i in ["101", "Default group", long_a, long_b, "a b", "a_b", "alice", "alice",
+                                             "_reference", "山" * 90]]
+    keys = [(r.entry.identifier, r.key) for r in bulk._rows(entries)]
+    assert keys == [("101", "101"), ("Default group", "Default_group"),
+                    (long_a, "s" * 89 + "-" + digest(long_a)), (long_b, "s" * 89 + "-" + digest(long_b)),
+                    ("a b", "a_b"), ("a_b", "a_b-" + digest("a_b")), ("alice", "alice"), ("alice-2", "alice-2"),
+                    ("_reference", "_reference-" + digest("_reference")), ("山" * 90, "山" * 75 + "-" + digest("山" * 90))]
+    again = [(r.entry.identifier, r.key) for r in bulk._rows([Entry(i, i, "file") for i, _ in keys])]
+    assert again == keys  # a rerun finds the same files

@@ -1,8 +1,9 @@
 """``grader bulk``: grade a whole class from a folder or a Moodle download, write grades and a report.
 
 Outputs in ``OUT``: ``grades.csv``, ``json/<identifier>.json`` (the ``grader grade --json``
-object of each entry), ``thumbs/`` (the report's pictures), ``report.html``, and with a Moodle
-download ``pictures/`` and ``<assignment>-moodle-feedback.zip`` (Moodle's feedback files);
+object of each entry; :func:`file_key` says how an identifier becomes a file name, one per
+entry whatever the names), ``thumbs/`` (the report's pictures), ``report.html``, and with a
+Moodle download ``pictures/`` and ``<assignment>-moodle-feedback.zip`` (Moodle's feedback files);
 optionally the filled Moodle worksheet and Gradescope ``results.json`` files. Each entry's JSON
 is written as soon as it is graded (atomically), so an interrupted run leaves a consistent
 partial output that ``--resume`` continues. ``manifest.json`` lists what the run wrote; the next
@@ -39,6 +40,28 @@ from grader.settings import DEFAULT_TIMEOUT_S
 THUMBNAIL_PX = 160
 OUR_FOLDERS = ("json", "thumbs", "pictures", "gradescope")  # per-entry files live here
 MANIFEST = "manifest.json"
+KEY_CHARS = 100
+# a key is a file name with ".json" and atomic_write's ".<8 hex>.tmp" after it: 255 bytes in all
+KEY_BYTES = 255 - len(".json") - len(".00000000.tmp")
+RESERVED_KEYS = {"", ".", "..", "_reference"}  # pictures/_reference/ holds the reference's pictures
+
+
+def file_key(identifier: str, *, hashed: bool = False) -> str:
+    """The name of an entry's files (``json/<key>.json``, ``thumbs/``, ``pictures/``,
+    ``gradescope/``): the identifier with every character a file name should not hold made
+    ``_`` (a Moodle number stays as it is). One longer than 100 characters (or than a file name's
+    255 bytes allow), a name the output folders reserve (``_reference``, ``..``), or ``hashed``,
+    is cut and followed by ``-`` and ten hex digits of the full identifier's SHA-256:
+    identifiers that share their first 100 characters never share files, and a rerun finds the
+    same names."""
+    safe = re.sub(r"[^\w.-]", "_", identifier)
+    if not hashed and len(safe) <= KEY_CHARS and len(safe.encode()) <= KEY_BYTES and safe not in RESERVED_KEYS:
+        return safe
+    digest = hashlib.sha256(identifier.encode("utf-8", errors="surrogatepass")).hexdigest()[:10]
+    cut = safe[:KEY_CHARS - 11]
+    while len(cut.encode()) > KEY_BYTES - 11:
+        cut = cut[:-1]
+    return f"{cut}-{digest}"
 
 
 @dataclass
@@ -63,10 +86,10 @@ class Row:
     result: Result | None = None
     thumbnail: bytes | None = None
     reused: bool = False
+    key: str = ""  # the name of its files (:func:`file_key`; :func:`_rows` makes it unique in the class)
 
-    @property
-    def key(self) -> str:
-        return re.sub(r"[^\w.-]", "_", f"{self.entry.identifier}")[:100]
+    def __post_init__(self) -> None:
+        self.key = self.key or file_key(self.entry.identifier)
 
 
 @dataclass
@@ -150,13 +173,23 @@ def _has_moodle(rows: list[Row]) -> bool:
 
 
 def _rows(entries: list[Entry]) -> list[Row]:
-    rows = [Row(e) for e in entries]
-    seen: dict[str, int] = {}
-    for row in rows:  # two entries with one identifier (a folder and a file of that name) get distinct keys
-        k = row.key
-        seen[k] = seen.get(k, 0) + 1
-        if seen[k] > 1:
-            row.entry.identifier = f"{row.entry.identifier}-{seen[k]}"
+    """A row per entry, each with files of its own. Two entries with one identifier (a folder
+    and a file of that name) become ``name`` and ``name-2``; of two identifiers that come to one
+    file name ("a b" and "a_b"), the second keeps its name and its files get the hashed name."""
+    rows: list[Row] = []
+    identifiers: set[str] = set()
+    keys: set[str] = set()
+    for entry in entries:
+        base, n = entry.identifier, 1
+        while entry.identifier in identifiers:
+            n += 1
+            entry.identifier = f"{base}-{n}"
+        identifiers.add(entry.identifier)
+        key, salt = file_key(entry.identifier), 0
+        while key in keys:  # the hash of the identifier (with a count, should even that be taken)
+            key, salt = file_key(entry.identifier + "\0" * salt, hashed=True), salt + 1
+        keys.add(key)
+        rows.append(Row(entry, key=key))
     return rows
 
 
