@@ -346,6 +346,19 @@ def test_files_beside_the_shader_are_never_read(pdf_download):
     assert peak < 16 * 1024 * 1024, peak
 
 
+def test_one_submission_too_large_to_look_into_leaves_the_rest(tmp_path):
+    """The limit counts per submission: a student who zipped a whole project (1,100 notes, no
+    shader) makes choosing read the start of each file, and past 64 MiB that submission is not
+    graded, with a comment that says why; the student beside it is."""
+    project = mf.zip_bytes({f"project/notes{i:04d}.txt": b"x" * 65_536 for i in range(1_100)}, level=1)
+    students = [mf.Student(1, "Big Project", {"/project.zip": project}), mf.Student(2, "Fine Person", {"/ggsample09.frag": REF})]
+    (tmp_path / "download.zip").write_bytes(mf.zip_bytes(mf.download_41(students)))
+    got = {e.identifier: e for e in moodle.collect(tmp_path / "download.zip", "ggsample09.frag").entries}
+    assert got["1"].data is None and got["1"].problem == (
+        "your submission is too large to look into (choosing its file would read more than 64 MiB); "
+        "submit ggsample09.frag on its own")
+    assert got["2"].data == REF
+
 @pytest.mark.egl
 def test_a_class_with_a_pdf_each_is_graded(pdf_download, tmp_path):
     out = tmp_path / "out"
