@@ -9,12 +9,15 @@ import html
 import json
 import subprocess
 import sys
+import tracemalloc
 import zipfile
 from decimal import ROUND_HALF_UP, Decimal
 
 import pytest
 
 from grader.engine.assignment import load as load_assignment
+from grader.engine.result import Result
+from grader.instructor.lms import moodle
 
 from . import moodle_fixtures as mf
 from .conftest import ROOT, shader, variant
@@ -305,3 +308,95 @@ def test_help_shows_flags_outputs_and_exit_codes():
     for word in ("--resume", "--overwrite", "--missing-as-zero", "--encoding", "grades.csv", "feedback.zip", "manifest.json",
                  "Exit codes", "130"):
         assert word in proc.stdout, word
+
+
+# --- a big class: a PDF beside every shader, a lecture recording; the feedback ZIP streamed -------------
+
+PDF = b"%PDF-1.7\n" + b"\0" * 3_600_000  # a 3.6 MB report (zeros: the download stays small)
+PDF_CLASS = [mf.Student(1000 + i, f"Student {i}", {"/ggsample09.frag": REF, "/report.pdf": PDF}) for i in range(150)]
+RECORDING = "Student 0_1000_assignsubmission_file/lecture.mp4"  # 608 MiB: over every limit
+
+
+@pytest.fixture(scope="module")
+def pdf_download(tmp_path_factory):
+    """Moodle's download of 150 students, each with the shader and a 3.6 MB PDF (540 MB in all,
+    more than the 512 MiB a download could once unpack to), and one with a 608 MiB recording."""
+    path = tmp_path_factory.mktemp("pdfs") / "download.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, data in mf.download_41(PDF_CLASS).items():
+            zf.writestr(name, data)
+        with zf.open(RECORDING, "w", force_zip64=True) as fh:
+            for _ in range(38):
+                fh.write(bytes(16 * 1024 * 1024))
+    return path
+
+
+def test_files_beside_the_shader_are_never_read(pdf_download):
+    """Choosing reads the shader of each entry and nothing else: 1.2 GB of PDFs and video in the
+    download, a few MiB of memory at most, and nothing skipped (the recording, over every
+    limit, is never opened, so it is over none)."""
+    tracemalloc.start()
+    try:
+        got = moodle.collect(pdf_download, "ggsample09.frag")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert len(got.entries) == 150 and got.skipped == []
+    assert all(e.chosen == "ggsample09.frag" and e.data == REF for e in got.entries)
+    assert peak < 16 * 1024 * 1024, peak
+
+
+def test_one_submission_too_large_to_look_into_leaves_the_rest(tmp_path):
+    """The limit counts per submission: a student who zipped a whole project (1,100 notes, no
+    shader) makes choosing read the start of each file, and past 64 MiB that submission is not
+    graded, with a comment that says why; the student beside it is."""
+    project = mf.zip_bytes({f"project/notes{i:04d}.txt": b"x" * 65_536 for i in range(1_100)}, level=1)
+    students = [mf.Student(1, "Big Project", {"/project.zip": project}), mf.Student(2, "Fine Person", {"/ggsample09.frag": REF})]
+    (tmp_path / "download.zip").write_bytes(mf.zip_bytes(mf.download_41(students)))
+    got = {e.identifier: e for e in moodle.collect(tmp_path / "download.zip", "ggsample09.frag").entries}
+    assert got["1"].data is None and got["1"].problem == (
+        "your submission is too large to look into (choosing its file would read more than 64 MiB); "
+        "submit ggsample09.frag on its own")
+    assert got["2"].data == REF
+
+@pytest.mark.egl
+def test_a_class_with_a_pdf_each_is_graded(pdf_download, tmp_path):
+    out = tmp_path / "out"
+    proc = bulk(pdf_download, "--out", out)
+    got = scores(out)
+    assert len(got) == 150 and {(r["status"], float(r["score"])) for r in got.values()} == {("graded", 100.0)}
+    assert "150 entries: 150 graded" in proc.stdout
+    assert "graded ggsample09.frag (of 3 file(s))" in got["1000"]["feedback"]
+
+
+@pytest.mark.egl
+def test_the_feedback_zip_is_streamed_to_its_file(moodle41, tmp_path):
+    """The feedback pages go to the ZIP's file one at a time: ten times the entries, about the
+    same peak memory (one page), where a ZIP built in memory holds every page. The pages are
+    Alice's real ones (her graded result and pictures), one per participant."""
+    from grader.instructor.bulk import Row, Summary, pictures_of
+    from grader.instructor.lms.base import Entry, ExportContext
+    from grader.instructor.lms.moodle import MoodleFeedbackZipExporter
+
+    _, out, _ = moodle41
+    result = Result.model_validate_json((out / "json" / "101.json").read_text())
+    pictures = pictures_of(out, "101")
+
+    def peak(n: int) -> int:
+        rows = [Row(Entry(str(2000 + i), f"Student {i}", "participant", chosen="ggsample09.frag", data=REF,
+                          moodle_name=f"Student {i}", moodle_id=str(2000 + i)), result=result) for i in range(n)]
+        ctx = ExportContext(Summary(rows, []), load_assignment("ggsample09"), tmp_path)
+        ctx.shared["pictures_of"] = lambda key: pictures
+        tracemalloc.start()
+        try:
+            MoodleFeedbackZipExporter().write(ctx)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    small, large = peak(30), peak(300)
+    data = (tmp_path / "ggsample09-moodle-feedback.zip").read_bytes()
+    assert len(data) > 300 * 50_000  # each page holds its pictures
+    assert large - small < 2 * 1024 * 1024, (small, large)
+    got = mf.moodle_import_feedback_zip(data, {2000 + i: [f"Student {i}"] for i in range(300)})
+    assert got == {f"Student {i}": ["/ggsample09-feedback.html"] for i in range(300)}

@@ -1,14 +1,17 @@
 """The LMS pieces on their own (no rendering): the worksheet's CSV against PHP's fputcsv and
 fgetcsv as tests/moodle_fixtures.py models them, online text, choosing the file, entry names,
-feedback-folder names against Moodle's importer, and the results.json fields."""
+feedback-folder names against Moodle's importer, the results.json fields, names that are not
+UTF-8 and the names of each entry's files."""
 
 from __future__ import annotations
+
+import hashlib
 
 import pytest
 
 from grader.engine import metrics
 from grader.engine.result import CaseResult, Diagnostic, Result, Status
-from grader.instructor import feedback
+from grader.instructor import bulk, feedback
 from grader.instructor.lms import gradescope, moodle, worksheet
 from grader.instructor.lms.base import Entry
 from grader.instructor.lms.onlinetext import html_to_text
@@ -191,3 +194,53 @@ def test_a_full_case_shows_its_worth_and_no_case_more():
     body = gradescope.results_json(Result(assignment="a", status=Status.graded, score=76.67, max_score=100, cases=cases), "")
     assert [(t["score"], t["max_score"], t["status"]) for t in body["tests"][1:]] == [
         (10.01, 33.34, "failed"), (33.33, 33.33, "passed"), (33.33, 33.33, "passed")]
+
+
+# --- names that are not UTF-8, and files of their own for every entry ------------------------------
+
+JAPANESE_CLASS = {"山田太郎.frag": b"void main() { }\n", "ソース.frag": b"void main() { }\n",  # ソ is 0x83 0x5C
+                  "佐藤/課題.frag": b"void main() { }\n", b"k\xffk.frag": b"void main() { }\n"}
+
+
+def test_names_of_a_zip_made_on_japanese_windows_are_read_as_cp932(tmp_path):
+    """Explorer writes cp932 names without the UTF-8 flag; zipfile reads them as cp437, where
+    the second byte of "ソ" is a backslash that would split "ソース.frag" into a folder. A name
+    that is no cp932 stays as zipfile reads it; a UTF-8 name without the flag is read as UTF-8."""
+    (tmp_path / "class.zip").write_bytes(mf.explorer_zip(JAPANESE_CLASS))
+    got = moodle.collect(tmp_path / "class.zip", "ggsample09.frag")
+    assert sorted((e.identifier, e.chosen) for e in got.entries) == [
+        ("k\xa0k", "k\xa0k.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
+    assert got.skipped == []
+    utf8 = {"Müller/ggsample09.frag": b"void main() { }\n", "Zoë.frag": b"void main() { }\n"}
+    (tmp_path / "utf8.zip").write_bytes(mf.explorer_zip(utf8, codepage="utf-8"))
+    assert [e.identifier for e in moodle.collect(tmp_path / "utf8.zip", "ggsample09.frag").entries] == ["Müller", "Zoë"]
+
+
+def test_a_folder_unpacked_with_cp932_names_is_read_as_text(tmp_path):
+    """The same ZIP unpacked by a tool that keeps the names' bytes: cp932 bytes on disk, and one
+    name that is neither UTF-8 nor clean cp932, shown with its byte escaped."""
+    written = mf.unpack_keeping_bytes(mf.explorer_zip(JAPANESE_CLASS), tmp_path / "class")
+    assert b"\x83\\\x81[\x83X.frag" in written  # ソース.frag as Explorer stored it
+    got = moodle.collect(tmp_path / "class", "ggsample09.frag")
+    assert sorted((e.identifier, e.chosen) for e in got.entries) == [
+        ("k\\xffk", "k\\xffk.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
+    assert all(e.data == b"void main() { }\n" for e in got.entries)
+
+
+def test_every_entry_gets_files_of_its_own():
+    """Keys are the identifier made a safe file name; one that is longer than 100 characters (or
+    255 bytes with its suffix) is cut and followed by ten hex digits of the identifier's SHA-256,
+    and so is one a safe name already stands for, or a name the output folders reserve."""
+    def digest(identifier: str) -> str:
+        return hashlib.sha256(identifier.encode()).hexdigest()[:10]
+
+    long_a, long_b = "s" * 100 + "-alice", "s" * 100 + "-bob"
+    entries = [Entry(i, i, "file") for i in ["101", "Default group", long_a, long_b, "a b", "a_b", "alice", "alice",
+                                             "_reference", "山" * 90]]
+    keys = [(r.entry.identifier, r.key) for r in bulk._rows(entries)]
+    assert keys == [("101", "101"), ("Default group", "Default_group"),
+                    (long_a, "s" * 89 + "-" + digest(long_a)), (long_b, "s" * 89 + "-" + digest(long_b)),
+                    ("a b", "a_b"), ("a_b", "a_b-" + digest("a_b")), ("alice", "alice"), ("alice-2", "alice-2"),
+                    ("_reference", "_reference-" + digest("_reference")), ("山" * 90, "山" * 75 + "-" + digest("山" * 90))]
+    again = [(r.entry.identifier, r.key) for r in bulk._rows([Entry(i, i, "file") for i, _ in keys])]
+    assert again == keys  # a rerun finds the same files
