@@ -22,7 +22,8 @@ What it does, as Moodle would:
 ``mode`` makes the next id_token wrong in one way, for the negative tests: ``forged`` (signed by
 another key under the platform's kid), ``audience`` (for another client id), ``expired``,
 ``future`` (issued 10 minutes from now), ``deployment`` (an unregistered deployment id),
-``issuer`` (another issuer).
+``issuer`` (another issuer). ``LMS.next_claims`` replaces claims of the next id_token (its values
+as they are, of any JSON type: the malformed-claim tests), signed with the platform's own key.
 """
 
 from __future__ import annotations
@@ -143,6 +144,8 @@ class Launch(LTIAdvantageMessageLaunchAbstract):
             launch_message["https://purl.imsglobal.org/spec/lti/claim/deployment_id"] = "deployment-unknown"
         elif mode == "issuer":
             launch_message["iss"] = "http://localhost:1/not-registered"
+        launch_message.update(self.lms.next_claims)  # the claims a test makes malformed (signed all the same)
+        self.lms.next_claims = {}
         id_token = Registration.encode_and_sign(launch_message, key, headers={"kid": kid})
         return {"state": state, "id_token": id_token}
 
@@ -202,6 +205,7 @@ class LMS:
         self.links: dict[str, dict] = {}
         self.lineitems: dict[str, dict] = {}
         self.last_launch: dict | None = None
+        self.next_claims: dict[str, Any] = {}  # claims that replace the next id_token's own (once)
         self.jwks_fetches = 0  # how often the tool fetched the platform's keys
         self.ags_status: int | None = None  # when set, the score endpoint answers this (503: the LMS is down)
         self.app = self._app()

@@ -58,9 +58,9 @@ def store_of(data) -> Store:
     return Store(data)  # the server's data directory, read beside it (SQLite WAL)
 
 
-def launched(browser, lms: LMS, link: str, user: str, mode: str = ""):
+def launched(browser, lms: LMS, link: str, user: str, mode: str = "", **context_options):
     """A fresh browser (its own cookies) clicks the activity; returns (context, page, the launch's answer)."""
-    context = browser.new_context()
+    context = browser.new_context(**context_options)
     page = context.new_page()
     with page.expect_response(lambda r: r.url.endswith("/lti/launch") and r.request.method == "POST") as launch:
         page.goto(lms.course_url(link, user, mode))
@@ -160,6 +160,27 @@ def test_a_bad_id_token_is_refused_by_name_and_creates_nothing(site, browser, mo
     finally:
         store.close()
     context.close()
+
+
+def test_a_signed_launch_whose_resource_link_is_a_string_is_refused_in_japanese_not_a_500(site, browser):
+    """Issue 24 #9: the platform signs a launch whose resource_link claim is a string (not an
+    object). It used to answer 500; it is a 400 page naming the check, in the browser's language."""
+    server, lms, data = site
+    link = deep_linked(browser, site)
+    for locale, meaning in (("ja-JP", "コースから届いた起動の情報が、LTI の定める形になっていません。"),
+                            ("en-US", "The course sent a launch whose information is not in the form LTI prescribes.")):
+        lms.next_claims = {"https://purl.imsglobal.org/spec/lti/claim/resource_link": link}
+        context, page, launch = launched(browser, lms, link, "mallory", locale=locale)
+        assert launch.status == 400, page.content()[-500:]
+        assert page.inner_text("#check") == "claims" and page.inner_text("#meaning") == meaning
+        assert "resource_link" in page.inner_text("#detail")
+        assert "grader_session" not in {c["name"] for c in context.cookies()}
+        context.close()
+    store = store_of(data)
+    try:
+        assert store.lti_user(lms.url, USERS["mallory"][0]) is None and store.user("s6666") is None
+    finally:
+        store.close()
 
 
 def test_a_replayed_launch_is_refused(site, browser):

@@ -440,3 +440,65 @@ def _b64e(text: str) -> str:
     import base64
 
     return base64.urlsafe_b64encode(text.encode()).rstrip(b"=").decode()
+
+
+# --- malformed claims in a genuine (signed) launch -------------------------------------------------
+
+LTI_CLAIM = "https://purl.imsglobal.org/spec/lti/claim/"
+AGS_CLAIM = "https://purl.imsglobal.org/spec/lti-ags/claim/endpoint"
+SCORE_SCOPE = "https://purl.imsglobal.org/spec/lti-ags/scope/score"
+CLAIMS_MEANING = {"en": "The course sent a launch whose information is not in the form LTI prescribes.",
+                  "ja": "コースから届いた起動の情報が、LTI の定める形になっていません。"}
+MALFORMED = [  # id, link, the claims the platform signs instead of its own, the check, status
+    ("resource_link-string", "rl-1", {LTI_CLAIM + "resource_link": "rl-1"}, "claims", 400),
+    ("resource_link-list", "rl-1", {LTI_CLAIM + "resource_link": ["rl-1"]}, "claims", 400),
+    ("resource_link-number", "rl-1", {LTI_CLAIM + "resource_link": 7}, "claims", 400),
+    ("resource_link-null", "rl-1", {LTI_CLAIM + "resource_link": None}, "message", 401),
+    ("resource_link-id-object", "rl-1", {LTI_CLAIM + "resource_link": {"id": {"rl": 1}}}, "claims", 400),
+    ("context-string", "rl-1", {LTI_CLAIM + "context": "course-42"}, "claims", 400),
+    ("context-title-list", "rl-1", {LTI_CLAIM + "context": {"id": "c", "title": ["GG"]}}, "claims", 400),
+    ("roles-string", "rl-1", {LTI_CLAIM + "roles": "Learner"}, "claims", 400),
+    ("roles-numbers", "rl-1", {LTI_CLAIM + "roles": [1, 2]}, "claims", 400),
+    ("custom-string", "rl-1", {LTI_CLAIM + "custom": "assignment=ggsample09"}, "claims", 400),
+    ("custom-assignment-list", "rl-1", {LTI_CLAIM + "custom": {"assignment": ["ggsample09"]}}, "claims", 400),
+    ("ags-endpoint-string", "rl-1", {AGS_CLAIM: "https://lms.example/ags"}, "claims", 400),
+    ("ags-scope-string", "rl-1", {AGS_CLAIM: {"scope": SCORE_SCOPE, "lineitem": "https://lms.example/li"}},
+     "claims", 400),
+    ("ags-lineitem-number", "rl-1", {AGS_CLAIM: {"scope": [SCORE_SCOPE], "lineitem": 5}}, "claims", 400),
+    ("name-object", "rl-1", {"name": {"first": "Alice"}}, "claims", 400),
+    ("given_name-number", "rl-1", {"given_name": 5, "name": None}, "claims", 400),
+    ("email-list", "rl-1", {"email": ["alice@example.edu"]}, "claims", 400),
+    ("lis-string", "rl-1", {LTI_CLAIM + "lis": "s1001"}, "claims", 400),
+    ("lis-person-object", "rl-1", {LTI_CLAIM + "lis": {"person_sourcedid": {"id": "s1001"}}}, "claims", 400),
+    ("ext-list", "rl-1", {LTI_CLAIM + "ext": ["alice"]}, "claims", 400),
+    ("launch_presentation-string", "rl-1", {LTI_CLAIM + "launch_presentation": "window"}, "claims", 400),
+    ("target_link_uri-number", "rl-1", {LTI_CLAIM + "target_link_uri": 5}, "claims", 400),
+    ("deployment_id-number", "rl-1", {LTI_CLAIM + "deployment_id": 1}, "claims", 400),
+    ("message_type-list", "rl-1", {LTI_CLAIM + "message_type": ["LtiResourceLinkRequest"]}, "claims", 400),
+    ("sub-object", "rl-1", {"sub": {"id": "u-alice"}}, "claims", 400),
+    ("nonce-number", "rl-1", {"nonce": 12345}, "nonce", 401),
+    ("deep_linking_settings-string", "deep-link",
+     {"https://purl.imsglobal.org/spec/lti-dl/claim/deep_linking_settings": "return here"}, "claims", 400),
+]
+
+
+@pytest.mark.parametrize("link,claims,check,status", [m[1:] for m in MALFORMED], ids=[m[0] for m in MALFORMED])
+def test_a_signed_launch_with_a_malformed_claim_is_refused_in_the_students_language(tool, link, claims, check, status):
+    """A genuine launch (the platform's own signature) whose claim has the wrong JSON type used to
+    answer 500 (a resource_link string) or to go on with garbage (a name object shown as its repr).
+    Each is refused by name, 400 (401 where the token does not prove who sent it), with the
+    sentence for the student in Japanese and English, and nothing created."""
+    users = len(tool.store.users())
+    user = "teacher" if link == "deep-link" else "alice"
+    for lang, accept in (("en", "en"), ("ja", "ja,en;q=0.5")):
+        client = tool.browser()
+        client.headers["Accept-Language"] = accept
+        tool.lms.next_claims = dict(claims)
+        form = tool.launch_form(client, link, user)  # the platform signs the malformed claim with its own key
+        r = client.post("/lti/launch", data=form)
+        assert (r.status_code, _check(r)) == (status, check), r.text[-600:]
+        if check == "claims":
+            assert CLAIMS_MEANING[lang] in r.text
+        assert ("コースからの起動が拒否されました" in r.text) == (lang == "ja")
+        assert "grader_session" not in r.headers.get("set-cookie", "")
+    assert len(tool.store.users()) == users and tool.store.lti_links() == []

@@ -14,6 +14,9 @@ nothing is created (the user and the link are made only after every check passed
                an hour, fetched again when the token names a key id (``kid``) the cache lacks
                (at most once a minute per URL: an unknown kid within that fails without a fetch)
 ``exp``/``iat`` not expired, not issued in the future (60 s of clock skew allowed)
+``claims``     every claim the grader reads has its JSON type (a resource_link, context, custom or
+               AGS endpoint object, roles a list of strings, a name or email a string, ...): a
+               genuine launch with one of another type is refused (400), never half read
 ``deployment`` the deployment id is one registered for the platform
 ``message``    a resource-link or deep-linking request with LTI 1.3.0 claims
 """
@@ -48,7 +51,30 @@ REQUIRED_CLAIMS = ["exp", "iat", "iss", "aud", "sub", "nonce"]
 
 # the status each check answers with: 401 for a token that does not prove who sent it, 403 for
 # one that is genuine but not for this tool (an unregistered issuer, client or deployment)
-STATUS = {"issuer": 403, "audience": 403, "deployment": 403, "role": 403}
+# one that is genuine but not for this tool (an unregistered issuer, client or deployment), 400 for
+# a genuine one that is malformed
+STATUS = {"issuer": 403, "audience": 403, "deployment": 403, "role": 403, "claims": 400}
+
+LTI = "https://purl.imsglobal.org/spec/lti/claim/"
+TEXT, TEXTS, ID, OBJECT = "a string", "a list of strings", "a string or a number", "an object"
+# every claim the grader (or pylti1p3 on its behalf) reads: its JSON type, and the types of the
+# members it reads. A null claim or member counts as absent (some platforms send null for "none").
+CLAIM_TYPES: dict[str, tuple[str, dict[str, str]]] = {
+    "sub": (TEXT, {}), "name": (TEXT, {}), "given_name": (TEXT, {}), "family_name": (TEXT, {}),
+    "email": (TEXT, {}), "preferred_username": (TEXT, {}),
+    LTI + "message_type": (TEXT, {}), LTI + "version": (TEXT, {}), LTI + "deployment_id": (TEXT, {}),
+    LTI + "target_link_uri": (TEXT, {}), LTI + "roles": (TEXTS, {}),
+    LTI + "resource_link": (OBJECT, {"id": ID, "title": TEXT, "description": TEXT}),
+    LTI + "context": (OBJECT, {"id": ID, "title": TEXT, "label": TEXT, "type": TEXTS}),
+    LTI + "custom": (OBJECT, {"assignment": TEXT}),
+    LTI + "launch_presentation": (OBJECT, {"document_target": TEXT, "return_url": TEXT, "locale": TEXT}),
+    LTI + "lis": (OBJECT, {"person_sourcedid": TEXT}),
+    LTI + "ext": (OBJECT, {"user_username": TEXT}),
+    "https://purl.imsglobal.org/spec/lti-ags/claim/endpoint": (OBJECT, {"scope": TEXTS, "lineitem": TEXT,
+                                                                       "lineitems": TEXT}),
+    "https://purl.imsglobal.org/spec/lti-dl/claim/deep_linking_settings": (
+        OBJECT, {"deep_link_return_url": TEXT, "title": TEXT, "text": TEXT, "accept_types": TEXTS}),
+}
 
 
 class LaunchRefused(Exception):
@@ -115,6 +141,41 @@ class JwksCache:
             return keys, True
 
 
+def _json_type(value: Any) -> str:
+    return {bool: "a boolean", str: "a string", int: "a number", float: "a number", list: "a list",
+            dict: "an object"}.get(type(value), type(value).__name__)
+
+
+def _has_type(value: Any, kind: str) -> bool:
+    if kind == TEXT:
+        return isinstance(value, str)
+    if kind == TEXTS:
+        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+    if kind == ID:
+        return isinstance(value, (str, int)) and not isinstance(value, bool)
+    return isinstance(value, dict)
+
+
+def check_claims(body: dict) -> dict:
+    """``body`` with its null claims and members dropped, once every claim the grader reads has
+    the JSON type of :data:`CLAIM_TYPES` (LtiException naming the first that does not)."""
+    body = {k: v for k, v in body.items() if v is not None}
+    for name, (kind, members) in CLAIM_TYPES.items():
+        if name not in body:
+            continue
+        value = body[name]
+        if not _has_type(value, kind):
+            raise LtiException(f"the claim {name!r} is {_json_type(value)}, not {kind}")
+        if kind != OBJECT:
+            continue
+        body[name] = value = {k: v for k, v in value.items() if v is not None}
+        for member, member_kind in members.items():
+            if member in value and not _has_type(value[member], member_kind):
+                raise LtiException(f"the claim {name!r} has {member!r} as {_json_type(value[member])}, "
+                                   f"not {member_kind}")
+    return body
+
+
 def _nonce_key(nonce: str) -> str:
     return "nonce-used:" + hashlib.sha256(nonce.encode()).hexdigest()
 
@@ -141,7 +202,8 @@ class GraderMessageLaunch(MessageLaunch):
             step()
         except LaunchRefused:
             raise
-        except (LtiException, jwt.InvalidTokenError, requests.RequestException, ValueError, KeyError, TypeError) as exc:
+        except (LtiException, jwt.InvalidTokenError, requests.RequestException, ValueError, KeyError, TypeError,
+                AttributeError) as exc:  # AttributeError: the library reading a claim of another JSON type
             raise LaunchRefused(name, str(exc) or type(exc).__name__) from exc
 
     def validate(self) -> "GraderMessageLaunch":
@@ -156,6 +218,7 @@ class GraderMessageLaunch(MessageLaunch):
             self._check("issuer", self._validate_issuer)
             self._check("audience", self._validate_audience)
             self.validate_jwt_signature()  # raises LaunchRefused with signature, exp, iat, audience, ...
+            self._check("claims", self._validate_claims)
             self._check("deployment", self._validate_deployment)
             self._check("message", self.validate_message)
             self._check("nonce", self._use_nonce)
@@ -186,13 +249,17 @@ class GraderMessageLaunch(MessageLaunch):
 
     def validate_nonce(self) -> "GraderMessageLaunch":
         nonce = self._get_jwt_body().get("nonce")
-        if not nonce:
-            raise LtiException('the id_token has no "nonce"')
+        if not nonce or not isinstance(nonce, str):
+            raise LtiException('the id_token has no "nonce"' if not nonce else
+                               f'the id_token\'s "nonce" is {_json_type(nonce)}, not a string')
         if self._store.kv_get(_nonce_key(nonce)) is not None:
             raise LtiException("this id_token's nonce was used already: a replayed launch")
         if not self._session_service.check_nonce(nonce):
             raise LtiException("the nonce was not issued to this browser by the login step (or it expired)")
         return self
+
+    def _validate_claims(self) -> None:
+        self._jwt["body"] = check_claims(self._get_jwt_body())
 
     def _use_nonce(self) -> None:
         if not self._store.kv_add(_nonce_key(self._get_jwt_body()["nonce"]), "1", NONCE_USED_TTL_S):
@@ -269,6 +336,8 @@ class GraderMessageLaunch(MessageLaunch):
             raise LaunchRefused("audience", str(exc)) from exc
         except jwt.InvalidIssuerError as exc:
             raise LaunchRefused("issuer", str(exc)) from exc
+        except jwt.exceptions.InvalidSubjectError as exc:  # a genuine token whose sub is not a string
+            raise LaunchRefused("claims", f"the claim 'sub' is not valid ({exc})") from exc
         except jwt.MissingRequiredClaimError as exc:
             raise LaunchRefused(exc.claim if exc.claim in ("exp", "iat") else "format", str(exc)) from exc
         except jwt.InvalidTokenError as exc:  # InvalidSignatureError, DecodeError

@@ -95,6 +95,7 @@ MEANING = {
     "nonce": N_("This launch was used already. Open the activity from your course again."),
     "issuer": N_("Your course's site is not registered with this grader."),
     "audience": N_("The launch was meant for another tool."),
+    "claims": N_("The course sent a launch whose information is not in the form LTI prescribes."),
     "deployment": N_("This course's installation of the tool is not registered with this grader."),
     "message": N_("The course sent a kind of launch the grader does not accept."),
     "signature": N_("The launch's signature does not verify: it may not come from your course's site."),
