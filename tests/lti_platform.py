@@ -206,6 +206,7 @@ class LMS:
         self.lineitems: dict[str, dict] = {}
         self.last_launch: dict | None = None
         self.next_claims: dict[str, Any] = {}  # claims that replace the next id_token's own (once)
+        self.tool_key_set: dict | None = None  # the tool's keys given by hand (a tool it cannot reach)
         self.jwks_fetches = 0  # how often the tool fetched the platform's keys
         self.ags_status: int | None = None  # when set, the score endpoint answers this (503: the LMS is down)
         self.app = self._app()
@@ -216,7 +217,8 @@ class LMS:
                 .set_oidc_login_url(f"{self.tool_url}/lti/login").set_launch_url(f"{self.tool_url}/lti/launch")
                 .set_deeplink_launch_url(f"{self.tool_url}/lti/launch")
                 .set_tool_key_set_url(f"{self.tool_url}/lti/jwks.json")
-                .set_platform_public_key(self.public_key).set_platform_private_key(self.private_key))
+                .set_platform_public_key(self.public_key).set_platform_private_key(self.private_key)
+                .set_tool_key_set(self.tool_key_set))  # None: fetched from the tool's keyset URL
 
     def conf(self) -> PlatformConf:
         conf = PlatformConf(lms=self)

@@ -180,6 +180,8 @@ class Tool:
         self.app.state.settings, self.app.state.store = self.settings, self.store
         self.app.state.lti = LtiTool(self.settings, self.store)  # its poster is not started
         self.lms = lms
+        # the platform cannot reach this in-process tool's keyset URL: its keys are given by hand
+        lms.tool_key_set = {"keys": [public_jwk(tool_keys(self.settings.data_dir)[1])]}
         add_platform(self.settings.data_dir, Platform(
             issuer=lms.url, client_id=lms.client_id, deployment_ids=[lms.deployment_id], auth_url=f"{lms.url}/auth",
             token_url=f"{lms.url}/token", jwks_url=f"{lms.url}/jwks"))
@@ -502,3 +504,140 @@ def test_a_signed_launch_with_a_malformed_claim_is_refused_in_the_students_langu
         assert ("コースからの起動が拒否されました" in r.text) == (lang == "ja")
         assert "grader_session" not in r.headers.get("set-cookie", "")
     assert len(tool.store.users()) == users and tool.store.lti_links() == []
+
+
+# --- the platform's access token goes to the platform's own origin only ---------------------------
+
+class Listener:
+    """A real HTTP server on another loopback port that records every request it gets (and answers
+    204): what a foreign host would learn, the access token included."""
+
+    def __init__(self, answer=None):
+        import http.server
+        import threading
+
+        self.requests: list[dict] = []
+        listener = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def _any(self):
+                size = int(self.headers.get("Content-Length") or 0)
+                listener.requests.append({"method": self.command, "path": self.path, "headers": dict(self.headers),
+                                          "body": self.rfile.read(size) if size else b""})
+                status, headers = answer(self) if answer else (204, {})
+                self.send_response(status)
+                for k, v in headers.items():
+                    self.send_header(k, v)
+                self.send_header("Content-Length", "0")
+                self.end_headers()
+
+            do_GET = do_POST = do_PUT = _any
+
+            def log_message(self, *args):
+                pass
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.port = self.server.server_address[1]
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()
+
+
+@pytest.fixture
+def listener():
+    ear = Listener()
+    yield ear
+    ear.close()
+
+
+def test_the_access_token_goes_only_to_the_platforms_own_origin(tool, listener):
+    """Issue 24 #2: the guard read a line item URL with urllib.parse, requests sends it where
+    urllib3 reads it. ``http://localhost:EVIL\\@localhost:LMS/...`` passed (urllib.parse: the host
+    after the @) and the score post, bearer token and all, went to localhost:EVIL. Now the URL is
+    read as requests sends it, compared by origin (scheme, host and port: another port on the
+    platform's host is another site), and one with a backslash or user info is refused outright.
+    The launch still signs the student in but records no score link, and a queued post to such a
+    URL is marked failed: the listener on the other loopback port receives nothing at all."""
+    lms, here = tool.lms, tool.lms.url
+    evil = f"localhost:{listener.port}"
+    urls = [f"http://{evil}\\@localhost:{lms.port}/ags/lineitems/li-1",  # the WHATWG backslash
+            f"http://{evil}/ags/lineitems/li-1",  # the platform's host name, another port
+            f"http://127.0.0.1:{listener.port}/ags/lineitems/li-1",
+            f"http://{evil}#@localhost:{lms.port}/ags/lineitems/li-1",
+            f"http://alice@localhost:{lms.port}/ags/lineitems/li-1"]  # user info: refused outright
+    alice = None
+    for i, url in enumerate(urls):
+        lms.links[f"rl-away-{i}"] = {"title": "Elsewhere", "custom": {"assignment": "ggsample09"}, "lineitem": url}
+        try:
+            r = tool.launch(tool.browser(), f"rl-away-{i}", "alice")
+        finally:
+            del lms.links[f"rl-away-{i}"]
+        assert r.status_code == 200 and 'http-equiv="refresh"' in r.text, url  # the student gets in ...
+        alice = tool.store.lti_user(here, USERS["alice"][0])
+        assert tool.store.lti_links(alice.id) == [], url  # ... but no score link goes to that URL
+        assert ags_url_refusal(url, f"{here}/token", here) is not None, url
+    before = len(lms.scores)
+    for i, url in enumerate(urls):  # links stored before (or by hand) with those line items: nothing is sent
+        link = tool.store.lti_upsert_link(alice, "ggsample09", iss=here, client_id=lms.client_id,
+                                          deployment_id=lms.deployment_id, sub=USERS["alice"][0],
+                                          resource_link_id=f"rl-x{i}", lineitem=url, scopes=SCORE_SCOPE)
+        tool.store.lti_queue_score(link.id, f"sub-{i}", 40, 100, "40.0 / 100", "2025-01-01T00:00:00.000+00:00")
+        (post,) = tool.store.lti_due_scores()
+        tool.app.state.lti.poster._try(post)
+        (row,) = [p for p in tool.store.lti_open_scores("ggsample09") if p.link_id == link.id]
+        assert row.state == "failed" and "its access token is not sent there" in row.last_error, (url, row.last_error)
+    assert listener.requests == [] and len(lms.scores) == before
+    # the platform's own origin still gets its scores
+    ok = tool.store.lti_upsert_link(alice, "ggsample09", iss=here, client_id=lms.client_id,
+                                    deployment_id=lms.deployment_id, sub=USERS["alice"][0], resource_link_id="rl-ok",
+                                    lineitem=f"{here}/ags/lineitems/li-1", scopes=SCORE_SCOPE)
+    tool.store.lti_queue_score(ok.id, "sub-ok", 70, 100, "70.0 / 100", "2025-01-01T00:00:00.000+00:00")
+    (post,) = tool.store.lti_due_scores()
+    tool.app.state.lti.poster._try(post)
+    assert tool.store.lti_last_score(ok.id).state == "posted" and lms.scores[-1]["scoreGiven"] == 70
+
+
+def test_ags_urls_are_read_as_requests_sends_them():
+    here, token = "https://moodle.example.edu", "https://moodle.example.edu/mod/lti/token.php"
+    assert ags_url_refusal(f"{here}/mod/lti/services.php/2/lineitems/5/lineitem", token, here) is None
+    assert ags_url_refusal("https://moodle.example.edu:443/li/5", token, here) is None  # the default port
+    assert ags_url_refusal("https://MOODLE.example.edu/li/5", token, here) is None
+    for url in ["https://evil.example\\@moodle.example.edu/li", "https://moodle.example.edu\\@evil.example/li",
+                "https://moodle.example.edu/li\\5", "https://user:pw@moodle.example.edu/li",
+                "https://@moodle.example.edu/li", "https://moodle.example.edu:8443/li", "https://moodle.example.edu./li",
+                "https://moodle%2eexample.edu/li", "https://moodle.example.edu\t/li", "https://evil.example/li",
+                "http://moodle.example.edu/li", "//moodle.example.edu/li", "moodle.example.edu/li", "https:///li", ""]:
+        reason = ags_url_refusal(url, token, here)
+        assert reason is not None and "its access token is not sent there" in reason, url
+
+
+def test_a_redirect_in_the_platforms_answer_is_followed_only_within_its_origin():
+    """A score post's redirect: requests follows one to any origin (it drops the Authorization
+    header when the host or port changes, but the score and the student's LMS id still go there).
+    The poster's session follows a redirect only within the origin it was sent to; to another
+    origin, or to a Location that parsers read differently (a backslash), the post fails for good
+    and the other listener receives nothing."""
+    from grader.service.lti.scores import GuardedSession, Permanent
+
+    foreign = Listener()
+    tricks = [lambda h: f"http://127.0.0.1:{foreign.port}\\@127.0.0.1:{h.server.server_address[1]}/next",
+              lambda h: f"http://127.0.0.1:{foreign.port}/next", lambda h: f"http://localhost:{foreign.port}/next"]
+    platforms = [Listener(lambda h, where=where: (307, {"Location": where(h)})) for where in tricks]
+    moved = Listener(lambda h: (307, {"Location": "/ags/moved"}) if h.path == "/ags" else (204, {}))
+    try:
+        for platform in platforms:
+            with pytest.raises(Permanent, match="redirects to .* not followed"):
+                GuardedSession().post(f"http://127.0.0.1:{platform.port}/ags", data="{score}",
+                                      headers={"Authorization": "Bearer platform-token"})
+            assert len(platform.requests) == 1
+        assert foreign.requests == []
+        r = GuardedSession().post(f"http://127.0.0.1:{moved.port}/ags", data="{score}",
+                                  headers={"Authorization": "Bearer platform-token"})
+        assert r.status_code == 204 and [q["path"] for q in moved.requests] == ["/ags", "/ags/moved"]
+        assert moved.requests[1]["headers"]["Authorization"] == "Bearer platform-token"  # the same origin
+        assert moved.requests[1]["body"] == b"{score}"
+    finally:
+        for ear in (foreign, moved, *platforms):
+            ear.close()

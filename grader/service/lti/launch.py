@@ -92,8 +92,8 @@ class TimeoutSession(requests.Session):
         return super().request(*args, **kwargs)
 
 
-def http_session() -> requests.Session:
-    s = TimeoutSession()
+def http_session(kind: type[TimeoutSession] = TimeoutSession) -> requests.Session:
+    s = kind()
     s.headers["User-Agent"] = "glsl-grader-lti"
     return s
 

@@ -16,8 +16,12 @@ instructor page with the platform's words, where it can be sent again.
 
 The platform's bearer token goes only to the platform: a line item URL (the launch's AGS claim,
 and every URL followed from the platform's answers) must be https (http only on a loopback host)
-on the host of the platform's registered token URL or issuer. A launch naming another is not
-recorded for scores, and a post to one is refused (marked failed, nothing sent).
+on the origin (scheme, host and port) of the platform's registered token URL or issuer, read as
+requests sends it (requests prepares the URL, urllib3 splits it and opens the connection); a URL
+with a backslash, user info, a space or control character or a percent-encoded host, or one that
+urllib.parse reads as another origin than urllib3 does, is refused outright. A launch naming
+another is not recorded for scores, and a post to one is refused (marked failed, nothing sent). A
+redirect in the platform's answer is followed only within the origin it answers for.
 """
 
 from __future__ import annotations
@@ -27,17 +31,20 @@ import threading
 import time
 from datetime import datetime, timezone
 from typing import Callable
-from urllib.parse import urlsplit
+from urllib.parse import urljoin, urlsplit
 
+import requests
 from pylti1p3.assignments_grades import AssignmentsGradesService
 from pylti1p3.exception import LtiException, LtiServiceException
 from pylti1p3.grade import Grade
 from pylti1p3.lineitem import LineItem
 from pylti1p3.service_connector import ServiceConnector
+from urllib3.exceptions import LocationParseError
+from urllib3.util import parse_url
 
 from grader.engine.result import Result
 from grader.service.lti.config import ToolConf
-from grader.service.lti.launch import http_session
+from grader.service.lti.launch import TimeoutSession, http_session
 from grader.service.store import LtiLink, ScorePost, Store, Submission
 from grader.settings import Settings
 
@@ -48,6 +55,8 @@ CONNECTOR_TTL_S = 1800  # access tokens are cached with their connector for half
 COMMENT_MAX = 1000
 ERROR_TEXT_MAX = 300  # of the platform's answer, in the instructor page's error
 LOOPBACK = {"127.0.0.1", "::1", "localhost"}  # where http is allowed (a platform on the same machine, the tests)
+DEFAULT_PORTS = {"http": 80, "https": 443}
+NOT_SENT = "its access token is not sent there"
 
 
 class Permanent(Exception):
@@ -68,28 +77,87 @@ def comment_for(sub: Submission) -> tuple[float, str]:
     return r.max_score, text[:COMMENT_MAX]
 
 
-def _host(url: str) -> str:
+def _surprise(url: str) -> str:
+    """What in ``url`` URL parsers may read differently ("" when nothing): the WHATWG parser (and
+    urllib3) reads a backslash as a slash, urllib.parse does not; user info, spaces, control
+    characters and percent-encoded host names are never in a platform's service URL."""
+    if "\\" in url:
+        return "a backslash"
+    if any(ord(ch) <= 0x20 or ord(ch) == 0x7F for ch in url):
+        return "a space or control character"
     try:
-        return (urlsplit(url).hostname or "").lower()
-    except ValueError:
-        return ""
+        split, parsed = urlsplit(url), parse_url(url)
+        split_port = split.port
+    except (ValueError, LocationParseError):
+        return "an authority that is not valid"
+    if "@" in split.netloc or parsed.auth is not None:
+        return "user info (name@host)"
+    if "%" in split.netloc or "%" in (parsed.host or ""):
+        return "a percent-encoded host"
+    if ((split.scheme or "").lower(), (split.hostname or "").lower(), split_port) != \
+            ((parsed.scheme or "").lower(), (parsed.host or "").lower().strip("[]"), parsed.port):
+        return "parts that urllib.parse and urllib3 read as different origins"
+    return ""
+
+
+def url_origin(url: str) -> tuple[str, str, int] | None:
+    """(scheme, host, port) where requests sends ``url``: the URL as requests prepares it (IDNA,
+    quoting), split by urllib3, whose parser opens the connection. None when it is no http(s) URL
+    with a host."""
+    try:
+        prepared = requests.PreparedRequest()
+        prepared.prepare_url(url, None)
+        p = parse_url(prepared.url or "")
+    except (requests.RequestException, LocationParseError, ValueError):
+        return None
+    scheme, host = (p.scheme or "").lower(), (p.host or "").lower().strip("[]")
+    if scheme not in DEFAULT_PORTS or not host:
+        return None
+    return scheme, host, p.port or DEFAULT_PORTS[scheme]
+
+
+def _origin_text(origin: tuple[str, str, int]) -> str:
+    scheme, host, port = origin
+    host = f"[{host}]" if ":" in host else host
+    return f"{scheme}://{host}" + ("" if DEFAULT_PORTS[scheme] == port else f":{port}")
 
 
 def ags_url_refusal(url: str, token_url: str, issuer: str) -> str | None:
-    """Why the platform's bearer token may not be sent to ``url`` (None: it may): not https (http
-    only on a loopback host), or not on the host of the platform's token URL or issuer."""
-    try:
-        scheme = urlsplit(url).scheme.lower()
-    except ValueError:
-        return f"the AGS URL {url[:200]!r} is not a URL"
-    host = _host(url)
-    if not host or not (scheme == "https" or (scheme == "http" and host in LOOPBACK)):
-        return f"the AGS URL {url[:200]!r} is not an https URL (http is allowed only on a loopback host)"
-    allowed = {h for h in (_host(token_url), _host(issuer)) if h}
-    if host not in allowed:
-        return (f"the AGS URL {url[:200]!r} is not on the platform's host ({', '.join(sorted(allowed)) or 'none'}): "
-                "its access token is not sent there")
+    """Why the platform's bearer token may not be sent to ``url`` (None: it may): a URL parsers
+    may read differently (:func:`_surprise`), not https (http only on a loopback host), or not on
+    the origin of the platform's token URL or issuer, each read as requests sends it."""
+    shown = repr(str(url)[:200])
+    surprise = _surprise(url) if isinstance(url, str) else "no text"
+    if surprise:
+        return f"the AGS URL {shown} has {surprise}: {NOT_SENT}"
+    origin = url_origin(url)
+    if origin is None:
+        return f"the AGS URL {shown} is not an http(s) URL with a host: {NOT_SENT}"
+    scheme, host, _ = origin
+    if not (scheme == "https" or host in LOOPBACK):
+        return f"the AGS URL {shown} is not an https URL (http is allowed only on a loopback host): {NOT_SENT}"
+    allowed = {o for o in (url_origin(u) for u in (token_url, issuer) if u and not _surprise(u)) if o}
+    if origin not in allowed:
+        return (f"the AGS URL {shown} is not on the platform's host (its origin: scheme, host and port; "
+                f"{', '.join(sorted(map(_origin_text, allowed))) or 'none'}): {NOT_SENT}")
     return None
+
+
+class GuardedSession(TimeoutSession):
+    """The score poster's requests session: a redirect in the platform's answer is followed only
+    within the origin of the request it answers. (requests follows one anywhere: it drops the
+    Authorization header when the host or port changes, but the score and the student's LMS id
+    would still go there.) Another origin, or a Location parsers may read differently, fails the
+    post for good."""
+
+    def get_redirect_target(self, resp):  # type: ignore[override]
+        target = super().get_redirect_target(resp)
+        if target is not None:
+            to = urljoin(resp.url, target)
+            if _surprise(to) or url_origin(to) is None or url_origin(to) != url_origin(resp.url):
+                raise Permanent(f"the platform's answer redirects to {to[:200]!r}, not on the origin of "
+                                f"{resp.url[:200]!r}: not followed ({NOT_SENT})")
+        return target
 
 
 class GuardedConnector(ServiceConnector):
@@ -113,7 +181,7 @@ class ScorePoster:
         self.settings = settings
         self.store = store
         self._conf = conf
-        self._http = http_session()
+        self._http = http_session(GuardedSession)
         self._connectors: dict[tuple[str, str], tuple[float, ServiceConnector]] = {}
         self._wake = threading.Event()
         self._stop = threading.Event()
