@@ -512,7 +512,9 @@ def roster_import(csv_file: Path, data: DataOpt = None,
     Prints student_id<TAB>token for the students who get a token: new ones (no token yet), or
     every row with --rotate. Everyone else keeps the token they have, so a late student can be
     added to the file without locking the class out. Empty name or email cells keep the stored
-    value. One student's token: `grader token create --student ID --rotate`."""
+    value. One student's token: `grader token create --student ID --rotate`. A roster row never
+    joins an account an LMS launch made: if one has the row's student id, it moves to
+    ID@lms-host (said on stderr) and the row gets an account of its own (docs/LTI.md)."""
     import csv as csv_mod
 
     store = _store(data)
@@ -526,7 +528,8 @@ def roster_import(csv_file: Path, data: DataOpt = None,
         sid = (row.get("student_id") or "").strip()
         if not sid:
             continue
-        user = store.upsert_user(sid, (row.get("name") or "").strip(), (row.get("email") or "").strip())
+        user, moved = store.roster_user(sid, (row.get("name") or "").strip(), (row.get("email") or "").strip())
+        _say_moved(sid, moved)
         if rotate or not store.has_token(user):
             print(f"{sid}\t{store.issue_token(user)}")
             issued += 1
@@ -536,6 +539,14 @@ def roster_import(csv_file: Path, data: DataOpt = None,
           + ("" if rotate or not kept else " (--rotate replaces them)"), file=sys.stderr)
 
 
+def _say_moved(student_id: str, moved) -> None:
+    """Tell the operator that a launched account had to give up a roster student's id."""
+    if moved is not None:
+        print(f"{student_id}: an account made by an LMS launch had this student id; it is now {moved.student_id} "
+              f"({moved.name or 'no name'}; its submissions and LMS links stay with it), and {student_id} is a roster "
+              "account of its own: the two never share a token or submissions", file=sys.stderr)
+
+
 @token_app.command("create")
 def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="an instructor token")] = False,
                  student: Annotated[Optional[str], typer.Option("--student", help="a token for this student id")] = None,
@@ -543,7 +554,8 @@ def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="
                  rotate: Annotated[bool, typer.Option("--rotate", help="replace the user's token (the old one and its page sessions stop working)")] = False,
                  data: DataOpt = None) -> None:
     """Issue a token; the token alone is printed on the last line. A user who already has one
-    needs --rotate: issuing a token revokes the previous one."""
+    needs --rotate: issuing a token revokes the previous one. An account an LMS launch made never
+    gets one: a student id it has is given to a roster account of its own (as roster import does)."""
     import secrets
 
     store = _store(data)
@@ -551,14 +563,17 @@ def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="
         err.print("[red]error:[/red] say --instructor or --student ID")
         raise typer.Exit(2)
     existing = store.user(student) if student else None
+    if existing is not None and existing.origin != "roster":  # a launched account: the roster's is made beside it
+        existing = None
     if existing is not None and store.has_token(existing) and not rotate:  # refused before anything changes
         err.print(f"[red]error:[/red] {existing.student_id} already has a token; --rotate replaces it (the old one stops working)")
         raise typer.Exit(2)
     if instructor:
-        user = store.upsert_user(student or f"instructor-{secrets.token_hex(3)}",
-                                 name or ("" if existing else "Instructor"), role="instructor")
+        user, moved = store.roster_user(student or f"instructor-{secrets.token_hex(3)}",
+                                        name or ("" if existing else "Instructor"), role="instructor")
     else:
-        user = store.upsert_user(student, name)  # type: ignore[arg-type]
+        user, moved = store.roster_user(student, name)  # type: ignore[arg-type]
+    _say_moved(user.student_id, moved)
     print(f"token for {user.student_id} ({user.role}):", file=sys.stderr)
     print(store.issue_token(user))
 

@@ -216,3 +216,58 @@ def test_forms_posted_from_another_site_are_refused(site):
         assert r.status_code == 403
         assert c.post("/logout", headers={"Origin": "http://evil.example"}).status_code == 403
         assert c.get("/api/v1/submissions").json() == {"submissions": []}  # nothing stored, still logged in
+
+
+# --- accounts keep their origin ---------------------------------------------------------------------
+
+OLD_ACCOUNTS = """
+CREATE TABLE users (id INTEGER PRIMARY KEY, student_id TEXT NOT NULL UNIQUE, name TEXT NOT NULL DEFAULT '',
+    email TEXT NOT NULL DEFAULT '', role TEXT NOT NULL CHECK (role IN ('student', 'instructor')),
+    created_at REAL NOT NULL);
+CREATE TABLE tokens (token_hash TEXT PRIMARY KEY, user_id INTEGER NOT NULL REFERENCES users(id),
+    created_at REAL NOT NULL);
+CREATE TABLE lti_users (iss TEXT NOT NULL, sub TEXT NOT NULL, user_id INTEGER NOT NULL REFERENCES users(id),
+    created_at REAL NOT NULL, PRIMARY KEY (iss, sub));
+INSERT INTO users VALUES (1, 's7', 'Launched Lee', 'lee@lms.example.edu', 'student', 0);
+INSERT INTO lti_users VALUES ('https://lms.example.edu', 'sub-7', 1, 0);
+INSERT INTO users VALUES (2, 'r1', 'Roster Ray', '', 'student', 0);
+"""
+
+
+def test_a_data_directory_from_before_keeps_its_launched_accounts_apart_from_the_roster(tmp_path):
+    """Issue 24 #1 on an existing data directory: its users table has no origin column; an account
+    an LMS launch made there (it has an lti_users row) is known as one after the upgrade, so
+    importing a roster row with its student id makes the roster student an account of their own
+    (the launched one moves to ``id@lms-host``) instead of handing the launched one a token."""
+    data = tmp_path / "data"
+    data.mkdir()
+    with sqlite3.connect(data / "grader.db") as db:
+        db.executescript(OLD_ACCOUNTS)
+    roster = write_roster(tmp_path / "r.csv", [("s7", "Roster Seven", "seven@example.org"), ("r1", "", "")])
+    run = grader("roster", "import", str(roster), data=data)
+    assert run.returncode == 0, run.stderr
+    tokens = tokens_of(run.stdout)
+    assert sorted(tokens) == ["r1", "s7"]
+    store = Store(data)
+    try:
+        seven = store.user_for_token(tokens["s7"])
+        assert seven.id != 1, "the roster's s7 was given the launched account"
+        assert (seven.student_id, seven.name, seven.origin) == ("s7", "Roster Seven", "roster")
+        launched = store.lti_user("https://lms.example.edu", "sub-7")
+        assert (launched.id, launched.student_id, launched.name, launched.origin) == \
+            (1, "s7@lms.example.edu", "Launched Lee", "lti")
+        assert not store.has_token(launched)
+        assert store.user_for_token(tokens["r1"]).id == 2  # a roster account from before stays itself
+        assert store.user("r1").origin == "roster"
+    finally:
+        store.close()
+    assert "s7: an account made by an LMS launch had this student id; it is now s7@lms.example.edu" in run.stderr
+    again = grader("token", "create", "--student", "s7@lms.example.edu", data=data)  # a token for the moved id
+    assert again.returncode == 0, again.stderr  # ... is a roster account of its own again
+    store = Store(data)
+    try:
+        new = store.user_for_token(again.stdout.strip().splitlines()[-1])
+        assert new.id not in (1, seven.id) and new.origin == "roster" and new.student_id == "s7@lms.example.edu"
+        assert store.lti_user("https://lms.example.edu", "sub-7").student_id.startswith("lti-")
+    finally:
+        store.close()

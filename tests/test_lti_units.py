@@ -12,6 +12,7 @@ import json
 import os
 import re
 import stat
+from urllib.parse import urlsplit
 import time
 
 import httpx
@@ -641,3 +642,78 @@ def test_a_redirect_in_the_platforms_answer_is_followed_only_within_its_origin()
     finally:
         for ear in (foreign, moved, *platforms):
             ear.close()
+
+
+# --- accounts keep their origin: a roster row never joins an account a launch made ---------------
+
+def _entered(tool, client, link: str, user: str, *, enter: bool = True):
+    """Launch (and enter, with the one-time code): the client holds the launched account's session."""
+    r = tool.launch(client, link, user)
+    code = re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1)
+    if enter:
+        assert client.get(code).status_code == 303
+    return code
+
+
+def test_a_roster_import_never_hands_an_account_a_launch_made_its_token(tool, tmp_path):
+    """Issue 24 #1: an LMS user whose LMS id equals a roster student's id launches first; the
+    account it makes has that student id. `grader roster import` (and `token create --student`)
+    used to give that account the roster student's token: two people in one account, each seeing
+    the other's submissions and grade. Now the launched account keeps its origin and moves to the
+    id it would have had if the roster had come first (``id@lms-host``); the roster student is an
+    account of their own; the import says so. A launch's one-time code still made before the
+    import signs its own (launched) account in, not the roster one."""
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    data = tool.settings.data_dir
+    alice_lms = tool.browser()
+    _entered(tool, alice_lms, "rl-1", "alice")  # the LMS's alice: person id s1001
+    launched = tool.store.lti_user(tool.lms.url, USERS["alice"][0])
+    assert launched.student_id == "s1001"
+    bob_page = tool.browser()
+    bob_code = _entered(tool, bob_page, "rl-1", "bob", enter=False)  # bob (s1002): launched, not entered yet
+    bob_lms = tool.store.lti_user(tool.lms.url, USERS["bob"][0])
+    mine = tool.store.create_submission(launched, "ggsample09", b"void main() { /* the LMS's alice */ }")
+
+    roster = tmp_path / "roster.csv"
+    roster.write_text("student_id,name,email\ns1001,Roster Person,roster@example.org\n", encoding="utf-8")
+    run = subprocess.run([sys.executable, "-m", "grader.cli", "roster", "import", str(roster), "--data", str(data)],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    token = dict(line.split("\t") for line in run.stdout.strip().splitlines())["s1001"]
+    host = urlsplit(tool.lms.url).hostname
+    assert tool.store.user_for_token(token).id != launched.id, "the roster's token opens the launched account"
+    created = subprocess.run([sys.executable, "-m", "grader.cli", "token", "create", "--student", "s1002", "--data",
+                              str(data)], cwd=ROOT, capture_output=True, text=True)
+    assert created.returncode == 0, created.stderr
+    bob_token = created.stdout.strip().splitlines()[-1]
+    assert f"s1002: an account made by an LMS launch had this student id; it is now s1002@{host}" in created.stderr
+    assert f"s1001: an account made by an LMS launch had this student id; it is now s1001@{host}" in run.stderr
+
+    rostered = tool.store.user_for_token(token)
+    assert (rostered.student_id, rostered.name, rostered.origin) == ("s1001", "Roster Person", "roster")
+    moved = tool.store.lti_user(tool.lms.url, USERS["alice"][0])
+    assert rostered.id != launched.id and moved.id == launched.id and moved.origin == "lti"
+    assert (moved.student_id, moved.name) == (f"s1001@{host}", "Alice Liddell") and not tool.store.has_token(moved)
+    assert tool.store.user_for_token(bob_token).id != bob_lms.id
+    assert tool.store.lti_user(tool.lms.url, USERS["bob"][0]).student_id == f"s1002@{host}"
+    theirs = tool.store.create_submission(rostered, "ggsample09", b"void main() { /* the roster's s1001 */ }")
+
+    api = tool.browser()
+    seen = api.get("/api/v1/submissions", headers={"Authorization": f"Bearer {token}"}).json()["submissions"]
+    assert [s["id"] for s in seen] == [theirs.id]  # the roster student sees only their own ...
+    seen = alice_lms.get("/api/v1/submissions").json()["submissions"]
+    assert [s["id"] for s in seen] == [mine.id]  # ... and the LMS's alice, signed in before, only hers
+    r = bob_page.get(bob_code)  # bob's code, made before his id moved: it signs in the launched account
+    assert r.status_code == 303
+    assert bob_page.get("/api/v1/submissions").status_code == 200
+    assert "Bob Builder" in bob_page.get("/").text
+    session = next(c for c in bob_page.cookies.jar if c.name == "grader_session").value
+    assert tool.store.user_for_session(session).id == bob_lms.id
+    with pytest.raises(ValueError, match="made by an LMS launch"):
+        tool.store.issue_token(moved)  # no token for a launched account, whoever asks
+    again = _entered(tool, tool.browser(), "rl-1", "alice", enter=False)  # a later launch: the same account
+    assert tool.store.lti_user(tool.lms.url, USERS["alice"][0]).id == launched.id and again

@@ -44,7 +44,8 @@ CREATE TABLE IF NOT EXISTS users (
     name TEXT NOT NULL DEFAULT '',
     email TEXT NOT NULL DEFAULT '',
     role TEXT NOT NULL CHECK (role IN ('student', 'instructor')),
-    created_at REAL NOT NULL
+    created_at REAL NOT NULL,
+    origin TEXT NOT NULL DEFAULT 'roster' CHECK (origin IN ('roster', 'lti'))  -- who made it: see _ORIGIN
 );
 CREATE TABLE IF NOT EXISTS tokens (
     token_hash TEXT PRIMARY KEY,
@@ -78,6 +79,13 @@ CREATE TABLE IF NOT EXISTS submissions (
 CREATE INDEX IF NOT EXISTS submissions_by_user ON submissions (user_id, assignment, created_at);
 CREATE INDEX IF NOT EXISTS submissions_by_state ON submissions (state, created_at);
 """
+
+# An account's origin: ``roster`` (a roster import, ``grader token create``, ``serve --demo``: it
+# signs in with a token) or ``lti`` (made by an LMS launch: it signs in from the LMS and never gets a
+# token). A data directory from before has no column: it is added, and the accounts with an
+# lti_users row (only a launch ever made one) are marked ``lti``.
+_ORIGIN = ("ALTER TABLE users ADD COLUMN origin TEXT NOT NULL DEFAULT 'roster' CHECK (origin IN ('roster', 'lti'))",
+           "UPDATE users SET origin = 'lti' WHERE id IN (SELECT user_id FROM lti_users)")
 
 # LTI 1.3 (grader/service/lti): who an LMS's user is here, where their scores go, and the queue of
 # score posts. CREATE ... IF NOT EXISTS: a data directory from before gets them at its next start.
@@ -153,6 +161,7 @@ class User:
     name: str
     email: str
     role: str
+    origin: str = "roster"  # or "lti": made by an LMS launch (no token, ever)
 
     @property
     def is_instructor(self) -> bool:
@@ -257,6 +266,10 @@ class Store:
         self._db.executescript(_LTI_SCHEMA)
         if "detail" not in {r["name"] for r in self._db.execute("PRAGMA table_info(submissions)")}:
             self._db.execute("ALTER TABLE submissions ADD COLUMN detail TEXT")  # a data directory from before
+        with self._transaction() as db:  # checked inside: two processes may open an old directory at once
+            if "origin" not in {r["name"] for r in db.execute("PRAGMA table_info(users)")}:
+                for sql in _ORIGIN:
+                    db.execute(sql)
         # sid -> detail for submissions whose note the disk would not take (a full disk refuses even
         # a small UPDATE): they read as queued with that detail until a write succeeds
         self._notes: dict[str, str] = {}
@@ -291,20 +304,49 @@ class Store:
     # --- accounts ----------------------------------------------------------------------------
 
     def upsert_user(self, student_id: str, name: str = "", email: str = "", role: str = "student") -> User:
-        """Create the user, or update an existing one. An empty ``name`` or ``email`` keeps what is
-        stored: issuing a token or importing a roster without those columns must not wipe them."""
-        with self._lock:
-            self._tx("INSERT INTO users (student_id, name, email, role, created_at) VALUES (?, ?, ?, ?, ?) "
-                     "ON CONFLICT(student_id) DO UPDATE SET "
-                     "name=CASE WHEN excluded.name != '' THEN excluded.name ELSE users.name END, "
-                     "email=CASE WHEN excluded.email != '' THEN excluded.email ELSE users.email END, "
-                     "role=excluded.role",
-                     (student_id, name, email, role, time.time()))
-            row = self._query("SELECT * FROM users WHERE student_id = ?", (student_id,))[0]
-        return _user(row)
+        """Create the roster account, or update an existing one. An empty ``name`` or ``email`` keeps
+        what is stored: issuing a token or importing a roster without those columns must not wipe
+        them. Never an account an LMS launch made: see :meth:`roster_user`."""
+        return self.roster_user(student_id, name, email, role)[0]
+
+    def roster_user(self, student_id: str, name: str = "", email: str = "",
+                    role: str = "student") -> tuple[User, User | None]:
+        """The roster account ``student_id`` (origin ``roster``), created or updated as
+        :meth:`upsert_user` says, and the account an LMS launch made that had this student id, if
+        one had. A roster row never joins a launched account: that account (its submissions, links
+        and sessions with it) moves to the id a launch would have given it had the roster come
+        first (``id@lms-host``, else ``lti-`` and a hash), and the roster student gets an account of
+        their own. One transaction."""
+        with self._transaction() as db:
+            moved = self._move_launched(db, student_id)
+            db.execute("INSERT INTO users (student_id, name, email, role, created_at, origin) "
+                       "VALUES (?, ?, ?, ?, ?, 'roster') ON CONFLICT(student_id) DO UPDATE SET "
+                       "name=CASE WHEN excluded.name != '' THEN excluded.name ELSE users.name END, "
+                       "email=CASE WHEN excluded.email != '' THEN excluded.email ELSE users.email END, "
+                       "role=excluded.role WHERE users.origin = 'roster'",
+                       (student_id, name, email, role, time.time()))
+            user = _user(db.execute("SELECT * FROM users WHERE student_id = ?", (student_id,)).fetchone())
+            if user.origin != "roster":  # cannot be: it was moved above
+                raise LaunchedAccount(user)
+        return user, moved
+
+    def _move_launched(self, db: sqlite3.Connection, student_id: str) -> User | None:
+        """Give the launched account with ``student_id`` (if any) another id; the moved account."""
+        row = db.execute("SELECT u.id, l.iss, l.sub FROM users u LEFT JOIN lti_users l ON l.user_id = u.id "
+                         "WHERE u.student_id = ? AND u.origin = 'lti' ORDER BY l.created_at LIMIT 1",
+                         (student_id,)).fetchone()
+        if row is None:
+            return None
+        ids = [c for c in _launch_ids(row["iss"] or "", row["sub"] or student_id, student_id) if c != student_id]
+        db.execute("UPDATE users SET student_id = ? WHERE id = ?", (_free_id(db, ids), row["id"]))
+        return _user(db.execute("SELECT * FROM users WHERE id = ?", (row["id"],)).fetchone())
 
     def user(self, student_id: str) -> User | None:
         rows = self._query("SELECT * FROM users WHERE student_id = ?", (student_id,))
+        return _user(rows[0]) if rows else None
+
+    def user_by_id(self, user_id: int) -> User | None:
+        rows = self._query("SELECT * FROM users WHERE id = ?", (user_id,))
         return _user(rows[0]) if rows else None
 
     def has_token(self, user: User) -> bool:
@@ -312,9 +354,13 @@ class Store:
 
     def issue_token(self, user: User) -> str:
         """A new token for ``user``; only its hash is stored. This is rotation: the user's earlier
-        tokens, and every page session opened with them, stop working."""
+        tokens, and every page session opened with them, stop working. An account an LMS launch
+        made gets none (:class:`LaunchedAccount`)."""
         token = secrets.token_urlsafe(24)
         with self._transaction():
+            row = self._db.execute("SELECT * FROM users WHERE id = ?", (user.id,)).fetchone()
+            if row is not None and row["origin"] != "roster":  # its user signs in from the LMS
+                raise LaunchedAccount(_user(row))
             self._db.execute("DELETE FROM tokens WHERE user_id = ?", (user.id,))
             self._db.execute("DELETE FROM sessions WHERE user_id = ?", (user.id,))
             self._db.execute("INSERT INTO tokens (token_hash, user_id, created_at) VALUES (?, ?, ?)",
@@ -634,7 +680,8 @@ class Store:
         stored one). A new user's student id is ``hint`` (the LMS's person id or user name) when no
         one has it yet, else ``hint@host`` of the issuer, else ``lti-`` and a hash of (iss, sub):
         a launch never takes over an account it did not create (a roster student with the same id
-        keeps theirs)."""
+        keeps theirs), and its account has origin ``lti``: no roster row joins it later
+        (:meth:`roster_user`)."""
         with self._transaction():
             row = self._db.execute("SELECT user_id FROM lti_users WHERE iss = ? AND sub = ?", (iss, sub)).fetchone()
             now = time.time()
@@ -644,17 +691,9 @@ class Store:
                                  "email=CASE WHEN ? != '' THEN ? ELSE email END, role=? WHERE id=?",
                                  (name, name, email, email, role, uid))
             else:
-                host = urlsplit(iss).hostname or "lms"
-                digest = hashlib.sha256(f"{iss}\0{sub}".encode()).hexdigest()[:12]
-                hint = "".join(ch for ch in hint.strip() if ch.isprintable())[:64]
-                candidates = ([hint, f"{hint}@{host}"] if hint else []) + [f"lti-{digest}"]
-                candidates += [f"lti-{digest}-{i}" for i in range(2, 10)]
-                taken = {r["student_id"] for r in self._db.execute(
-                    f"SELECT student_id FROM users WHERE student_id IN ({','.join('?' * len(candidates))})",
-                    candidates)}
-                student_id = next(c for c in candidates if c not in taken)
-                uid = self._db.execute("INSERT INTO users (student_id, name, email, role, created_at) "
-                                       "VALUES (?, ?, ?, ?, ?)", (student_id, name, email, role, now)).lastrowid
+                student_id = _free_id(self._db, _launch_ids(iss, sub, hint))
+                uid = self._db.execute("INSERT INTO users (student_id, name, email, role, created_at, origin) "
+                                       "VALUES (?, ?, ?, ?, ?, 'lti')", (student_id, name, email, role, now)).lastrowid
                 self._db.execute("INSERT INTO lti_users (iss, sub, user_id, created_at) VALUES (?, ?, ?, ?)",
                                  (iss, sub, uid, now))
             user = _user(self._db.execute("SELECT * FROM users WHERE id = ?", (uid,)).fetchone())
@@ -867,7 +906,34 @@ def _score_post(r: sqlite3.Row) -> ScorePost:
 
 
 def _user(r: sqlite3.Row) -> User:
-    return User(r["id"], r["student_id"], r["name"], r["email"], r["role"])
+    return User(r["id"], r["student_id"], r["name"], r["email"], r["role"],
+                r["origin"] if "origin" in r.keys() else "roster")
+
+
+class LaunchedAccount(ValueError):
+    """A token (or a roster row) for an account an LMS launch made: refused, it is not the roster's."""
+
+    def __init__(self, user: User):
+        super().__init__(f"the account {user.student_id} was made by an LMS launch: it gets no token and joins no "
+                         "roster row (its user signs in from the LMS)")
+        self.user = user
+
+
+def _launch_ids(iss: str, sub: str, hint: str) -> list[str]:
+    """The student ids a launch of (``iss``, ``sub``) takes, first free first: ``hint`` (the LMS's
+    person id or user name), ``hint@host`` of the issuer, ``lti-`` and a hash of (iss, sub)."""
+    host = urlsplit(iss).hostname or "lms"
+    digest = hashlib.sha256(f"{iss}\0{sub}".encode()).hexdigest()[:12]
+    hint = "".join(ch for ch in hint.strip() if ch.isprintable())[:64]
+    ids = ([hint] + ([f"{hint}@{host}"] if not hint.endswith(f"@{host}") else [])) if hint else []
+    return ids + [f"lti-{digest}"] + [f"lti-{digest}-{i}" for i in range(2, 10)] + [f"lti-{secrets.token_hex(8)}"]
+
+
+def _free_id(db: sqlite3.Connection, candidates: list[str]) -> str:
+    """The first of ``candidates`` no account has."""
+    taken = {r["student_id"] for r in db.execute(
+        f"SELECT student_id FROM users WHERE student_id IN ({','.join('?' * len(candidates))})", candidates)}
+    return next(c for c in candidates if c not in taken)
 
 
 def _safe(name: str) -> str:

@@ -251,8 +251,10 @@ def _resource_launch(request: Request, tool: LtiTool, default: str, cookies: Lti
             log.exception("could not queue the current score of %s for %s", user.student_id, assignment)
     code, binding = secrets.token_urlsafe(32), secrets.token_urlsafe(32)
     target = (f"/instructor?assignment={assignment}" if instructor else f"/?{urlencode({'assignment': assignment})}")
-    store.kv_put("entry:" + _hash(code), json.dumps({"student_id": user.student_id, "target": target,
-                                                     "binding": _hash(binding)}), ENTRY_TTL_S)
+    # the account by its id: its student id may change before the code is used (a roster import moves
+    # a launched account off a roster student's id), and the code must sign in this account, no other
+    store.kv_put("entry:" + _hash(code), json.dumps({"user_id": user.id, "student_id": user.student_id,
+                                                     "target": target, "binding": _hash(binding)}), ENTRY_TTL_S)
     cookies.delete_cookie(state)  # the state cookie has done its job
     presentation = claim(body, "launch_presentation") or {}
     in_frame = request.headers.get("sec-fetch-dest") in ("iframe", "frame") or \
@@ -276,7 +278,7 @@ def lti_enter(request: Request, store: StoreDep, settings: SettingsDep, code: st
     """The launch page's one-time code: a page session, then the assignment's page."""
     raw = store.kv_pop("entry:" + _hash(code)) if code else None  # consumed, whatever follows
     entry = json.loads(raw) if raw else {}
-    user = store.user(entry["student_id"]) if raw else None
+    user = store.user_by_id(entry["user_id"]) if isinstance(entry.get("user_id"), int) else None
     if user is None:
         return refused(request, "entry", "this launch link was used already or is older than 5 minutes: open the "
                                          "activity in your course again", 401)
