@@ -381,3 +381,98 @@ def test_full_disk_is_reported_retried_and_graded_once_there_is_room(small_disk)
             assert readyz(server) == (200, {"ready": True, "workers": 1, "queued": 0, "detail": ""})
     finally:
         server.stop()
+
+
+def _cookies(r: httpx.Response, jar: dict[str, str]) -> dict[str, str]:
+    """The tool's cookies as a browser keeps them (httpx keeps no Secure cookie over http://127.0.0.1,
+    which browsers count as secure): name=value of each Set-Cookie, a deleted one dropped."""
+    from http.cookies import SimpleCookie
+
+    for header in r.headers.get_list("set-cookie"):
+        for name, morsel in SimpleCookie(header).items():
+            if morsel["max-age"] == "0":
+                jar.pop(name, None)
+            else:
+                jar[name] = morsel.value
+    return jar
+
+
+def _lti_login(server: Server, lms, jar: dict[str, str], **headers: str) -> httpx.Response:
+    """The LMS's login initiation for alice, answered by the tool (its cookies into ``jar``)."""
+    r = httpx.get(lms.course_url("rl-1", "alice"))
+    assert r.status_code in (302, 307), r.text
+    r = httpx.get(r.headers["location"], headers=headers)
+    _cookies(r, jar)
+    return r
+
+
+def _lti_launch_form(server: Server, lms, jar: dict[str, str]) -> dict:
+    """Login initiation and the platform's signed id_token, not yet posted to the tool."""
+    import re
+
+    r = _lti_login(server, lms, jar)
+    assert r.status_code == 302 and r.headers["location"].startswith(f"{lms.url}/auth?"), r.text
+    r = httpx.get(r.headers["location"])
+    return dict(re.findall(r'name="(id_token|state)" value="([^"]*)"', r.text))
+
+
+def _cookie_header(jar: dict[str, str]) -> str:
+    return "; ".join(f"{k}={v}" for k, v in jar.items())
+
+
+@pytest.mark.server
+def test_lti_login_launch_and_entry_on_a_full_disk_answer_507_and_work_once_there_is_room(small_disk):
+    """Issue 24 #10: on a full data disk the LTI login (it stores the nonce and state), the launch
+    (it marks the nonce used, makes the account) and the entry (it takes the one-time code, opens a
+    session) answered a bare 500. Now each answers 507 with the uploads' own message, in the
+    student's language, and nothing is half done: once there is room, the same launch and the
+    same entry code work."""
+    import html
+
+    from grader import i18n
+
+    from .lti_platform import LMS
+
+    data = small_disk / "data"
+    server = Server(data, GRADER_WORKERS="1", GRADER_MIN_FREE_MB="1")
+    lms = LMS(server.url).start()
+    lms.links["rl-1"] = {"title": "Normal mapping", "custom": {"assignment": "ggsample09"}, "lineitem": "li-1"}
+    cli("lti", "add-platform", *lms.tool_args(), data=data)
+    ballast = small_disk / "ballast"
+    server.start()
+    try:
+        entered: dict[str, str] = {}  # a launch that passed before the disk filled: its entry code
+        form = _lti_launch_form(server, lms, entered)
+        r = httpx.post(server.url + "/lti/launch", data=form, headers={"Cookie": _cookie_header(entered)})
+        assert r.status_code == 200, r.text
+        _cookies(r, entered)
+        import re
+
+        enter = re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1)
+        pending = {lang: {} for lang in ("en", "ja")}  # launches whose login passed, not posted yet
+        forms = {lang: _lti_launch_form(server, lms, jar) for lang, jar in pending.items()}
+
+        fill(ballast)  # nothing more can be written, not even a row
+        ja = i18n.gettext(DISK_FULL, "ja")
+        for lang, accept, message in (("en", "en", DISK_FULL), ("ja", "ja,en;q=0.5", ja)):
+            r = _lti_login(server, lms, {}, **{"Accept-Language": accept})
+            assert (r.status_code, message in html.unescape(r.text)) == (507, True), r.text[-800:]
+            assert 'data-check="disk"' in r.text
+            r = httpx.post(server.url + "/lti/launch", data=forms[lang],
+                           headers={"Cookie": _cookie_header(pending[lang]), "Accept-Language": accept})
+            assert (r.status_code, message in html.unescape(r.text)) == (507, True), r.text[-800:]
+            assert "grader_session" not in r.headers.get("set-cookie", "")
+        r = httpx.get(server.url + enter, headers={"Cookie": _cookie_header(entered), "Accept-Language": "ja"})
+        assert (r.status_code, ja in r.text) == (507, True), r.text[-800:]
+        assert "grader_session" not in r.headers.get("set-cookie", "")
+
+        ballast.unlink()  # room again: the same launch, and the same entry code, go through
+        r = httpx.post(server.url + "/lti/launch", data=forms["en"], headers={"Cookie": _cookie_header(pending["en"])})
+        assert r.status_code == 200 and 'http-equiv="refresh"' in r.text, r.text[-800:]
+        r = httpx.get(server.url + enter, headers={"Cookie": _cookie_header(entered)})
+        assert r.status_code == 303 and r.headers["location"] == "/?assignment=ggsample09"
+        assert "grader_session=" in r.headers.get("set-cookie", "")
+        assert _lti_login(server, lms, {}).status_code == 302
+    finally:
+        server.stop()
+        lms.stop()

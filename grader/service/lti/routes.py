@@ -60,6 +60,7 @@ from grader.service.lti.launch import (
 from grader.service.lti.scores import ags_url_refusal, line_item_tag
 from grader.service.lti.tool import LtiTool
 from grader.service.pages import _secure, same_origin, templates
+from grader.service.store import DiskFull, is_disk_full
 
 log = logging.getLogger("grader.service.lti")
 router = APIRouter(include_in_schema=False)
@@ -106,6 +107,7 @@ MEANING = {
     "browser": N_("This launch link belongs to the browser that opened the activity: open the activity there, or from your course again here."),
     "deep-link": N_("This choice has expired or was used already. Start again from the course."),
     "entry": N_("This launch link was used already or has expired. Open the activity from your course again."),
+    "disk": DiskFull().message,  # the uploads' own message (store.DISK_FULL), as they answer a full disk: 507
 }
 
 
@@ -113,6 +115,13 @@ def refused(request: Request, check: str, detail: str, status_code: int) -> HTML
     return templates.TemplateResponse(request, "lti_refused.html",
                                       {"user": None, "check": check, "detail": detail, "meaning": MEANING.get(check)},
                                       status_code=status_code, headers=NO_STORE)
+
+
+def disk_full(request: Request, exc: BaseException) -> HTMLResponse:
+    """The LTI page for a write the full data directory refused: 507 with the uploads' message
+    (:class:`grader.service.store.DiskFull`; the refused transaction left nothing half done)."""
+    log.error("LTI %s refused: the data directory is full (%s)", request.url.path, exc)
+    return refused(request, "disk", f"the data directory could not be written: {exc}", 507)
 
 
 def _is_instructor(body: dict) -> bool:
@@ -172,6 +181,10 @@ async def lti_login(request: Request, tool: LtiDep):
             log.warning("LTI login refused: %s", detail)
             return refused(request, "issuer", detail, 403)
         return refused(request, "login", f"the login request is incomplete: {text}", 400)
+    except Exception as exc:  # the nonce and state could not be stored
+        if not is_disk_full(exc):
+            raise
+        return disk_full(request, exc)
 
 
 # --- launch ----------------------------------------------------------------------------------------
@@ -194,6 +207,10 @@ async def lti_launch(request: Request, tool: LtiDep, settings: SettingsDep):
     except LaunchRefused as exc:
         log.warning("LTI launch refused (%s): %s", exc.check, exc.detail)
         return refused(request, exc.check, exc.detail, exc.status_code)
+    except Exception as exc:  # the used nonce, the account, the link or the entry code could not be stored
+        if not is_disk_full(exc):
+            raise
+        return disk_full(request, exc)
 
 
 def _assignment_of(body: dict, default: str) -> str:
@@ -276,6 +293,15 @@ def _entry_cookie(code: str) -> str:
 @router.get("/lti/enter")
 def lti_enter(request: Request, store: StoreDep, settings: SettingsDep, code: str = ""):
     """The launch page's one-time code: a page session, then the assignment's page."""
+    try:
+        return _enter(request, store, settings, code)
+    except Exception as exc:  # the code could not be taken, or the session stored
+        if not is_disk_full(exc):
+            raise
+        return disk_full(request, exc)
+
+
+def _enter(request: Request, store, settings, code: str) -> Response:
     raw = store.kv_pop("entry:" + _hash(code)) if code else None  # consumed, whatever follows
     entry = json.loads(raw) if raw else {}
     user = store.user_by_id(entry["user_id"]) if isinstance(entry.get("user_id"), int) else None
