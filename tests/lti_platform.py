@@ -56,6 +56,7 @@ USERS = {  # login hint -> (sub, name, email, roles, institution person id)
     "alice": ("u-alice-7f3", "Alice Liddell", "alice@example.edu", [LEARNER], "s1001"),
     "bob": ("u-bob-91c", "Bob Builder", "bob@example.edu", [LEARNER], "s1002"),
     "mallory": ("u-mallory-666", "Mallory Forger", "mallory@example.edu", [LEARNER], "s6666"),
+    "eve": ("u-eve-e5e", "Eve Eavesdropper", "eve@example.edu", [LEARNER], "s5555"),
     "teacher": ("u-teacher-001", "Tess Teacher", "tess@example.edu", [INSTRUCTOR], "t0001"),
 }
 

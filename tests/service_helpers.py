@@ -1,12 +1,14 @@
-"""A real `grader serve` on loopback, for the service tests."""
+"""A real `grader serve` on loopback, for the service tests (and a real HTTP listener that records what it gets)."""
 
 from __future__ import annotations
 
+import http.server
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -91,3 +93,37 @@ def wait_done(c: httpx.Client, sid: str, timeout: float = 90) -> dict:
             return body
         time.sleep(0.1)
     raise AssertionError(f"{sid} not graded in {timeout} s: {body}")
+
+
+class Listener:
+    """A real HTTP server on another loopback port that records every request it gets (and answers
+    204): what a foreign host would learn, the access token included."""
+
+    def __init__(self, answer=None):
+        self.requests: list[dict] = []
+        listener = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def _any(self):
+                size = int(self.headers.get("Content-Length") or 0)
+                listener.requests.append({"method": self.command, "path": self.path, "headers": dict(self.headers),
+                                          "body": self.rfile.read(size) if size else b""})
+                status, headers = answer(self) if answer else (204, {})
+                self.send_response(status)
+                for k, v in headers.items():
+                    self.send_header(k, v)
+                self.send_header("Content-Length", "0")
+                self.end_headers()
+
+            do_GET = do_POST = do_PUT = _any
+
+            def log_message(self, *args):
+                pass
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.port = self.server.server_address[1]
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()

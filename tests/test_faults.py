@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import concurrent.futures
 import errno
+import html
 import io
 import os
+import re
 import socket
 import sqlite3
 import subprocess
@@ -408,8 +410,6 @@ def _lti_login(server: Server, lms, jar: dict[str, str], **headers: str) -> http
 
 def _lti_launch_form(server: Server, lms, jar: dict[str, str]) -> dict:
     """Login initiation and the platform's signed id_token, not yet posted to the tool."""
-    import re
-
     r = _lti_login(server, lms, jar)
     assert r.status_code == 302 and r.headers["location"].startswith(f"{lms.url}/auth?"), r.text
     r = httpx.get(r.headers["location"])
@@ -427,8 +427,6 @@ def test_lti_login_launch_and_entry_on_a_full_disk_answer_507_and_work_once_ther
     session) answered a bare 500. Now each answers 507 with the uploads' own message, in the
     student's language, and nothing is half done: once there is room, the same launch and the
     same entry code work."""
-    import html
-
     from grader import i18n
 
     from .lti_platform import LMS
@@ -446,8 +444,6 @@ def test_lti_login_launch_and_entry_on_a_full_disk_answer_507_and_work_once_ther
         r = httpx.post(server.url + "/lti/launch", data=form, headers={"Cookie": _cookie_header(entered)})
         assert r.status_code == 200, r.text
         _cookies(r, entered)
-        import re
-
         enter = re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1)
         pending = {lang: {} for lang in ("en", "ja")}  # launches whose login passed, not posted yet
         forms = {lang: _lti_launch_form(server, lms, jar) for lang, jar in pending.items()}

@@ -24,7 +24,7 @@ from grader.service.store import Store
 
 from .conftest import SHADERS
 from .lti_platform import LMS, USERS
-from .service_helpers import Server, cli
+from .service_helpers import Listener, Server, cli
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -298,3 +298,37 @@ def test_best_score_policy_and_a_rotated_platform_key(site, browser):
     assert len(lms.scores) == before
     teacher.close()
     context.close()
+
+
+def test_a_line_item_url_with_a_backslash_never_gets_the_access_token(site, browser):
+    """Issue 24 #2, end to end: the platform's AGS claim names ``http://localhost:OTHER\\@localhost:LMS/…``
+    (urllib.parse: the LMS's host; urllib3, which sends: localhost:OTHER). The student launches,
+    uploads and is graded; the old guard recorded the link and the score post went, with the
+    platform's access token, to the listener on the other loopback port. Now the launch records no
+    score link and the listener receives nothing."""
+    server, lms, data = site
+    ear = Listener()
+    try:
+        lms.links["rl-backslash"] = {"title": "Elsewhere", "custom": {"assignment": "ggsample09"},
+                                     "lineitem": f"http://localhost:{ear.port}\\@localhost:{lms.port}/ags/lineitems/li-1"}
+        before = len(lms.scores)
+        context, page, launch = launched(browser, lms, "rl-backslash", "eve")
+        assert launch.status == 200
+        page.wait_for_selector("input[name=file]")  # the student gets in ...
+        page.fill("textarea[name=source]", (SHADERS / "reference.frag").read_text())
+        page.click("text=Grade it")
+        page.wait_for_selector("#score", timeout=30000)
+        assert page.inner_text("#score").startswith("100 /")
+        time.sleep(2)  # the poster would have sent it by now
+        assert [(q["path"], q["headers"].get("Authorization", "")[:12]) for q in ear.requests] == []
+        store = store_of(data)
+        try:
+            eve = store.lti_user(lms.url, USERS["eve"][0])
+            assert eve is not None and store.lti_links(eve.id) == []  # ... but no score link goes there
+        finally:
+            store.close()
+        assert ear.requests == [] and len(lms.scores) == before
+        context.close()
+    finally:
+        lms.links.pop("rl-backslash", None)
+        ear.close()

@@ -36,6 +36,7 @@ from grader.service.store import Store
 from grader.settings import Settings
 
 from .lti_platform import LMS, USERS
+from .service_helpers import Listener
 
 TOOL = "https://testserver"  # the in-process tool's address (https: its Secure cookies travel)
 
@@ -508,43 +509,6 @@ def test_a_signed_launch_with_a_malformed_claim_is_refused_in_the_students_langu
 
 
 # --- the platform's access token goes to the platform's own origin only ---------------------------
-
-class Listener:
-    """A real HTTP server on another loopback port that records every request it gets (and answers
-    204): what a foreign host would learn, the access token included."""
-
-    def __init__(self, answer=None):
-        import http.server
-        import threading
-
-        self.requests: list[dict] = []
-        listener = self
-
-        class Handler(http.server.BaseHTTPRequestHandler):
-            def _any(self):
-                size = int(self.headers.get("Content-Length") or 0)
-                listener.requests.append({"method": self.command, "path": self.path, "headers": dict(self.headers),
-                                          "body": self.rfile.read(size) if size else b""})
-                status, headers = answer(self) if answer else (204, {})
-                self.send_response(status)
-                for k, v in headers.items():
-                    self.send_header(k, v)
-                self.send_header("Content-Length", "0")
-                self.end_headers()
-
-            do_GET = do_POST = do_PUT = _any
-
-            def log_message(self, *args):
-                pass
-
-        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.port = self.server.server_address[1]
-        threading.Thread(target=self.server.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.server.shutdown()
-        self.server.server_close()
-
 
 @pytest.fixture
 def listener():
