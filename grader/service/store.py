@@ -266,10 +266,11 @@ class Store:
         self._db.executescript(_LTI_SCHEMA)
         if "detail" not in {r["name"] for r in self._db.execute("PRAGMA table_info(submissions)")}:
             self._db.execute("ALTER TABLE submissions ADD COLUMN detail TEXT")  # a data directory from before
-        with self._transaction() as db:  # checked inside: two processes may open an old directory at once
-            if "origin" not in {r["name"] for r in db.execute("PRAGMA table_info(users)")}:
-                for sql in _ORIGIN:
-                    db.execute(sql)
+        if not self._has_origin(self._db):
+            with self._transaction() as db:  # checked again inside: two processes may open it at once
+                if not self._has_origin(db):
+                    for sql in _ORIGIN:
+                        db.execute(sql)
         # sid -> detail for submissions whose note the disk would not take (a full disk refuses even
         # a small UPDATE): they read as queued with that detail until a write succeeds
         self._notes: dict[str, str] = {}
@@ -277,6 +278,10 @@ class Store:
     def close(self) -> None:
         with self._lock:
             self._db.close()
+
+    @staticmethod
+    def _has_origin(db: sqlite3.Connection) -> bool:
+        return "origin" in {r["name"] for r in db.execute("PRAGMA table_info(users)")}
 
     @contextlib.contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
@@ -337,7 +342,10 @@ class Store:
                          (student_id,)).fetchone()
         if row is None:
             return None
-        ids = [c for c in _launch_ids(row["iss"] or "", row["sub"] or student_id, student_id) if c != student_id]
+        iss, host = row["iss"] or "", _lms_host(row["iss"] or "")
+        # its own id, and not id@host@host for an id that already ends with the host
+        skip = {student_id, f"{student_id}@{host}"} if student_id.endswith(f"@{host}") else {student_id}
+        ids = [c for c in _launch_ids(iss, row["sub"] or student_id, student_id) if c not in skip]
         db.execute("UPDATE users SET student_id = ? WHERE id = ?", (_free_id(db, ids), row["id"]))
         return _user(db.execute("SELECT * FROM users WHERE id = ?", (row["id"],)).fetchone())
 
@@ -922,11 +930,14 @@ class LaunchedAccount(ValueError):
 def _launch_ids(iss: str, sub: str, hint: str) -> list[str]:
     """The student ids a launch of (``iss``, ``sub``) takes, first free first: ``hint`` (the LMS's
     person id or user name), ``hint@host`` of the issuer, ``lti-`` and a hash of (iss, sub)."""
-    host = urlsplit(iss).hostname or "lms"
     digest = hashlib.sha256(f"{iss}\0{sub}".encode()).hexdigest()[:12]
     hint = "".join(ch for ch in hint.strip() if ch.isprintable())[:64]
-    ids = ([hint] + ([f"{hint}@{host}"] if not hint.endswith(f"@{host}") else [])) if hint else []
+    ids = [hint, f"{hint}@{_lms_host(iss)}"] if hint else []
     return ids + [f"lti-{digest}"] + [f"lti-{digest}-{i}" for i in range(2, 10)] + [f"lti-{secrets.token_hex(8)}"]
+
+
+def _lms_host(iss: str) -> str:
+    return urlsplit(iss).hostname or "lms"
 
 
 def _free_id(db: sqlite3.Connection, candidates: list[str]) -> str:

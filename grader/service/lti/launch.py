@@ -50,7 +50,6 @@ HTTP_TIMEOUT_S = 10
 REQUIRED_CLAIMS = ["exp", "iat", "iss", "aud", "sub", "nonce"]
 
 # the status each check answers with: 401 for a token that does not prove who sent it, 403 for
-# one that is genuine but not for this tool (an unregistered issuer, client or deployment)
 # one that is genuine but not for this tool (an unregistered issuer, client or deployment), 400 for
 # a genuine one that is malformed
 STATUS = {"issuer": 403, "audience": 403, "deployment": 403, "role": 403, "claims": 400}
