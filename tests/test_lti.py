@@ -24,7 +24,7 @@ from grader.service.store import Store
 
 from .conftest import SHADERS
 from .lti_platform import LMS, USERS
-from .service_helpers import Server, cli
+from .service_helpers import Listener, Server, cli
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -58,9 +58,9 @@ def store_of(data) -> Store:
     return Store(data)  # the server's data directory, read beside it (SQLite WAL)
 
 
-def launched(browser, lms: LMS, link: str, user: str, mode: str = ""):
+def launched(browser, lms: LMS, link: str, user: str, mode: str = "", **context_options):
     """A fresh browser (its own cookies) clicks the activity; returns (context, page, the launch's answer)."""
-    context = browser.new_context()
+    context = browser.new_context(**context_options)
     page = context.new_page()
     with page.expect_response(lambda r: r.url.endswith("/lti/launch") and r.request.method == "POST") as launch:
         page.goto(lms.course_url(link, user, mode))
@@ -160,6 +160,27 @@ def test_a_bad_id_token_is_refused_by_name_and_creates_nothing(site, browser, mo
     finally:
         store.close()
     context.close()
+
+
+def test_a_signed_launch_whose_resource_link_is_a_string_is_refused_in_japanese_not_a_500(site, browser):
+    """Issue 24 #9: the platform signs a launch whose resource_link claim is a string (not an
+    object). It used to answer 500; it is a 400 page naming the check, in the browser's language."""
+    server, lms, data = site
+    link = deep_linked(browser, site)
+    for locale, meaning in (("ja-JP", "コースから届いた起動の情報が、LTI の定める形になっていません。"),
+                            ("en-US", "The course sent a launch whose information is not in the form LTI prescribes.")):
+        lms.next_claims = {"https://purl.imsglobal.org/spec/lti/claim/resource_link": link}
+        context, page, launch = launched(browser, lms, link, "mallory", locale=locale)
+        assert launch.status == 400, page.content()[-500:]
+        assert page.inner_text("#check") == "claims" and page.inner_text("#meaning") == meaning
+        assert "resource_link" in page.inner_text("#detail")
+        assert "grader_session" not in {c["name"] for c in context.cookies()}
+        context.close()
+    store = store_of(data)
+    try:
+        assert store.lti_user(lms.url, USERS["mallory"][0]) is None and store.user("s6666") is None
+    finally:
+        store.close()
 
 
 def test_a_replayed_launch_is_refused(site, browser):
@@ -277,3 +298,37 @@ def test_best_score_policy_and_a_rotated_platform_key(site, browser):
     assert len(lms.scores) == before
     teacher.close()
     context.close()
+
+
+def test_a_line_item_url_with_a_backslash_never_gets_the_access_token(site, browser):
+    """Issue 24 #2, end to end: the platform's AGS claim names ``http://localhost:OTHER\\@localhost:LMS/…``
+    (urllib.parse: the LMS's host; urllib3, which sends: localhost:OTHER). The student launches,
+    uploads and is graded; the old guard recorded the link and the score post went, with the
+    platform's access token, to the listener on the other loopback port. Now the launch records no
+    score link and the listener receives nothing."""
+    server, lms, data = site
+    ear = Listener()
+    try:
+        lms.links["rl-backslash"] = {"title": "Elsewhere", "custom": {"assignment": "ggsample09"},
+                                     "lineitem": f"http://localhost:{ear.port}\\@localhost:{lms.port}/ags/lineitems/li-1"}
+        before = len(lms.scores)
+        context, page, launch = launched(browser, lms, "rl-backslash", "eve")
+        assert launch.status == 200
+        page.wait_for_selector("input[name=file]")  # the student gets in ...
+        page.fill("textarea[name=source]", (SHADERS / "reference.frag").read_text())
+        page.click("text=Grade it")
+        page.wait_for_selector("#score", timeout=30000)
+        assert page.inner_text("#score").startswith("100 /")
+        time.sleep(2)  # the poster would have sent it by now
+        assert [(q["path"], q["headers"].get("Authorization", "")[:12]) for q in ear.requests] == []
+        store = store_of(data)
+        try:
+            eve = store.lti_user(lms.url, USERS["eve"][0])
+            assert eve is not None and store.lti_links(eve.id) == []  # ... but no score link goes there
+        finally:
+            store.close()
+        assert ear.requests == [] and len(lms.scores) == before
+        context.close()
+    finally:
+        lms.links.pop("rl-backslash", None)
+        ear.close()

@@ -12,6 +12,7 @@ import json
 import os
 import re
 import stat
+from urllib.parse import urlsplit
 import time
 
 import httpx
@@ -35,6 +36,7 @@ from grader.service.store import Store
 from grader.settings import Settings
 
 from .lti_platform import LMS, USERS
+from .service_helpers import Listener
 
 TOOL = "https://testserver"  # the in-process tool's address (https: its Secure cookies travel)
 
@@ -180,6 +182,8 @@ class Tool:
         self.app.state.settings, self.app.state.store = self.settings, self.store
         self.app.state.lti = LtiTool(self.settings, self.store)  # its poster is not started
         self.lms = lms
+        # the platform cannot reach this in-process tool's keyset URL: its keys are given by hand
+        lms.tool_key_set = {"keys": [public_jwk(tool_keys(self.settings.data_dir)[1])]}
         add_platform(self.settings.data_dir, Platform(
             issuer=lms.url, client_id=lms.client_id, deployment_ids=[lms.deployment_id], auth_url=f"{lms.url}/auth",
             token_url=f"{lms.url}/token", jwks_url=f"{lms.url}/jwks"))
@@ -440,3 +444,240 @@ def _b64e(text: str) -> str:
     import base64
 
     return base64.urlsafe_b64encode(text.encode()).rstrip(b"=").decode()
+
+
+# --- malformed claims in a genuine (signed) launch -------------------------------------------------
+
+LTI_CLAIM = "https://purl.imsglobal.org/spec/lti/claim/"
+AGS_CLAIM = "https://purl.imsglobal.org/spec/lti-ags/claim/endpoint"
+SCORE_SCOPE = "https://purl.imsglobal.org/spec/lti-ags/scope/score"
+CLAIMS_MEANING = {"en": "The course sent a launch whose information is not in the form LTI prescribes.",
+                  "ja": "コースから届いた起動の情報が、LTI の定める形になっていません。"}
+MALFORMED = [  # id, link, the claims the platform signs instead of its own, the check, status
+    ("resource_link-string", "rl-1", {LTI_CLAIM + "resource_link": "rl-1"}, "claims", 400),
+    ("resource_link-list", "rl-1", {LTI_CLAIM + "resource_link": ["rl-1"]}, "claims", 400),
+    ("resource_link-number", "rl-1", {LTI_CLAIM + "resource_link": 7}, "claims", 400),
+    ("resource_link-null", "rl-1", {LTI_CLAIM + "resource_link": None}, "message", 401),
+    ("resource_link-id-object", "rl-1", {LTI_CLAIM + "resource_link": {"id": {"rl": 1}}}, "claims", 400),
+    ("context-string", "rl-1", {LTI_CLAIM + "context": "course-42"}, "claims", 400),
+    ("context-title-list", "rl-1", {LTI_CLAIM + "context": {"id": "c", "title": ["GG"]}}, "claims", 400),
+    ("roles-string", "rl-1", {LTI_CLAIM + "roles": "Learner"}, "claims", 400),
+    ("roles-numbers", "rl-1", {LTI_CLAIM + "roles": [1, 2]}, "claims", 400),
+    ("custom-string", "rl-1", {LTI_CLAIM + "custom": "assignment=ggsample09"}, "claims", 400),
+    ("custom-assignment-list", "rl-1", {LTI_CLAIM + "custom": {"assignment": ["ggsample09"]}}, "claims", 400),
+    ("ags-endpoint-string", "rl-1", {AGS_CLAIM: "https://lms.example/ags"}, "claims", 400),
+    ("ags-scope-string", "rl-1", {AGS_CLAIM: {"scope": SCORE_SCOPE, "lineitem": "https://lms.example/li"}},
+     "claims", 400),
+    ("ags-lineitem-number", "rl-1", {AGS_CLAIM: {"scope": [SCORE_SCOPE], "lineitem": 5}}, "claims", 400),
+    ("name-object", "rl-1", {"name": {"first": "Alice"}}, "claims", 400),
+    ("given_name-number", "rl-1", {"given_name": 5, "name": None}, "claims", 400),
+    ("email-list", "rl-1", {"email": ["alice@example.edu"]}, "claims", 400),
+    ("lis-string", "rl-1", {LTI_CLAIM + "lis": "s1001"}, "claims", 400),
+    ("lis-person-object", "rl-1", {LTI_CLAIM + "lis": {"person_sourcedid": {"id": "s1001"}}}, "claims", 400),
+    ("ext-list", "rl-1", {LTI_CLAIM + "ext": ["alice"]}, "claims", 400),
+    ("launch_presentation-string", "rl-1", {LTI_CLAIM + "launch_presentation": "window"}, "claims", 400),
+    ("target_link_uri-number", "rl-1", {LTI_CLAIM + "target_link_uri": 5}, "claims", 400),
+    ("deployment_id-number", "rl-1", {LTI_CLAIM + "deployment_id": 1}, "claims", 400),
+    ("message_type-list", "rl-1", {LTI_CLAIM + "message_type": ["LtiResourceLinkRequest"]}, "claims", 400),
+    ("sub-object", "rl-1", {"sub": {"id": "u-alice"}}, "claims", 400),
+    ("nonce-number", "rl-1", {"nonce": 12345}, "nonce", 401),
+    ("deep_linking_settings-string", "deep-link",
+     {"https://purl.imsglobal.org/spec/lti-dl/claim/deep_linking_settings": "return here"}, "claims", 400),
+]
+
+
+@pytest.mark.parametrize("link,claims,check,status", [m[1:] for m in MALFORMED], ids=[m[0] for m in MALFORMED])
+def test_a_signed_launch_with_a_malformed_claim_is_refused_in_the_students_language(tool, link, claims, check, status):
+    """A genuine launch (the platform's own signature) whose claim has the wrong JSON type used to
+    answer 500 (a resource_link string) or to go on with garbage (a name object shown as its repr).
+    Each is refused by name, 400 (401 where the token does not prove who sent it), with the
+    sentence for the student in Japanese and English, and nothing created."""
+    users = len(tool.store.users())
+    user = "teacher" if link == "deep-link" else "alice"
+    for lang, accept in (("en", "en"), ("ja", "ja,en;q=0.5")):
+        client = tool.browser()
+        client.headers["Accept-Language"] = accept
+        tool.lms.next_claims = dict(claims)
+        form = tool.launch_form(client, link, user)  # the platform signs the malformed claim with its own key
+        r = client.post("/lti/launch", data=form)
+        assert (r.status_code, _check(r)) == (status, check), r.text[-600:]
+        if check == "claims":
+            assert CLAIMS_MEANING[lang] in r.text
+        assert ("コースからの起動が拒否されました" in r.text) == (lang == "ja")
+        assert "grader_session" not in r.headers.get("set-cookie", "")
+    assert len(tool.store.users()) == users and tool.store.lti_links() == []
+
+
+# --- the platform's access token goes to the platform's own origin only ---------------------------
+
+@pytest.fixture
+def listener():
+    ear = Listener()
+    yield ear
+    ear.close()
+
+
+def test_the_access_token_goes_only_to_the_platforms_own_origin(tool, listener):
+    """Issue 24 #2: the guard read a line item URL with urllib.parse, requests sends it where
+    urllib3 reads it. ``http://localhost:EVIL\\@localhost:LMS/...`` passed (urllib.parse: the host
+    after the @) and the score post, bearer token and all, went to localhost:EVIL. Now the URL is
+    read as requests sends it, compared by origin (scheme, host and port: another port on the
+    platform's host is another site), and one with a backslash or user info is refused outright.
+    The launch still signs the student in but records no score link, and a queued post to such a
+    URL is marked failed: the listener on the other loopback port receives nothing at all."""
+    lms, here = tool.lms, tool.lms.url
+    evil = f"localhost:{listener.port}"
+    urls = [f"http://{evil}\\@localhost:{lms.port}/ags/lineitems/li-1",  # the WHATWG backslash
+            f"http://{evil}/ags/lineitems/li-1",  # the platform's host name, another port
+            f"http://127.0.0.1:{listener.port}/ags/lineitems/li-1",
+            f"http://{evil}#@localhost:{lms.port}/ags/lineitems/li-1",
+            f"http://alice@localhost:{lms.port}/ags/lineitems/li-1"]  # user info: refused outright
+    alice = None
+    for i, url in enumerate(urls):
+        lms.links[f"rl-away-{i}"] = {"title": "Elsewhere", "custom": {"assignment": "ggsample09"}, "lineitem": url}
+        try:
+            r = tool.launch(tool.browser(), f"rl-away-{i}", "alice")
+        finally:
+            del lms.links[f"rl-away-{i}"]
+        assert r.status_code == 200 and 'http-equiv="refresh"' in r.text, url  # the student gets in ...
+        alice = tool.store.lti_user(here, USERS["alice"][0])
+        assert tool.store.lti_links(alice.id) == [], url  # ... but no score link goes to that URL
+        assert ags_url_refusal(url, f"{here}/token", here) is not None, url
+    before = len(lms.scores)
+    for i, url in enumerate(urls):  # links stored before (or by hand) with those line items: nothing is sent
+        link = tool.store.lti_upsert_link(alice, "ggsample09", iss=here, client_id=lms.client_id,
+                                          deployment_id=lms.deployment_id, sub=USERS["alice"][0],
+                                          resource_link_id=f"rl-x{i}", lineitem=url, scopes=SCORE_SCOPE)
+        tool.store.lti_queue_score(link.id, f"sub-{i}", 40, 100, "40.0 / 100", "2025-01-01T00:00:00.000+00:00")
+        (post,) = tool.store.lti_due_scores()
+        tool.app.state.lti.poster._try(post)
+        (row,) = [p for p in tool.store.lti_open_scores("ggsample09") if p.link_id == link.id]
+        assert row.state == "failed" and "its access token is not sent there" in row.last_error, (url, row.last_error)
+    assert listener.requests == [] and len(lms.scores) == before
+    # the platform's own origin still gets its scores
+    ok = tool.store.lti_upsert_link(alice, "ggsample09", iss=here, client_id=lms.client_id,
+                                    deployment_id=lms.deployment_id, sub=USERS["alice"][0], resource_link_id="rl-ok",
+                                    lineitem=f"{here}/ags/lineitems/li-1", scopes=SCORE_SCOPE)
+    tool.store.lti_queue_score(ok.id, "sub-ok", 70, 100, "70.0 / 100", "2025-01-01T00:00:00.000+00:00")
+    (post,) = tool.store.lti_due_scores()
+    tool.app.state.lti.poster._try(post)
+    assert tool.store.lti_last_score(ok.id).state == "posted" and lms.scores[-1]["scoreGiven"] == 70
+
+
+def test_ags_urls_are_read_as_requests_sends_them():
+    here, token = "https://moodle.example.edu", "https://moodle.example.edu/mod/lti/token.php"
+    assert ags_url_refusal(f"{here}/mod/lti/services.php/2/lineitems/5/lineitem", token, here) is None
+    assert ags_url_refusal("https://moodle.example.edu:443/li/5", token, here) is None  # the default port
+    assert ags_url_refusal("https://MOODLE.example.edu/li/5", token, here) is None
+    for url in ["https://evil.example\\@moodle.example.edu/li", "https://moodle.example.edu\\@evil.example/li",
+                "https://moodle.example.edu/li\\5", "https://user:pw@moodle.example.edu/li",
+                "https://@moodle.example.edu/li", "https://moodle.example.edu:8443/li", "https://moodle.example.edu./li",
+                "https://moodle%2eexample.edu/li", "https://moodle.example.edu\t/li", "https://evil.example/li",
+                "http://moodle.example.edu/li", "//moodle.example.edu/li", "moodle.example.edu/li", "https:///li", ""]:
+        reason = ags_url_refusal(url, token, here)
+        assert reason is not None and "its access token is not sent there" in reason, url
+
+
+def test_a_redirect_in_the_platforms_answer_is_followed_only_within_its_origin():
+    """A score post's redirect: requests follows one to any origin (it drops the Authorization
+    header when the host or port changes, but the score and the student's LMS id still go there).
+    The poster's session follows a redirect only within the origin it was sent to; to another
+    origin, or to a Location that parsers read differently (a backslash), the post fails for good
+    and the other listener receives nothing."""
+    from grader.service.lti.scores import GuardedSession, Permanent
+
+    foreign = Listener()
+    tricks = [lambda h: f"http://127.0.0.1:{foreign.port}\\@127.0.0.1:{h.server.server_address[1]}/next",
+              lambda h: f"http://127.0.0.1:{foreign.port}/next", lambda h: f"http://localhost:{foreign.port}/next"]
+    platforms = [Listener(lambda h, where=where: (307, {"Location": where(h)})) for where in tricks]
+    moved = Listener(lambda h: (307, {"Location": "/ags/moved"}) if h.path == "/ags" else (204, {}))
+    try:
+        for platform in platforms:
+            with pytest.raises(Permanent, match="redirects to .* not followed"):
+                GuardedSession().post(f"http://127.0.0.1:{platform.port}/ags", data="{score}",
+                                      headers={"Authorization": "Bearer platform-token"})
+            assert len(platform.requests) == 1
+        assert foreign.requests == []
+        r = GuardedSession().post(f"http://127.0.0.1:{moved.port}/ags", data="{score}",
+                                  headers={"Authorization": "Bearer platform-token"})
+        assert r.status_code == 204 and [q["path"] for q in moved.requests] == ["/ags", "/ags/moved"]
+        assert moved.requests[1]["headers"]["Authorization"] == "Bearer platform-token"  # the same origin
+        assert moved.requests[1]["body"] == b"{score}"
+    finally:
+        for ear in (foreign, moved, *platforms):
+            ear.close()
+
+
+# --- accounts keep their origin: a roster row never joins an account a launch made ---------------
+
+def _entered(tool, client, link: str, user: str, *, enter: bool = True):
+    """Launch (and enter, with the one-time code): the client holds the launched account's session."""
+    r = tool.launch(client, link, user)
+    code = re.search(r'href="(/lti/enter\?code=[^"]+)"', r.text).group(1)
+    if enter:
+        assert client.get(code).status_code == 303
+    return code
+
+
+def test_a_roster_import_never_hands_an_account_a_launch_made_its_token(tool, tmp_path):
+    """Issue 24 #1: an LMS user whose LMS id equals a roster student's id launches first; the
+    account it makes has that student id. `grader roster import` (and `token create --student`)
+    used to give that account the roster student's token: two people in one account, each seeing
+    the other's submissions and grade. Now the launched account keeps its origin and moves to the
+    id it would have had if the roster had come first (``id@lms-host``); the roster student is an
+    account of their own; the import says so. A launch's one-time code still made before the
+    import signs its own (launched) account in, not the roster one."""
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    data = tool.settings.data_dir
+    alice_lms = tool.browser()
+    _entered(tool, alice_lms, "rl-1", "alice")  # the LMS's alice: person id s1001
+    launched = tool.store.lti_user(tool.lms.url, USERS["alice"][0])
+    assert launched.student_id == "s1001"
+    bob_page = tool.browser()
+    bob_code = _entered(tool, bob_page, "rl-1", "bob", enter=False)  # bob (s1002): launched, not entered yet
+    bob_lms = tool.store.lti_user(tool.lms.url, USERS["bob"][0])
+    mine = tool.store.create_submission(launched, "ggsample09", b"void main() { /* the LMS's alice */ }")
+
+    roster = tmp_path / "roster.csv"
+    roster.write_text("student_id,name,email\ns1001,Roster Person,roster@example.org\n", encoding="utf-8")
+    run = subprocess.run([sys.executable, "-m", "grader.cli", "roster", "import", str(roster), "--data", str(data)],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    token = dict(line.split("\t") for line in run.stdout.strip().splitlines())["s1001"]
+    host = urlsplit(tool.lms.url).hostname
+    assert tool.store.user_for_token(token).id != launched.id, "the roster's token opens the launched account"
+    created = subprocess.run([sys.executable, "-m", "grader.cli", "token", "create", "--student", "s1002", "--data",
+                              str(data)], cwd=ROOT, capture_output=True, text=True)
+    assert created.returncode == 0, created.stderr
+    bob_token = created.stdout.strip().splitlines()[-1]
+    assert f"s1002: an account made by an LMS launch had this student id; it is now s1002@{host}" in created.stderr
+    assert f"s1001: an account made by an LMS launch had this student id; it is now s1001@{host}" in run.stderr
+
+    rostered = tool.store.user_for_token(token)
+    assert (rostered.student_id, rostered.name, rostered.origin) == ("s1001", "Roster Person", "roster")
+    moved = tool.store.lti_user(tool.lms.url, USERS["alice"][0])
+    assert rostered.id != launched.id and moved.id == launched.id and moved.origin == "lti"
+    assert (moved.student_id, moved.name) == (f"s1001@{host}", "Alice Liddell") and not tool.store.has_token(moved)
+    assert tool.store.user_for_token(bob_token).id != bob_lms.id
+    assert tool.store.lti_user(tool.lms.url, USERS["bob"][0]).student_id == f"s1002@{host}"
+    theirs = tool.store.create_submission(rostered, "ggsample09", b"void main() { /* the roster's s1001 */ }")
+
+    api = tool.browser()
+    seen = api.get("/api/v1/submissions", headers={"Authorization": f"Bearer {token}"}).json()["submissions"]
+    assert [s["id"] for s in seen] == [theirs.id]  # the roster student sees only their own ...
+    seen = alice_lms.get("/api/v1/submissions").json()["submissions"]
+    assert [s["id"] for s in seen] == [mine.id]  # ... and the LMS's alice, signed in before, only hers
+    r = bob_page.get(bob_code)  # bob's code, made before his id moved: it signs in the launched account
+    assert r.status_code == 303
+    assert bob_page.get("/api/v1/submissions").status_code == 200
+    assert "Bob Builder" in bob_page.get("/").text
+    session = next(c for c in bob_page.cookies.jar if c.name == "grader_session").value
+    assert tool.store.user_for_session(session).id == bob_lms.id
+    with pytest.raises(ValueError, match="made by an LMS launch"):
+        tool.store.issue_token(moved)  # no token for a launched account, whoever asks
+    again = _entered(tool, tool.browser(), "rl-1", "alice", enter=False)  # a later launch: the same account
+    assert tool.store.lti_user(tool.lms.url, USERS["alice"][0]).id == launched.id and again
