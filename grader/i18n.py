@@ -25,12 +25,11 @@ API
     returned callable also has ``.ngettext`` and ``.lang``.
 ``gettext(msgid, lang)`` / ``ngettext(singular, plural, n, lang)``
     One-off translations.
-``translate_message(text, lang) -> str``
-    A message that was already formatted in English (stored results, exception texts) in
-    ``lang``: an exact catalogue entry, or one whose ``%(name)s`` placeholders match parts of
-    ``text`` (those parts are translated in turn, so a driver's words pass through unchanged);
-    a ``"line N: "`` prefix is translated on its own. Text that matches nothing is returned
-    as it is (the compiler's log, the student's identifiers).
+``say(message, lang)``  a Text rendered, a constant string translated (exact msgid only).
+``Text(key, params, line=None)`` / ``text(key, **params)``
+    A message with values, kept as its msgid and parameters (results store them so) until a
+    reader renders it: ``Text.render(lang)``. Nothing formatted in English is ever matched
+    back against the catalogue.
 ``request_language(accept_language, cookie=None) -> str``
     What the service speaks to one request: the ``lang`` cookie (the page's switch) when it
     names a supported language, else :func:`negotiate` on the header; a request with no
@@ -41,17 +40,18 @@ API
     Jinja2 environment serves every language.
 
 Strings with values use ``%(name)s`` placeholders, formatted after translation:
-``_("%(n)d submissions left") % {"n": 3}``. Driver (compiler) log text is never passed through
+``_("%(n)d submissions left") % {"n": 3}``, or kept as a :class:`Text` until a reader renders them. Driver (compiler) log text is never passed through
 here: only our own explanations beside it are translated.
 """
 
 from __future__ import annotations
 
 import io
-import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Union
 
 from babel.messages.mofile import write_mo
 from babel.messages.pofile import read_po
@@ -170,60 +170,68 @@ def ngettext(singular: str, plural: str, n: int, lang: str | None) -> str:
     return translator(lang).ngettext(singular, plural, n)
 
 
-# --- formatted messages ---------------------------------------------------------------------
+# --- messages with values: a key and its parameters, rendered by each reader ---------------------
 
-_PLACEHOLDER = re.compile(r"%\((\w+)\)([sd])")
-_LINE_PREFIX = re.compile(r"^line (\d+): (.*)$", re.S)
-# Longer text is not matched against the catalogue at all (the matching is not linear; a
-# driver's log can echo a student's long #error text): it stays as it is.
-MAX_TRANSLATED = 1000
+Value = Union["Text", str, int, float]
 
 
-@lru_cache(maxsize=None)
-def _templates(lang: str) -> list[tuple[re.Pattern, str]]:
-    """``(regex, msgstr)`` for every translated msgid with placeholders, longest first."""
-    catalogue = translations(lang)._catalog  # msgid -> msgstr (the .mo's table)
-    out = []
-    for msgid, msgstr in catalogue.items():
-        if not isinstance(msgid, str) or not msgid or "%(" not in msgid:
-            continue
-        pattern, pos = [], 0
-        for m in _PLACEHOLDER.finditer(msgid):
-            pattern.append(re.escape(msgid[pos:m.start()]))
-            pattern.append(f"(?P<{m.group(1)}>-?\\d+)" if m.group(2) == "d" else f"(?P<{m.group(1)}>[^\\n]{{1,300}}?)")
-            pos = m.end()
-        pattern.append(re.escape(msgid[pos:]))
+@dataclass(frozen=True)
+class Text:
+    """A message for a person, kept as its msgid (``key``) and values until a reader renders it
+    in their language: nothing is formatted in English first and translated back. A value may
+    be a Text itself (a diagnostic inside a link error's sentence), rendered in the same
+    language; a value that is the driver's or the student's own words is a plain string and
+    stays as it is. ``line`` puts ``"line N: "`` (``"N 行目: "``) before it."""
+
+    key: str
+    params: Mapping[str, Value] = field(default_factory=dict)
+    line: int | None = None
+
+    def render(self, lang: str | None = None) -> str:
+        """The message in ``lang`` (English without one); the English form where the catalogue's
+        translation does not take these values."""
+        values = {k: v.render(lang) if isinstance(v, Text) else v for k, v in self.params.items()}
+        translated = translator(lang)(self.key)
         try:
-            out.append((re.compile("".join(pattern)), _PLACEHOLDER.sub(r"%(\1)s", msgstr)))
-        except re.error:  # the same name twice: such a message is not matched back
-            continue
-    # Wrappers first (a message that starts with another message, "%(problem)s (this links ...)"):
-    # the outer composition is what was formatted last. Then the longest (the most specific).
-    out.sort(key=lambda t: (not t[0].pattern.startswith("(?P<"), -len(t[0].pattern)))
-    return out
+            text = translated % values if values else translated
+        except (KeyError, ValueError, TypeError):
+            text = self.key % values if values else self.key
+        return line_prefix(self.line, lang) + text
+
+    def __str__(self) -> str:
+        return self.render()
+
+    def __hash__(self) -> int:  # params is a dict: hash what it says
+        return hash((self.key, self.line, self.render()))
+
+    def __contains__(self, part: str) -> bool:
+        """Whether the English says ``part`` (``"undeclared" in diagnostic.message``)."""
+        return part in self.render()
+
+    def as_json(self) -> dict:
+        """``{"key", "params"[, "line"]}``, nested Texts as such objects: what a stored result keeps."""
+        out: dict = {"key": self.key, "params": {k: v.as_json() if isinstance(v, Text) else v
+                                                 for k, v in self.params.items()}}
+        if self.line is not None:
+            out["line"] = self.line
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Text":
+        params = {k: cls.from_json(v) if isinstance(v, dict) else v for k, v in (data.get("params") or {}).items()}
+        return cls(str(data["key"]), params, data.get("line"))
 
 
-def translate_message(text: str, lang: str | None, _depth: int = 0) -> str:
-    """``text`` (formatted English) in ``lang``; unchanged where the catalogue has nothing."""
-    code = normalize(lang)
-    if not text or code is None or code == SOURCE_LANGUAGE or _depth > 4 or len(text) > MAX_TRANSLATED:
-        return text
-    t = translations(code)
-    exact = t._catalog.get(text)
-    if exact:
-        return exact
-    for regex, msgstr in _templates(code):
-        found = regex.fullmatch(text)
-        if found and not (regex.pattern.startswith("line ") and _LINE_PREFIX.match(text)):
-            values = {k: translate_message(v, code, _depth + 1) for k, v in found.groupdict().items()}
-            try:
-                return msgstr % values
-            except (KeyError, ValueError, TypeError):
-                return text
-    m = _LINE_PREFIX.match(text)
-    if m:
-        return line_prefix(int(m.group(1)), code) + translate_message(m.group(2), code, _depth + 1)
-    return text
+def say(message: "Text | str", lang: str | None) -> str:
+    """A message in ``lang``: a :class:`Text` rendered, a plain string looked up as a msgid (a
+    constant such as a stored detail; text the catalogue does not have, the driver's words or
+    an older English result, stays as it is)."""
+    return message.render(lang) if isinstance(message, Text) else gettext(message, lang)
+
+
+def text(key: str, **params: Value) -> Text:
+    """``Text(key, params)``: ``text(N_("file is %(size)s bytes"), size="70,000")``."""
+    return Text(key, params)
 
 
 def line_prefix(line: int | None, lang: str | None = None) -> str:
@@ -256,5 +264,5 @@ class JinjaTranslations:
 
 
 __all__ = ["N_", "LANGUAGES", "DEFAULT", "LOCALE_DIR", "negotiate", "normalize",
-           "translations", "translator", "gettext", "ngettext", "translate_message", "line_prefix",
+           "translations", "translator", "gettext", "ngettext", "Text", "text", "say", "line_prefix",
            "request_language", "JinjaTranslations"]

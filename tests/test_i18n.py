@@ -12,6 +12,7 @@ from babel.messages.frontend import parse_mapping_cfg
 from babel.messages.pofile import read_po
 
 from grader import i18n
+from grader.engine import intake
 from grader.engine.result import Diagnostic, Finding, Result, flag_text, summary_text
 
 from .conftest import ROOT
@@ -70,26 +71,41 @@ def test_request_language_cookie_wins_and_no_header_is_english():
 
 
 def test_driver_words_stay_and_our_explanation_is_translated():
+    """Our messages are keys with values until a reader renders them: the driver's words are a
+    value and stay as the driver wrote them; a diagnostic inside a link error is rendered in the
+    same language; nothing formatted in English is matched back."""
     driver = "syntax error, unexpected IDENTIFIER, expecting ',' or ';'"
-    ours = f"missing ';' at the end of this line? (compiler: {driver})"
-    ja = i18n.translate_message(ours, "ja")
-    assert ja.startswith("この行の末尾に ';' が抜けていませんか") and driver in ja
-    assert i18n.translate_message("'nm' undeclared", "ja") == "'nm' undeclared"  # the driver's alone
-    assert i18n.translate_message(ours, "en") == ours
-    nested = ("line 2: input 'x' is not an output of the vertex shader (it provides: nothing) "
-              "(this links on some drivers but not on NVIDIA or AMD)")
-    assert i18n.translate_message(nested, "ja") == (
+    ours = i18n.Text(i18n.N_("missing ';' at the end of this line? (compiler: %(compiler)s)"), {"compiler": driver})
+    assert ours.render("ja").startswith("この行の末尾に ';' が抜けていませんか") and driver in ours.render("ja")
+    assert ours.render("en") == str(ours) == f"missing ';' at the end of this line? (compiler: {driver})"
+    assert i18n.say("'nm' undeclared", "ja") == "'nm' undeclared"  # the driver's alone: no msgid of ours
+    assert i18n.say(str(ours), "ja") == str(ours)  # formatted English is not translated back
+    src = intake.decode(b"#version 410 core\nin vec3 x;\nvoid main(){}\n")
+    (problem,) = intake.check_interface(src, "#version 410 core\nvoid main(){}\n")
+    nested = i18n.Text(i18n.N_("%(problem)s (this links on some drivers but not on NVIDIA or AMD)"),
+                       {"problem": problem.as_text()})
+    assert str(nested) == ("line 2: input 'x' is not an output of the vertex shader (it provides: nothing) "
+                           "(this links on some drivers but not on NVIDIA or AMD)")
+    assert nested.render("ja") == (
         "2 行目: 入力変数 'x' はバーテックスシェーダの出力にありません（バーテックスシェーダの出力: なし）"
         "（一部のドライバではリンクできますが、NVIDIA や AMD ではリンクできません）")
+    assert i18n.Text.from_json(nested.as_json()) == nested  # what a stored result keeps
 
 
 def test_result_localized_keeps_fields_and_translates_texts():
-    r = Result(assignment="ggsample09", status="compile_error", message="line 3: 'nm' undeclared",
-               diagnostics=[Diagnostic(line=3, message="'nm' undeclared")], notes=["decoded as cp932"])
+    driver_diag = intake.Diagnostic(3, "error", "'nm' undeclared")
+    r = Result(assignment="ggsample09", status="compile_error", message=driver_diag.as_text(),
+               diagnostics=[Diagnostic(line=3, message="'nm' undeclared")],
+               notes=[i18n.Text(i18n.N_("decoded as %(encoding)s"), {"encoding": "cp932"})])
+    assert (r.message, r.notes) == ("line 3: 'nm' undeclared", ["decoded as cp932"])  # the JSON's English
     ja = r.localized("ja")
     assert ja.message == "3 行目: 'nm' undeclared" and ja.diagnostics[0].message == "'nm' undeclared"
     assert ja.notes == ["cp932 として読み込みました"]
     assert set(ja.model_dump()) == set(r.model_dump()) and r.localized("en") is r
+    stored = Result.model_validate_json(r.model_dump_json())  # keys survive the store
+    assert stored.localized("ja").message == ja.message and stored.localized("ja").notes == ja.notes
+    old = Result(assignment="ggsample09", status="timeout", message="grading used more than 10 CPU seconds")
+    assert old.localized("ja").message == old.message  # stored before keys: English, never a guess
     graded = Result(assignment="ggsample09", status="graded", score=40,
                     message=summary_text(40, 100, ["nonfinite"]), flags=["nonfinite"])
     assert graded.localized("ja").message == "40 / 100。一部のピクセルが NaN または無限大です（ゼロベクトルの normalize() や除算を確認してください）"
@@ -120,10 +136,10 @@ def test_api_takes_accept_language(tmp_path):
     api = Api(tmp_path)
     try:
         sid = api.submit("s1").json()["id"]
-        result = Result(assignment="ggsample09", status="compile_error",
-                        message="line 5: missing ';' at the end of this line? (compiler: syntax error, unexpected '}')",
-                        diagnostics=[Diagnostic(line=5, message="missing ';' at the end of this line? "
-                                                                "(compiler: syntax error, unexpected '}')")])
+        ours = i18n.Text(i18n.N_("missing ';' at the end of this line? (compiler: %(compiler)s)"),
+                         {"compiler": "syntax error, unexpected '}'"})
+        result = Result(assignment="ggsample09", status="compile_error", message=intake.Diagnostic(5, "error", ours).as_text(),
+                        diagnostics=[Diagnostic(line=5, message=ours)])
         api.store.finish(sid, result.model_dump_json(), "compile_error", 0.0, 0.1)
         url = f"/api/v1/submissions/{sid}"
         en = api.http.get(url, headers=api.as_("s1")).json()
@@ -162,9 +178,10 @@ def test_language_switch_sets_a_cookie_and_only_goes_back_to_this_site(tmp_path)
 
 
 def test_a_long_adversarial_message_is_left_as_it_is_at_once():
-    """A driver's log echoes a student's ``#error`` text: translating 60 KB of it must not freeze
-    the web process in the catalogue's regexes (it is longer than anything the catalogue has)."""
+    """A driver's log echoes a student's ``#error`` text: it is a value, never looked up or
+    matched against the catalogue, so 60 KB of it cost nothing and stay as they are."""
     text = "#error " + ", on ;" * 10000
-    assert i18n.translate_message(text, "ja") == text
-    line = "line 3: " + ", on ;" * 150  # under the length bound: matched, placeholders bounded
-    assert i18n.translate_message(line, "ja").endswith(", on ;" * 150)
+    assert i18n.say(text, "ja") == text
+    located = intake.Diagnostic(3, "error", ", on ;" * 150).as_text()
+    assert located.render("ja") == "3 行目: " + ", on ;" * 150
+

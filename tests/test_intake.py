@@ -14,7 +14,7 @@ def test_bom_and_crlf_do_not_shift_lines():
     src = intake.decode(b"\xef\xbb\xbf\r\n\r\n#version 410 core\r\nvoid main(){}\r\n")
     assert src.compile_text.startswith("#version")
     assert src.line_offset == 2
-    assert "byte-order mark" in src.notes[0]
+    assert "byte-order mark" in str(src.notes[0])
 
 
 def test_shift_jis_comments_are_accepted():
@@ -126,7 +126,7 @@ def test_sound_arrays_and_unknown_sizes_pass():
 def test_line_directives_do_not_move_the_reported_line():
     src = intake.decode(b"#version 410 core\n#line 1000\nvoid main(){}\n")
     assert src.compile_text == "#version 410 core\n\nvoid main(){}\n"
-    assert src.notes == ["ignored 1 #line directive(s), so messages name the lines of your file"]
+    assert [str(n) for n in src.notes] == ["ignored 1 #line directive(s), so messages name the lines of your file"]
 
 
 def test_preprocessor_errors_are_on_the_students_line():

@@ -99,18 +99,13 @@ def test_a_finding_in_both_languages(site, browser):
     for lang in ("en", "ja"):
         body = httpx.get(f"{server.url}/api/v1/submissions/{sid}", headers={**auth, "Accept-Language": lang}).json()
         findings[lang] = [f["message"] for f in body["result"].get("findings", [])]
-        has_ja = any(f.get("message_ja") or f.get("key") for f in body["result"].get("findings", []))
-    if not findings["en"]:
-        pytest.skip("the grader reports no findings for b05_flipped_y yet")
-    if not has_ja:
-        pytest.skip(f"the finding {findings['en']!r} has no Japanese yet (no hint_ja in the calibration)")
+        assert all(f.get("message_ja") or f.get("key") for f in body["result"]["findings"]), body["result"]["findings"]
+    assert findings["en"], "the grader names the flipped green channel"
     assert findings["ja"] != findings["en"] and len(findings["ja"]) == len(findings["en"])
     assert any(ch >= "\u3040" for ch in "".join(findings["ja"]))
     page = _page(browser, server, token, "ja")
     page.goto(f"{server.url}/s/{sid}")
-    html = page.inner_text("body")
-    if findings["ja"][0] not in html:
-        pytest.skip("the submission page does not show findings yet")
+    assert findings["ja"][0] in page.inner_text("body")
     page.click("#lang-en")
     assert findings["en"][0] in page.inner_text("body")
     page.context.close()

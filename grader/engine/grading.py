@@ -26,7 +26,7 @@ from grader.engine.assignment import Assignment, Case
 from grader.engine.render import BuildError, Frame, Renderer
 from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
 from grader.fileio import atomic_write
-from grader.i18n import N_
+from grader.i18n import N_, Text
 
 _ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py", "findings.py")
 _COVER_ALL = "#version 410 core\nout vec4 {out};\nvoid main() {{ {out} = vec4(1.0); }}\n"  # {out}: the fragment output
@@ -297,8 +297,8 @@ class Grader:
         problems = intake.check_interface(src, self.assignment.vertex_source())
         if problems:
             return None, finish(status=Status.link_error, diagnostics=[_diag(p) for p in problems],
-                                message=N_("%(problem)s (this links on some drivers but not on NVIDIA or AMD)")
-                                % {"problem": problems[0]})
+                                message=Text(N_("%(problem)s (this links on some drivers but not on NVIDIA or AMD)"),
+                                             {"problem": problems[0].as_text()}))
         programs = {}
         for vs in dict.fromkeys(vertex_sources):
             try:
@@ -311,7 +311,7 @@ class Grader:
                                          src.text if student_stage else None)
                 status = Status.link_error if err.kind == "link" else Status.compile_error
                 return None, finish(status=status, diagnostics=[_diag(d) for d in diags],
-                                    message=str(diags[0]) if diags else N_("the shader did not build"))
+                                    message=diags[0].as_text() if diags else Text(N_("the shader did not build")))
         return programs, None
 
     def grade(self, src: intake.Source, options: Options | None = None, sha256: str = "") -> Graded:
@@ -414,7 +414,7 @@ class Grader:
             self.renderer.forget(programs[vertex])
             programs[vertex].release()
         flags = ["nonfinite"] if frame.count_nonfinite() else []
-        graded = finish(status=Status.graded, flags=flags, message=N_("rendered at t = %(t)s") % {"t": f"{t:g}"})
+        graded = finish(status=Status.graded, flags=flags, message=Text(N_("rendered at t = %(t)s"), {"t": f"{t:g}"}))
         graded.png = png_bytes(frame.to_8bit())
         return graded
 

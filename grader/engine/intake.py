@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from grader.engine.precheck import MAX_STATEMENT, Rejected, check, strip_comments
 from grader.engine.result import line_prefix
-from grader.i18n import N_
+from grader.i18n import N_, Text
 
 DEFAULT_MAX_BYTES = 64 * 1024
 
@@ -18,10 +18,17 @@ DEFAULT_MAX_BYTES = 64 * 1024
 class Diagnostic:
     line: int | None
     severity: str  # "error" or "warning"
-    message: str
+    message: str | Text  # the driver's own words (str), or ours
 
     def __str__(self) -> str:
         return f"{line_prefix(self.line)}{self.message}"
+
+    def as_text(self) -> Text:
+        """The located message as a :class:`Text`: ours keeps its key, the driver's words are a
+        value that stays as it is (only the ``line N:`` before them is translated)."""
+        if isinstance(self.message, Text):
+            return Text(self.message.key, self.message.params, line=self.line)
+        return Text("%(message)s", {"message": self.message}, line=self.line)
 
 
 @dataclass
@@ -33,7 +40,7 @@ class Source:
     compile_text: str
     line_offset: int
     encoding: str
-    notes: list[str] = field(default_factory=list)
+    notes: list[Text] = field(default_factory=list)
 
     @property
     def may_drop_fragments(self) -> bool:
@@ -58,12 +65,11 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     nesting, huge statements, exponential macros) away from the driver.
     """
     if len(data) > max_bytes:
-        raise Rejected(N_("file is %(size)s bytes; the limit is %(limit)s bytes")
-                       % {"size": f"{len(data):,}", "limit": f"{max_bytes:,}"})
+        raise Rejected(Text(N_("file is %(size)s bytes; the limit is %(limit)s bytes"), {"size": f"{len(data):,}", "limit": f"{max_bytes:,}"}))
     data, notes = _screen(data)
     text, encoding = _decode_text(data) or (data.decode("latin-1"), "latin-1")
     if encoding != "utf-8":
-        notes.append(N_("decoded as %(encoding)s") % {"encoding": encoding})
+        notes.append(Text(N_("decoded as %(encoding)s"), {"encoding": encoding}))
     text = text.replace("\r\n", "\n").replace("\r", "\n")
     # The driver gets ASCII: a non-ASCII character (only legal in comments) becomes one space,
     # so columns and lines stay where they were.
@@ -72,7 +78,7 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     offset = ascii_text[: len(ascii_text) - len(stripped)].count("\n")
     compile_text, n_line = _LINE_DIRECTIVE.subn("", stripped.rstrip() + "\n")
     if n_line:  # the driver would number lines from the directive on: report the file's own lines
-        notes.append(N_("ignored %(n)s #line directive(s), so messages name the lines of your file") % {"n": n_line})
+        notes.append(Text(N_("ignored %(n)s #line directive(s), so messages name the lines of your file"), {"n": n_line}))
     src = Source(text, compile_text, offset, encoding, notes)
     if precheck:
         check(src.text)
@@ -85,21 +91,20 @@ _LINE_DIRECTIVE = re.compile(r"^[ \t]*#[ \t]*line\b[^\n]*", re.M)
 TEXT_ENCODINGS = ("utf-8", "cp932", "euc_jp")  # UTF-8, and the Japanese encodings the course's files use
 
 
-def _screen(data: bytes) -> tuple[bytes, list[str]]:
+def _screen(data: bytes) -> tuple[bytes, list[Text]]:
     """The bytes without a UTF-8 byte-order mark (and a note saying so), or :class:`Rejected`
     for an empty file, NUL bytes or control bytes."""
-    notes: list[str] = []
+    notes: list[Text] = []
     if data.startswith(_BOM):
         data = data[len(_BOM):]
-        notes.append(N_("removed a UTF-8 byte-order mark"))
+        notes.append(Text(N_("removed a UTF-8 byte-order mark")))
     if not data.strip():
-        raise Rejected(N_("file is empty"))
+        raise Rejected(Text(N_("file is empty")))
     if b"\x00" in data:
-        raise Rejected(N_("file contains NUL bytes: this looks like a binary file, not GLSL source"))
+        raise Rejected(Text(N_("file contains NUL bytes: this looks like a binary file, not GLSL source")))
     controls = len(_CONTROL_RE.findall(data))
     if controls:
-        raise Rejected(N_("file contains %(n)s control byte(s): this looks like a binary file, not GLSL source")
-                       % {"n": controls})
+        raise Rejected(Text(N_("file contains %(n)s control byte(s): this looks like a binary file, not GLSL source"), {"n": controls}))
     return data, notes
 
 
@@ -118,7 +123,7 @@ def check_text(data: bytes) -> None:
     without NUL or control bytes: the service's test at the door (it answers 422)."""
     body, _ = _screen(data)
     if _decode_text(body) is None:
-        raise Rejected(N_("file is not UTF-8 (or Shift_JIS / EUC-JP) text"))
+        raise Rejected(Text(N_("file is not UTF-8 (or Shift_JIS / EUC-JP) text")))
 
 
 # --- interface check -------------------------------------------------------------------------
@@ -152,13 +157,13 @@ def check_interface(fragment: Source, vertex_text: str) -> list[Diagnostic]:
     problems = []
     for name, (typ, line) in stage_io(fragment.text, "in").items():
         if name not in outs:
-            have = ", ".join(sorted(outs)) or N_("nothing")
-            problems.append(Diagnostic(line, "error", N_("input '%(name)s' is not an output of the vertex shader "
-                                                          "(it provides: %(have)s)") % {"name": name, "have": have}))
+            have: str | Text = ", ".join(sorted(outs)) or Text(N_("nothing"))
+            problems.append(Diagnostic(line, "error", Text(N_("input '%(name)s' is not an output of the vertex shader "
+                                                               "(it provides: %(have)s)"), {"name": name, "have": have})))
         elif outs[name][0] != typ:
-            problems.append(Diagnostic(line, "error", N_("input '%(name)s' is declared %(type)s but the vertex shader "
-                                                          "outputs %(vertex_type)s")
-                                       % {"name": name, "type": typ, "vertex_type": outs[name][0]}))
+            problems.append(Diagnostic(line, "error", Text(N_("input '%(name)s' is declared %(type)s but the vertex shader "
+                                                               "outputs %(vertex_type)s"),
+                                                            {"name": name, "type": typ, "vertex_type": outs[name][0]})))
     return problems
 
 
@@ -222,12 +227,14 @@ def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[D
                 break
     if not out and log.strip():
         lines = [ln for ln in log.splitlines() if ln.strip() and not _NOISE.match(ln)]
-        out.append(Diagnostic(None, "error", _clip(_tidy(" ".join(lines)[:500]) or N_("the driver rejected the shader"))))
+        joined = _clip(_tidy(" ".join(lines)[:500]))
+        out.append(Diagnostic(None, "error", joined or Text(N_("the driver rejected the shader"))))
     return out
 
 
 def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
-    if diag.line is None or "syntax error" not in diag.message or "';'" not in diag.message:
+    if diag.line is None or not isinstance(diag.message, str) or "syntax error" not in diag.message \
+            or "';'" not in diag.message:
         return diag
     lines = strip_comments(text).split("\n")
     k = min(diag.line - 2, len(lines) - 1)  # index of the previous line (a line past the end: the last)
@@ -236,8 +243,8 @@ def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
     if k < 0 or lines[k].rstrip().endswith((";", "{", "}")) or lines[k].lstrip().startswith("#"):
         return diag
     # Ours, translated on the page; the compiler's words in it stay as the driver wrote them.
-    return Diagnostic(k + 1, diag.severity, N_("missing ';' at the end of this line? (compiler: %(compiler)s)")
-                      % {"compiler": diag.message})
+    return Diagnostic(k + 1, diag.severity, Text(N_("missing ';' at the end of this line? (compiler: %(compiler)s)"),
+                                                 {"compiler": diag.message}))
 
 
 def _tidy(msg: str) -> str:

@@ -12,9 +12,8 @@ from __future__ import annotations
 import re
 from collections import Counter
 
-from grader.engine.result import line_prefix
 from grader.errors import GraderError
-from grader.i18n import N_
+from grader.i18n import N_, Text
 
 MAX_NESTING = 200  # parenthesis depth; Mesa's recursive-descent compiler overflows its stack far above
 MAX_STATEMENT = 16 * 1024  # characters in one statement; chained expressions of ~40 KB crash Mesa
@@ -35,7 +34,12 @@ MAX_INLINED_TOKENS = 32_768
 
 
 class Rejected(GraderError):
-    """The bytes are not a shader the grader will try to build (a reason a student can act on)."""
+    """The bytes are not a shader the grader will try to build: ``text`` is the reason a student
+    can act on (rendered in their language by whoever shows it); ``str()`` is its English."""
+
+    def __init__(self, text: Text):
+        super().__init__(text.render())
+        self.text = text
 
 
 def check(text: str) -> None:
@@ -50,22 +54,19 @@ def check(text: str) -> None:
         elif ch in ")]}":
             depth -= 1
     if worst > MAX_NESTING:
-        raise Rejected(N_("brackets nest %(depth)s deep; the grader accepts at most %(limit)s")
-                       % {"depth": worst, "limit": MAX_NESTING})
+        raise Rejected(Text(N_("brackets nest %(depth)s deep; the grader accepts at most %(limit)s"), {"depth": worst, "limit": MAX_NESTING}))
     longest = max((len(_WHITE.sub("", s)) for s in code.split(";")), default=0)
     if longest > MAX_STATEMENT:
-        raise Rejected(N_("one statement is %(length)s characters long; the grader accepts at most %(limit)s")
-                       % {"length": f"{longest:,}", "limit": f"{MAX_STATEMENT:,}"})
+        raise Rejected(Text(N_("one statement is %(length)s characters long; the grader accepts at most %(limit)s"), {"length": f"{longest:,}", "limit": f"{MAX_STATEMENT:,}"}))
     _macro_sizes(code)
     elements = _array_sizes(code)
     tokens = _program_tokens(code)
     labels = _case_labels(tokens)
     _inlined_size(tokens)
     if elements / MAX_ARRAY_ELEMENTS + labels / MAX_CASE_LABELS > 1:
-        raise Rejected(N_("together, the shader's %(labels)s case labels (limit %(label_limit)s) and %(elements)s array "
-                          "elements (limit %(element_limit)s) are more than the grader accepts: they share one budget")
-                       % {"labels": f"{labels:,}", "label_limit": f"{MAX_CASE_LABELS:,}", "elements": f"{elements:,}",
-                          "element_limit": f"{MAX_ARRAY_ELEMENTS:,}"})
+        raise Rejected(Text(N_("together, the shader's %(labels)s case labels (limit %(label_limit)s) and %(elements)s array "
+                          "elements (limit %(element_limit)s) are more than the grader accepts: they share one budget"), {"labels": f"{labels:,}", "label_limit": f"{MAX_CASE_LABELS:,}", "elements": f"{elements:,}",
+                          "element_limit": f"{MAX_ARRAY_ELEMENTS:,}"}))
 
 
 _WHITE = re.compile(r"\s+")
@@ -86,8 +87,7 @@ def _macro_sizes(code: str) -> None:
     rather than misses."""
     defines = _DEFINE.findall(code)
     if len(defines) > MAX_MACROS:
-        raise Rejected(N_("%(n)s macro definitions; the grader accepts at most %(limit)s")
-                       % {"n": len(defines), "limit": MAX_MACROS})
+        raise Rejected(Text(N_("%(n)s macro definitions; the grader accepts at most %(limit)s"), {"n": len(defines), "limit": MAX_MACROS}))
     sizes: dict[str, tuple[int, int, bool]] = {}  # name -> (fixed, per_arg, function-like)
     for name, params, body in defines:
         names = {p.strip() for p in params[1:-1].split(",") if p.strip()} if params else set()
@@ -96,15 +96,14 @@ def _macro_sizes(code: str) -> None:
             what = (N_("macro '%(name)s' repeats its argument %(n)s times; the grader accepts at most %(limit)s tokens per macro")
                     if per_arg > MAX_MACRO_TOKENS else
                     N_("macro '%(name)s' expands to %(n)s tokens; the grader accepts at most %(limit)s tokens per macro"))
-            raise Rejected(what % {"name": name, "n": f"{per_arg if per_arg > MAX_MACRO_TOKENS else fixed:,}",
-                                   "limit": f"{MAX_MACRO_TOKENS:,}"})
+            raise Rejected(Text(what, {"name": name, "n": f"{per_arg if per_arg > MAX_MACRO_TOKENS else fixed:,}",
+                                   "limit": f"{MAX_MACRO_TOKENS:,}"}))
         sizes[name] = (fixed, per_arg, bool(params))
     if sizes:
         body = "\n".join(ln for ln in code.split("\n") if not ln.lstrip().startswith("#"))
         total, _ = _expansion(_TOKEN.findall(body), sizes, set())
         if total > MAX_EXPANDED_TOKENS:
-            raise Rejected(N_("the shader's macros expand to about %(n)s tokens; the grader accepts at most %(limit)s")
-                           % {"n": f"{total:,}", "limit": f"{MAX_EXPANDED_TOKENS:,}"})
+            raise Rejected(Text(N_("the shader's macros expand to about %(n)s tokens; the grader accepts at most %(limit)s"), {"n": f"{total:,}", "limit": f"{MAX_EXPANDED_TOKENS:,}"}))
 
 
 def _expansion(tokens: list[str], sizes: dict[str, tuple[int, int, bool]], params: set[str]) -> tuple[int, int]:
@@ -196,12 +195,11 @@ def _array_sizes(code: str) -> int:
         sizes[name] = count
         total = sum(sizes.values())
         if total > MAX_ARRAY_ELEMENTS:
-            line = line_prefix(code.count("\n", 0, m.start()) + 1)
+            line = code.count("\n", 0, m.start()) + 1
             if count > MAX_ARRAY_ELEMENTS:
-                raise Rejected(line + N_("an array of %(n)s elements; the grader accepts at most %(limit)s")
-                               % {"n": f"{count:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"})
-            raise Rejected(line + N_("the shader's arrays have %(n)s elements in all; the grader accepts at most "
-                                     "%(limit)s") % {"n": f"{total:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"})
+                raise Rejected(Text(N_("an array of %(n)s elements; the grader accepts at most %(limit)s"), {"n": f"{count:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"}, line=line))
+            raise Rejected(Text(N_("the shader's arrays have %(n)s elements in all; the grader accepts at most "
+                                     "%(limit)s"), {"n": f"{total:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"}, line=line))
     return sum(sizes.values())
 
 
@@ -307,8 +305,8 @@ def _program_tokens(code: str) -> list[str]:
     try:
         return _expand(_PP_TOKEN.findall(body), macros, frozenset(), [])
     except _TooBig:
-        raise Rejected(N_("the shader is more than %(limit)s tokens once its macros are expanded; the grader "
-                          "accepts at most %(limit)s") % {"limit": f"{MAX_INLINED_TOKENS:,}"}) from None
+        raise Rejected(Text(N_("the shader is more than %(limit)s tokens once its macros are expanded; the grader "
+                          "accepts at most %(limit)s"), {"limit": f"{MAX_INLINED_TOKENS:,}"})) from None
 
 
 def _expand(tokens: list[str], macros: dict[str, tuple[list[str] | None, list[str]]], hide: frozenset[str],
@@ -356,8 +354,7 @@ def _case_labels(tokens: list[str]) -> int:
     """How many ``case`` and ``default`` labels ``tokens`` have; refused over the limit."""
     labels = sum(tok in ("case", "default") for tok in tokens)
     if labels > MAX_CASE_LABELS:
-        raise Rejected(N_("the shader's switch statements have %(n)s case labels; the grader accepts at most %(limit)s")
-                       % {"n": f"{labels:,}", "limit": f"{MAX_CASE_LABELS:,}"})
+        raise Rejected(Text(N_("the shader's switch statements have %(n)s case labels; the grader accepts at most %(limit)s"), {"n": f"{labels:,}", "limit": f"{MAX_CASE_LABELS:,}"}))
     return labels
 
 
@@ -388,8 +385,8 @@ def _inlined_size(tokens: list[str], limit: int | None = MAX_INLINED_TOKENS) -> 
             stack.pop()
     total = outside + sum(cost[name] * len(overloads) for name, overloads in bodies.items())
     if limit is not None and total > limit:
-        raise Rejected(N_("the shader is %(n)s tokens once its function calls are inlined (as the compiler does); the "
-                          "grader accepts at most %(limit)s") % {"n": f"{total:,}", "limit": f"{MAX_INLINED_TOKENS:,}"})
+        raise Rejected(Text(N_("the shader is %(n)s tokens once its function calls are inlined (as the compiler does); the "
+                          "grader accepts at most %(limit)s"), {"n": f"{total:,}", "limit": f"{MAX_INLINED_TOKENS:,}"}))
     return total
 
 

@@ -6,11 +6,11 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 
 from grader import i18n
 from grader.engine.rounding import shares
-from grader.i18n import N_, translator
+from grader.i18n import N_, Text, translator
 
 
 class Status(str, Enum):
@@ -73,14 +73,34 @@ def line_prefix(line: int | None, lang: str | None = None) -> str:
     return i18n.line_prefix(line, lang)
 
 
+def _keyed(data: object, field: str, keyed: str) -> object:
+    """Before validation: a :class:`~grader.i18n.Text` given as ``field`` becomes its English
+    (``field``) and its key and values (``keyed``), so that readers render it in their language."""
+    if isinstance(data, dict) and isinstance(data.get(field), Text):
+        text = data[field]
+        data = {**data, field: text.render(), keyed: text.as_json()}
+    return data
+
+
 class Diagnostic(BaseModel):
     line: int | None = Field(None, description="line in the student's own file, 1-based")
     severity: str = "error"
-    message: str
+    message: str = Field(description="English; the driver's own words where the driver said it")
+    text: dict | None = Field(None, description="our message as its msgid and values (grader/i18n.py Text), for "
+                              "rendering in the reader's language; None for the driver's own words")
 
-    def located(self) -> str:
+    @model_validator(mode="before")
+    @classmethod
+    def _text(cls, data: object) -> object:
+        return _keyed(data, "message", "text")
+
+    def render(self, lang: str | None = None) -> str:
+        """The message in ``lang``: ours translated, the driver's as it wrote it."""
+        return Text.from_json(self.text).render(lang) if self.text else self.message
+
+    def located(self, lang: str | None = None) -> str:
         """The message after ``line N: `` (see :func:`line_prefix`)."""
-        return line_prefix(self.line) + self.message
+        return line_prefix(self.line, lang) + self.render(lang)
 
 
 class CaseResult(BaseModel):
@@ -133,21 +153,16 @@ class Finding(BaseModel):
 
     def localized_message(self, lang: str | None) -> str:
         """The finding's text in ``lang``: the hint's own Japanese (``message_ja``), else the
-        catalogue's translation of ``key`` with ``params``, else ``message`` matched against
-        the catalogue (:func:`grader.i18n.translate_message`); English is ``message``."""
+        catalogue's translation of ``key`` with ``params``, else ``message`` (a hint from data
+        without a translation); English is ``message``."""
         code = i18n.normalize(lang)
         if code is None or code == i18n.SOURCE_LANGUAGE:
             return self.message
         if code == "ja" and self.message_ja:
             return self.message_ja
         if self.key:
-            translated = translator(code)(self.key)
-            if translated != self.key:
-                try:
-                    return translated % self.params if self.params else translated
-                except (KeyError, ValueError, TypeError):
-                    pass
-        return i18n.translate_message(self.message, code)
+            return Text(self.key, self.params).render(code)
+        return self.message
 
     @property
     def tag(self) -> str:
@@ -174,6 +189,20 @@ class Result(BaseModel):
     notes: list[str] = []
     elapsed_s: float = 0.0
     findings: list[Finding] = Field([], description="what the grader noticed: known mistakes, unread inputs, ...")
+    message_text: dict | None = Field(None, description="the message as its msgid and values (grader/i18n.py Text), "
+                                      "None where it is the driver's words or the graded summary")
+    note_texts: list[dict] = Field([], description="the notes as msgids and values, in the order of notes")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _texts(cls, data: object) -> object:
+        """``message`` and ``notes`` may be given as :class:`~grader.i18n.Text`: the English goes
+        in ``message``/``notes``, the keys in ``message_text``/``note_texts``."""
+        data = _keyed(data, "message", "message_text")
+        if isinstance(data, dict) and any(isinstance(n, Text) for n in data.get("notes") or ()):
+            notes = [n if isinstance(n, Text) else Text(str(n)) for n in data["notes"]]
+            data = {**data, "notes": [n.render() for n in notes], "note_texts": [n.as_json() for n in notes]}
+        return data
 
     def worths(self) -> list[float]:
         """Each case's "of Y points": the engine's ``max_points``, else (a result stored before
@@ -198,17 +227,21 @@ class Result(BaseModel):
 
     def localized(self, lang: str | None) -> "Result":
         """A copy whose student-facing texts (message, our diagnostics' explanations, notes)
-        are in ``lang``; the driver's own words stay as the driver wrote them, and the JSON's
-        fields, names and values are otherwise the same. English (or no language) is ``self``."""
+        are in ``lang``, each rendered from its key and values; the driver's own words stay as
+        the driver wrote them, and the JSON's fields, names and values are otherwise the same.
+        A graded summary is made again in ``lang`` from the score and flags. English (or no
+        language) is ``self``; a result stored before messages had keys stays English."""
         code = i18n.normalize(lang)
         if code is None or code == i18n.SOURCE_LANGUAGE:
             return self
-        tr = lambda text: i18n.translate_message(text, code)  # noqa: E731
-        if self.status == Status.graded:  # summary_text's clauses, each translated
-            message = translator(code)(N_("; ")).join(tr(part) for part in self.message.split("; "))
-        else:
-            message = tr(self.message)
-        diagnostics = [d.model_copy(update={"message": tr(d.message)}) for d in self.diagnostics]
+        message = self.message
+        if self.message_text:
+            message = Text.from_json(self.message_text).render(code)
+        elif self.status == Status.graded and message == summary_text(self.score, self.max_score, self.flags):
+            message = summary_text(self.score, self.max_score, self.flags, code)
+        diagnostics = [d.model_copy(update={"message": d.render(code)}) for d in self.diagnostics]
         findings = [f.model_copy(update={"message": f.localized_message(code)}) for f in self.findings]
+        notes = [Text.from_json(t).render(code) for t in self.note_texts] if len(self.note_texts) == len(self.notes) \
+            else self.notes
         return self.model_copy(update={"message": message, "diagnostics": diagnostics, "findings": findings,
-                                       "notes": [tr(n) for n in self.notes]})
+                                       "notes": notes})

@@ -29,7 +29,7 @@ from typing import Iterable, Iterator
 
 from grader.engine import intake
 from grader.engine.result import Result, Status
-from grader.i18n import N_
+from grader.i18n import N_, Text
 from grader.sandbox import worker as worker_process
 from grader.sandbox.protocol import Outcome, PoolConfig, Task, stream
 
@@ -222,10 +222,10 @@ class _Worker:
                 used, wall = self._used(cpu0, t0), time.monotonic() - t0
                 if used >= timeout_s:
                     self.kill()
-                    text = (N_("grading used more than %(limit)s CPU seconds (an endless or very long loop?)")
-                            if self.cpu_clock else
-                            N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
-                    return "timeout", text % {"limit": f"{timeout_s:g}"}, None
+                    key = (N_("grading used more than %(limit)s CPU seconds (an endless or very long loop?)")
+                           if self.cpu_clock else
+                           N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
+                    return "timeout", Text(key, {"limit": f"{timeout_s:g}"}), None
                 trail.append((wall, used))
                 while len(trail) > 1 and trail[1][0] <= wall - window:
                     trail.popleft()
@@ -247,7 +247,7 @@ class _Worker:
             code = self.proc.exitcode
             why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
             self.kill()
-            return "crashed", N_("the shader compiler or driver crashed (%(why)s)") % {"why": why}, None
+            return "crashed", Text(N_("the shader compiler or driver crashed (%(why)s)"), {"why": why}), None
         if msg[0] == "retired":  # should not happen: we count tasks, but stay safe
             return "crashed", "worker retired unexpectedly", None
         return msg  # type: ignore[return-value]
@@ -314,7 +314,7 @@ class WorkerPool:
         try:
             src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
         except intake.Rejected as why:
-            return Outcome(self._verdict(Status.rejected, str(why), sha, start, name))
+            return Outcome(self._verdict(Status.rejected, why.text, sha, start, name))
         return self._run(Task(kind, src, sha, name, **options), start)
 
     def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
@@ -359,7 +359,7 @@ class WorkerPool:
             self._workers.add(w)
         return w
 
-    def _verdict(self, status: Status, message: str, sha: str, start: float, assignment: str | None = None) -> Result:
+    def _verdict(self, status: Status, message: str | Text, sha: str, start: float, assignment: str | None = None) -> Result:
         spec = self._spec(assignment or self.config.assignment)
         return Result(assignment=spec.assignment.name, status=status, max_score=spec.assignment.max_score,
                       message=message, assets=self._asset_kind(), source_sha256=sha, renderer=self.renderer,
@@ -426,7 +426,7 @@ class WorkerPool:
             log.warning("grading %s starved: %s", task.sha256[:12], payload)
             return Outcome(self._verdict(Status.crashed, str(payload), task.sha256, start, task.assignment), abandoned=True)
         if kind == "crashed" and retries:
-            payload = N_("%(message)s, on %(n)s workers") % {"message": payload, "n": retries + 1}
+            payload = Text(N_("%(message)s, on %(n)s workers"), {"message": payload, "n": retries + 1})
         if kind == "ok":
             result = Result.model_validate(payload)
             result.elapsed_s = round(time.perf_counter() - start, 4)
@@ -438,4 +438,4 @@ class WorkerPool:
         if kind == "error":  # a bug in the grader, not the student's fault: say so plainly
             return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start, task.assignment))
         status = Status.timeout if kind == "timeout" else Status.crashed
-        return Outcome(self._verdict(status, str(payload), task.sha256, start, task.assignment))
+        return Outcome(self._verdict(status, payload, task.sha256, start, task.assignment))

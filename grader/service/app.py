@@ -15,6 +15,7 @@ from grader.service import routes
 from grader.service.dispatcher import GradingService
 from grader.service.headers import SecurityHeaders, origins
 from grader.service.lti import routes as lti_routes
+from grader.service.refusal import message_of
 from grader.service.lti.config import load_platforms
 from grader.service.lti.tool import LtiTool
 from grader.service.store import DiskFull, Store, StoreBusy
@@ -50,7 +51,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(DiskFull)
     async def disk_full(request: Request, exc: DiskFull) -> JSONResponse:
         """An upload the full data directory could not take: 507 Insufficient Storage, not a bare 500."""
-        return JSONResponse({"detail": i18n.translate_message(exc.message, _language(request))}, status_code=507)
+        return JSONResponse({"detail": i18n.say(exc.message, _language(request))}, status_code=507)
 
     @app.exception_handler(StoreBusy)
     async def store_busy(request: Request, exc: StoreBusy) -> Response:
@@ -58,7 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         Retry-After, nothing half-stored, instead of a request that hangs and then 500s."""
         lang = _language(request) if request.url.path.startswith("/api/") else i18n.request_language(
             request.headers.get("accept-language"), request.cookies.get("lang"))
-        text = i18n.translate_message(exc.message, lang)
+        text = i18n.say(exc.message, lang)
         headers = {"Retry-After": str(exc.retry_after)}
         if request.url.path.startswith("/api/"):
             return JSONResponse({"detail": text}, status_code=503, headers=headers)
@@ -69,7 +70,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """The API's 4xx answers in the caller's language (``Accept-Language``; none: English, as
         before); status codes and headers as FastAPI gives them."""
         if isinstance(exc.detail, str) and request.url.path.startswith("/api/"):
-            exc = StarletteHTTPException(exc.status_code, i18n.translate_message(exc.detail, _language(request)),
+            exc = StarletteHTTPException(exc.status_code, i18n.say(message_of(exc), _language(request)),  # type: ignore[arg-type]
                                          headers=exc.headers)
         return await http_exception_handler(request, exc)
 

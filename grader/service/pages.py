@@ -30,6 +30,7 @@ from grader.service.deps import (
 from grader.service.lti.scores import open_posts
 from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
 from grader.service.uploads import upload_bytes
+from grader.service.refusal import message_of
 from grader.service.views import check_rate, gradable_assignment, owned, rate_info, view
 from grader.settings import Settings
 
@@ -51,9 +52,9 @@ templates.env.install_gettext_translations(i18n.JinjaTranslations(), newstyle=Tr
 
 @pass_context
 def _message(context, text):
-    """``{{ text|msg }}``: a message formatted in English (an exception's, a stored detail) in the
-    page's language; the driver's words in it stay as they are."""
-    return i18n.translate_message(text, context.get("lang")) if isinstance(text, str) else text
+    """``{{ text|msg }}``: a message (a :class:`~grader.i18n.Text`, or a constant such as a stored
+    detail) in the page's language; the driver's words in it stay as they are."""
+    return i18n.say(text, context.get("lang")) if isinstance(text, (str, i18n.Text)) else text
 
 
 templates.env.filters["msg"] = _message
@@ -170,7 +171,7 @@ def logout(request: Request, store: StoreDep, _: None = Depends(same_origin)):
     return resp
 
 
-def _refused(request: Request, user: User, store: Store, settings: Settings, assignment: str | None, detail: str,
+def _refused(request: Request, user: User, store: Store, settings: Settings, assignment: str | None, detail: str | i18n.Text,
              status_code: int, retry_after: str | None = None) -> HTMLResponse:
     resp = _home(request, user, store, settings, assignment, error=detail, status_code=status_code)
     if retry_after:
@@ -187,18 +188,18 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
         data, filename = await upload_bytes(request, settings, page=True)
         form = await request.form()
     except StarletteHTTPException as exc:  # also a malformed multipart body (Starlette's 400)
-        return _refused(request, user, store, settings, None, str(exc.detail), exc.status_code)
+        return _refused(request, user, store, settings, None, message_of(exc), exc.status_code)
     assignment = str(form.get("assignment") or settings.default_assignment)
     try:
         check_rate(store, settings, user, gradable_assignment(assignment))
     except HTTPException as exc:
         known = assignment if exc.status_code != 404 else None
-        return _refused(request, user, store, settings, known, exc.detail, exc.status_code,
+        return _refused(request, user, store, settings, known, message_of(exc), exc.status_code,
                         (exc.headers or {}).get("Retry-After"))
     try:
         sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
     except RateLimited as exc:  # the cap counted with the INSERT: concurrent uploads cannot pass it
-        return _refused(request, user, store, settings, assignment, exc.message, 429, str(exc.retry_after))
+        return _refused(request, user, store, settings, assignment, exc.text, 429, str(exc.retry_after))
     except DiskFull as exc:  # nothing was accepted: the student is told so, and to try later
         return _refused(request, user, store, settings, assignment, exc.message, 507)
     except StoreBusy as exc:  # another process holds the database: nothing was stored

@@ -35,7 +35,7 @@ from urllib.parse import urlsplit
 
 from grader.errors import GraderError
 from grader.fileio import atomic_write
-from grader.i18n import N_
+from grader.i18n import N_, Text
 from grader.settings import Settings
 
 _SCHEMA = """
@@ -538,7 +538,7 @@ class Store:
         if waits:
             wait, cap, scope, text = max(waits, key=lambda w: w[0])
             seconds = max(math.ceil(wait), 1)
-            raise RateLimited(text % {"limit": cap, "seconds": seconds}, seconds, cap, scope)
+            raise RateLimited(Text(text, {"limit": cap, "seconds": seconds}), seconds, cap, scope)
 
     def get(self, sid: str) -> Submission | None:
         rows = self._submissions("WHERE s.id = ?", (sid,))
@@ -905,9 +905,10 @@ class Store:
 class RateLimited(Exception):
     """A submission over the hourly cap; ``retry_after`` is whole seconds until one is allowed."""
 
-    def __init__(self, message: str, retry_after: int, limit: int, scope: str):
-        super().__init__(message)
-        self.message, self.retry_after, self.limit, self.scope = message, retry_after, limit, scope
+    def __init__(self, text: Text, retry_after: int, limit: int, scope: str):
+        super().__init__(text.render())
+        self.text, self.message = text, text.render()
+        self.retry_after, self.limit, self.scope = retry_after, limit, scope
 
 
 def retry_after(times: list[float], limit: int, window_s: float, now: float) -> float:

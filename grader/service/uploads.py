@@ -7,7 +7,8 @@ from __future__ import annotations
 from fastapi import HTTPException, Request, status
 
 from grader.engine import intake
-from grader.i18n import N_
+from grader.i18n import N_, Text
+from grader.service.refusal import Refusal
 from grader.settings import Settings
 
 
@@ -15,12 +16,12 @@ async def read_capped(request: Request, cap: int) -> bytes:
     """The request body, refusing (413) anything over ``cap`` bytes without reading it all."""
     length = request.headers.get("content-length")
     if length and length.isdigit() and int(length) > cap:
-        raise HTTPException(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, N_("upload is over the %(limit)s-byte limit") % {"limit": f"{cap:,}"})
+        raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(N_("upload is over the %(limit)s-byte limit"), {"limit": f"{cap:,}"}))
     chunks, n = [], 0
     async for chunk in request.stream():
         n += len(chunk)
         if n > cap:
-            raise HTTPException(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, N_("upload is over the %(limit)s-byte limit") % {"limit": f"{cap:,}"})
+            raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(N_("upload is over the %(limit)s-byte limit"), {"limit": f"{cap:,}"}))
         chunks.append(chunk)
     return b"".join(chunks)
 
@@ -50,19 +51,20 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
                                 N_("the form has no 'source' field: paste the shader, or upload the file as "
                                    "multipart/form-data"))
         if not data and upload is None and not urlencoded:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, N_("multipart upload needs a '%(field)s' file field") % {"field": field})
+            raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, Text(N_("multipart upload needs a '%(field)s' file field"),
+                                                                     {"field": field}))
     elif page:
-        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
-                            N_("the page takes a form (multipart/form-data or application/x-www-form-urlencoded), "
-                               "not %(type)s; send raw shader text to the API instead")
-                            % {"type": ctype or N_("a body without a Content-Type")})
+        raise Refusal(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                      Text(N_("the page takes a form (multipart/form-data or application/x-www-form-urlencoded), "
+                              "not %(type)s; send raw shader text to the API instead"),
+                           {"type": ctype or Text(N_("a body without a Content-Type"))}))
     else:
         data, name = await read_capped(request, cap), ""
     if len(data) > cap:
-        raise HTTPException(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, N_("file is %(size)s bytes; the limit is %(limit)s")
-                            % {"size": f"{len(data):,}", "limit": f"{cap:,}"})
+        raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(N_("file is %(size)s bytes; the limit is %(limit)s"),
+                                                                     {"size": f"{len(data):,}", "limit": f"{cap:,}"}))
     try:
         intake.check_text(data)
     except intake.Rejected as why:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, str(why)) from None
+        raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, why.text) from None
     return data, name

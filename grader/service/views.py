@@ -11,8 +11,9 @@ from fastapi import HTTPException, status
 from grader import i18n
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result
-from grader.i18n import N_
+from grader.i18n import N_, Text
 from grader.service.models import RateInfo, SubmissionOut
+from grader.service.refusal import Refusal
 from grader.service.store import RateLimited, Store, Submission, User, retry_after
 from grader.settings import Settings
 
@@ -41,8 +42,7 @@ def rate_info(store: Store, settings: Settings, user: User, assignment: str) -> 
 
 
 def too_many(exc: RateLimited, lang: str | None = None) -> HTTPException:
-    return HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, i18n.translate_message(exc.message, lang),
-                         headers={"Retry-After": str(exc.retry_after)})
+    return Refusal(status.HTTP_429_TOO_MANY_REQUESTS, exc.text, headers={"Retry-After": str(exc.retry_after)})
 
 
 def check_rate(store: Store, settings: Settings, user: User, assignment: str, lang: str | None = None) -> RateInfo:
@@ -59,7 +59,7 @@ def check_rate(store: Store, settings: Settings, user: User, assignment: str, la
 
 def known_assignment(name: str) -> str:
     if name not in assignment_mod.available():
-        raise HTTPException(status.HTTP_404_NOT_FOUND, N_("no assignment %(name)s") % {"name": repr(name)})
+        raise Refusal(status.HTTP_404_NOT_FOUND, Text(N_("no assignment %(name)s"), {"name": repr(name)}))
     return name
 
 
@@ -76,10 +76,10 @@ def gradable_assignment(name: str) -> str:
         assignment_mod.load(name)
     except assignment_mod.SpecError as exc:
         log.error("uploads to %s refused: its spec does not load: %s", name, exc)
-        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
-                            N_("%(name)s cannot be graded right now: its specification has an error that the instructor "
-                               "must fix; your file was not accepted, try again later") % {"name": name},
-                            headers={"Retry-After": str(SPEC_RETRY_S)}) from None
+        raise Refusal(status.HTTP_503_SERVICE_UNAVAILABLE,
+                      Text(N_("%(name)s cannot be graded right now: its specification has an error that the instructor "
+                              "must fix; your file was not accepted, try again later"), {"name": name}),
+                      headers={"Retry-After": str(SPEC_RETRY_S)}) from None
     return name
 
 
@@ -108,7 +108,7 @@ def view(sub: Submission, user: User, lang: str | None = None) -> SubmissionOut:
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
                          filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
                          grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images,
-                         detail=i18n.translate_message(sub.detail, lang) if sub.state != "done" else None)
+                         detail=i18n.say(sub.detail, lang) if sub.state != "done" and sub.detail else None)
 
 
 def owned(store: Store, sid: str, user: User) -> Submission:
