@@ -8,6 +8,8 @@ service); this package gives it what a FastAPI service has:
               and the store (written once, used by every endpoint)
 ``launch``    the launch's validation as named checks (state, nonce, issuer, audience, signature,
               exp, iat, deployment, message), each failure a :class:`LaunchRefused`
+``store``     LTI's tables in grader.db (LMS users, links, the score queue, short-lived values), a
+              part of :class:`grader.service.store.Store`
 ``scores``    the score poster: a queue in SQLite, a thread with back-off, survives restarts
 ``routes``    /lti/login, /lti/launch, /lti/jwks.json, /lti/enter, /lti/deep-link
 """

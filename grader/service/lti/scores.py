@@ -45,7 +45,8 @@ from urllib3.util import parse_url
 from grader.engine.result import Result
 from grader.service.lti.config import ToolConf
 from grader.service.lti.launch import TimeoutSession, http_session
-from grader.service.store import LtiLink, ScorePost, Store, Submission
+from grader.service.lti.store import LtiLink, ScorePost
+from grader.service.store import Store, Submission
 from grader.settings import Settings
 
 log = logging.getLogger("grader.service.lti")
