@@ -12,6 +12,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from grader import i18n
 from grader.service import pages as web
 from grader.service import routes
+from grader.service.catalogue import CatalogueCache
 from grader.service.dispatcher import GradingService
 from grader.service.headers import SecurityHeaders, origins
 from grader.service.lti import routes as lti_routes
@@ -43,6 +44,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="Shader grader", version="1", lifespan=lifespan,
                   description="Grades GLSL fragment shaders against reference renders. Authenticate with "
                               "`Authorization: Bearer TOKEN`.")
+    app.state.catalogue = CatalogueCache()  # here, not in the lifespan: in-process tests run none
 
     def _language(request: Request) -> str:
         return i18n.request_language(request.headers.get("accept-language"))

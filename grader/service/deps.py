@@ -1,4 +1,4 @@
-"""FastAPI dependencies: settings, store, service, and who is asking.
+"""FastAPI dependencies: settings, store, service, the assignment catalogue, and who is asking.
 
 In the FastAPI full-stack template's style, each dependency has an ``Annotated`` alias that the
 routes and pages declare their parameters with (``user: CurrentUser``, ``store: StoreDep``); a
@@ -12,6 +12,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, status
 
 from grader import i18n
+from grader.service.catalogue import Catalogue
 from grader.service.dispatcher import GradingService
 from grader.service.store import Store, User
 from grader.settings import Settings
@@ -33,9 +34,17 @@ def get_service(request: Request) -> GradingService:
     return request.app.state.service
 
 
+def get_catalogue(request: Request) -> Catalogue:
+    """The installed assignments for this request: one view for the whole request, from the app's
+    cache, which loads the specs again only after one of their files changed
+    (:class:`grader.service.catalogue.CatalogueCache`)."""
+    return request.app.state.catalogue.current()
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 ServiceDep = Annotated[GradingService, Depends(get_service)]
+CatalogueDep = Annotated[Catalogue, Depends(get_catalogue)]
 
 
 def page_language(request: Request) -> str:

@@ -14,11 +14,12 @@ from jinja2 import pass_context
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from grader import i18n
-from grader.engine import assignment as assignment_mod
 from grader.engine.result import FLAGS, Result, flag_text
+from grader.service.catalogue import Catalogue
 from grader.service.deps import (
     COOKIE,
     LANG_COOKIE,
+    CatalogueDep,
     InstructorUser,
     OptionalUser,
     PageLang,
@@ -86,25 +87,26 @@ def _row(s: Submission) -> dict:
             "score_text": "" if s.score is None else f"{s.score:g}"}
 
 
-def _assignments() -> list[dict]:
-    return [{"name": a.loaded_as, "title": a.spec.assignment.title} for a in assignment_mod.catalogue()]
+def _assignments(catalogue: Catalogue) -> list[dict]:
+    return [{"name": a.loaded_as, "title": a.spec.assignment.title} for a in catalogue.loaded()]
 
 
-def _home(request: Request, user: User, store: Store, settings: Settings, assignment: str | None = None,
-          error: str | None = None, status_code: int = 200) -> HTMLResponse:
+def _home(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue,
+          assignment: str | None = None, error: str | None = None, status_code: int = 200) -> HTMLResponse:
     current = assignment or settings.default_assignment
     rate, _ = rate_info(store, settings, user, current)
     return templates.TemplateResponse(request, "home.html", {
-        "user": user, "assignments": _assignments(), "current": current, "rate": rate, "error": error,
+        "user": user, "assignments": _assignments(catalogue), "current": current, "rate": rate, "error": error,
         "submissions": [_row(s) for s in store.for_user(user)]}, status_code=status_code)
 
 
 @router.get("/", response_class=HTMLResponse)
-def home(request: Request, user: OptionalUser, store: StoreDep, settings: SettingsDep, assignment: str | None = None):
+def home(request: Request, user: OptionalUser, store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep,
+         assignment: str | None = None):
     if user is None:
         return templates.TemplateResponse(request, "login.html", {"user": None})
     # ?assignment= preselects one (an LMS launch lands here with its activity's assignment)
-    return _home(request, user, store, settings, assignment if assignment in assignment_mod.available() else None)
+    return _home(request, user, store, settings, catalogue, assignment if assignment in catalogue else None)
 
 
 def _origin(url: str) -> tuple[str, str, int] | None:
@@ -170,9 +172,9 @@ def logout(request: Request, store: StoreDep, _: None = Depends(same_origin)):
     return resp
 
 
-def _refused(request: Request, user: User, store: Store, settings: Settings, assignment: str | None, detail: str,
-             status_code: int, retry_after: str | None = None) -> HTMLResponse:
-    resp = _home(request, user, store, settings, assignment, error=detail, status_code=status_code)
+def _refused(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue,
+             assignment: str | None, detail: str, status_code: int, retry_after: str | None = None) -> HTMLResponse:
+    resp = _home(request, user, store, settings, catalogue, assignment, error=detail, status_code=status_code)
     if retry_after:
         resp.headers["Retry-After"] = retry_after
     return resp
@@ -180,29 +182,29 @@ def _refused(request: Request, user: User, store: Store, settings: Settings, ass
 
 @router.post("/submit")
 async def submit_page(request: Request, user: OptionalUser, store: StoreDep, service: ServiceDep,
-                      settings: SettingsDep, _: None = Depends(same_origin)):
+                      settings: SettingsDep, catalogue: CatalogueDep, _: None = Depends(same_origin)):
     if user is None:
         return RedirectResponse("/", status_code=303)
     try:
         data, filename = await upload_bytes(request, settings, page=True)
         form = await request.form()
     except StarletteHTTPException as exc:  # also a malformed multipart body (Starlette's 400)
-        return _refused(request, user, store, settings, None, str(exc.detail), exc.status_code)
+        return _refused(request, user, store, settings, catalogue, None, str(exc.detail), exc.status_code)
     assignment = str(form.get("assignment") or settings.default_assignment)
     try:
-        check_rate(store, settings, user, gradable_assignment(assignment))
+        check_rate(store, settings, user, gradable_assignment(catalogue, assignment))
     except HTTPException as exc:
         known = assignment if exc.status_code != 404 else None
-        return _refused(request, user, store, settings, known, exc.detail, exc.status_code,
+        return _refused(request, user, store, settings, catalogue, known, exc.detail, exc.status_code,
                         (exc.headers or {}).get("Retry-After"))
     try:
         sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
     except RateLimited as exc:  # the cap counted with the INSERT: concurrent uploads cannot pass it
-        return _refused(request, user, store, settings, assignment, exc.message, 429, str(exc.retry_after))
+        return _refused(request, user, store, settings, catalogue, assignment, exc.message, 429, str(exc.retry_after))
     except DiskFull as exc:  # nothing was accepted: the student is told so, and to try later
-        return _refused(request, user, store, settings, assignment, exc.message, 507)
+        return _refused(request, user, store, settings, catalogue, assignment, exc.message, 507)
     except StoreBusy as exc:  # another process holds the database: nothing was stored
-        return _refused(request, user, store, settings, assignment, exc.message, 503, str(exc.retry_after))
+        return _refused(request, user, store, settings, catalogue, assignment, exc.message, 503, str(exc.retry_after))
     await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
     return RedirectResponse(f"/s/{sub.id}", status_code=303)
 
@@ -250,10 +252,10 @@ def switch_language(code: str, request: Request, next: str | None = None):
 
 @router.get("/instructor", response_class=HTMLResponse)
 def instructor_page(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
-                    assignment: str | None = None):
-    current = assignment if assignment in assignment_mod.available() else settings.default_assignment
+                    catalogue: CatalogueDep, assignment: str | None = None):
+    current = assignment if assignment in catalogue else settings.default_assignment
     return templates.TemplateResponse(request, "instructor.html", {
-        "user": user, "assignments": _assignments(), "current": current,
+        "user": user, "assignments": _assignments(catalogue), "current": current,
         "latest": [_row(s) for s in store.latest_per_student(current)], "total": len(store.for_assignment(current)),
         "lti_policy": store.lti_policy(current), "lti_posts": open_posts(store, current),
         "lti_links": len(store.lti_links(assignment=current))})

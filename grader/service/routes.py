@@ -10,13 +10,13 @@ import anyio
 from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse, JSONResponse
 
-from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result
 from grader.instructor import csvsafe
 from grader.service.deps import (
     ApiLang,
     BearerInstructor,
     BearerUser,
+    CatalogueDep,
     CurrentUser,
     InstructorUser,
     ServiceDep,
@@ -56,10 +56,10 @@ probes = APIRouter()
                         503: {"model": Problem, "description": "the assignment's spec does not load; nothing was accepted"},
                         507: {"model": Problem, "description": "the grader's disk is full; nothing was accepted"}})
 async def submit(assignment: str, request: Request, user: BearerUser, store: StoreDep, service: ServiceDep,
-                 settings: SettingsDep, lang: ApiLang,
+                 settings: SettingsDep, lang: ApiLang, catalogue: CatalogueDep,
                  wait: Annotated[bool, Query(description="answer with the finished result")] = False):
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
-    gradable_assignment(assignment)
+    gradable_assignment(catalogue, assignment)
     info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
     try:
@@ -105,32 +105,32 @@ def my_submissions(user: CurrentUser, store: StoreDep, lang: ApiLang, assignment
 
 
 @router.get("/assignments")
-def assignments():
+def assignments(catalogue: CatalogueDep):
     """Installed assignments (those whose spec loads)."""
     return {"assignments": [{"name": a.loaded_as, "title": a.spec.assignment.title, "student_file": a.spec.assignment.student_file,
-                             "max_score": a.spec.assignment.max_score} for a in assignment_mod.catalogue()]}
+                             "max_score": a.spec.assignment.max_score} for a in catalogue.loaded()]}
 
 
 @router.get("/assignments/{assignment}/rate", response_model=RateInfo)
-def my_rate(assignment: str, user: CurrentUser, store: StoreDep, settings: SettingsDep):
+def my_rate(assignment: str, user: CurrentUser, store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
     """How many submissions the caller has left this hour."""
-    return rate_info(store, settings, user, known_assignment(assignment))[0]
+    return rate_info(store, settings, user, known_assignment(catalogue, assignment))[0]
 
 
 @router.get("/assignments/{assignment}/submissions", response_model=SubmissionList)
-def class_submissions(assignment: str, user: InstructorUser, store: StoreDep, lang: ApiLang):
+def class_submissions(assignment: str, user: InstructorUser, store: StoreDep, lang: ApiLang, catalogue: CatalogueDep):
     """Instructor: every submission of an assignment."""
-    return SubmissionList(submissions=[view(s, user, lang) for s in store.for_assignment(known_assignment(assignment))])
+    subs = store.for_assignment(known_assignment(catalogue, assignment))
+    return SubmissionList(submissions=[view(s, user, lang) for s in subs])
 
 
-def grades_csv_text(store: Store, assignment: str) -> str:
+def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
     """Latest submission per student, with a BOM so that Excel reads UTF-8 (Japanese names), and
     every cell formula-safe (a roster name like ``=HYPERLINK(...)`` stays text)."""
     buf = io.StringIO()
     buf.write(csvsafe.BOM)
     w = csvsafe.writer(buf)
     w.writerow(["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id"])
-    max_score = assignment_mod.load(assignment).spec.assignment.max_score
     for s in store.latest_per_student(assignment):
         w.writerow([s.student_id, s.name, s.assignment, "" if s.score is None else f"{s.score:g}", f"{max_score:g}",
                     s.status or s.state, time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(s.created_at)), s.id])
@@ -138,24 +138,27 @@ def grades_csv_text(store: Store, assignment: str) -> str:
 
 
 @router.get("/assignments/{assignment}/grades.csv")
-def grades_csv(assignment: str, user: InstructorUser, store: StoreDep):
+def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep):
     """Instructor: latest submission per student as CSV."""
-    text = grades_csv_text(store, known_assignment(assignment))
+    name = known_assignment(catalogue, assignment)
+    text = grades_csv_text(store, name, catalogue.load(name).spec.assignment.max_score)
     return Response(text, media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="{assignment}-grades.csv"'})
 
 
 @router.post("/submissions/{sid}/regrade", status_code=202, response_model=SubmissionOut)
-def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceDep, lang: ApiLang):
+def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceDep, lang: ApiLang,
+            catalogue: CatalogueDep):
     """Instructor: grade a submission again (after a reference or spec change); 422, and the
     stored result kept, if the assignment's spec does not load."""
-    loadable_spec(owned(store, sid, user).assignment)
+    loadable_spec(catalogue, owned(store, sid, user).assignment)
     service.regrade(sid)
     return view(store.get(sid), user, lang)  # type: ignore[arg-type]
 
 
 @router.post("/assignments/{assignment}/regrade", status_code=202, response_model=Regraded)
-def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep, service: ServiceDep):
+def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep, service: ServiceDep,
+                       catalogue: CatalogueDep):
     """Instructor: grade every finished submission of an assignment again, e.g. after its spec,
     its references or the grading rule changed (a stored grade keeps the rules it was graded
     under until then; the workers read a spec once, so restart the service, and every Celery
@@ -163,7 +166,7 @@ def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep,
     transaction, and behind every upload (a student submitting meanwhile waits for no class);
     those still queued or being graded are left to their one grading. A launched
     student's score is sent to the LMS once all of their submissions are graded again."""
-    name = loadable_spec(known_assignment(assignment))  # a broken edit is refused, not retried for a class
+    name = loadable_spec(catalogue, known_assignment(catalogue, assignment))  # a broken edit is refused, not retried for a class
     requeued = service.regrade_assignment(name)
     return Regraded(assignment=name, requeued=requeued,
                     unfinished=sum(s.state != "done" for s in store.for_assignment(name)) - requeued)

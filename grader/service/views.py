@@ -9,9 +9,10 @@ import time
 from fastapi import HTTPException, status
 
 from grader import i18n
-from grader.engine import assignment as assignment_mod
+from grader.engine.assignment import SpecError
 from grader.engine.result import Result
 from grader.i18n import N_
+from grader.service.catalogue import Catalogue
 from grader.service.models import RateInfo, SubmissionOut
 from grader.service.store import RateLimited, Store, Submission, User, retry_after
 from grader.settings import Settings
@@ -57,8 +58,9 @@ def check_rate(store: Store, settings: Settings, user: User, assignment: str, la
     return rate_info(store, settings, user, assignment)[0]
 
 
-def known_assignment(name: str) -> str:
-    if name not in assignment_mod.available():
+def known_assignment(catalogue: Catalogue, name: str) -> str:
+    """``name``, if it is installed (its spec may not load); else 404."""
+    if name not in catalogue:
         raise HTTPException(status.HTTP_404_NOT_FOUND, N_("no assignment %(name)s") % {"name": repr(name)})
     return name
 
@@ -66,15 +68,15 @@ def known_assignment(name: str) -> str:
 SPEC_RETRY_S = 300  # Retry-After while an assignment's spec does not load: an instructor must mend it
 
 
-def gradable_assignment(name: str) -> str:
+def gradable_assignment(catalogue: Catalogue, name: str) -> str:
     """``name``, if it is installed and its spec loads as the workers will load it. Otherwise an
     upload would be accepted only to fail in every worker and be retried for ever: it is
     refused (503, nothing stored, no submission counted), and the error is logged for the
     instructor, who sees it in full from the regrade calls (:func:`loadable_spec`)."""
-    known_assignment(name)
+    known_assignment(catalogue, name)
     try:
-        assignment_mod.load(name)
-    except assignment_mod.SpecError as exc:
+        catalogue.load(name)
+    except SpecError as exc:
         log.error("uploads to %s refused: its spec does not load: %s", name, exc)
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
                             N_("%(name)s cannot be graded right now: its specification has an error that the instructor "
@@ -83,12 +85,12 @@ def gradable_assignment(name: str) -> str:
     return name
 
 
-def loadable_spec(name: str) -> str:
+def loadable_spec(catalogue: Catalogue, name: str) -> str:
     """``name``, if its spec loads; else 422 with the error, before a regrade takes any stored
     result away (a broken edit must not turn a class's grades into an endless retry)."""
     try:
-        assignment_mod.load(name)
-    except assignment_mod.SpecError as exc:
+        catalogue.load(name)
+    except SpecError as exc:
         raise HTTPException(422,
                             f"{name} does not load, nothing was regraded: {exc}") from exc
     return name

@@ -47,9 +47,15 @@ from pylti1p3.exception import OIDCException
 from pylti1p3.lineitem import LineItem
 from pylti1p3.roles import TeacherRole, TeachingAssistantRole
 
-from grader.engine import assignment as assignment_mod
 from grader.i18n import N_
-from grader.service.deps import COOKIE, InstructorUser, SettingsDep, StoreDep
+from grader.service.catalogue import Catalogue
+from grader.service.deps import (
+    COOKIE,
+    CatalogueDep,
+    InstructorUser,
+    SettingsDep,
+    StoreDep,
+)
 from grader.service.lti.adapters import GraderOIDCLogin, LtiCookies, lti_parts
 from grader.service.lti.launch import (
     GraderMessageLaunch,
@@ -190,7 +196,7 @@ async def lti_login(request: Request, tool: LtiDep):
 # --- launch ----------------------------------------------------------------------------------------
 
 @router.post("/lti/launch")
-async def lti_launch(request: Request, tool: LtiDep, settings: SettingsDep):
+async def lti_launch(request: Request, tool: LtiDep, settings: SettingsDep, catalogue: CatalogueDep):
     params = {k: v for k, v in (await request.form()).items() if isinstance(v, str)}
 
     def run() -> Response:
@@ -199,8 +205,8 @@ async def lti_launch(request: Request, tool: LtiDep, settings: SettingsDep):
         launch.validate()
         body = dict(launch.get_launch_data())
         if launch.is_deep_link_launch():
-            return _deep_link_start(request, tool, launch, body)
-        return _resource_launch(request, tool, settings.default_assignment, cookies, launch.state(), body)
+            return _deep_link_start(request, tool, catalogue, launch, body)
+        return _resource_launch(request, tool, catalogue, settings.default_assignment, cookies, launch.state(), body)
 
     try:
         return await anyio.to_thread.run_sync(run)
@@ -224,11 +230,11 @@ def _assignment_of(body: dict, default: str) -> str:
     return named[0] if named else default
 
 
-def _resource_launch(request: Request, tool: LtiTool, default: str, cookies: LtiCookies, state: str,
-                     body: dict) -> Response:
+def _resource_launch(request: Request, tool: LtiTool, catalogue: Catalogue, default: str, cookies: LtiCookies,
+                     state: str, body: dict) -> Response:
     store = tool.store
     assignment = _assignment_of(body, default)
-    if assignment not in assignment_mod.available():
+    if assignment not in catalogue:
         return refused(request, "assignment", f"the activity names the assignment {assignment!r}, which this grader "
                                               f"does not have (its custom parameter assignment=…)", 404)
     iss, sub = body["iss"], str(body["sub"])
@@ -328,12 +334,13 @@ def _enter(request: Request, store, settings, code: str) -> Response:
 
 # --- deep linking ----------------------------------------------------------------------------------
 
-def _assignments() -> list[dict]:
+def _assignments(catalogue: Catalogue) -> list[dict]:
     return [{"name": a.loaded_as, "title": a.spec.assignment.title, "max_score": a.spec.assignment.max_score}
-            for a in assignment_mod.catalogue()]
+            for a in catalogue.loaded()]
 
 
-def _deep_link_start(request: Request, tool: LtiTool, launch: GraderMessageLaunch, body: dict) -> Response:
+def _deep_link_start(request: Request, tool: LtiTool, catalogue: Catalogue, launch: GraderMessageLaunch,
+                     body: dict) -> Response:
     if not _is_instructor(body):
         raise LaunchRefused("role", "choosing an assignment for an activity needs an Instructor or TeachingAssistant "
                                     "role in the course")
@@ -344,19 +351,19 @@ def _deep_link_start(request: Request, tool: LtiTool, launch: GraderMessageLaunc
                                                               "deployment_id": claim(body, "deployment_id"),
                                                               "settings": settings}), DEEP_LINK_TTL_S)
     return templates.TemplateResponse(request, "lti_deep_link.html", {
-        "user": None, "pick": pick, "assignments": _assignments(), "title": settings.get("title") or ""},
+        "user": None, "pick": pick, "assignments": _assignments(catalogue), "title": settings.get("title") or ""},
         headers=NO_STORE)
 
 
 @router.post("/lti/deep-link")
-def lti_deep_link(request: Request, tool: LtiDep, pick: str = Form(...), assignment: str = Form(...),
-                  _: None = Depends(same_origin)):
+def lti_deep_link(request: Request, tool: LtiDep, catalogue: CatalogueDep, pick: str = Form(...),
+                  assignment: str = Form(...), _: None = Depends(same_origin)):
     raw = tool.store.kv_pop("deeplink:" + _hash(pick))  # single use: consumed, whatever follows
     if raw is None:
         return refused(request, "deep-link", "this choice was used already or is older than 30 minutes: start again "
                                              "from the course", 401)
     data = json.loads(raw)
-    chosen = next((a for a in _assignments() if a["name"] == assignment), None)
+    chosen = next((a for a in _assignments(catalogue) if a["name"] == assignment), None)
     if chosen is None:
         return refused(request, "assignment", f"no assignment {assignment!r}", 404)
     reg = tool.conf().find_registration_by_params(data["iss"], data["client_id"])
@@ -384,11 +391,11 @@ def _back(assignment: str) -> RedirectResponse:
 
 
 @router.post("/instructor/lti-policy")
-def lti_policy(user: InstructorUser, tool: LtiDep, assignment: str = Form(...), policy: str = Form(...),
-               _: None = Depends(same_origin)):
+def lti_policy(user: InstructorUser, tool: LtiDep, catalogue: CatalogueDep, assignment: str = Form(...),
+               policy: str = Form(...), _: None = Depends(same_origin)):
     """Which score goes to the LMS for an assignment: the latest or the best; the links whose
     counting score changes get it now."""
-    if assignment in assignment_mod.available() and policy in ("latest", "best"):
+    if assignment in catalogue and policy in ("latest", "best"):
         tool.store.set_lti_policy(assignment, policy)
         tool.poster.queue_assignment(assignment)
     return _back(assignment)
