@@ -79,9 +79,9 @@ class Submission:
     @classmethod
     def from_row(cls, r: sqlite3.Row) -> Submission:
         keys = r.keys()
-        return cls(*(r[k] for k in ("id", "user_id", "assignment", "sha256", "filename", "size", "state", "status",
-                                    "score", "result_json", "created_at", "started_at", "finished_at", "grade_s",
-                                    "attempts")),
+        return cls(**{k: r[k] for k in ("id", "user_id", "assignment", "sha256", "filename", "size", "state", "status",
+                                        "score", "result_json", "created_at", "started_at", "finished_at", "grade_s",
+                                        "attempts")},
                    student_id=r["student_id"] if "student_id" in keys else "", name=r["name"] if "name" in keys else "",
                    detail=r["detail"] if "detail" in keys else None)
 

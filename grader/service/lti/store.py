@@ -269,6 +269,7 @@ class LtiStore(StoreBase):
         (an error and no ``retry_at``). False if a newer score replaced the post meanwhile: it
         stays pending, with the newer score, and is sent next."""
         now = time.time()
+        args: tuple
         if error is None:
             sql, args = "state='posted', posted_at=?, last_error=NULL", (now,)
         elif retry_at is not None:
