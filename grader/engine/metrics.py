@@ -14,6 +14,7 @@ import numpy as np
 
 from grader.engine import similarity as _similarity
 from grader.engine.rounding import shares, steps as _steps  # noqa: F401 - shares is part of this module's API
+from grader.engine.similarity import CaseMetrics  # defined beside the metric registry; part of this module's API
 
 K1, K2 = 0.01, 0.03  # Wang et al.'s stabilising constants: C1 = (K1 * L)^2, C2 = (K2 * L)^2
 TRUNCATE = 3.5  # Gaussian windows reach this many sigmas (11 taps at sigma 1.5)
@@ -154,20 +155,6 @@ def flip_map(reference: np.ndarray, test: np.ndarray, ppd: float = FLIP_PPD) -> 
                                         applyMagma=False, computeMeanError=False,
                                         parameters={} if ppd == FLIP_PPD else {"ppd": float(ppd)})
     return np.asarray(err, dtype=np.float32).reshape(reference.shape[:2])
-
-
-@dataclass
-class CaseMetrics:
-    ssim: float  # mean SSIM over the footprint
-    ssim_low: float  # low percentile of the SSIM map over the footprint
-    relief: float | None
-    progress: float | None
-    flip: float | None
-    identical: bool
-    coverage: float  # share of the reference footprint the student covered
-    footprint_px: int
-    excluded_px: int  # footprint pixels left out because the reference is non-finite there
-    correlation: float | None = None  # Pearson correlation of student and reference luma
 
 
 @dataclass

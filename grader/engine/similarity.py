@@ -1,7 +1,7 @@
 """The similarity metrics a case's score can be based on (``[scoring] metric`` in the spec).
 
 A registry, name -> :class:`Metric`. Each metric is a function of a submission's
-:class:`~grader.engine.metrics.CaseMetrics` and the starter's that returns a normalised error,
+:class:`CaseMetrics` and the starter's that returns a normalised error,
 0 for the reference and 1 for the starter; :func:`grader.engine.metrics.similarity` turns it into
 a similarity in [0, 1]. The spec accepts exactly the registered names, so a new metric built from
 the measurements :func:`~grader.engine.metrics.measure` takes (``ssim``, ``ssim_low``, ``flip``,
@@ -21,14 +21,30 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
-
-if TYPE_CHECKING:
-    from grader.engine.metrics import CaseMetrics
-
-ErrorFn = Callable[["CaseMetrics", "CaseMetrics"], float]
+from typing import Callable
 
 MIN_STARTER_ERROR = 1e-6  # a starter error below this (the starter nearly is the reference) divides by this instead
+
+
+@dataclass
+class CaseMetrics:
+    """What :func:`~grader.engine.metrics.measure` found for one case, the input of every metric.
+    Defined here beside the registry (and re-exported by :mod:`~grader.engine.metrics`) so the
+    registry stays pure Python and needs nothing from the numpy side."""
+
+    ssim: float  # mean SSIM over the footprint
+    ssim_low: float  # low percentile of the SSIM map over the footprint
+    relief: float | None
+    progress: float | None
+    flip: float | None
+    identical: bool
+    coverage: float  # share of the reference footprint the student covered
+    footprint_px: int
+    excluded_px: int  # footprint pixels left out because the reference is non-finite there
+    correlation: float | None = None  # Pearson correlation of student and reference luma
+
+
+ErrorFn = Callable[[CaseMetrics, CaseMetrics], float]
 
 
 @dataclass(frozen=True)
