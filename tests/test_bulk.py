@@ -14,6 +14,7 @@ from html.parser import HTMLParser
 import pytest
 
 from grader.instructor.lms import moodle
+from grader.instructor.lms.registry import collect
 
 from . import moodle_fixtures as mf
 from .conftest import ENDLESS, ROOT, shader, variant
@@ -193,7 +194,7 @@ def test_zip_bomb_members_are_capped(tmp_path):
     with zipfile.ZipFile(zpath, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("Bomb Person_301_assignsubmission_file/ggsample09.frag", b"\0" * (moodle.MAX_MEMBER_BYTES + 10))
         zf.writestr("Fine Person_302_assignsubmission_file/ggsample09.frag", REF)
-    got = moodle.collect(zpath, "ggsample09.frag")
+    got = collect(zpath, "ggsample09.frag")
     assert any("over" in s for s in got.skipped)
     assert [e.identifier for e in got.entries if e.data] == ["302"]
 

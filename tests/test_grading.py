@@ -300,7 +300,7 @@ def test_flag_wording_is_one_table():
     table (grader.engine.result.FLAGS), in the words they always used."""
     from grader.engine.result import FLAG_TEXT, FLAGS, Result, summary_text
     from grader.instructor.feedback import feedback
-    from grader.instructor.lms.moodle import Entry
+    from grader.instructor.run import Entry
 
     flags = {"empty_render", "nonfinite", "missing_object"}
     assert summary_text(41.04, 100, flags) == ("41.04 / 100; some pixels are NaN or infinite (check normalize() of zero "

@@ -17,7 +17,7 @@ import pytest
 
 from grader.engine.assignment import load as load_assignment
 from grader.engine.result import Result
-from grader.instructor.lms import moodle
+from grader.instructor.lms.registry import collect
 
 from . import moodle_fixtures as mf
 from .conftest import ROOT, shader, variant
@@ -337,7 +337,7 @@ def test_files_beside_the_shader_are_never_read(pdf_download):
     limit, is never opened, so it is over none)."""
     tracemalloc.start()
     try:
-        got = moodle.collect(pdf_download, "ggsample09.frag")
+        got = collect(pdf_download, "ggsample09.frag")
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -353,7 +353,7 @@ def test_one_submission_too_large_to_look_into_leaves_the_rest(tmp_path):
     project = mf.zip_bytes({f"project/notes{i:04d}.txt": b"x" * 65_536 for i in range(1_100)}, level=1)
     students = [mf.Student(1, "Big Project", {"/project.zip": project}), mf.Student(2, "Fine Person", {"/ggsample09.frag": REF})]
     (tmp_path / "download.zip").write_bytes(mf.zip_bytes(mf.download_41(students)))
-    got = {e.identifier: e for e in moodle.collect(tmp_path / "download.zip", "ggsample09.frag").entries}
+    got = {e.identifier: e for e in collect(tmp_path / "download.zip", "ggsample09.frag").entries}
     assert got["1"].data is None and got["1"].problem == (
         "your submission is too large to look into (choosing its file would read more than 64 MiB); "
         "submit ggsample09.frag on its own")
@@ -374,9 +374,10 @@ def test_the_feedback_zip_is_streamed_to_its_file(moodle41, tmp_path):
     """The feedback pages go to the ZIP's file one at a time: ten times the entries, about the
     same peak memory (one page), where a ZIP built in memory holds every page. The pages are
     Alice's real ones (her graded result and pictures), one per participant."""
-    from grader.instructor.bulk import Row, Summary, pictures_of
-    from grader.instructor.lms.base import Entry, ExportContext
+    from grader.instructor.bulk import pictures_of
+    from grader.instructor.lms.base import ExportContext
     from grader.instructor.lms.moodle import MoodleFeedbackZipExporter
+    from grader.instructor.run import Entry, Row, Summary
 
     _, out, _ = moodle41
     result = Result.model_validate_json((out / "json" / "101.json").read_text())

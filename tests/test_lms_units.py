@@ -13,9 +13,10 @@ from grader.engine import metrics
 from grader.engine.result import CaseResult, Diagnostic, Result, Status
 from grader.instructor import bulk, feedback
 from grader.instructor.lms import gradescope, moodle, worksheet
-from grader.instructor.lms.base import Entry
 from grader.instructor.lms.onlinetext import html_to_text
 from grader.instructor.lms.pick import pick
+from grader.instructor.lms.registry import collect
+from grader.instructor.run import Entry
 
 from . import moodle_fixtures as mf
 
@@ -207,13 +208,13 @@ def test_names_of_a_zip_made_on_japanese_windows_are_read_as_cp932(tmp_path):
     the second byte of "ソ" is a backslash that would split "ソース.frag" into a folder. A name
     that is no cp932 stays as zipfile reads it; a UTF-8 name without the flag is read as UTF-8."""
     (tmp_path / "class.zip").write_bytes(mf.explorer_zip(JAPANESE_CLASS))
-    got = moodle.collect(tmp_path / "class.zip", "ggsample09.frag")
+    got = collect(tmp_path / "class.zip", "ggsample09.frag")
     assert sorted((e.identifier, e.chosen) for e in got.entries) == [
         ("k\xa0k", "k\xa0k.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
     assert got.skipped == []
     utf8 = {"Müller/ggsample09.frag": b"void main() { }\n", "Zoë.frag": b"void main() { }\n"}
     (tmp_path / "utf8.zip").write_bytes(mf.explorer_zip(utf8, codepage="utf-8"))
-    assert [e.identifier for e in moodle.collect(tmp_path / "utf8.zip", "ggsample09.frag").entries] == ["Müller", "Zoë"]
+    assert [e.identifier for e in collect(tmp_path / "utf8.zip", "ggsample09.frag").entries] == ["Müller", "Zoë"]
 
 
 def test_a_folder_unpacked_with_cp932_names_is_read_as_text(tmp_path):
@@ -221,7 +222,7 @@ def test_a_folder_unpacked_with_cp932_names_is_read_as_text(tmp_path):
     name that is neither UTF-8 nor clean cp932, shown with its byte escaped."""
     written = mf.unpack_keeping_bytes(mf.explorer_zip(JAPANESE_CLASS), tmp_path / "class")
     assert b"\x83\\\x81[\x83X.frag" in written  # ソース.frag as Explorer stored it
-    got = moodle.collect(tmp_path / "class", "ggsample09.frag")
+    got = collect(tmp_path / "class", "ggsample09.frag")
     assert sorted((e.identifier, e.chosen) for e in got.entries) == [
         ("k\\xffk", "k\\xffk.frag"), ("ソース", "ソース.frag"), ("佐藤", "課題.frag"), ("山田太郎", "山田太郎.frag")]
     assert all(e.data == b"void main() { }\n" for e in got.entries)

@@ -9,59 +9,36 @@ is written as soon as it is graded (atomically), so an interrupted run leaves a 
 partial output that ``--resume`` continues. ``manifest.json`` lists what the run wrote; the next
 run into the same folder removes what it no longer writes (a student who left the class).
 
-The run, step by step (:func:`run`): read and check the worksheet, collect the entries with the
-first collector that accepts the source, check that the worksheet matches them, plan (reuse
-``--resume`` results, grade byte-identical files once), grade on the pool, then hand the graded
-run to every exporter (:mod:`grader.instructor.lms.exporters`) and tidy the output folder.
+The run, step by step (:func:`run`): let every collector read and check its own inputs (the
+Moodle worksheet), collect the entries with the first collector that accepts the source, let the
+collectors check those inputs against them, plan (reuse ``--resume`` results, grade
+byte-identical files once), grade on the pool, then hand the graded run to every exporter and
+tidy the output folder. The plugins are :mod:`grader.instructor.lms.registry`'s: nothing here
+names a format.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import re
-import statistics
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
-from grader.instructor.lms import moodle
-from grader.instructor.lms.base import Entry, ExportContext, collect
-from grader.instructor.lms.exporters import exporters
-from grader.instructor.lms.worksheet import Worksheet
+from grader.instructor.lms import registry
+from grader.instructor.lms.base import ExportContext, Exporter
+from grader.instructor.run import Entry, Row, Summary, file_key
 from grader.sandbox import PoolConfig, WorkerPool
 from grader.settings import DEFAULT_TIMEOUT_S
 
 THUMBNAIL_PX = 160
-OUR_FOLDERS = ("json", "thumbs", "pictures", "gradescope")  # per-entry files live here
+OUR_FOLDERS = ("json", "thumbs", "pictures")  # per-entry files live here (and in the exporters' folders)
 MANIFEST = "manifest.json"
-KEY_CHARS = 100
-# a key is a file name with ".json" and atomic_write's ".<8 hex>.tmp" after it: 255 bytes in all
-KEY_BYTES = 255 - len(".json") - len(".00000000.tmp")
-RESERVED_KEYS = {"", ".", "..", "_reference"}  # pictures/_reference/ holds the reference's pictures
-
-
-def file_key(identifier: str, *, hashed: bool = False) -> str:
-    """The name of an entry's files (``json/<key>.json``, ``thumbs/``, ``pictures/``,
-    ``gradescope/``): the identifier with every character a file name should not hold made
-    ``_`` (a Moodle number stays as it is). One longer than 100 characters (or than a file name's
-    255 bytes allow), a name the output folders reserve (``_reference``, ``..``), or ``hashed``,
-    is cut and followed by ``-`` and ten hex digits of the full identifier's SHA-256:
-    identifiers that share their first 100 characters never share files, and a rerun finds the
-    same names."""
-    safe = re.sub(r"[^\w.-]", "_", identifier)
-    if not hashed and len(safe) <= KEY_CHARS and len(safe.encode()) <= KEY_BYTES and safe not in RESERVED_KEYS:
-        return safe
-    digest = hashlib.sha256(identifier.encode("utf-8", errors="surrogatepass")).hexdigest()[:10]
-    cut = safe[:KEY_CHARS - 11]
-    while len(cut.encode()) > KEY_BYTES - 11:
-        cut = cut[:-1]
-    return f"{cut}-{digest}"
 
 
 @dataclass
@@ -81,95 +58,50 @@ class Options:
 
 
 @dataclass
-class Row:
-    entry: Entry
-    result: Result | None = None
-    thumbnail: bytes | None = None
-    reused: bool = False
-    key: str = ""  # the name of its files (:func:`file_key`; :func:`_rows` makes it unique in the class)
-
-    def __post_init__(self) -> None:
-        self.key = self.key or file_key(self.entry.identifier)
-
-
-@dataclass
-class Summary:
-    rows: list[Row]
-    skipped: list[str]
-    format: str = ""
-    wall_s: float = 0.0
-    interrupted: bool = False
-    reference_thumbnail: bytes | None = None
-    worksheet: moodle.WorksheetReport | None = None
-    messages: list[str] = field(default_factory=list)
-    written: list[Path] = field(default_factory=list)
-
-    @property
-    def unmatched(self) -> list[str]:
-        return self.worksheet.unmatched_rows if self.worksheet else []
-
-    @property
-    def worksheet_filled(self) -> int:
-        return self.worksheet.filled if self.worksheet else 0
-
-    def graded(self) -> list[Row]:
-        return [r for r in self.rows if r.result and r.result.status == Status.graded]
-
-    def errors(self) -> list[Row]:
-        return [r for r in self.rows if r.result and r.result.status != Status.graded]
-
-    def median(self) -> float | None:
-        scores = [r.result.score for r in self.graded()]  # type: ignore[union-attr]
-        return statistics.median(scores) if scores else None
-
-
-@dataclass
 class Plan:
     todo: dict[str, bytes]  # sha256 -> bytes still to grade
     rows_by_sha: dict[str, list[Row]]  # byte-identical files share one grading: the grader is deterministic
     done: int  # entries already with a result (reused, or nothing to grade)
 
 
-_OPTION_NAMES = {"gradescope_out": "gradescope"}
-
-
 def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, int], None] | None = None,
         options: Options | None = None, **kw: Any) -> Summary:
     """Grade every entry of ``source`` into ``out``. ``progress(done, total)`` is called as
     entries finish. Options come as an :class:`Options` or as its fields by keyword."""
-    opts = options or Options(**{_OPTION_NAMES.get(k, k): v for k, v in kw.items()})
+    opts = options or Options(**kw)
     start = time.perf_counter()
     a = assignment_mod.load(assignment)
-    ws = _read_worksheet(opts)
-    collected = collect(source, a.spec.assignment.student_file)
+    collectors, exporters = registry.collectors(), registry.exporters()
+    inputs = _inputs(opts)
+    for collector in collectors:
+        collector.prepare(inputs)
+    collected = registry.collect(source, a.spec.assignment.student_file, collectors)
     rows = _rows(collected.entries)
-    if ws is not None:
-        moodle.check_worksheet_matches(ws, [r.entry for r in rows])
-    for folder in ("", *OUR_FOLDERS[:3]):
+    for collector in collectors:
+        collector.check([r.entry for r in rows], inputs)
+    for folder in ("", *OUR_FOLDERS):
         (out / folder).mkdir(parents=True, exist_ok=True)
     summary = Summary(rows, collected.skipped, collected.format)
+    ctx = ExportContext(summary, a, out, options=inputs)
+    ctx.shared["pictures_of"] = lambda key: pictures_of(out, key)
     plan = _plan(rows, a, out, opts.resume)
     try:
-        _grade(plan, a, out, opts, summary, progress, pictures=opts.feedback_zip and _has_moodle(rows))
+        _grade(plan, a, out, opts, summary, progress, pictures=any(x.pictures and x.enabled(ctx) for x in exporters))
     except KeyboardInterrupt:
         summary.interrupted = True
     finally:
         _write_missing_json(rows, out)
         summary.wall_s = time.perf_counter() - start
-        _export(summary, a, out, opts, ws)
-        _tidy(out, summary)
+        _export(ctx, exporters)
+        _tidy(out, summary, OUR_FOLDERS + tuple(f for x in exporters for f in x.folders))
     return summary
 
 
-def _read_worksheet(opts: Options) -> Worksheet | None:
-    """The worksheet, read and checked before anything is graded (a :class:`WorksheetError` says why not)."""
-    if opts.worksheet is None:
-        return None
-    return moodle.read_worksheet(opts.worksheet, encoding=opts.encoding, delimiter=opts.delimiter)
-
-
-def _has_moodle(rows: list[Row]) -> bool:
-    return any(r.entry.moodle_id for r in rows)
+def _inputs(opts: Options) -> dict[str, Any]:
+    """The options the plugins read (and add to: :meth:`grader.instructor.lms.base.Collector.prepare`)."""
+    return {"worksheet": opts.worksheet, "encoding": opts.encoding, "delimiter": opts.delimiter,
+            "overwrite": opts.overwrite, "missing_as_zero": opts.missing_as_zero, "gradescope": opts.gradescope,
+            "feedback_zip": opts.feedback_zip}
 
 
 def _rows(entries: list[Entry]) -> list[Row]:
@@ -321,18 +253,14 @@ def _write_missing_json(rows: list[Row], out: Path) -> None:
             atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
 
 
-def _export(summary: Summary, a: assignment_mod.Assignment, out: Path, opts: Options, ws: Worksheet | None) -> None:
+def _export(ctx: ExportContext, exporters: list[Exporter]) -> None:
     """Hand the graded run to every enabled exporter, in order."""
-    ctx = ExportContext(summary, a, out, options={"worksheet": ws, "overwrite": opts.overwrite,
-                                                  "missing_as_zero": opts.missing_as_zero, "gradescope": opts.gradescope,
-                                                  "feedback_zip": opts.feedback_zip})
-    ctx.shared["pictures_of"] = lambda key: pictures_of(out, key)
-    for exporter in exporters():
+    for exporter in exporters:
         if exporter.enabled(ctx):
             exporter.write(ctx)
-    summary.worksheet = ctx.shared.get("worksheet")
-    summary.messages += ctx.messages
-    summary.written += ctx.written
+    ctx.summary.worksheet = ctx.shared.get("worksheet")
+    ctx.summary.messages += ctx.messages
+    ctx.summary.written += ctx.written
 
 
 def _produced(out: Path, summary: Summary) -> set[str]:
@@ -349,7 +277,7 @@ def _produced(out: Path, summary: Summary) -> set[str]:
     return files
 
 
-def _tidy(out: Path, summary: Summary) -> None:
+def _tidy(out: Path, summary: Summary, folders: tuple[str, ...]) -> None:
     """Remove what an earlier run into ``out`` wrote and this one no longer does (listed in the
     manifest, never anything else), then write this run's manifest. An interrupted run removes
     nothing: ``--resume`` may still reuse it."""
@@ -365,7 +293,7 @@ def _tidy(out: Path, summary: Summary) -> None:
             path = out / rel
             if ".." not in Path(rel).parts and path.is_file():
                 path.unlink()
-        for folder in OUR_FOLDERS:  # and the per-entry folders left empty
+        for folder in folders:  # and the per-entry folders left empty
             for d in sorted((out / folder).glob("**/"), key=lambda p: -len(p.parts)):
                 if d != out / folder and d.is_dir() and not any(d.iterdir()):
                     d.rmdir()

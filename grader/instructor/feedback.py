@@ -11,14 +11,10 @@ import hashlib
 import html
 import re
 from collections import defaultdict
-from typing import TYPE_CHECKING
 
 from grader.engine import intake
 from grader.engine.result import FLAG_TEXT, Result, Status, feedback_clauses
-from grader.instructor.lms.base import Entry
-
-if TYPE_CHECKING:  # bulk imports this module: the type only, never at run time
-    from grader.instructor.bulk import Row
+from grader.instructor.run import Entry, Row
 
 WEAK = 0.9  # where a result has no per-case points (ramp = "mean"): a case matched below this "differs from the reference"
 

@@ -9,6 +9,7 @@ import time
 from grader.engine.assignment import Assignment
 from grader.engine.result import Status
 from grader.instructor.feedback import duplicate_groups, feedback
+from grader.instructor.run import Row, Summary
 
 _CSS = """
 body { font: 14px/1.4 system-ui, sans-serif; margin: 1.5em; color: #1d1d1f; }
@@ -56,7 +57,7 @@ def _histogram(scores: list[float], max_score: float, bins: int = 10) -> str:
             + "".join(bars) + "</svg>")
 
 
-def _mistakes(graded, a: Assignment) -> str:
+def _mistakes(graded: list[Row], a: Assignment) -> str:
     """What the lecture should revisit: how many graded entries show each finding, most first,
     with what it means (a known mistake's hint; else the first message of that kind)."""
     e = html.escape
@@ -81,8 +82,8 @@ def _mistakes(graded, a: Assignment) -> str:
     return "".join(out)
 
 
-def render_html(summary, a: Assignment) -> str:
-    """The report for a :class:`grader.instructor.bulk.Summary`."""
+def render_html(summary: Summary, a: Assignment) -> str:
+    """The report of a graded run."""
 
     e = html.escape
     rows = summary.rows
@@ -130,7 +131,7 @@ def render_html(summary, a: Assignment) -> str:
     for g in same_render:
         out.append("<p class='group'>" + ", ".join(f"{e(r.entry.full_name)} ({e(r.entry.identifier)})" for r in g) + "</p>")
     out.append("</section>")
-    ws = getattr(summary, "worksheet", None)
+    ws = summary.worksheet
     unmatched_entries = ws.unmatched_entries if ws else []
     if summary.skipped or summary.unmatched or unmatched_entries:
         out.append("<section id='skipped'><h2>Not used</h2><ul>")

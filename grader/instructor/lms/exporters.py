@@ -1,15 +1,12 @@
-"""The exporters ``grader bulk`` runs, in order: grades.csv, the Moodle worksheet (before the
-feedback files, which show its grades), Moodle's feedback-files ZIP, Gradescope results, and the
-class report last (it lists what the others left unmatched)."""
+"""The exporters of every run, whatever its format: grades.csv and the class report (the order
+all exporters run in is :data:`.registry.EXPORTERS`)."""
 
 from __future__ import annotations
 
+from grader.fileio import atomic_open, atomic_write
+from grader.instructor import csvsafe, report
+from grader.instructor.feedback import feedback
 from grader.instructor.lms.base import ExportContext, Exporter
-from grader.instructor.lms.gradescope import GradescopeExporter
-from grader.instructor.lms.moodle import (
-    MoodleFeedbackZipExporter,
-    MoodleWorksheetExporter,
-)
 
 
 class GradesCsvExporter(Exporter):
@@ -19,10 +16,6 @@ class GradesCsvExporter(Exporter):
     name = "grades-csv"
 
     def write(self, ctx: ExportContext) -> None:
-        from grader.fileio import atomic_open
-        from grader.instructor import csvsafe
-        from grader.instructor.feedback import feedback
-
         a = ctx.assignment
         cases = [c.name for c in a.spec.cases]
         buf = [["identifier", "full_name", "score", "max_score", "status", "flags", "findings",
@@ -49,12 +42,5 @@ class ReportExporter(Exporter):
     name = "report"
 
     def write(self, ctx: ExportContext) -> None:
-        from grader.fileio import atomic_write
-        from grader.instructor import report
-
         atomic_write(ctx.wrote(ctx.out / "report.html"), report.render_html(ctx.summary, ctx.assignment).encode("utf-8"))
 
-
-def exporters() -> list[Exporter]:
-    return [GradesCsvExporter(), MoodleWorksheetExporter(), MoodleFeedbackZipExporter(), GradescopeExporter(),
-            ReportExporter()]

@@ -6,7 +6,8 @@ from __future__ import annotations
 from pathlib import PurePosixPath
 
 from grader.instructor.lms.archive import Files
-from grader.instructor.lms.base import Collector, Entry
+from grader.instructor.lms.base import Collector
+from grader.instructor.run import Entry
 
 
 class FolderCollector(Collector):

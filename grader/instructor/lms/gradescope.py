@@ -29,7 +29,10 @@ from importlib import metadata
 from pathlib import Path
 
 from grader.engine.result import Result, Status
-from grader.instructor.lms.base import Entry, ExportContext, Exporter
+from grader.fileio import atomic_write
+from grader.instructor.feedback import feedback_lines
+from grader.instructor.lms.base import ExportContext, Exporter
+from grader.instructor.run import Entry
 
 DEFAULT_ROOT = "/autograder"
 VISIBLE, HIDDEN = "visible", "hidden"
@@ -71,14 +74,12 @@ class GradescopeExporter(Exporter):
     """``grader bulk --gradescope``: a results.json per entry (what the autograder would have said)."""
 
     name = "gradescope"
+    folders = ("gradescope",)
 
     def enabled(self, ctx: ExportContext) -> bool:
         return bool(ctx.options.get("gradescope"))
 
     def write(self, ctx: ExportContext) -> None:
-        from grader.fileio import atomic_write
-        from grader.instructor.feedback import feedback_lines
-
         for row in ctx.summary.rows:
             if row.result is None:
                 continue
@@ -94,8 +95,6 @@ class GradescopeExporter(Exporter):
 def grade_submission(assignment: str, root: Path, *, assets: str | None = None, timeout_s: float | None = None) -> dict:
     """Grade ``<root>/submission`` and write ``<root>/results/results.json``; returns the object."""
     from grader.engine import assignment as assignment_mod
-    from grader.fileio import atomic_write
-    from grader.instructor.feedback import feedback_lines
     from grader.instructor.lms.archive import read_folder
     from grader.sandbox import PoolConfig, WorkerPool
 
@@ -194,12 +193,11 @@ def _add(zf: zipfile.ZipFile, name: str, data: bytes, executable: bool = False) 
 def package(assignment: str, out: Path, *, assets: str | None = None) -> list[str]:
     """Write Gradescope's ``autograder.zip``: setup.sh and run_autograder at the root, the grader's
     code, the assignment and (with ``assets``) the course textures. Returns the zip's names."""
-    import grader
     from grader.engine import assignment as assignment_mod
     from grader.engine.assets import resolve
 
     a = assignment_mod.load(assignment)
-    package_dir = Path(grader.__file__).resolve().parent
+    package_dir = Path(__file__).resolve().parents[2]  # grader/, this file being grader/instructor/lms/gradescope.py
     names: list[str] = []
     with zipfile.ZipFile(out, "w") as zf:
         assets_flag = ""

@@ -37,24 +37,22 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path, PurePosixPath
+from typing import Any
 
+from grader.fileio import atomic_open, atomic_write
+from grader.instructor.feedback import feedback_html, feedback_page, unusable
 from grader.instructor.lms import worksheet as ws_mod
 from grader.instructor.lms.archive import MAX_MEMBER_BYTES, Files
-from grader.instructor.lms.base import (
-    Collected,
-    Collector,
-    Entry,
-    ExportContext,
-    Exporter,
-)
-from grader.instructor.lms.base import collect as _collect
+from grader.instructor.lms.base import Collector, ExportContext, Exporter
 from grader.instructor.lms.worksheet import Worksheet, WorksheetError, unformat_float
+from grader.instructor.run import Entry, WorksheetReport
 
-__all__ = ["MoodleCollector", "MoodleWorksheetExporter", "MoodleFeedbackZipExporter", "Entry", "Collected",
-           "collect", "parse_name", "clean_filename", "read_worksheet", "match_rows", "MAX_MEMBER_BYTES"]
+__all__ = ["MoodleCollector", "MoodleWorksheetExporter", "MoodleFeedbackZipExporter", "parse_name", "clean_filename",
+           "read_worksheet", "match_rows", "check_worksheet_matches", "MAX_MEMBER_BYTES"]
+
+WORKSHEET = "moodle_worksheet"  # the run's option that holds the worksheet read (a Worksheet), for the exporter
 
 PARTICIPANT = "Participant"  # get_string('participant', 'assign')
-DEFAULT_GROUP = "Default group"  # get_string('defaultteam', 'assign')
 _PARAM_FILE = re.compile(r"[\x00-\x1f\x7f]|[&<>\"`|':\\/]")  # clean_param_value_file, lib/classes/param.php
 
 
@@ -123,6 +121,18 @@ class MoodleCollector(Collector):
             entry.choose(student_file)
         return list(entries.values())
 
+    def prepare(self, options: dict[str, Any]) -> None:
+        """The worksheet (``options["worksheet"]``, a path), read and checked before anything is
+        graded (a :class:`WorksheetError` says why not)."""
+        if options.get("worksheet") is not None:
+            options[WORKSHEET] = read_worksheet(options["worksheet"], encoding=options.get("encoding", "auto"),
+                                                delimiter=options.get("delimiter"))
+
+    def check(self, entries: list[Entry], options: dict[str, Any]) -> None:
+        """A worksheet must fill a row of the class collected (:func:`check_worksheet_matches`)."""
+        if options.get(WORKSHEET) is not None:
+            check_worksheet_matches(options[WORKSHEET], entries)
+
     @staticmethod
     def _entry(entries: dict[tuple[str, str], Entry], p: NameParts) -> Entry:
         if p.number is None:
@@ -136,11 +146,6 @@ class MoodleCollector(Collector):
             entries[key] = make()
             entries[key].moodle_name, entries[key].moodle_id = p.name, p.number or ""
         return entries[key]
-
-
-def collect(source: Path, student_file: str) -> Collected:
-    """Entries of a Moodle download (or of a folder of shader files)."""
-    return _collect(source, student_file)
 
 
 # --- the worksheet -------------------------------------------------------------------------------
@@ -224,31 +229,16 @@ def points(score: float, max_score: float, worksheet_max: str | None) -> tuple[s
     return f"{q:.{decimals}f}".replace(".", sep), shown
 
 
-@dataclass
-class WorksheetReport:
-    path: Path | None = None
-    filled: int = 0
-    blank: int = 0  # no usable submission: grade left empty, the comment says why
-    kept: int = 0  # a grade was already entered in Moodle (kept; --overwrite replaces it)
-    overwritten: int = 0
-    locked: int = 0  # "Grade can be changed: No"
-    not_graded: int = 0  # the run was interrupted before this entry
-    unmatched_rows: list[str] = field(default_factory=list)  # rows no submission fills (left as they were)
-    unmatched_entries: list[str] = field(default_factory=list)  # submissions no row takes
-
-
 class MoodleWorksheetExporter(Exporter):
     """The offline grading worksheet with Grade and Feedback comments filled (see :mod:`.worksheet`)."""
 
     name = "moodle-worksheet"
 
     def enabled(self, ctx: ExportContext) -> bool:
-        return ctx.options.get("worksheet") is not None
+        return ctx.options.get(WORKSHEET) is not None
 
     def write(self, ctx: ExportContext) -> None:
-        from grader.fileio import atomic_write
-
-        ws: Worksheet = ctx.options["worksheet"]
+        ws: Worksheet = ctx.options[WORKSHEET]
         report = WorksheetReport()
         result_of = {id(row.entry): row.result for row in ctx.summary.rows}
         matches = match_rows(ws, [row.entry for row in ctx.summary.rows])
@@ -275,10 +265,7 @@ class MoodleWorksheetExporter(Exporter):
     def _fill(ws: Worksheet, i: int, entry: Entry, result, options: dict, report: WorksheetReport) -> str | None:
         """Fill row ``i`` from ``entry``'s result, by the rules above; returns the grade as shown
         against the worksheet's maximum ("8.50 / 10.00") when one was written."""
-        from grader.instructor.feedback import feedback_html, unusable
-
-        if result is None:
-            report.not_graded += 1
+        if result is None:  # the run was interrupted before this entry
             return None
         if (ws.cell(i, "canchange") or "").strip().lower() in ws_mod.NO_ANSWERS:
             report.locked += 1  # Moodle would skip it (grading_disabled)
@@ -326,6 +313,7 @@ class MoodleFeedbackZipExporter(Exporter):
     entry (grade, summary, each visible case's pictures, the compiler's messages)."""
 
     name = "moodle-feedback-zip"
+    pictures = True
 
     def enabled(self, ctx: ExportContext) -> bool:
         return ctx.options.get("feedback_zip", True) and any(row.entry.moodle_id for row in ctx.summary.rows)
@@ -333,9 +321,6 @@ class MoodleFeedbackZipExporter(Exporter):
     def write(self, ctx: ExportContext) -> None:
         """Each page is built, compressed and written to the file in turn (zipfile streams to
         the open file), so memory holds one page however big the class."""
-        from grader.fileio import atomic_open
-        from grader.instructor.feedback import feedback_page
-
         a = ctx.assignment.name
         grades = ctx.shared.get("grades", {})
         pictures_of = ctx.shared.get("pictures_of", lambda key: {})

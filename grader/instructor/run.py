@@ -1,0 +1,125 @@
+"""A graded run's data model, shared by ``bulk``, its report and feedback texts and every LMS
+plugin (:mod:`grader.instructor.lms`): what a collector read (:class:`Entry`, :class:`Collected`),
+an entry with its result (:class:`Row`), the whole run (:class:`Summary`) and what the worksheet
+exporter did (:class:`WorksheetReport`). Data only, so a plugin depends on this module and never
+on ``bulk`` (after nbgrader, whose plugins depend only on its data model)."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import statistics
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from grader.engine.result import Result, Status
+from grader.instructor.lms.archive import Member
+from grader.instructor.lms.pick import Pick, pick
+
+KEY_CHARS = 100
+# a key is a file name with ".json" and atomic_write's ".<8 hex>.tmp" after it: 255 bytes in all
+KEY_BYTES = 255 - len(".json") - len(".00000000.tmp")
+RESERVED_KEYS = {"", ".", "..", "_reference"}  # pictures/_reference/ holds the reference's pictures
+
+
+def file_key(identifier: str, *, hashed: bool = False) -> str:
+    """The name of an entry's files (``json/<key>.json``, ``thumbs/``, ``pictures/``,
+    ``gradescope/``): the identifier with every character a file name should not hold made
+    ``_`` (a Moodle number stays as it is). One longer than 100 characters (or than a file name's
+    255 bytes allow), a name the output folders reserve (``_reference``, ``..``), or ``hashed``,
+    is cut and followed by ``-`` and ten hex digits of the full identifier's SHA-256:
+    identifiers that share their first 100 characters never share files, and a rerun finds the
+    same names."""
+    safe = re.sub(r"[^\w.-]", "_", identifier)
+    if not hashed and len(safe) <= KEY_CHARS and len(safe.encode()) <= KEY_BYTES and safe not in RESERVED_KEYS:
+        return safe
+    digest = hashlib.sha256(identifier.encode("utf-8", errors="surrogatepass")).hexdigest()[:10]
+    cut = safe[:KEY_CHARS - 11]
+    while len(cut.encode()) > KEY_BYTES - 11:
+        cut = cut[:-1]
+    return f"{cut}-{digest}"
+
+
+@dataclass
+class Entry:
+    """One student's (or group's) submission."""
+
+    identifier: str  # Moodle participant or group id, a group's name when it has no id, or the file's stem
+    full_name: str
+    kind: str  # "participant" (a student, or a Moodle 4.1+ group: only the worksheet tells), "blind", "group", "file"
+    files: dict[str, Member] = field(default_factory=dict)  # name inside the entry -> the file, read only if chosen
+    onlinetext: bytes | None = None  # a Moodle online-text submission's onlinetext.html
+    chosen: str | None = None
+    data: bytes | None = None
+    problem: str | None = None  # why nothing could be chosen
+    notes: list[str] = field(default_factory=list)
+    # where it came from in a Moodle download (the feedback-files ZIP and the worksheet use it)
+    moodle_name: str = ""  # the name part of the folder: full name, "Participant", group name, "<group>-<full name>"
+    moodle_id: str = ""  # the number in the folder's name: a participant's, or a Moodle 4.1+ group's ("" for Default group)
+    form: str = ""  # "4.1" (<name>_<id>_assignsubmission_file/), "pre-4.1" (…_file_/), "flat" (…_file_<file>)
+    group: str = ""  # the Moodle group it belongs to, once the worksheet has told
+
+    def choose(self, student_file: str, *, named: bool = True) -> None:
+        got: Pick = pick(self.files, student_file, onlinetext=self.onlinetext, named=named)
+        self.chosen, self.data, self.problem = got.chosen, got.data, got.problem
+        self.notes.extend(got.notes)
+
+
+@dataclass
+class Collected:
+    entries: list[Entry]
+    skipped: list[str]  # unsafe or oversize members, clutter, names that are no entry, with the reason
+    format: str = ""  # the collector's name
+
+
+@dataclass
+class Row:
+    entry: Entry
+    result: Result | None = None
+    thumbnail: bytes | None = None
+    reused: bool = False
+    key: str = ""  # the name of its files (:func:`file_key`; bulk makes it unique in the class)
+
+    def __post_init__(self) -> None:
+        self.key = self.key or file_key(self.entry.identifier)
+
+
+@dataclass
+class WorksheetReport:
+    """What filling the Moodle worksheet did, for the report and the command's summary."""
+
+    path: Path | None = None
+    filled: int = 0
+    blank: int = 0  # no usable submission: grade left empty, the comment says why
+    kept: int = 0  # a grade was already entered in Moodle (kept; --overwrite replaces it)
+    overwritten: int = 0
+    locked: int = 0  # "Grade can be changed: No"
+    unmatched_rows: list[str] = field(default_factory=list)  # rows no submission fills (left as they were)
+    unmatched_entries: list[str] = field(default_factory=list)  # submissions no row takes
+
+
+@dataclass
+class Summary:
+    rows: list[Row]
+    skipped: list[str]
+    format: str = ""
+    wall_s: float = 0.0
+    interrupted: bool = False
+    reference_thumbnail: bytes | None = None
+    worksheet: WorksheetReport | None = None
+    messages: list[str] = field(default_factory=list)
+    written: list[Path] = field(default_factory=list)
+
+    @property
+    def unmatched(self) -> list[str]:
+        return self.worksheet.unmatched_rows if self.worksheet else []
+
+    def graded(self) -> list[Row]:
+        return [r for r in self.rows if r.result and r.result.status == Status.graded]
+
+    def errors(self) -> list[Row]:
+        return [r for r in self.rows if r.result and r.result.status != Status.graded]
+
+    def median(self) -> float | None:
+        scores = [r.result.score for r in self.graded()]  # type: ignore[union-attr]
+        return statistics.median(scores) if scores else None
