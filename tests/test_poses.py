@@ -10,7 +10,7 @@ import pytest
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.metrics import points
-from grader.lab import poses
+from grader.lab import poses, spin
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import shader
@@ -19,13 +19,13 @@ A = assignment_mod.load("ggsample09")
 
 
 def test_the_default_cases_are_three_conditions_weighted_3_1_1():
-    conds = poses.conditions(A)
+    conds = spin.conditions(A)
     assert [(c.label, c.count, round(c.weight, 9), c.default_angles) for c in conds] == [
         ("front-right", 5, 3.0, (60.0, 105.0, 300.0, 15.0, 195.0)), ("hidden-variant", 2, 1.0, (135.0, 330.0)),
         ("hidden-glossy", 2, 1.0, (30.0, 90.0))]
-    assert poses.weights(conds).round(9).tolist() == [0.6, 0.2, 0.2]
-    assert poses.layout(A, (1.0, 0.5)) == [(3, 2), (0, 2), (0, 2)]  # shown poses at full size, hidden at half
-    cases = poses.spin_cases(conds, 4)
+    assert spin.weights(conds).round(9).tolist() == [0.6, 0.2, 0.2]
+    assert spin.layout(A, (1.0, 0.5)) == [(3, 2), (0, 2), (0, 2)]  # shown poses at full size, hidden at half
+    cases = spin.spin_cases(conds, 4)
     assert [c["angle_offset_deg"] for c in cases[:4]] == [0.0, 90.0, 180.0, 270.0] and len(cases) == 12
     assert cases[4]["uniforms"] == {"lightDirection": [-6.0, 3.0, 4.0]} and cases[4]["textures"] == {"normal": {"nz": 3.0}}
 
@@ -44,12 +44,12 @@ def test_each_case_is_ramped_on_its_own_so_a_perfect_case_buys_back_nothing():
     assert A.spec.grading.ramp == "case" and assignment_mod.Grading().ramp == "case"
     # the pose study's matrices hold those ramped values, and its points are their weighted mean
     g = A.spec.grading
-    v = poses.case_values(A, [1.0, 0.5, g.zero_at, g.full_at])
+    v = spin.case_values(A, [1.0, 0.5, g.zero_at, g.full_at])
     assert v.round(9).tolist() == [1.0, round((0.5 - g.zero_at) / (g.full_at - g.zero_at), 9), 0.0, 1.0]
     # the spin gold of a one-angle matrix is the engine's grade of those cases, weighted 3 : 1 : 1
-    m = {"s": poses.case_values(A, [[0.9], [0.3], [0.7]])}
+    m = {"s": spin.case_values(A, [[0.9], [0.3], [0.7]])}
     want = points([0.9, 0.3, 0.7], zero_at=g.zero_at, full_at=g.full_at, max_score=100, weights=[3, 1, 1])
-    assert poses.spin_gold(A, m)["s"] == pytest.approx(want, abs=1e-9) and round(want, 2) == 76.67
+    assert spin.spin_gold(A, m)["s"] == pytest.approx(want, abs=1e-9) and round(want, 2) == 76.67
 
 
 def test_the_search_finds_the_subset_whose_mean_is_the_spin_mean():
@@ -57,20 +57,20 @@ def test_the_search_finds_the_subset_whose_mean_is_the_spin_mean():
     are 0.55 and 0.4, and only angles 1 and 3 give both exactly (the other conditions are flat)."""
     row = np.array([[0.1, 0.55, 1.0, 0.55], [0.5] * 4, [0.5] * 4])
     m = {"s1": row, "s2": np.array([[0.3, 0.4, 0.5, 0.4], [0.5] * 4, [0.5] * 4])}
-    pick, (mx, mn) = poses.search_joint(A, [m], counts=[1, 1, 1])
+    pick, (mx, mn) = spin.search_joint(A, [m], counts=[1, 1, 1])
     assert pick[0] in ([1], [3]) and mx == pytest.approx(0.0, abs=1e-9) and mn == pytest.approx(0.0, abs=1e-9)
     # a stability pair that moves angle 1 by 0.5 in s1 rules it out: angle 3 remains
     noisy = {"s1": row.copy()}
     noisy["s1"][0, 1] = 0.05
-    pick, _ = poses.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy, {"s1": 0.0})], tolerance=1.0)
+    pick, _ = spin.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy, {"s1": 0.0})], tolerance=1.0)
     assert pick[0] == [3]
     # ... unless the pose-free grade itself moves that much under the perturbation
-    moved = poses.selection_points(A, noisy, [[1], [0], [0]])["s1"] - poses.selection_points(A, {"s1": row}, [[1], [0], [0]])["s1"]
-    pick, _ = poses.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy, {"s1": moved})], tolerance=1.0)
+    moved = spin.selection_points(A, noisy, [[1], [0], [0]])["s1"] - spin.selection_points(A, {"s1": row}, [[1], [0], [0]])["s1"]
+    pick, _ = spin.search_joint(A, [m], counts=[1, 1, 1], stable=[({"s1": row}, noisy, {"s1": moved})], tolerance=1.0)
     assert pick[0] == [1]
     # two blocks side by side (the same angles at two sizes): one column from each
     both = {k: np.concatenate([v, v], axis=1) for k, v in m.items()}
-    pick, (mx, _) = poses.search_joint(A, [both], counts=[(1, 1), (1, 0), (1, 0)], groups=2)
+    pick, (mx, _) = spin.search_joint(A, [both], counts=[(1, 1), (1, 0), (1, 0)], groups=2)
     assert len(pick[0]) == 2 and pick[0][0] < 4 <= pick[0][1] and mx == pytest.approx(0.0, abs=1e-9)
 
 
@@ -104,7 +104,7 @@ def test_a_half_size_case_scores_as_the_whole_frame_at_half_size():
     w, h = A.spec.render.size
     with WorkerPool(PoolConfig(workers=1, overrides=json.dumps({"cases": [dict(pose, scale=0.5)]}))) as pool:
         scaled = pool.grade(src).result.cases[0]
-    whole = json.dumps({"cases": [pose], "scoring": poses.scoring_scaled(A, 0.5)})
+    whole = json.dumps({"cases": [pose], "scoring": spin.scoring_scaled(A, 0.5)})
     with WorkerPool(PoolConfig(workers=1, size=(w // 2, h // 2), overrides=whole)) as pool:
         small = pool.grade(src).result.cases[0]
     assert 0 < scaled.score < 1 and (scaled.score, scaled.ssim, scaled.footprint_px) == (small.score, small.ssim, small.footprint_px)

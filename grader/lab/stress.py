@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result, Status
+from grader.lab.spin import case_matrix, spin_gold
 from grader.sandbox import PoolConfig, WorkerPool
 
 STRESS_TIMEOUT_S = 60.0  # CPU seconds per submission: extreme cases (2048x1536, 1e4 shininess) are slow by design
@@ -115,12 +116,10 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
     A perturbation can change how right a shader is: +-1 LSB on the normal map leaves a shader
     that normalizes the fetched normal where it was, but one that does not (``g01_no_normalize``)
     has its highlight off by up to 40 % wherever the highlight is, so its grade over the whole spin
-    (docs/TRADEOFF.md, :func:`grader.lab.poses.spin_gold`) drops by itself. What the grader must
+    (docs/TRADEOFF.md, :func:`grader.lab.spin.spin_gold`) drops by itself. What the grader must
     not do is move a grade *more* than that: ``excess`` is |change of the grade - change of the
     pose-free grade| (``spin`` angles per condition; 0 skips it, and ``excess`` is the change).
     A pose jitter changes no pose-free grade, so there the excess is the change."""
-    from grader.lab import poses
-
     files = files or [b.file for b in a.calibration.shaders]
     subs = {f: (a.folder / "calibration" / f).read_bytes() for f in files}
     base = [c.model_dump(exclude_defaults=True) for c in a.spec.cases]
@@ -148,8 +147,8 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
             scores[name] = {f: pool.grade(d).result.score for f, d in subs.items()}
     moved = {f: 0.0 for f in files}  # the pose-free grade's own change under the noise
     if spin:
-        g0 = poses.spin_gold(a, poses.case_matrix(a, subs, spin, assets))
-        gn = poses.spin_gold(a, poses.case_matrix(a, subs, spin, assets, noise_lsb=noise_lsb))
+        g0 = spin_gold(a, case_matrix(a, subs, spin, assets))
+        gn = spin_gold(a, case_matrix(a, subs, spin, assets, noise_lsb=noise_lsb))
         moved = {f: gn[f] - g0[f] for f in files}
     rows = []
     for f in files:

@@ -3,7 +3,7 @@
 Each configuration (render scale, MSAA samples, case set, similarity metric) grades the same
 submissions, the calibration set and generated student-like variants, on one warm worker; its
 error is |score - gold score| per submission, where the gold is the pose-free grade: each condition
-of the spec over the whole spin (:mod:`grader.lab.poses`).
+of the spec over the whole spin (:mod:`grader.lab.spin`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass
 
 from grader.engine import assignment as assignment_mod
-from grader.lab import poses
+from grader.lab import spin
 from grader.lab.samples import at_end_of_main
 from grader.sandbox import PoolConfig, WorkerPool
 
@@ -145,20 +145,20 @@ def _overrides(a: assignment_mod.Assignment, cfg: Config) -> dict:
         cases = [c for c, full in zip(cases, a.spec.cases) if full.visible]
     elif cfg.cases == "many":
         # extra poses of the first case's condition, which keeps its share of the grade
-        first = poses.conditions(a)[0]
+        first = spin.conditions(a)[0]
         w = first.weight / (first.count + len(EXTRA_POSES))
         cases = [dict(c, weight=w) if full in first.cases else c for c, full in zip(cases, a.spec.cases)]
         cases += [dict(first.base, name=f"extra-{t:g}", t=t, visible=True, weight=w) for t in EXTRA_POSES]
     if cfg.atlas:
         cases += atlas_cases(a, cfg.atlas, cfg.atlas_size)
     if cfg.atlas_hidden:  # one atlas case per condition that only hidden cases have (its first case's pose)
-        firsts = [cond.cases[0] for cond in poses.conditions(a) if not any(c.visible for c in cond.cases)]
+        firsts = [cond.cases[0] for cond in spin.conditions(a) if not any(c.visible for c in cond.cases)]
         cases += [dict(c.model_dump(exclude_defaults=True, exclude={"scale"}), name=f"{c.name}-atlas", kind="atlas",
                        vertex=atlas_vertex(a), **({"size": list(cfg.atlas_size)} if cfg.atlas_size else {}))
                   for c in firsts]
     scoring = {"metric": cfg.metric}
     if cfg.scale != 1.0:  # the SSIM window and the high-pass cover the same part of the object at every size
-        scoring.update(poses.scoring_scaled(a, cfg.scale))
+        scoring.update(spin.scoring_scaled(a, cfg.scale))
     return {"cases": cases, "scoring": scoring}
 
 
@@ -186,7 +186,7 @@ def run(assignment: str = "ggsample09", assets: str | None = None, configs=None,
     """Grade :func:`submissions` under each of ``configs`` (default :data:`SWEEP`, the old gold
     configuration :data:`GOLD` among them, and :data:`ATLAS_SWEEP` for an assignment with an atlas
     vertex shader): a row per configuration with its median time and its error against the gold.
-    The gold is the spin gold (:func:`grader.lab.poses.spin_gold`: every condition of the spec
+    The gold is the spin gold (:func:`grader.lab.spin.spin_gold`: every condition of the spec
     over the whole spin, pose-free), or the grades under ``gold_config`` where one is given."""
     a = assignment_mod.load(assignment)
     subs = submissions(a)
@@ -194,7 +194,7 @@ def run(assignment: str = "ggsample09", assets: str | None = None, configs=None,
         configs = [GOLD] + SWEEP + (ATLAS_SWEEP if atlas_vertex(a) else [])
     if gold_config is None:
         t0 = time.perf_counter()
-        gold = {"scores": poses.spin_gold(a, poses.case_matrix(a, subs, SPIN_ANGLES, assets)),
+        gold = {"scores": spin.spin_gold(a, spin.case_matrix(a, subs, SPIN_ANGLES, assets)),
                 "median_ms": (time.perf_counter() - t0) / len(subs) * 1000}
         name = SPIN_GOLD
     else:
