@@ -1,0 +1,150 @@
+"""The package's shape, read from its source with :mod:`ast` (no import, no GL): no import
+circle between grader's modules, no function over 80 lines, no module over 600.
+
+Every import counts: at the top, inside a function (a late import hides a circle, it does not
+remove it) and under ``if TYPE_CHECKING:`` (a type-only circle is still one a reader has to
+follow). ``from grader.x import y`` is an edge to the module ``grader.x.y`` when there is one,
+else to ``grader.x``; importing a module is not counted as importing its parent packages.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "grader"
+MAX_FUNCTION_LINES = 80
+MAX_MODULE_LINES = 600
+# Being split in other branches of issue 25; this list goes once they are merged.
+TEMPORARILY_LONG = {"grader/cli.py", "grader/service/store.py"}
+
+
+def _modules() -> dict[str, Path]:
+    found = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        found[".".join(parts)] = path
+    return found
+
+
+def _target(name: str, modules: dict[str, Path]) -> str | None:
+    """The module of grader's that importing ``name`` reads (the nearest existing prefix)."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def import_graph() -> dict[str, dict[str, int]]:
+    """``{module: {imported module: line of the first such import}}`` over grader's modules."""
+    modules = _modules()
+    graph: dict[str, dict[str, int]] = {}
+    for name, path in modules.items():
+        edges = graph.setdefault(name, {})
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            targets: list[str | None] = []
+            if isinstance(node, ast.Import):
+                targets = [_target(alias.name, modules) for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")[:len(package.split(".")) - (node.level - 1)]
+                    source = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    source = node.module or ""
+                if source.split(".")[0] != "grader":
+                    continue
+                targets = [f"{source}.{a.name}" if f"{source}.{a.name}" in modules else _target(source, modules)
+                           for a in node.names]
+            for target in targets:
+                if target and target != name:
+                    edges.setdefault(target, node.lineno)
+    return graph
+
+
+def find_cycle(graph: dict[str, dict[str, int]]) -> list[str] | None:
+    """One import circle as ``[a, b, ..., a]``, or None (depth-first search, in sorted order)."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(graph.get(node, {})):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        state[node] = 2
+        path.pop()
+        return None
+
+    for start in sorted(graph):
+        if start not in state:
+            found = visit(start)
+            if found:
+                return found
+    return None
+
+
+def test_the_graph_sees_every_kind_of_import():
+    """The edges the cycle check relies on: a late import, a TYPE_CHECKING one, a relative one."""
+    graph = import_graph()
+    assert "grader.sandbox" in graph["grader"]  # inside grade(): a function-local import
+    assert "grader.engine.assignment" in graph["grader.instructor.lms.base"]  # under TYPE_CHECKING
+    assert "grader.engine.similarity" in graph["grader.engine.metrics"]
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 1}, "c": {"a": 1}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b": 1}, "b": {}}) is None
+
+
+def test_no_import_circle():
+    graph = import_graph()
+    cycle = find_cycle(graph)
+    assert cycle is None, "import circle: " + " -> ".join(
+        f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:])) + f" -> {cycle[-1]}"
+
+
+def _functions(tree: ast.AST):
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            yield node
+
+
+def test_no_function_over_80_lines():
+    """Lines from the ``def`` (decorators left out) to the function's last line, docstring included."""
+    long = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in TEMPORARILY_LONG:
+            continue
+        for fn in _functions(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            n = fn.end_lineno - fn.lineno + 1
+            if n > MAX_FUNCTION_LINES:
+                long.append(f"{rel}:{fn.lineno} {fn.name} ({n} lines)")
+    assert not long, "functions over 80 lines: " + "; ".join(long)
+
+
+def test_no_module_over_600_lines():
+    long = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        n = len(path.read_text(encoding="utf-8").splitlines())
+        if n > MAX_MODULE_LINES and rel not in TEMPORARILY_LONG:
+            long.append(f"{rel} ({n} lines)")
+    assert not long, "modules over 600 lines: " + "; ".join(long)
+
+
+def test_the_allow_list_holds_only_what_still_needs_it():
+    """Each allowed file is still too long (else it leaves the list), so the list only shrinks."""
+    for rel in TEMPORARILY_LONG:
+        path = ROOT / rel
+        if not path.is_file():
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        lines = len(path.read_text(encoding="utf-8").splitlines())
+        longest = max((fn.end_lineno - fn.lineno + 1 for fn in _functions(tree)), default=0)
+        assert lines > MAX_MODULE_LINES or longest > MAX_FUNCTION_LINES, f"{rel} fits now: take it off TEMPORARILY_LONG"
