@@ -119,14 +119,14 @@ def _table() -> None:  # pragma: no cover - the docs' table
     import sys
     from collections import Counter
 
-    from grader.engine import assets, grading, intake
+    from grader.engine import assets, findings, grading, intake
     from grader.engine import assignment as assignment_mod
 
     a = assignment_mod.load("ggsample09")
     ref = a.read("reference.frag")
     rows = [(m, f"calibration {b.file}", (a.folder / "calibration" / b.file).read_bytes())
             for b in a.calibration.shaders
-            for m in [(grading.findings_mod.mistake_id(b.file.split("/")[-1][:-5]) if b.file.startswith("bad/") else "(none)")]]
+            for m in [(findings.mistake_id(b.file.split("/")[-1][:-5]) if b.file.startswith("bad/") else "(none)")]]
     rows += [(m, n, t.encode()) for m, n, t in rewrites(ref)]
     folders = [None] + sys.argv[1:]
     confusion: Counter = Counter()
@@ -172,7 +172,7 @@ def _margins() -> None:  # pragma: no cover - the docs' margin table
                 seen["cases"].append((name, min(sm - F.MATCH_SSIM, sm - side.reference.ssim(st) - F.CLOSER_BY)))
         return match(students, sides, names)
 
-    grading.findings_mod.match = recording
+    F.match = recording  # grader.engine.finder calls it through the module
     margins: dict = defaultdict(list)
     for folder in [None] + sys.argv[2:]:
         g = grading.Grader(a, assets.resolve(folder))

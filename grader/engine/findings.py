@@ -12,7 +12,7 @@ Four sources, each cheap next to a grade (see docs/FEEDBACK.md for the tests and
 * **the frame's values**: non-finite and (with a range check) out-of-range pixels, with where;
 * **unlit**: a render that does not change when only the light moves (:func:`light_changed`).
 
-Pure functions on arrays and names; :mod:`grader.engine.grading` drives them.
+Pure functions on arrays and names; :mod:`grader.engine.finder` drives them with the renderer.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def small(image: np.ndarray) -> np.ndarray:
 def small_luma(rgb8: np.ndarray) -> np.ndarray:
     """The comparison's picture of an 8-bit RGB crop: 4x4 block means of the colours (rounded
     to 8 bits, as OpenCV does for uint8), then Rec. 709 luma in [0, 1] (float32). Downsampling
-    first makes it about 10x cheaper than luma of the whole crop."""
+    first is far cheaper than luma of the whole crop."""
     return score.luma8(small(rgb8))
 
 

@@ -142,8 +142,7 @@ def flip_map(reference: np.ndarray, test: np.ndarray, ppd: float = FLIP_PPD) -> 
     HPG 2020) error map, in [0, 1] per pixel, for LDR sRGB images: float in [0, 1] or 8-bit
     (read as value / 255), at ``ppd`` pixels per degree of visual angle (FLIP's filters are sized
     in degrees: a case drawn at half size and seen as large as a full one has half the pixels per
-    degree). Identical images give zeros without running FLIP (about 0.2 s for a 300x300 crop on
-    one core)."""
+    degree). Identical images give zeros without running FLIP, the costliest of the metrics."""
     reference, test = (im.astype(np.float32) / np.float32(255.0) if im.dtype == np.uint8 else im
                        for im in (reference, test))
     if np.array_equal(reference, test):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import ctypes
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -77,7 +79,7 @@ class Frame:
         h, w = self.coverage.shape
         if self.all_finite:  # one saturating multiply (OpenCV rounds half to even, as np.rint does)
             rgba8 = cv2.multiply(self.raw.reshape(h, w * 4), 255.0, dtype=cv2.CV_8U).reshape(h, w, 4)
-            return cv2.flip(cv2.cvtColor(rgba8, cv2.COLOR_RGBA2RGB), 0)  # numpy's strided copy is 5x slower
+            return cv2.flip(cv2.cvtColor(rgba8, cv2.COLOR_RGBA2RGB), 0)  # far cheaper than numpy's strided copy
         rgb = np.clip(self.rgb, 0.0, 1.0)  # +Inf -> 1, -Inf -> 0; NaN stays NaN
         rgb = np.where(np.isnan(rgb), np.float32(0.0), rgb)
         return np.rint(rgb * np.float32(255.0)).astype(np.uint8)
@@ -164,7 +166,7 @@ class Renderer:
             self._color_only = self.ctx.framebuffer([self._attachments[0]])
             # Alpha is never graded. Leaving it unwritten also keeps llvmpipe from compiling a
             # second, whole-tile variant of every new shader (it does for fully opaque
-            # colour writes): about 30 ms less per never-seen shader, at no cost per draw.
+            # colour writes): one compile less per never-seen shader, at no cost per draw.
             self._color_only.color_mask = (True, True, True, False)
         return self._color_only
 
@@ -216,6 +218,18 @@ class Renderer:
             raise BuildError("compile", f"0:{line}(1): error: {exc.args[0] if exc.args else '#include'}: the grader "
                                         "compiles your one file, so #include is not available", "fragment") from None
 
+    @contextmanager
+    def program(self, fragment_source: str, vertex_source: str) -> Iterator[moderngl.Program]:
+        """:meth:`build` a program for the block, then :meth:`forget` and release it. GL objects
+        live until released by hand, and the driver may give a released program's id to the next
+        one, so what the renderer keeps by that id goes with it. Raises :class:`BuildError`."""
+        program = self.build(fragment_source, vertex_source)
+        try:
+            yield program
+        finally:
+            self.forget(program)
+            program.release()
+
     def draw(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
              region: tuple[slice, slice] | None = None) -> Frame:
         """Draw one case with ``program`` and read it back (only ``region``, rows and columns
@@ -228,7 +242,7 @@ class Renderer:
         :meth:`collect` reads it back. One pending draw at a time.
 
         ``coverage`` (the region's coverage, known in advance) says the draw needs no depth
-        buffer: the scene has no self-occlusion (see :func:`grader.scene.occlusion_free`) and
+        buffer: the scene has no self-occlusion (see :func:`grader.engine.scene.occlusion_free`) and
         the program cannot drop fragments, so the depth test could never reject a fragment and
         coverage is the geometry's. Only multisampled renderers ignore it."""
         ctx = self.ctx

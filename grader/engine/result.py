@@ -115,9 +115,6 @@ class CaseResult(BaseModel):
         return self.score < threshold
 
 
-FINDING_KINDS = ("known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit")
-
-
 class Finding(BaseModel):
     """One thing the grader noticed about a submission, in the student's words (see
     docs/FEEDBACK.md). ``cases`` names visible cases only; hidden evidence is counted."""
