@@ -11,6 +11,7 @@ import hashlib
 import io
 import os
 import time
+from collections.abc import Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -255,7 +256,7 @@ class Grader:
         graded.images = images
         return graded
 
-    def _frames(self, programs: dict[str, moderngl.Program], known_coverage: bool):
+    def _frames(self, programs: dict[str, moderngl.Program], known_coverage: bool) -> Iterator[Frame]:
         """Each reference's case drawn with the submission, in order; the next case is queued
         before a frame is handed over, so the driver renders it while this one is scored."""
         refs = self.references
