@@ -222,3 +222,41 @@ def test_normalization_cube_map_returns_the_direction_it_is_sampled_with():
         assert err.max() < 0.02, err.max()
     finally:
         ctx.release()
+
+
+@pytest.mark.egl
+def test_a_program_block_releases_the_program_and_what_the_renderer_kept_for_it():
+    """``Renderer.program()``: after the block the program is released (a program never drawn
+    is gone from GL at once; one drawn, and so still current, is only flagged by GL) and the
+    renderer holds nothing under its id, also when the block raises."""
+    import ctypes
+
+    import moderngl
+
+    from grader.engine import assets, render
+    from grader.engine.assignment import load
+
+    egl = ctypes.CDLL("libEGL.so.1")
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    a = load("ggsample09")
+    r = render.Renderer(a, assets.resolve(None))
+    is_program = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)(egl.eglGetProcAddress(b"glIsProgram"))
+    frag = a.read(a.spec.shaders.reference)
+    try:
+        with r.program(frag, a.vertex_source()) as prog:
+            glo = prog.glo
+            assert is_program(glo)
+        assert not is_program(glo)
+        with pytest.raises(KeyError):
+            with r.program(frag, a.vertex_source()) as prog:
+                glo = prog.glo
+                raise KeyError("the block fails")
+        assert not is_program(glo)
+        with r.program(frag, a.vertex_source()) as prog:
+            glo = prog.glo
+            r.draw(prog, a.spec.cases[0])
+            assert glo in r._vaos and glo in r._initial_uniforms
+        assert isinstance(prog.mglo, moderngl.InvalidObject) and glo not in r._vaos and glo not in r._initial_uniforms
+    finally:
+        r.release()
