@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "grader"
 MAX_FUNCTION_LINES = 80
 MAX_MODULE_LINES = 600
-# Being split in other branches of issue 25; this list goes once they are merged.
+# Modules over 600 lines being split in other branches of issue 25; this list goes once they are merged.
 TEMPORARILY_LONG = {"grader/cli.py", "grader/service/store.py"}
 
 
@@ -119,8 +119,6 @@ def test_no_function_over_80_lines():
     long = []
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = path.relative_to(ROOT).as_posix()
-        if rel in TEMPORARILY_LONG:
-            continue
         for fn in _functions(ast.parse(path.read_text(encoding="utf-8"), str(path))):
             n = fn.end_lineno - fn.lineno + 1
             if n > MAX_FUNCTION_LINES:
@@ -139,12 +137,9 @@ def test_no_module_over_600_lines():
 
 
 def test_the_allow_list_holds_only_what_still_needs_it():
-    """Each allowed file is still too long (else it leaves the list), so the list only shrinks."""
+    """Each allowed module is still too long (else it leaves the list), so the list only shrinks."""
     for rel in TEMPORARILY_LONG:
         path = ROOT / rel
-        if not path.is_file():
-            continue
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        lines = len(path.read_text(encoding="utf-8").splitlines())
-        longest = max((fn.end_lineno - fn.lineno + 1 for fn in _functions(tree)), default=0)
-        assert lines > MAX_MODULE_LINES or longest > MAX_FUNCTION_LINES, f"{rel} fits now: take it off TEMPORARILY_LONG"
+        if path.is_file():
+            lines = len(path.read_text(encoding="utf-8").splitlines())
+            assert lines > MAX_MODULE_LINES, f"{rel} fits now ({lines} lines): take it off TEMPORARILY_LONG"
