@@ -14,6 +14,7 @@ import numpy as np
 
 from grader.engine import similarity as _similarity
 from grader.engine.rounding import shares, steps as _steps  # noqa: F401 - shares is part of this module's API
+from grader.engine.similarity import CaseMetrics  # defined beside the metric registry; part of this module's API
 
 K1, K2 = 0.01, 0.03  # Wang et al.'s stabilising constants: C1 = (K1 * L)^2, C2 = (K2 * L)^2
 TRUNCATE = 3.5  # Gaussian windows reach this many sigmas (11 taps at sigma 1.5)
@@ -141,8 +142,7 @@ def flip_map(reference: np.ndarray, test: np.ndarray, ppd: float = FLIP_PPD) -> 
     HPG 2020) error map, in [0, 1] per pixel, for LDR sRGB images: float in [0, 1] or 8-bit
     (read as value / 255), at ``ppd`` pixels per degree of visual angle (FLIP's filters are sized
     in degrees: a case drawn at half size and seen as large as a full one has half the pixels per
-    degree). Identical images give zeros without running FLIP (about 0.2 s for a 300x300 crop on
-    one core)."""
+    degree). Identical images give zeros without running FLIP, the costliest of the metrics."""
     reference, test = (im.astype(np.float32) / np.float32(255.0) if im.dtype == np.uint8 else im
                        for im in (reference, test))
     if np.array_equal(reference, test):
@@ -154,20 +154,6 @@ def flip_map(reference: np.ndarray, test: np.ndarray, ppd: float = FLIP_PPD) -> 
                                         applyMagma=False, computeMeanError=False,
                                         parameters={} if ppd == FLIP_PPD else {"ppd": float(ppd)})
     return np.asarray(err, dtype=np.float32).reshape(reference.shape[:2])
-
-
-@dataclass
-class CaseMetrics:
-    ssim: float  # mean SSIM over the footprint
-    ssim_low: float  # low percentile of the SSIM map over the footprint
-    relief: float | None
-    progress: float | None
-    flip: float | None
-    identical: bool
-    coverage: float  # share of the reference footprint the student covered
-    footprint_px: int
-    excluded_px: int  # footprint pixels left out because the reference is non-finite there
-    correlation: float | None = None  # Pearson correlation of student and reference luma
 
 
 @dataclass
