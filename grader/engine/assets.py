@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from grader.engine import config
 from grader.engine.assignment import Assignment, Texture, TextureOverride
 
-ENV_VAR = "GRADER_ASSETS"
 BUILTIN_SIZE = (1024, 512)  # width, height: the course textures' size
 
 
@@ -36,7 +36,7 @@ class AssetSet:
 
 def resolve(folder: str | os.PathLike | None = None) -> AssetSet:
     """Pick the asset set: an explicit folder, else ``$GRADER_ASSETS``, else built-in."""
-    chosen = folder if folder not in (None, "") else os.environ.get(ENV_VAR) or None
+    chosen = folder if folder not in (None, "") else config.assets_folder()
     if chosen is None:
         return AssetSet("builtin")
     path = Path(chosen).expanduser().resolve()

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import os
 import tomllib
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from grader.engine import similarity
+from grader.engine import config, similarity
 from grader.errors import GraderError
 
 Vec3 = tuple[float, float, float]
@@ -292,7 +291,7 @@ def shaders_roots() -> list[Path]:
     assignments or override installed ones of the same name, then the installed set: the wheel
     ships ``reference_shaders/`` inside the package (see setup.py); a checkout has it beside
     the package."""
-    roots = [Path(p) for p in os.environ.get("GRADER_ASSIGNMENTS", "").split(os.pathsep) if p]
+    roots = config.assignment_folders()
     package = Path(__file__).resolve().parent.parent  # grader/
     installed = next((c for c in (package / "reference_shaders", package.parent / "reference_shaders") if c.is_dir()), None)
     return roots + ([installed] if installed is not None else [])

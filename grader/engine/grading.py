@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from grader.engine import findings as findings_mod
 from grader.engine import intake, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
+from grader.engine.config import cache_dir
 from grader.engine.render import BuildError, Frame, Renderer
 from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
 from grader.fileio import atomic_write
@@ -66,10 +66,6 @@ class Graded:
     result: Result
     images: dict[str, dict[str, bytes]] = field(default_factory=dict)
     png: bytes | None = None
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("GRADER_CACHE") or Path.home() / ".cache" / "glsl-grader")
 
 
 # matplotlib's magma colour map (van der Walt and Smith, CC0), 256 entries rounded to 8 bits: the
