@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Iterable, Iterator
 
 from grader.engine.result import Result, Status
+from grader.settings import DEFAULT_ASSIGNMENT
 
 if TYPE_CHECKING:
     from grader.sandbox import GradingPool
@@ -30,7 +31,7 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 
 
-def grade(source: bytes, assignment: str = "ggsample09", *, assets: str | None = None,
+def grade(source: bytes, assignment: str = DEFAULT_ASSIGNMENT, *, assets: str | None = None,
           pool: "GradingPool | None" = None) -> Result:
     """Grade one fragment shader's bytes; always returns a :class:`Result` with a verdict."""
     from grader.sandbox import PoolConfig, WorkerPool
@@ -41,7 +42,7 @@ def grade(source: bytes, assignment: str = "ggsample09", *, assets: str | None =
         return own.grade(source).result
 
 
-def grade_many(paths: Iterable[str | Path], assignment: str = "ggsample09", *, assets: str | None = None,
+def grade_many(paths: Iterable[str | Path], assignment: str = DEFAULT_ASSIGNMENT, *, assets: str | None = None,
                pool: "GradingPool | None" = None, workers: int = 0) -> Iterator[tuple[Path, Result]]:
     """Grade files on all workers, yielding ``(path, result)`` as each one finishes."""
     from grader.sandbox import PoolConfig, WorkerPool

@@ -17,6 +17,7 @@ from grader.engine.intake import DEFAULT_MAX_BYTES
 
 DEFAULT_TIMEOUT_S = 10.0  # CPU seconds a submission may use (wall seconds on a GPU): every pool and command
 DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"  # where a Celery worker looks when GRADER_BROKER_URL is unset
+DEFAULT_ASSIGNMENT = "ggsample09"  # the one place it is written: every default assignment reads it
 
 
 class Settings(BaseSettings):
@@ -56,7 +57,7 @@ class Settings(BaseSettings):
     rate_window_s: ClassVar[float] = 3600.0  # the rate limits' window (not a setting)
     session_days: float = 30  # GRADER_SESSION_DAYS: how long a page log-in lasts
     wait_s: float = Field(30.0, validation_alias="GRADER_WAIT")  # how long ?wait=true and the page wait for a verdict
-    default_assignment: str = "ggsample09"  # GRADER_DEFAULT_ASSIGNMENT: the page's first choice, the pools' default
+    default_assignment: str = DEFAULT_ASSIGNMENT  # GRADER_DEFAULT_ASSIGNMENT: the page's first choice, the pools' default
     # readiness needs this much free space in data_dir (and a write there to succeed)
     min_free_mb: int = 64  # GRADER_MIN_FREE_MB
     # seconds between tries to store a result the disk refused; the last one repeats while it lasts

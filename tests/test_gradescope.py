@@ -75,7 +75,8 @@ def test_the_zip_has_gradescopes_two_scripts_at_its_root(autograder):
         run = zf.read("run_autograder").decode()
     assert "setup.sh" in names and "run_autograder" in names and "requirements.txt" in names
     assert modes["setup.sh"] & 0o111 and modes["run_autograder"] & 0o111
-    assert "grader/cli.py" in names and "reference_shaders/ggsample09/assignment.toml" in names
+    # run_autograder runs `python -m grader.cli`: the package and its __main__ must be in the zip
+    assert {"grader/cli/__init__.py", "grader/cli/__main__.py", "reference_shaders/ggsample09/assignment.toml"} <= set(names)
     assert setup.startswith("#!/usr/bin/env bash") and "libegl" in setup and "requirements.txt" in setup
     assert "gradescope run --assignment ggsample09" in run and "AUTOGRADER_ROOT:-/autograder" in run
 

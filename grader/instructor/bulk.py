@@ -34,8 +34,9 @@ from grader.instructor.lms import moodle
 from grader.instructor.lms.base import Entry, ExportContext, collect
 from grader.instructor.lms.exporters import exporters
 from grader.instructor.lms.worksheet import Worksheet
-from grader.sandbox import PoolConfig, WorkerPool
-from grader.settings import DEFAULT_TIMEOUT_S
+from grader.engine.intake import DEFAULT_MAX_BYTES
+from grader.sandbox import open_pool
+from grader.settings import DEFAULT_TIMEOUT_S, Settings
 
 THUMBNAIL_PX = 160
 OUR_FOLDERS = ("json", "thumbs", "pictures", "gradescope")  # per-entry files live here
@@ -230,12 +231,13 @@ def _plan(rows: list[Row], a: assignment_mod.Assignment, out: Path, resume: bool
     return Plan(todo, by_sha, sum(1 for r in rows if r.result is not None))  # type: ignore[misc]
 
 
-def _open_pool(assignment: str, opts: Options):
-    if opts.broker:  # fan out to Celery workers (they bring their own assets configuration)
-        from grader.sandbox.celery import CeleryPool
-
-        return CeleryPool(opts.broker, assignment=assignment, concurrency=max(opts.jobs, 16), timeout_s=opts.timeout_s)
-    return WorkerPool(PoolConfig(assignment=assignment, assets=opts.assets, workers=opts.jobs, timeout_s=opts.timeout_s))
+def pool_settings(assignment: str, opts: Options) -> Settings:
+    """What a run grades on: Celery workers only with ``opts.broker`` (``GRADER_BROKER_URL`` is
+    the service's), at least 16 tasks in flight there (they bring their own assets); else
+    ``opts.jobs`` local workers with the engine's upload limit, whatever ``GRADER_MAX_BYTES``
+    says (a class's files are graded as the command line grades one)."""
+    return Settings(broker_url=opts.broker, default_assignment=assignment, assets=opts.assets, workers=opts.jobs,
+                    inflight=max(opts.jobs, 16), timeout_s=opts.timeout_s, max_bytes=DEFAULT_MAX_BYTES)
 
 
 def _grade(plan: Plan, a: assignment_mod.Assignment, out: Path, opts: Options, summary: Summary,
@@ -248,7 +250,7 @@ def _grade(plan: Plan, a: assignment_mod.Assignment, out: Path, opts: Options, s
     grade_options: dict[str, Any] = {"thumbnail": THUMBNAIL_PX}
     if pictures:  # each visible case's render, reference and difference, for the feedback pages
         grade_options.update(images=True, image_format="jpeg")
-    pool = _open_pool(a.name, opts)
+    pool = open_pool(pool_settings(a.name, opts))
     try:
         ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), **grade_options)
         summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")

@@ -7,12 +7,13 @@ import shutil
 from pathlib import Path
 
 from grader.engine import assignment as assignment_mod
+from grader.settings import DEFAULT_ASSIGNMENT
 
 EDIT_FIRST = ("the vertex shader", "starter.frag", "reference.frag")
 _NAME = re.compile(r"^[a-z][a-z0-9_-]{1,40}$")
 
 
-def new(name: str, template: str = "ggsample09", root: Path | None = None) -> Path:
+def new(name: str, template: str = DEFAULT_ASSIGNMENT, root: Path | None = None) -> Path:
     """Copy ``template``'s spec and shaders into ``root/name`` with an empty calibration set."""
     if not _NAME.match(name):
         raise ValueError(f"{name!r}: use 2-41 lower-case letters, digits, '-' or '_', starting with a letter")

@@ -24,6 +24,7 @@ from grader.lab.samples import (
     saturated,
 )
 from grader.sandbox import PoolConfig, WorkerPool
+from grader.settings import DEFAULT_ASSIGNMENT
 
 MIX_SIZE = 100  # submissions in the hostile mix, the hostile ones among them
 MIX_SPACING = 8  # a hostile submission every this many, from the MIX_OFFSET-th on
@@ -35,7 +36,7 @@ def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
-def run(assignment: str = "ggsample09", assets: str | None = None, n_latency: int = 60, n_throughput: int = 120,
+def run(assignment: str = DEFAULT_ASSIGNMENT, assets: str | None = None, n_latency: int = 60, n_throughput: int = 120,
         n_cold: int = 5, timeout_s: float = 3.0, echo=print) -> dict:
     a = assignment_mod.load(assignment)
     samples = calibration_samples(a)

@@ -17,6 +17,7 @@ from grader.engine import assignment as assignment_mod
 from grader.lab import poses
 from grader.lab.samples import at_end_of_main
 from grader.sandbox import PoolConfig, WorkerPool
+from grader.settings import DEFAULT_ASSIGNMENT
 
 EXTRA_POSES = (0.05, 0.1, 0.2, 0.3, 0.35, 0.4)  # 36 to 288 degrees, six distinct angles (t and t + 0.5 are one at 4 pi per cycle)
 TIMEOUT_S = 60.0  # CPU seconds per submission: the gold configuration renders 2x with 4x MSAA
@@ -181,7 +182,7 @@ SPIN_ANGLES = 24  # the spin gold's angles per condition (docs/TRADEOFF.md: 12 a
 SPIN_GOLD = "gold: each condition over the whole spin (24 angles)"
 
 
-def run(assignment: str = "ggsample09", assets: str | None = None, configs=None, echo=print,
+def run(assignment: str = DEFAULT_ASSIGNMENT, assets: str | None = None, configs=None, echo=print,
         gold_config: Config | None = None) -> list[dict]:
     """Grade :func:`submissions` under each of ``configs`` (default :data:`SWEEP`, the old gold
     configuration :data:`GOLD` among them, and :data:`ATLAS_SWEEP` for an assignment with an atlas
@@ -247,7 +248,7 @@ def _labels(ax, pts: list[dict], dpi: float, size: int = 8) -> None:
                     fontsize=size, ha="left" if dx > 0 else "right", arrowprops=dict(arrowstyle="-", lw=0.4, color="#888") if dy > 4 else None)
 
 
-def plot(rows: list[dict], path, assignment: str = "ggsample09") -> None:
+def plot(rows: list[dict], path, assignment: str = DEFAULT_ASSIGNMENT) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

@@ -12,11 +12,13 @@ Run a worker::
 
     GRADER_BROKER_URL=redis://127.0.0.1:6379/0 grader worker --concurrency 2   (or: celery -A grader.sandbox.celery worker ...)
 
-Settings: at import, the app is configured from the environment (:class:`grader.settings.Settings`),
-which is all that ``celery -A grader.sandbox.celery worker`` and a client (``CeleryPool``) have.
-``grader worker`` builds a Settings from its flags and calls :func:`configure` before it starts
-Celery: the prefork children are forked from that process, so they hold the same object and
-start their sandbox from it (no environment variable is written).
+Settings: importing this module configures nothing. :func:`configure` points the app at a
+:class:`grader.settings.Settings` and makes it the settings this process's sandbox starts with;
+``grader worker`` calls it with a Settings built from its flags before it starts Celery (the
+prefork children are forked from that process, so they hold the same object; no environment
+variable is written), and :class:`CeleryPool` calls it with the client's. ``celery -A
+grader.sandbox.celery worker`` has only the environment: asking this module for ``app`` (as
+``celery -A`` does) configures it from ``Settings()`` once, if nothing configured it before.
 """
 
 from __future__ import annotations
@@ -30,18 +32,20 @@ from celery import Celery, signals
 
 from grader.engine.result import Result, Status
 from grader.sandbox import Outcome, PoolConfig, WorkerPool, stream
-from grader.settings import DEFAULT_BROKER_URL, DEFAULT_TIMEOUT_S, Settings
+from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_BROKER_URL, DEFAULT_TIMEOUT_S, Settings
 
-app = Celery("grader")
-app.conf.update(
-    task_serializer="json", result_serializer="json", accept_content=["json"],
-    task_acks_late=True,  # a task is removed from the queue only after it finished
-    task_reject_on_worker_lost=True,  # ... and put back when its worker process died under it
-    worker_prefetch_multiplier=1,
-    result_expires=24 * 3600,
-    broker_connection_retry_on_startup=True,
-)
-_settings: Settings  # what this process grades with (configure)
+_app = Celery("grader")  # tasks register on it here; its settings come from configure()
+_settings: Settings | None = None  # what this process grades with (configure)
+
+
+def __getattr__(name: str):
+    """``app``: the Celery app, configured from the environment the first time it is asked for
+    unless :func:`configure` ran before. This is the entry of ``celery -A grader.sandbox.celery``,
+    which looks the app up by that name and has nothing but the environment."""
+    if name == "app":
+        _current()
+        return _app
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def task_time_limit(timeout_s: float) -> float:
@@ -52,9 +56,9 @@ def task_time_limit(timeout_s: float) -> float:
     return cfg.giveup_s * (1 + cfg.crash_retries) + 30
 
 
-def configure(settings: Settings) -> None:
-    """Point the Celery app at ``settings`` (broker, result backend, limits) and make it the
-    settings this process's sandbox starts with."""
+def configure(settings: Settings) -> Celery:
+    """Point the Celery app at ``settings`` (broker, result backend, limits), make it the settings
+    this process's sandbox starts with, and return the app."""
     global _settings
     _settings = settings
     broker = settings.broker_url or DEFAULT_BROKER_URL
@@ -63,7 +67,13 @@ def configure(settings: Settings) -> None:
     # long: more than a reserved task's wait behind a running one plus its own run (two time
     # limits), so a live worker's task is never delivered twice.
     visibility = settings.visibility_timeout if settings.visibility_timeout is not None else int(2 * time_limit + 30)
-    app.conf.update(
+    _app.conf.update(
+        task_serializer="json", result_serializer="json", accept_content=["json"],
+        task_acks_late=True,  # a task is removed from the queue only after it finished
+        task_reject_on_worker_lost=True,  # ... and put back when its worker process died under it
+        worker_prefetch_multiplier=1,
+        result_expires=24 * 3600,
+        broker_connection_retry_on_startup=True,
         broker_url=broker,
         result_backend=settings.result_url or broker,
         worker_max_tasks_per_child=settings.max_tasks_per_child,
@@ -78,9 +88,17 @@ def configure(settings: Settings) -> None:
             "unacked_mutex_expire": 30,
         },
     )
+    return _app
 
 
-configure(Settings())
+def _current() -> Settings:
+    """This process's settings: those :func:`configure` was given, else (configured now) the
+    environment's."""
+    if _settings is None:
+        configure(Settings())
+    assert _settings is not None
+    return _settings
+
 
 _pool: WorkerPool | None = None
 
@@ -97,8 +115,8 @@ def _start_pool(**_) -> None:
     me._config["daemon"] = False  # type: ignore[attr-defined]
     # billiard's own key type cannot be pickled by the stdlib's spawn: give it a stdlib one
     me._config["authkey"] = multiprocessing.process.AuthenticationString(os.urandom(32))  # type: ignore[attr-defined]
-    _pool = WorkerPool(PoolConfig(assignment=_settings.default_assignment, assets=_settings.assets, workers=1,
-                                  timeout_s=_settings.timeout_s))
+    s = _current()
+    _pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=1, timeout_s=s.timeout_s))
 
 
 @signals.worker_process_shutdown.connect
@@ -107,7 +125,7 @@ def _stop_pool(**_) -> None:
         _pool.close()
 
 
-@app.task(name="grader.grade", bind=True)
+@_app.task(name="grader.grade", bind=True)
 def grade_task(self, source_b64: str, assignment: str, options: dict) -> dict:
     """Grade one submission; returns ``{"result": <Result JSON>, "images": {...base64...}}``."""
     if _pool is None:  # a solo or threads pool never ran worker_process_init
@@ -124,13 +142,16 @@ def grade_task(self, source_b64: str, assignment: str, options: dict) -> dict:
 class CeleryPool:
     """The :class:`~grader.sandbox.WorkerPool` interface over Celery: same results, same JSON."""
 
-    def __init__(self, broker_url: str, *, assignment: str = "ggsample09", concurrency: int = 16,
-                 timeout_s: float = DEFAULT_TIMEOUT_S, wait_s: float | None = None, result_url: str | None = None):
-        """``result_url``: Celery's result backend; None: GRADER_RESULT_URL, else the broker.
-        ``wait_s``: how long :meth:`grade` waits for a result; None: a task's time limit plus
-        ten minutes in the queue, so a client never gives up on a task its worker still runs."""
-        app.conf.broker_url = broker_url
-        app.conf.result_backend = result_url or _settings.result_url or broker_url
+    def __init__(self, broker_url: str, *, assignment: str = DEFAULT_ASSIGNMENT, concurrency: int = 16,
+                 timeout_s: float = DEFAULT_TIMEOUT_S, wait_s: float | None = None, result_url: str | None = None,
+                 settings: Settings | None = None):
+        """``settings``: the rest of the Celery configuration (limits; the result backend when
+        ``result_url`` is None); None: the environment's. ``result_url``: Celery's result
+        backend; None: the settings', else the broker. ``wait_s``: how long :meth:`grade` waits
+        for a result; None: a task's time limit plus ten minutes in the queue, so a client never
+        gives up on a task its worker still runs."""
+        base = settings if settings is not None else Settings()
+        configure(base.model_copy(update={"broker_url": broker_url, "result_url": result_url or base.result_url}))
         self.assignment = assignment
         self.size = concurrency  # how many tasks this client keeps in flight
         self.timeout_s = timeout_s

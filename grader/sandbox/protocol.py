@@ -11,12 +11,12 @@ from typing import Iterable, Iterator, Protocol
 
 from grader.engine import intake
 from grader.engine.result import Result
-from grader.settings import DEFAULT_TIMEOUT_S
+from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_TIMEOUT_S
 
 
 @dataclass(frozen=True)
 class PoolConfig:
-    assignment: str = "ggsample09"
+    assignment: str = DEFAULT_ASSIGNMENT
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
     workers: int = 0  # 0: one per core, plus one (see worker_count)
     timeout_s: float = DEFAULT_TIMEOUT_S  # CPU seconds per submission (all the worker's threads), from when it receives it

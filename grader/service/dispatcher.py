@@ -29,7 +29,7 @@ import anyio
 
 from grader.engine.result import Result
 from grader.i18n import N_
-from grader.sandbox import GradingPool, PoolConfig, WorkerPool
+from grader.sandbox import GradingPool, open_pool
 from grader.service.store import DiskFull, Store, Submission, User, is_disk_full
 from grader.settings import Settings
 
@@ -77,16 +77,8 @@ class GradingService:
         threading.Thread(target=self._boot, name="grader-boot", daemon=True).start()
 
     def _boot(self) -> None:
-        s = self.settings
         try:
-            if s.broker_url:  # scale-out: the same grading on Celery workers
-                from grader.sandbox.celery import CeleryPool
-
-                self.pool = CeleryPool(s.broker_url, assignment=s.default_assignment, concurrency=s.inflight,
-                                       timeout_s=s.timeout_s, result_url=s.result_url)
-            else:
-                self.pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=s.workers,
-                                                  timeout_s=s.timeout_s, max_bytes=s.max_bytes))
+            self.pool = open_pool(self.settings)  # Celery workers when a broker is configured, else the local pool
         except Exception as exc:  # the probe reports it; nothing was accepted yet that could be lost
             self.error = f"workers failed to start: {exc}"
             log.error(self.error)

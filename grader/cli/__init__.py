@@ -1,0 +1,80 @@
+"""``grader``: the command line, one module per command group, each command a few lines over a
+library function whose defaults it shares (:mod:`grader.cli.common`).
+
+=====================  ==================================================
+module                 commands
+=====================  ==================================================
+:mod:`.grading`        ``grade``, ``render``
+:mod:`.assignments`    ``calibrate``, ``refs check|update``, ``assignment list|new``
+:mod:`.bulk`           ``bulk``, ``gradescope package|run``
+:mod:`.lab`            ``tradeoff``, ``stress``, ``bench``
+:mod:`.service`        ``serve``, ``worker``
+:mod:`.accounts`       ``roster import``, ``token create``
+:mod:`.lti`            ``lti add-platform|show|allow-instructor|score-policy``
+=====================  ==================================================
+
+A group's module is imported only when one of its commands runs (or help lists them), so
+``grader grade`` never loads the web service and ``grader serve`` never loads the lab.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Iterator, MutableMapping
+
+import click
+import typer
+import typer.core
+import typer.main
+
+# every command and the module that defines it, in the order ``grader --help`` lists them
+COMMANDS = {
+    "grade": "grading", "render": "grading", "calibrate": "assignments", "bulk": "bulk", "tradeoff": "lab",
+    "stress": "lab", "bench": "lab", "worker": "service", "serve": "service", "refs": "assignments",
+    "gradescope": "bulk", "roster": "accounts", "token": "accounts", "lti": "lti", "assignment": "assignments",
+}
+
+
+class _Commands(MutableMapping[str, click.Command]):
+    """The root's commands by name, each group's module imported when one of its commands is
+    first asked for; the names alone (for "did you mean ...") import nothing."""
+
+    def __init__(self) -> None:
+        self._loaded: dict[str, click.Command] = {}
+
+    def __getitem__(self, name: str) -> click.Command:
+        if name not in self._loaded and name in COMMANDS:
+            module = importlib.import_module(f"{__name__}.{COMMANDS[name]}")
+            self._loaded.update(typer.main.get_group(module.app).commands)
+        return self._loaded[name]
+
+    def __setitem__(self, name: str, command: click.Command) -> None:
+        self._loaded[name] = command
+
+    def __delitem__(self, name: str) -> None:
+        del self._loaded[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(dict.fromkeys([*COMMANDS, *self._loaded]))
+
+    def __len__(self) -> int:
+        return len(set(COMMANDS) | set(self._loaded))
+
+
+class _LazyGroup(typer.core.TyperGroup):
+    def __init__(self, **attrs) -> None:
+        super().__init__(**attrs)
+        self.commands = _Commands()
+
+
+app = typer.Typer(cls=_LazyGroup, add_completion=False, no_args_is_help=True, help="Autograder for GLSL shader homework.")
+
+
+@app.callback()
+def _root() -> None:
+    # typer builds a group (not a lone command) only for an app with a callback or registered commands
+    pass
+
+
+def main() -> None:
+    app()
