@@ -117,6 +117,6 @@ def assignment_new(name: str, template: Annotated[str, typer.Option("--from", he
     try:
         folder = scaffold.new(name, template, root)
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
-        raise usage_error(str(exc))
+        raise usage_error(str(exc)) from None
     console.print(f"created {folder}: edit assignment.toml, {', '.join(scaffold.EDIT_FIRST)}; "
                   f"add calibration shaders; then `grader refs update --assignment {name}`")

@@ -22,7 +22,6 @@ from grader.cli.common import (
     FlagHelp,
     TimeoutOpt,
     console,
-    default,
     err,
     invalid_settings,
     load,
@@ -71,42 +70,42 @@ BULK_EPILOG = (
     "Exit codes: 0 done; 1 the worksheet matches none of the submissions (nothing graded); 2 usage error "
     "(input that is no ZIP or folder, a worksheet Moodle would refuse, unknown assignment or assets); "
     "130 interrupted (the output holds what was graded: run again with --resume).")
-OPTIONS = bulk_mod.Options  # every bulk flag's default is its field's
+_DEFAULT = bulk_mod.Options()  # every flag's default is the library's: a default Options' field
 
 
 @app.command(cls=FlagHelp, epilog=BULK_EPILOG)
 def bulk(source: Annotated[Path, typer.Argument(help="Moodle \"Download all submissions\" ZIP, the folder it unpacks to, or a folder of .frag files")],
          out: Annotated[Path, typer.Option("--out", help="output folder")],
          assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
-         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core, plus one)")] = default(OPTIONS, "jobs"),
-         worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill (Grade, Feedback comments)")] = default(OPTIONS, "worksheet"),
-         encoding: Annotated[str, typer.Option("--encoding", help="the worksheet's encoding: auto (a BOM, else UTF-8, else cp932), utf-8, cp932, ...")] = default(OPTIONS, "encoding"),
-         delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="the worksheet's separator: comma, semicolon, tab, colon (default: found from its header)")] = default(OPTIONS, "delimiter"),
-         overwrite: Annotated[bool, typer.Option("--overwrite", help="replace grades already entered in Moodle (default: keep them)")] = default(OPTIONS, "overwrite"),
-         missing_as_zero: Annotated[bool, typer.Option("--missing-as-zero", help="0 for a submission with nothing gradable (default: leave the grade blank, the comment says why)")] = default(OPTIONS, "missing_as_zero"),
-         feedback_zip: Annotated[bool, typer.Option("--feedback-zip/--no-feedback-zip", help="write Moodle's feedback-files ZIP for a Moodle download")] = default(OPTIONS, "feedback_zip"),
-         resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded in OUT with the same content")] = default(OPTIONS, "resume"),
-         gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = default(OPTIONS, "gradescope"),
+         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core, plus one)")] = _DEFAULT.jobs,
+         worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill (Grade, Feedback comments)")] = _DEFAULT.worksheet,
+         encoding: Annotated[str, typer.Option("--encoding", help="the worksheet's encoding: auto (a BOM, else UTF-8, else cp932), utf-8, cp932, ...")] = _DEFAULT.encoding,
+         delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="the worksheet's separator: comma, semicolon, tab, colon (default: found from its header)")] = _DEFAULT.delimiter,
+         overwrite: Annotated[bool, typer.Option("--overwrite", help="replace grades already entered in Moodle (default: keep them)")] = _DEFAULT.overwrite,
+         missing_as_zero: Annotated[bool, typer.Option("--missing-as-zero", help="0 for a submission with nothing gradable (default: leave the grade blank, the comment says why)")] = _DEFAULT.missing_as_zero,
+         feedback_zip: Annotated[bool, typer.Option("--feedback-zip/--no-feedback-zip", help="write Moodle's feedback-files ZIP for a Moodle download")] = _DEFAULT.feedback_zip,
+         resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded in OUT with the same content")] = _DEFAULT.resume,
+         gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = _DEFAULT.gradescope,
          progress_every: Annotated[int, typer.Option("--progress-every", help="when stderr is not a terminal: a progress line every N entries")] = 25,
          timeout: TimeoutOpt = TIMEOUT,
-         broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = default(OPTIONS, "broker")) -> None:
+         broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = _DEFAULT.broker) -> None:
     """Grade a whole class: grades.csv, per-entry JSON, report.html, and the Moodle worksheet and
     feedback files (or Gradescope results) to upload."""
     load(assignment, assets)
-    opts = OPTIONS(jobs=jobs, worksheet=worksheet, encoding=encoding, delimiter=delimiter, overwrite=overwrite,
-                   missing_as_zero=missing_as_zero, feedback_zip=feedback_zip, resume=resume,
-                   gradescope=gradescope, assets=assets, timeout_s=timeout, broker=broker)
+    opts = bulk_mod.Options(jobs=jobs, worksheet=worksheet, encoding=encoding, delimiter=delimiter, overwrite=overwrite,
+                            missing_as_zero=missing_as_zero, feedback_zip=feedback_zip, resume=resume,
+                            gradescope=gradescope, assets=assets, timeout_s=timeout, broker=broker)
     try:
         summary = _run_with_progress(source, assignment, out, opts, progress_every)
     except NoRowMatches as exc:
         err.print(f"[red]error:[/red] {escape(str(exc))}")
-        raise typer.Exit(1)
+        raise typer.Exit(1) from None
     except (SourceError, WorksheetError) as exc:
-        raise usage_error(escape(str(exc)))
+        raise usage_error(escape(str(exc))) from None
     except ValidationError as exc:  # a malformed GRADER_* variable, read for the pool
         if exc.title != Settings.__name__:
             raise
-        raise invalid_settings(exc)
+        raise invalid_settings(exc) from None
     _print_summary(summary, out)
     if summary.interrupted:
         err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")

@@ -63,7 +63,7 @@ def load(assignment: str, assets: str | None = None) -> assignment_mod.Assignmen
         a = assignment_mod.load(assignment)
         resolve(assets)
     except (FileNotFoundError, AssetError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
-        raise usage_error(escape(str(exc)))
+        raise usage_error(escape(str(exc))) from None
     return a
 
 
@@ -72,7 +72,7 @@ def check_assets(assets: str | None) -> None:
     try:
         resolve(assets)
     except AssetError as exc:
-        raise usage_error(str(exc))
+        raise usage_error(str(exc)) from None
 
 
 def read(path: Path) -> bytes:
@@ -80,14 +80,14 @@ def read(path: Path) -> bytes:
     try:
         return path.read_bytes()
     except OSError as exc:
-        raise usage_error(f"cannot read {path}: {exc.strerror}")
+        raise usage_error(f"cannot read {path}: {exc.strerror}") from None
 
 
 def invalid_settings(exc: ValidationError) -> typer.Exit:
     """Say which ``GRADER_*`` variables are malformed (exit 2, not a traceback)."""
     names = (str(e["loc"][0]) if e["loc"] else "?" for e in exc.errors())
     problems = "; ".join(f"{n if n.startswith('GRADER_') else 'GRADER_' + n.upper()}: {e['msg']}"
-                         for n, e in zip(names, exc.errors()))
+                         for n, e in zip(names, exc.errors(), strict=True))
     return usage_error(f"invalid setting: {escape(problems)}")
 
 
@@ -96,7 +96,7 @@ def settings(**flags: Any) -> Settings:
     try:
         return Settings.with_overrides(**flags)
     except ValidationError as exc:
-        raise invalid_settings(exc)
+        raise invalid_settings(exc) from None
 
 
 def local_pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = TIMEOUT) -> WorkerPool:
@@ -107,7 +107,7 @@ def local_pool(assignment: str, assets: str | None, workers: int = 1, timeout: f
         chosen = Settings(broker_url=None, default_assignment=assignment, assets=assets, workers=workers,
                           timeout_s=timeout, max_bytes=DEFAULT_MAX_BYTES)
     except ValidationError as exc:
-        raise invalid_settings(exc)
+        raise invalid_settings(exc) from None
     pool = open_pool(chosen)
     assert isinstance(pool, WorkerPool)  # no broker: always the local pool
     return pool

@@ -28,13 +28,13 @@ from pathlib import Path
 from typing import Any, Callable
 
 from grader.engine import assignment as assignment_mod
+from grader.engine.intake import DEFAULT_MAX_BYTES
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
 from grader.instructor.lms import moodle
 from grader.instructor.lms.base import Entry, ExportContext, collect
 from grader.instructor.lms.exporters import exporters
 from grader.instructor.lms.worksheet import Worksheet
-from grader.engine.intake import DEFAULT_MAX_BYTES
 from grader.sandbox import open_pool
 from grader.settings import DEFAULT_TIMEOUT_S, Settings
 
