@@ -27,20 +27,20 @@ class Settings(BaseSettings):
     Who builds one: ``grader serve`` and ``grader worker`` build ``Settings(data_dir=...,
     assets=..., workers=...)`` from their flags (:meth:`with_overrides`) and hand that object
     down instead of writing ``os.environ``: to the FastAPI app (``create_app(settings)``, the
-    ``get_settings`` dependency), the dispatcher, the local pool (what spawned sandbox workers
-    need travels in :class:`~grader.sandbox.PoolConfig`) and the Celery app
+    ``get_settings`` dependency), the dispatcher, :func:`grader.sandbox.open_pool` (what spawned
+    sandbox workers need travels in :class:`~grader.sandbox.PoolConfig`) and the Celery app
     (:func:`grader.sandbox.celery.configure`; Celery's prefork children are forked from the
-    process that configured it, so they hold the same object). ``celery -A grader.sandbox.celery
-    worker``, started without our CLI, and a bare ``CeleryPool`` client have only the
-    environment: the Celery module builds ``Settings()`` at import for them.
+    process that configured it, so they hold the same object). ``grader bulk`` and the CLI's
+    one-shader commands build one for their pool from their flags. ``celery -A
+    grader.sandbox.celery worker``, started without our CLI, has only the environment: the
+    Celery module builds ``Settings()`` when ``celery -A`` asks it for its app.
 
-    What stays with the engine: ``GRADER_ASSIGNMENTS`` (:func:`grader.engine.assignment.shaders_roots`),
-    ``GRADER_CACHE`` (:func:`grader.engine.grading.cache_dir`) and the ``GRADER_ASSETS`` fallback
-    of :func:`grader.engine.assets.resolve` (used only when a caller passes no folder) are read
-    by the engine itself, when it needs them. Importing this object there would make the engine,
-    a library that runs without the service (``grader.grade``, the lab tools, spawned workers, an
-    installed wheel), depend on a front end's configuration, and each process must see the value
-    its environment has now (tests point ``GRADER_ASSIGNMENTS`` at a folder for one pool).
+    What stays with the engine: ``GRADER_ASSIGNMENTS``, ``GRADER_CACHE`` and the ``GRADER_ASSETS``
+    fallback (used only when a caller passes no folder) are read by :mod:`grader.engine.config`,
+    when the engine needs them. Importing this object there would make the engine, a library
+    that runs without the service (``grader.grade``, the lab tools, spawned workers, an installed
+    wheel), depend on a front end's configuration, and each process must see the value its
+    environment has now (tests point ``GRADER_ASSIGNMENTS`` at a folder for one pool).
     """
 
     model_config = SettingsConfigDict(env_prefix="GRADER_", env_ignore_empty=True, populate_by_name=True, frozen=True)
