@@ -2,4 +2,5 @@
 
 from grader.cli import main
 
-main()
+if __name__ == "__main__":  # not when a tool imports every module (the wheel test walks them all)
+    main()
