@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Iterator, MutableMapping
+from typing import Any
 
-import click
 import typer
 import typer.core
 import typer.main
@@ -35,20 +35,20 @@ COMMANDS = {
 }
 
 
-class _Commands(MutableMapping[str, click.Command]):
+class _Commands(MutableMapping[str, Any]):  # Any: typer's own (vendored) click Command
     """The root's commands by name, each group's module imported when one of its commands is
     first asked for; the names alone (for "did you mean ...") import nothing."""
 
     def __init__(self) -> None:
-        self._loaded: dict[str, click.Command] = {}
+        self._loaded: dict[str, Any] = {}
 
-    def __getitem__(self, name: str) -> click.Command:
+    def __getitem__(self, name: str) -> Any:
         if name not in self._loaded and name in COMMANDS:
             module = importlib.import_module(f"{__name__}.{COMMANDS[name]}")
             self._loaded.update(typer.main.get_group(module.app).commands)
         return self._loaded[name]
 
-    def __setitem__(self, name: str, command: click.Command) -> None:
+    def __setitem__(self, name: str, command: Any) -> None:
         self._loaded[name] = command
 
     def __delitem__(self, name: str) -> None:
@@ -62,6 +62,8 @@ class _Commands(MutableMapping[str, click.Command]):
 
 
 class _LazyGroup(typer.core.TyperGroup):
+    """typer's root group over :class:`_Commands` instead of a dict of commands built up front."""
+
     def __init__(self, **attrs) -> None:
         super().__init__(**attrs)
         self.commands = _Commands()

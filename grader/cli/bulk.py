@@ -44,7 +44,9 @@ class LineProgress:
     and the time left; stderr that is a terminal gets a live bar instead."""
 
     def __init__(self, every: int) -> None:
-        self.every, self.start, self.first, self.last = max(every, 1), time.perf_counter(), None, None
+        self.every, self.start = max(every, 1), time.perf_counter()
+        self.first: int | None = None  # the count at the first call (entries that needed no grading)
+        self.last = 0
 
     def __call__(self, done: int, total: int) -> None:
         if self.first is None:
