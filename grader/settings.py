@@ -17,6 +17,7 @@ from grader.engine.intake import DEFAULT_MAX_BYTES
 
 DEFAULT_TIMEOUT_S = 10.0  # CPU seconds a submission may use (wall seconds on a GPU): every pool and command
 DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"  # where a Celery worker looks when GRADER_BROKER_URL is unset
+DEFAULT_ASSIGNMENT = "ggsample09"  # the one place it is written: every default assignment reads it
 
 
 class Settings(BaseSettings):
@@ -26,20 +27,20 @@ class Settings(BaseSettings):
     Who builds one: ``grader serve`` and ``grader worker`` build ``Settings(data_dir=...,
     assets=..., workers=...)`` from their flags (:meth:`with_overrides`) and hand that object
     down instead of writing ``os.environ``: to the FastAPI app (``create_app(settings)``, the
-    ``get_settings`` dependency), the dispatcher, the local pool (what spawned sandbox workers
-    need travels in :class:`~grader.sandbox.PoolConfig`) and the Celery app
+    ``get_settings`` dependency), the dispatcher, :func:`grader.sandbox.open_pool` (what spawned
+    sandbox workers need travels in :class:`~grader.sandbox.PoolConfig`) and the Celery app
     (:func:`grader.sandbox.celery.configure`; Celery's prefork children are forked from the
-    process that configured it, so they hold the same object). ``celery -A grader.sandbox.celery
-    worker``, started without our CLI, and a bare ``CeleryPool`` client have only the
-    environment: the Celery module builds ``Settings()`` at import for them.
+    process that configured it, so they hold the same object). ``grader bulk`` and the CLI's
+    one-shader commands build one for their pool from their flags. ``celery -A
+    grader.sandbox.celery worker``, started without our CLI, has only the environment: the
+    Celery module builds ``Settings()`` when ``celery -A`` asks it for its app.
 
-    What stays with the engine: ``GRADER_ASSIGNMENTS`` (:func:`grader.engine.assignment.shaders_roots`),
-    ``GRADER_CACHE`` (:func:`grader.engine.grading.cache_dir`) and the ``GRADER_ASSETS`` fallback
-    of :func:`grader.engine.assets.resolve` (used only when a caller passes no folder) are read
-    by the engine itself, when it needs them. Importing this object there would make the engine,
-    a library that runs without the service (``grader.grade``, the lab tools, spawned workers, an
-    installed wheel), depend on a front end's configuration, and each process must see the value
-    its environment has now (tests point ``GRADER_ASSIGNMENTS`` at a folder for one pool).
+    What stays with the engine: ``GRADER_ASSIGNMENTS``, ``GRADER_CACHE`` and the ``GRADER_ASSETS``
+    fallback (used only when a caller passes no folder) are read by :mod:`grader.engine.config`,
+    when the engine needs them. Importing this object there would make the engine, a library
+    that runs without the service (``grader.grade``, the lab tools, spawned workers, an installed
+    wheel), depend on a front end's configuration, and each process must see the value its
+    environment has now (tests point ``GRADER_ASSIGNMENTS`` at a folder for one pool).
     """
 
     model_config = SettingsConfigDict(env_prefix="GRADER_", env_ignore_empty=True, populate_by_name=True, frozen=True)
@@ -56,7 +57,7 @@ class Settings(BaseSettings):
     rate_window_s: ClassVar[float] = 3600.0  # the rate limits' window (not a setting)
     session_days: float = 30  # GRADER_SESSION_DAYS: how long a page log-in lasts
     wait_s: float = Field(30.0, validation_alias="GRADER_WAIT")  # how long ?wait=true and the page wait for a verdict
-    default_assignment: str = "ggsample09"  # GRADER_DEFAULT_ASSIGNMENT: the page's first choice, the pools' default
+    default_assignment: str = DEFAULT_ASSIGNMENT  # GRADER_DEFAULT_ASSIGNMENT: the page's first choice, the pools' default
     # readiness needs this much free space in data_dir (and a write there to succeed)
     min_free_mb: int = 64  # GRADER_MIN_FREE_MB
     # seconds between tries to store a result the disk refused; the last one repeats while it lasts
@@ -64,6 +65,8 @@ class Settings(BaseSettings):
     # how long a write waits for the database's write lock (another process holding it) before the
     # request is answered 503 with Retry-After; reads never wait for it (WAL)
     db_busy_s: float = Field(5.0, validation_alias="GRADER_DB_BUSY")
+    # tests only: a file holding the ISO time that is "now" for the course's rules (grader/course/clock.py)
+    clock_file: Path | None = None  # GRADER_CLOCK_FILE
     # a connection must send a whole request head within this many seconds (slow or stuck clients)
     header_timeout_s: float = Field(10.0, validation_alias="GRADER_HEADER_TIMEOUT")
 

@@ -17,7 +17,7 @@ PACKAGE = ROOT / "grader"
 MAX_FUNCTION_LINES = 80
 MAX_MODULE_LINES = 600
 # Modules over 600 lines being split in other branches of issue 25; this list goes once they are merged.
-TEMPORARILY_LONG = {"grader/cli.py"}
+TEMPORARILY_LONG: set[str] = set()
 
 
 def _modules() -> dict[str, Path]:

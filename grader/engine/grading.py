@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
 import time
 from collections.abc import Iterator
 from contextlib import ExitStack
@@ -23,6 +22,7 @@ from grader.engine import assets as assets_mod
 from grader.engine import intake, pictures, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
+from grader.engine.config import cache_dir
 from grader.engine.finder import Finder
 from grader.engine.render import BuildError, Frame, Renderer
 from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
@@ -63,8 +63,6 @@ class Graded:
     png: bytes | None = None
 
 
-def cache_dir() -> Path:
-    return Path(os.environ.get("GRADER_CACHE") or Path.home() / ".cache" / "glsl-grader")
 
 
 class Grader:
