@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 ASSETS ?= $(wildcard ../shared/ggsample09)
 
-.PHONY: run test test-fast bench calibrate clean system-deps runtime-deps messages
+.PHONY: run test test-fast lint bench calibrate clean system-deps runtime-deps messages
 
 # Debian packages (Mesa EGL; Chromium, Redis, docker-compose, docker.io and debootstrap for the tests), installed when missing.
 system-deps:
@@ -23,12 +23,18 @@ $(BIN)/grader: pyproject.toml setup.py
 run: runtime-deps $(BIN)/grader
 	$(BIN)/grader serve --demo
 
-test: system-deps $(BIN)/grader
+test: system-deps $(BIN)/grader lint
 	GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
+
+# The gates before any test: ruff over the package and the tests, mypy over the engine
+# ([tool.ruff] and [tool.mypy] in pyproject.toml).
+lint: $(BIN)/grader
+	$(BIN)/ruff check grader tests
+	$(BIN)/mypy
 
 # The tests that need no GL, server, browser, Redis, wheel install or Docker (about 20 s on 2 cores).
 FAST := not egl and not server and not browser and not redis and not install and not docker
-test-fast: $(BIN)/grader
+test-fast: $(BIN)/grader lint
 	$(BIN)/python -m pytest -q -m "$(FAST)"
 
 bench: $(BIN)/grader

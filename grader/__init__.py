@@ -19,8 +19,9 @@ layer may import.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable, Iterator
+from typing import TYPE_CHECKING
 
 from grader.engine.result import Result, Status
 from grader.settings import DEFAULT_ASSIGNMENT
@@ -32,7 +33,7 @@ __version__ = "0.1.0"
 
 
 def grade(source: bytes, assignment: str = DEFAULT_ASSIGNMENT, *, assets: str | None = None,
-          pool: "GradingPool | None" = None) -> Result:
+          pool: GradingPool | None = None) -> Result:
     """Grade one fragment shader's bytes; always returns a :class:`Result` with a verdict."""
     from grader.sandbox import PoolConfig, WorkerPool
 
@@ -43,7 +44,7 @@ def grade(source: bytes, assignment: str = DEFAULT_ASSIGNMENT, *, assets: str | 
 
 
 def grade_many(paths: Iterable[str | Path], assignment: str = DEFAULT_ASSIGNMENT, *, assets: str | None = None,
-               pool: "GradingPool | None" = None, workers: int = 0) -> Iterator[tuple[Path, Result]]:
+               pool: GradingPool | None = None, workers: int = 0) -> Iterator[tuple[Path, Result]]:
     """Grade files on all workers, yielding ``(path, result)`` as each one finishes."""
     from grader.sandbox import PoolConfig, WorkerPool
 

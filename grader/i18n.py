@@ -47,11 +47,11 @@ here: only our own explanations beside it are translated.
 from __future__ import annotations
 
 import io
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
-from typing import Callable, Iterable, Union
+from typing import Union
 
 from babel.messages.mofile import write_mo
 from babel.messages.pofile import read_po
@@ -115,7 +115,7 @@ def negotiate(accept_language: str | None, supported: Iterable[str] = LANGUAGES,
     return default
 
 
-@lru_cache(maxsize=None)
+@cache
 def translations(lang: str | None) -> NullTranslations:
     """The catalogue for ``lang`` (read from its ``.po`` once); identity for English/unknown."""
     code = normalize(lang)
@@ -156,7 +156,7 @@ class _Translator:
         return self._t
 
 
-@lru_cache(maxsize=None)
+@cache
 def translator(lang: str | None) -> Callable[[str], str]:
     """A ``gettext`` callable for ``lang`` (``None``/unknown -> English, the source)."""
     return _Translator(normalize(lang) or SOURCE_LANGUAGE)
@@ -217,12 +217,12 @@ class Text:
         return out
 
     @classmethod
-    def from_json(cls, data: dict) -> "Text":
+    def from_json(cls, data: dict) -> Text:
         params = {k: cls.from_json(v) if isinstance(v, dict) else v for k, v in (data.get("params") or {}).items()}
         return cls(str(data["key"]), params, data.get("line"))
 
 
-def say(message: "Text | str", lang: str | None) -> str:
+def say(message: Text | str, lang: str | None) -> str:
     """A message in ``lang``: a :class:`Text` rendered, a plain string looked up as a msgid (a
     constant such as a stored detail; text the catalogue does not have, the driver's words or
     an older English result, stays as it is)."""

@@ -95,7 +95,7 @@ class Settings(BaseSettings):
         return value
 
     @classmethod
-    def with_overrides(cls, **overrides: Any) -> "Settings":
+    def with_overrides(cls, **overrides: Any) -> Settings:
         """The environment's settings with ``overrides`` on top, leaving out those that are None
         (a command-line flag that was not given)."""
         return cls(**{k: v for k, v in overrides.items() if v is not None})

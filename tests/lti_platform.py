@@ -93,7 +93,7 @@ class Login(FastAPIOIDCLogin):
 class Launch(LTIAdvantageMessageLaunchAbstract):
     """The id_token for the user and resource link the preflight names (login_hint, lti_message_hint)."""
 
-    lms: "LMS"
+    lms: LMS
     query: dict
 
     def get_preflight_response(self) -> dict:
@@ -165,7 +165,7 @@ def launch_form(data: dict) -> str:
 
 
 class Grades(AssignmentsGradesService):
-    lms: "LMS"
+    lms: LMS
 
     def update_score(self, line_item_id: str, score: dict) -> UpdateScoreStatus:
         self.lms.scores.append({"lineitem": line_item_id, **score})
@@ -305,7 +305,7 @@ class LMS:
 
         return app
 
-    def start(self) -> "LMS":
+    def start(self) -> LMS:
         config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning")
         self._server = uvicorn.Server(config)
         threading.Thread(target=self._server.run, daemon=True).start()

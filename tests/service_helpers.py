@@ -42,7 +42,7 @@ class Server:
     def log_tail(self, n: int = 4000) -> str:
         return self.log.read_text(errors="replace")[-n:] if self.log.exists() else ""
 
-    def spawn(self) -> "Server":
+    def spawn(self) -> Server:
         """Start the process without waiting for it (the start-up tests talk to it meanwhile)."""
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "serve", "--port", str(self.port),
@@ -50,7 +50,7 @@ class Server:
                                          stdout=subprocess.DEVNULL, stderr=log, start_new_session=True)
         return self
 
-    def start(self, ready_timeout: float = 90.0) -> "Server":
+    def start(self, ready_timeout: float = 90.0) -> Server:
         self.spawn()
         assert self.proc is not None
         deadline = time.time() + ready_timeout

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -13,7 +13,7 @@ DUE = clock.parse_time("2027-01-15T23:59", "Asia/Tokyo")  # 14:59 UTC
 
 
 def test_an_iso_time_without_an_offset_is_in_the_course_zone_and_shown_naming_it():
-    assert DUE == datetime(2027, 1, 15, 14, 59, tzinfo=timezone.utc)
+    assert DUE == datetime(2027, 1, 15, 14, 59, tzinfo=UTC)
     assert clock.parse_time("2027-01-15T14:59Z") == DUE == clock.parse_time("2027-01-15T23:59+09:00")
     assert clock.show(DUE) == "2027-01-15 23:59 JST"
     assert clock.show(DUE, "Europe/Berlin") == "2027-01-15 15:59 CET"
@@ -67,7 +67,7 @@ def test_which_submission_counts():
 def test_a_file_clock_follows_its_file(tmp_path):
     path = tmp_path / "now"
     c = clock.clock_for(path)
-    before = datetime.now(timezone.utc)
+    before = datetime.now(UTC)
     assert c.now() >= before  # no file: the system's time
     path.write_text("2027-01-16T00:00:01+09:00")
     assert c.now() == DUE + timedelta(seconds=61)

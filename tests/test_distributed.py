@@ -105,7 +105,7 @@ def test_200_submissions_two_workers_one_killed(redis_url, tmp_path):
     rows = {key: store.get(subs[key].id) for key, _, _ in items}
     assert all(r.state == "done" for r in rows.values())  # nothing lost
     assert store.unfinished() == []
-    for key, data, exp in items:
+    for key, _data, exp in items:
         r = rows[key]
         if exp is not None:
             assert r.status == exp.value, (key, r.status)

@@ -109,7 +109,7 @@ def docker_env():
         while not _engine_answers(env):
             if proc.poll() is not None or time.monotonic() > deadline:
                 lines = log_path.read_text(errors="replace").splitlines()
-                why = [l for l in lines if "level=error" in l or "level=fatal" in l or l.startswith("failed")][-3:] or lines[-3:]
+                why = [ln for ln in lines if "level=error" in ln or "level=fatal" in ln or ln.startswith("failed")][-3:] or lines[-3:]
                 pytest.skip(f"dockerd could not be started (exit {proc.poll()}; log {log_path}): " + " | ".join(why))
             time.sleep(0.5)
         TIMINGS["dockerd start"] = round(time.monotonic() - start, 1)

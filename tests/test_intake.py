@@ -80,7 +80,7 @@ def test_comments_and_white_space_do_not_count_toward_a_statement():
     """A correct shader with ~18 KB of commented-out code was refused as one long statement."""
     old = "  // float old = 1.0 + 2.0 + 3.0; commented out code, kept for later\n" * 350
     text = "#version 410 core\nout vec4 fc;\n/*\n" + old + "*/\nvoid main(){ fc = vec4(1.0); }\n"
-    assert len(text) > intake.MAX_STATEMENT
+    assert len(text) > precheck.MAX_STATEMENT
     intake.decode(text.encode())
     spaced = "#version 410 core\nout vec4 fc;\nvoid main(){ fc = vec4(1.0" + " " * 20000 + "); }\n"
     intake.decode(spaced.encode())

@@ -93,9 +93,9 @@ def test_points_on_the_worksheets_scale():
 
 def test_online_text_as_the_browser_shows_it():
     src = "uniform sampler2D color;\n\nvoid main() {\n  if (a < b && c > d) fc = vec4(1.0);\n}\n"
-    atto = '<p dir="ltr" style="text-align: left;">uniform sampler2D color;<br><br>void main() {<br>&nbsp;&nbsp;if (a &lt; b &amp;&amp; c &gt; d) fc = vec4(1.0);<br>}<br></p>'
+    atto = '<p dir="ltr" style="text-align: left;">uniform sampler2D color;<br><br>void main() {<br>&nbsp;&nbsp;if (a &lt; b &amp;&amp; c &gt; d) fc = vec4(1.0);<br>}<br></p>'  # noqa: E501
     assert html_to_text(atto) == src
-    tiny = "<p>uniform sampler2D color;</p>\n<p>&nbsp;</p>\n<p>void main() {</p>\n<p>&nbsp; if (a &lt; b &amp;&amp; c &gt; d) fc = vec4(1.0);</p>\n<p>}</p>"
+    tiny = "<p>uniform sampler2D color;</p>\n<p>&nbsp;</p>\n<p>void main() {</p>\n<p>&nbsp; if (a &lt; b &amp;&amp; c &gt; d) fc = vec4(1.0);</p>\n<p>}</p>"  # noqa: E501
     assert [ln.strip() for ln in html_to_text(tiny).splitlines()] == [ln.strip() for ln in src.splitlines()]
     plain = "uniform sampler2D color;<br />\n<br />\nvoid main() {<br />\n  x;<br />\n}"
     assert html_to_text(plain).count("\n") == 5

@@ -12,8 +12,8 @@ import json
 import os
 import re
 import stat
-from urllib.parse import urlsplit
 import time
+from urllib.parse import urlsplit
 
 import httpx
 import pytest

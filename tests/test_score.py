@@ -204,7 +204,6 @@ def test_the_tradeoff_plot_stacks_labels_of_points_that_coincide(tmp_path):
 def test_an_assignment_whose_points_cannot_be_shown_to_the_hundredth_is_refused():
     """Grades and case points are shown to 0.01 and add up there: a max_score of 0.005, an
     infinite weight or a NaN one would break the sum (or the arithmetic), and the spec says so."""
-    import pydantic
 
     from grader.engine import assignment
 

@@ -42,7 +42,7 @@ def test_reference_nonfinite_pixels_are_excluded_and_reported(tmp_path, monkeypa
     shutil.copytree(SHADERS, root / "ggsample09")
     ref = root / "ggsample09" / "reference.frag"
     text = ref.read_text()
-    ref.write_text(text.replace("  fc = texture(color, tc)", "  if (tc.x < 0.15) { fc = vec4(sqrt(-1.0 - tc.x)); return; }\n  fc = texture(color, tc)", 1))
+    ref.write_text(text.replace("  fc = texture(color, tc)", "  if (tc.x < 0.15) { fc = vec4(sqrt(-1.0 - tc.x)); return; }\n  fc = texture(color, tc)", 1))  # noqa: E501
     monkeypatch.setenv("GRADER_ASSIGNMENTS", str(root))  # the workers spawned below inherit it
     with WorkerPool(PoolConfig(workers=1, timeout_s=30)) as p:
         clean = p.grade(shader("reference.frag")).result  # the finite original against the NaN reference

@@ -16,8 +16,6 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "grader"
 MAX_FUNCTION_LINES = 80
 MAX_MODULE_LINES = 600
-# Modules over 600 lines being split in other branches of issue 25; this list goes once they are merged.
-TEMPORARILY_LONG: set[str] = set()
 
 
 def _modules() -> dict[str, Path]:
@@ -131,15 +129,7 @@ def test_no_module_over_600_lines():
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = path.relative_to(ROOT).as_posix()
         n = len(path.read_text(encoding="utf-8").splitlines())
-        if n > MAX_MODULE_LINES and rel not in TEMPORARILY_LONG:
+        if n > MAX_MODULE_LINES:
             long.append(f"{rel} ({n} lines)")
     assert not long, "modules over 600 lines: " + "; ".join(long)
 
-
-def test_the_allow_list_holds_only_what_still_needs_it():
-    """Each allowed module is still too long (else it leaves the list), so the list only shrinks."""
-    for rel in TEMPORARILY_LONG:
-        path = ROOT / rel
-        if path.is_file():
-            lines = len(path.read_text(encoding="utf-8").splitlines())
-            assert lines > MAX_MODULE_LINES, f"{rel} fits now ({lines} lines): take it off TEMPORARILY_LONG"

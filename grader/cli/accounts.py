@@ -6,7 +6,7 @@ import csv
 import secrets
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -68,9 +68,10 @@ def roster_import(csv_file: Path, data: DataOpt = None,
 
 @token_app.command("create")
 def token_create(instructor: Annotated[bool, typer.Option("--instructor", help="an instructor token")] = False,
-                 student: Annotated[Optional[str], typer.Option("--student", help="a token for this student id")] = None,
+                 student: Annotated[str | None, typer.Option("--student", help="a token for this student id")] = None,
                  name: Annotated[str, typer.Option("--name", help="set the name (default: keep the stored one)")] = "",
-                 rotate: Annotated[bool, typer.Option("--rotate", help="replace the user's token (the old one and its page sessions stop working)")] = False,
+                 rotate: Annotated[bool, typer.Option("--rotate",
+                                                      help="replace the user's token (the old one and its page sessions stop working)")] = False,
                  data: DataOpt = None) -> None:
     """Issue a token; the token alone is printed on the last line. A user who already has one
     needs --rotate: issuing a token revokes the previous one. An account an LMS launch made never

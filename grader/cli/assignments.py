@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.table import Table
@@ -62,7 +62,7 @@ def _references(name: str, assets: str | None) -> tuple[dict, dict]:
 
 
 @refs_app.command("check")
-def refs_check(assignment: Annotated[Optional[str], typer.Option("--assignment", "-a", help="default: every installed one")] = None,
+def refs_check(assignment: Annotated[str | None, typer.Option("--assignment", "-a", help="default: every installed one")] = None,
                assets: AssetsOpt = None,
                out: Annotated[Path, typer.Option("--out", help="where new and difference images go on failure")] = Path("refs-failures")) -> None:
     """Re-render every reference and starter and compare with the goldens; exit 1 on drift."""
@@ -88,7 +88,7 @@ def refs_check(assignment: Annotated[Optional[str], typer.Option("--assignment",
 
 
 @refs_app.command("update")
-def refs_update(assignment: Annotated[Optional[str], typer.Option("--assignment", "-a")] = None, assets: AssetsOpt = None) -> None:
+def refs_update(assignment: Annotated[str | None, typer.Option("--assignment", "-a")] = None, assets: AssetsOpt = None) -> None:
     """Regenerate goldens and manifest (built-in: PNGs and numbers; course assets: numbers only)."""
     loaded = _loaded(assignment, assets)
     kind = resolve(assets).kind
@@ -112,7 +112,9 @@ def assignment_list() -> None:
 
 @assignment_app.command("new")
 def assignment_new(name: str, template: Annotated[str, typer.Option("--from", help="assignment to start from")] = default(scaffold.new, "template"),
-                   root: Annotated[Optional[Path], typer.Option("--root", help="assignments folder (default: $GRADER_ASSIGNMENTS or reference_shaders/)")] = None) -> None:
+                   root: Annotated[Path | None, typer.Option("--root",
+                                                             help="assignments folder (default: $GRADER_ASSIGNMENTS or "
+                                                                  "reference_shaders/)")] = None) -> None:
     """Scaffold reference_shaders/NAME/ (spec, vertex shader, starter, reference, empty calibration set)."""
     try:
         folder = scaffold.new(name, template, root)

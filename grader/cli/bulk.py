@@ -7,7 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from pydantic import ValidationError
@@ -76,21 +76,33 @@ _DEFAULT = bulk_mod.Options()  # every flag's default is the library's: a defaul
 
 
 @app.command(cls=FlagHelp, epilog=BULK_EPILOG)
-def bulk(source: Annotated[Path, typer.Argument(help="Moodle \"Download all submissions\" ZIP, the folder it unpacks to, or a folder of .frag files")],
+def bulk(source: Annotated[Path, typer.Argument(
+                                                help="Moodle \"Download all submissions\" ZIP, the folder it unpacks to, or a folder of "
+                                                     ".frag files")],
          out: Annotated[Path, typer.Option("--out", help="output folder")],
          assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
          jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core, plus one)")] = _DEFAULT.jobs,
-         worksheet: Annotated[Optional[Path], typer.Option("--worksheet", help="Moodle offline grading worksheet CSV to fill (Grade, Feedback comments)")] = _DEFAULT.worksheet,
-         encoding: Annotated[str, typer.Option("--encoding", help="the worksheet's encoding: auto (a BOM, else UTF-8, else cp932), utf-8, cp932, ...")] = _DEFAULT.encoding,
-         delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="the worksheet's separator: comma, semicolon, tab, colon (default: found from its header)")] = _DEFAULT.delimiter,
-         overwrite: Annotated[bool, typer.Option("--overwrite", help="replace grades already entered in Moodle (default: keep them)")] = _DEFAULT.overwrite,
-         missing_as_zero: Annotated[bool, typer.Option("--missing-as-zero", help="0 for a submission with nothing gradable (default: leave the grade blank, the comment says why)")] = _DEFAULT.missing_as_zero,
-         feedback_zip: Annotated[bool, typer.Option("--feedback-zip/--no-feedback-zip", help="write Moodle's feedback-files ZIP for a Moodle download")] = _DEFAULT.feedback_zip,
+         worksheet: Annotated[Path | None, typer.Option("--worksheet",
+                                                        help="Moodle offline grading worksheet CSV to fill "
+                                                            "(Grade, Feedback comments)")] = _DEFAULT.worksheet,
+         encoding: Annotated[str, typer.Option("--encoding",
+                                               help="the worksheet's encoding: auto (a BOM, else UTF-8, else cp932), "
+                                                    "utf-8, cp932, ...")] = _DEFAULT.encoding,
+         delimiter: Annotated[str | None, typer.Option("--delimiter",
+                                                       help="the worksheet's separator: comma, semicolon, tab, colon (default: found from "
+                                                            "its header)")] = _DEFAULT.delimiter,
+         overwrite: Annotated[bool, typer.Option("--overwrite",
+                                                 help="replace grades already entered in Moodle (default: keep them)")] = _DEFAULT.overwrite,
+         missing_as_zero: Annotated[bool, typer.Option("--missing-as-zero",
+                                                       help="0 for a submission with nothing gradable (default: leave the grade blank, the "
+                                                            "comment says why)")] = _DEFAULT.missing_as_zero,
+         feedback_zip: Annotated[bool, typer.Option("--feedback-zip/--no-feedback-zip",
+                                                    help="write Moodle's feedback-files ZIP for a Moodle download")] = _DEFAULT.feedback_zip,
          resume: Annotated[bool, typer.Option("--resume", help="skip entries already graded in OUT with the same content")] = _DEFAULT.resume,
          gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = _DEFAULT.gradescope,
          progress_every: Annotated[int, typer.Option("--progress-every", help="when stderr is not a terminal: a progress line every N entries")] = 25,
          timeout: TimeoutOpt = TIMEOUT,
-         broker: Annotated[Optional[str], typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = _DEFAULT.broker) -> None:
+         broker: Annotated[str | None, typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = _DEFAULT.broker) -> None:
     """Grade a whole class: grades.csv, per-entry JSON, report.html, and the Moodle worksheet and
     feedback files (or Gradescope results) to upload."""
     load(assignment, assets)
@@ -162,7 +174,8 @@ def gradescope_package(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt
 
 @gradescope_app.command("run", cls=FlagHelp, epilog="Exit codes: 0 results.json written; 2 usage error.")
 def gradescope_run(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
-                   root: Annotated[Optional[Path], typer.Option("--root", help="Gradescope's folder (default: $AUTOGRADER_ROOT, else /autograder)")] = None,
+                   root: Annotated[Path | None, typer.Option("--root",
+                                                             help="Gradescope's folder (default: $AUTOGRADER_ROOT, else /autograder)")] = None,
                    timeout: TimeoutOpt = TIMEOUT) -> None:
     """Grade ROOT/submission/ and write ROOT/results/results.json (what run_autograder does)."""
     # AUTOGRADER_ROOT is Gradescope's variable (its run_autograder script reads it too), not a grader setting

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import inspect
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, Callable, Optional
+from typing import Annotated, Any
 
 import typer
 import typer.core
@@ -43,9 +44,9 @@ def setting(name: str) -> Any:
 
 
 AssignmentOpt = Annotated[str, typer.Option("--assignment", "-a", help="assignment name or folder")]
-AssetsOpt = Annotated[Optional[str], typer.Option("--assets", help="course assets folder (default: $GRADER_ASSETS, else built-in)")]
+AssetsOpt = Annotated[str | None, typer.Option("--assets", help="course assets folder (default: $GRADER_ASSETS, else built-in)")]
 TimeoutOpt = Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")]
-DataOpt = Annotated[Optional[Path], typer.Option("--data", help="data directory (default: $GRADER_DATA_DIR, else submissions/)")]
+DataOpt = Annotated[Path | None, typer.Option("--data", help="data directory (default: $GRADER_DATA_DIR, else submissions/)")]
 ASSIGNMENT = setting("default_assignment")
 TIMEOUT = setting("timeout_s")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.markup import escape
@@ -20,7 +20,7 @@ app = typer.Typer()
 @app.command()
 def grade(file: Path, assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
           as_json: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
-          images: Annotated[Optional[Path], typer.Option("--images", help="write student/reference/diff PNGs of visible cases here")] = None,
+          images: Annotated[Path | None, typer.Option("--images", help="write student/reference/diff PNGs of visible cases here")] = None,
           flip: Annotated[bool, typer.Option("--flip", help="also compute NVIDIA FLIP (slower)")] = False,
           timeout: TimeoutOpt = TIMEOUT,
           lang: Annotated[str, typer.Option("--lang", help="language of the messages: en (default) or ja")] = "en") -> None:

@@ -5,7 +5,7 @@ that is not finite or a hostile mix graded wrong."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.table import Table
@@ -23,11 +23,11 @@ app = typer.Typer()
 
 @app.command()
 def tradeoff(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
-             plot: Annotated[Optional[Path], typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None,
+             plot: Annotated[Path | None, typer.Option("--plot", help="write the error-vs-time plot (PNG)")] = None,
              poses: Annotated[bool, typer.Option("--poses", help="instead: the pose study (grades over the whole spin, pose search)")] = False,
              golds: Annotated[bool, typer.Option("--golds", help="instead: the spin gold at 2x and 0.5x against the 1x one")] = False,
              spin: Annotated[int, typer.Option("--spin", help="--poses, --golds: spin angles per condition")] = default(poses_mod.study, "n"),
-             shown_between: Annotated[Optional[tuple[float, float]], typer.Option(
+             shown_between: Annotated[tuple[float, float] | None, typer.Option(
                  "--shown-between", help="--poses: one shown pose of the first condition within these degrees")] = None) -> None:
     """Sweep render scale, MSAA, case set and metric; print time and score error against a gold configuration."""
     a = load(assignment, assets)
@@ -84,9 +84,10 @@ def _sweep(a: Assignment, assignment: str, assets: str | None, plot: Path | None
 
 
 @app.command()
-def stress(shader: Annotated[Optional[Path], typer.Argument(help="shader to stress (default: the reference)")] = None,
+def stress(shader: Annotated[Path | None, typer.Argument(help="shader to stress (default: the reference)")] = None,
            assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
-           stability: Annotated[bool, typer.Option("--stability/--no-stability", help="also grade the calibration set under jitter and noise")] = True) -> None:
+           stability: Annotated[bool, typer.Option("--stability/--no-stability",
+                                                   help="also grade the calibration set under jitter and noise")] = True) -> None:
     """Extreme cases (poles, grazing light, bump strength, shininess, sizes), metric edge cases, score stability."""
     a = load(assignment, assets)
     data = read(shader) if shader else (a.folder / a.spec.shaders.reference).read_bytes()

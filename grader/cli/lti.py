@@ -4,7 +4,7 @@ score policy (:mod:`grader.service.lti.config` and the store; docs/LTI.md)."""
 from __future__ import annotations
 
 import json
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.markup import escape
@@ -45,7 +45,7 @@ def lti_add_platform(issuer: Annotated[str, typer.Option("--issuer", help="the L
 
 
 @lti_app.command("show")
-def lti_show(url: Annotated[Optional[str], typer.Option("--url", help="the grader's public URL (default: $GRADER_PUBLIC_URL)")] = None,
+def lti_show(url: Annotated[str | None, typer.Option("--url", help="the grader's public URL (default: $GRADER_PUBLIC_URL)")] = None,
              data: DataOpt = None) -> None:
     """The tool's URLs and public key to paste into the LMS (Moodle: Site administration ->
     Plugins -> External tool -> Manage tools), and the registered platforms."""

@@ -9,7 +9,7 @@ production one).
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Protocol
 from zoneinfo import ZoneInfo
@@ -25,7 +25,7 @@ class Clock(Protocol):
 
 class SystemClock:
     def now(self) -> datetime:
-        return datetime.now(timezone.utc)
+        return datetime.now(UTC)
 
 
 class FixedClock:
@@ -53,7 +53,7 @@ class FileClock:
             text = self.path.read_text().strip()
         except OSError:
             text = ""
-        return as_utc(datetime.fromisoformat(text)) if text else datetime.now(timezone.utc)
+        return as_utc(datetime.fromisoformat(text)) if text else datetime.now(UTC)
 
 
 def clock_for(clock_file: str | Path | None) -> Clock:
@@ -63,7 +63,7 @@ def clock_for(clock_file: str | Path | None) -> Clock:
 
 def as_utc(at: datetime) -> datetime:
     """``at`` in UTC; a naive time is taken as UTC (the store's own)."""
-    return at.replace(tzinfo=timezone.utc) if at.tzinfo is None else at.astimezone(timezone.utc)
+    return at.replace(tzinfo=UTC) if at.tzinfo is None else at.astimezone(UTC)
 
 
 def parse_time(text: str, zone: str = DEFAULT_ZONE) -> datetime:
@@ -75,7 +75,7 @@ def parse_time(text: str, zone: str = DEFAULT_ZONE) -> datetime:
         raise ValueError(f"not an ISO time: {text!r} (e.g. 2027-01-15T23:59 or 2027-01-15T23:59+09:00)") from None
     if at.tzinfo is None:
         at = at.replace(tzinfo=ZoneInfo(zone))
-    return at.astimezone(timezone.utc)
+    return at.astimezone(UTC)
 
 
 def show(at: datetime | None, zone: str = DEFAULT_ZONE) -> str:
@@ -89,4 +89,4 @@ def show(at: datetime | None, zone: str = DEFAULT_ZONE) -> str:
 
 def from_epoch(seconds: float) -> datetime:
     """A stored UNIX time as an aware UTC datetime."""
-    return datetime.fromtimestamp(seconds, timezone.utc)
+    return datetime.fromtimestamp(seconds, UTC)

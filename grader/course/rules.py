@@ -39,7 +39,7 @@ class Schedule:
         if self.due and self.close and self.close < self.due:
             raise ValueError("close is before due")
 
-    def extended(self, due: datetime, close: datetime | None = None) -> "Schedule":
+    def extended(self, due: datetime, close: datetime | None = None) -> Schedule:
         """The schedule of a student with an extension to ``due``: their close is ``close``,
         else the later of the class's close and their due."""
         mine = close if close is not None else (max(self.close, due) if self.close else None)

@@ -55,6 +55,7 @@ def load_image(asset_set: AssetSet, tex: Texture) -> np.ndarray:
         if not path.is_file():
             raise AssetError(f"assets folder {asset_set.folder} has no {tex.file}")
         return _decode(str(path), tex.kind)
+    assert tex.builtin is not None  # the spec requires a built-in stand-in for every texture
     return builtin(tex.builtin)
 
 

@@ -100,7 +100,7 @@ class Texture(_Model):
         return self.kind == "normalization_cube"
 
     @model_validator(mode="after")
-    def _source(self) -> "Texture":
+    def _source(self) -> Texture:
         if self.is_cube and self.face_size is None:
             raise ValueError("a normalization_cube texture needs face_size")
         if not self.is_cube and self.builtin is None:
@@ -140,7 +140,7 @@ class Case(_Model):
     scale: float = Field(1.0, gt=0, le=1, description="pose only: render at this share of the render size")
 
     @model_validator(mode="after")
-    def _atlas(self) -> "Case":
+    def _atlas(self) -> Case:
         if self.kind == "atlas" and not self.vertex:
             raise ValueError(f"atlas case {self.name!r} needs vertex: a vertex shader that places vertices at their texture coordinate")
         if self.size is not None and (self.kind != "atlas" or min(self.size) < 1):

@@ -18,7 +18,9 @@ Pure functions on arrays and names; :mod:`grader.engine.finder` drives them with
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import cast
 
 import cv2
 import numpy as np
@@ -156,7 +158,7 @@ class Match:
     ssim: float  # mean low-res SSIM to the mistake over those cases
 
 
-def match(students: list[np.ndarray | None], sides: list[CaseSide], names: list[str]) -> Match | None:
+def match(students: Sequence[np.ndarray | None], sides: list[CaseSide], names: list[str]) -> Match | None:
     """The known mistake the student's renders (low-res luma per case, None for an empty one)
     look like, or None. A case is evidence for mistake m when the render's SSIM to m's render
     reaches :data:`MATCH_SSIM` and beats its SSIM to the reference by :data:`CLOSER_BY`; m is
@@ -170,7 +172,7 @@ def match(students: list[np.ndarray | None], sides: list[CaseSide], names: list[
              if s is not None and side.idx.size and side.stack is not None]
     if not cases:
         return None
-    dist = sum(side.distances(st.values.astype(np.float64)) for _k, st, side in cases)
+    dist = cast(np.ndarray, sum(side.distances(st.values.astype(np.float64)) for _k, st, side in cases))
     ref_ssim: dict[int, float] = {}  # case -> the render's SSIM to the reference, computed once
     for j in np.argsort(dist[:-1])[:CANDIDATES]:
         if dist[j] >= dist[-1]:
@@ -178,7 +180,8 @@ def match(students: list[np.ndarray | None], sides: list[CaseSide], names: list[
         mid = ids[j]
         informative = [(k, st, side) for k, st, side in cases if side.informative.get(mid)]
         need = len(informative) // 2 + 1
-        hits, ssims = [], []
+        hits: list[str] = []
+        ssims: list[float] = []
         for n, (k, st, side) in enumerate(informative):
             if len(hits) + len(informative) - n < need:  # a majority is out of reach
                 break
@@ -291,14 +294,14 @@ def unread_texture_text(kind: str) -> str:
 
 def where(cases: list[str], hidden: int, lang: str | None = None) -> str:
     """``front, sea-highlight and 1 hidden case``-style text: visible names, hidden counted."""
-    tr = i18n.translator(lang)
+    tr = cast("i18n._Translator", i18n.translator(lang))
     parts = list(cases)
     if hidden:
         parts.append(tr.ngettext(HIDDEN_CASES, HIDDEN_CASES_PLURAL, hidden) % {"n": hidden})
     return ", ".join(parts)
 
 
-def finding(kind: str, key: str, params: dict | None = None, *, cases: list[str] = (), hidden: int = 0,
+def finding(kind: str, key: str, params: dict | None = None, *, cases: Sequence[str] = (), hidden: int = 0,
             mistake: str | None = None, message: str | None = None, message_ja: str | None = None) -> Finding:
     """A :class:`Finding` with its English message (``key`` % ``params``, with ``%(where)s``
     filled from the cases) and its Japanese one where the catalogue (or the data) has it."""

@@ -116,7 +116,7 @@ class Grader:
             if use_cache:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 buf = io.BytesIO()
-                np.savez_compressed(buf, **arrays)
+                np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub takes allow_pickle from **kwds
                 atomic_write(path, buf.getvalue())
         return arrays
 
@@ -285,6 +285,7 @@ class Grader:
         if with_flip or (picture and options.flip):  # one FLIP map serves the metric and the picture
             flip_error = score.flip_map(ref.prepared.reference, rgb8, ref.prepared.flip_ppd)
         m = score.measure(rgb8, frame.coverage, ref.prepared, with_flip=with_flip, flip_error=flip_error)
+        assert ref.prepared.starter_metrics is not None  # prepared with the starter's render
         s = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric)
         plain = score.case_score(m, ref.prepared.starter_metrics, sc.relief_credit, metric=sc.metric,
                                  relief_allowed=False) if s > 0 else s

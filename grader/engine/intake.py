@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-from grader.engine.precheck import MAX_STATEMENT, Rejected, check, strip_comments
+from grader.engine.precheck import Rejected, check, strip_comments
 from grader.engine.result import line_prefix
 from grader.i18n import N_, Text
 

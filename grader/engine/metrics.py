@@ -13,7 +13,8 @@ import cv2
 import numpy as np
 
 from grader.engine import similarity as _similarity
-from grader.engine.rounding import shares, steps as _steps  # noqa: F401 - shares is part of this module's API
+from grader.engine.rounding import shares  # noqa: F401 - shares is part of this module's API
+from grader.engine.rounding import steps as _steps
 from grader.engine.similarity import CaseMetrics  # defined beside the metric registry; part of this module's API
 
 K1, K2 = 0.01, 0.03  # Wang et al.'s stabilising constants: C1 = (K1 * L)^2, C2 = (K2 * L)^2
@@ -264,6 +265,7 @@ def measure(student8: np.ndarray, student_cov: np.ndarray, prep: Prepared, *, wi
     """
     n_ref = prep.n_reference
     if np.array_equal(student_cov, prep.reference_cov):  # the usual case: the reference's own footprint
+        assert prep.own_idx is not None and prep.sides is not None  # set in __post_init__
         idx, sides = prep.own_idx, prep.sides
         n_excluded = n_ref - idx.size
         coverage = 1.0 if n_ref else 0.0
@@ -349,7 +351,7 @@ def case_score(metrics: CaseMetrics, starter: CaseMetrics, relief_credit: float,
     return float(max(similarity(metrics, starter, metric), partial))
 
 
-def ramp(score: float | np.ndarray, *, zero_at: float, full_at: float) -> np.ndarray:
+def ramp(score: float | list[float] | np.ndarray, *, zero_at: float, full_at: float) -> np.ndarray:
     """A score in [0, 1] mapped linearly from [zero_at, full_at] to [0, 1], clipped."""
     return np.clip((np.asarray(score, dtype=np.float64) - zero_at) / (full_at - zero_at), 0.0, 1.0)
 

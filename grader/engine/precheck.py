@@ -57,7 +57,8 @@ def check(text: str) -> None:
         raise Rejected(Text(N_("brackets nest %(depth)s deep; the grader accepts at most %(limit)s"), {"depth": worst, "limit": MAX_NESTING}))
     longest = max((len(_WHITE.sub("", s)) for s in code.split(";")), default=0)
     if longest > MAX_STATEMENT:
-        raise Rejected(Text(N_("one statement is %(length)s characters long; the grader accepts at most %(limit)s"), {"length": f"{longest:,}", "limit": f"{MAX_STATEMENT:,}"}))
+        raise Rejected(Text(N_("one statement is %(length)s characters long; the grader accepts at most %(limit)s"),
+                            {"length": f"{longest:,}", "limit": f"{MAX_STATEMENT:,}"}))
     _macro_sizes(code)
     elements = _array_sizes(code)
     tokens = _program_tokens(code)
@@ -65,8 +66,9 @@ def check(text: str) -> None:
     _inlined_size(tokens)
     if elements / MAX_ARRAY_ELEMENTS + labels / MAX_CASE_LABELS > 1:
         raise Rejected(Text(N_("together, the shader's %(labels)s case labels (limit %(label_limit)s) and %(elements)s array "
-                          "elements (limit %(element_limit)s) are more than the grader accepts: they share one budget"), {"labels": f"{labels:,}", "label_limit": f"{MAX_CASE_LABELS:,}", "elements": f"{elements:,}",
-                          "element_limit": f"{MAX_ARRAY_ELEMENTS:,}"}))
+                               "elements (limit %(element_limit)s) are more than the grader accepts: they share one budget"),
+                            {"labels": f"{labels:,}", "label_limit": f"{MAX_CASE_LABELS:,}", "elements": f"{elements:,}",
+                             "element_limit": f"{MAX_ARRAY_ELEMENTS:,}"}))
 
 
 _WHITE = re.compile(r"\s+")
@@ -103,7 +105,8 @@ def _macro_sizes(code: str) -> None:
         body = "\n".join(ln for ln in code.split("\n") if not ln.lstrip().startswith("#"))
         total, _ = _expansion(_TOKEN.findall(body), sizes, set())
         if total > MAX_EXPANDED_TOKENS:
-            raise Rejected(Text(N_("the shader's macros expand to about %(n)s tokens; the grader accepts at most %(limit)s"), {"n": f"{total:,}", "limit": f"{MAX_EXPANDED_TOKENS:,}"}))
+            raise Rejected(Text(N_("the shader's macros expand to about %(n)s tokens; the grader accepts at most %(limit)s"),
+                                {"n": f"{total:,}", "limit": f"{MAX_EXPANDED_TOKENS:,}"}))
 
 
 def _expansion(tokens: list[str], sizes: dict[str, tuple[int, int, bool]], params: set[str]) -> tuple[int, int]:
@@ -197,7 +200,8 @@ def _array_sizes(code: str) -> int:
         if total > MAX_ARRAY_ELEMENTS:
             line = code.count("\n", 0, m.start()) + 1
             if count > MAX_ARRAY_ELEMENTS:
-                raise Rejected(Text(N_("an array of %(n)s elements; the grader accepts at most %(limit)s"), {"n": f"{count:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"}, line=line))
+                raise Rejected(Text(N_("an array of %(n)s elements; the grader accepts at most %(limit)s"),
+                                    {"n": f"{count:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"}, line=line))
             raise Rejected(Text(N_("the shader's arrays have %(n)s elements in all; the grader accepts at most "
                                      "%(limit)s"), {"n": f"{total:,}", "limit": f"{MAX_ARRAY_ELEMENTS:,}"}, line=line))
     return sum(sizes.values())
@@ -354,7 +358,8 @@ def _case_labels(tokens: list[str]) -> int:
     """How many ``case`` and ``default`` labels ``tokens`` have; refused over the limit."""
     labels = sum(tok in ("case", "default") for tok in tokens)
     if labels > MAX_CASE_LABELS:
-        raise Rejected(Text(N_("the shader's switch statements have %(n)s case labels; the grader accepts at most %(limit)s"), {"n": f"{labels:,}", "limit": f"{MAX_CASE_LABELS:,}"}))
+        raise Rejected(Text(N_("the shader's switch statements have %(n)s case labels; the grader accepts at most %(limit)s"),
+                            {"n": f"{labels:,}", "limit": f"{MAX_CASE_LABELS:,}"}))
     return labels
 
 

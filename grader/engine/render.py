@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property
+from typing import cast
 
 import cv2
 import moderngl
@@ -88,9 +89,20 @@ class Frame:
 GL_VERSION = 410  # OpenGL 4.1 core profile, the version the course's shaders declare (#version 410 core)
 
 
+def _pair(values) -> tuple[int, int]:
+    """A width and height as the two ints GL takes."""
+    w, h = values
+    return (int(w), int(h))
+
+
+def _uniform(program: moderngl.Program, name: str) -> moderngl.Uniform:
+    """``program[name]`` as the uniform it is here (moderngl types members as any kind)."""
+    return cast(moderngl.Uniform, program[name])
+
+
 def create_context() -> moderngl.Context:
     """A headless EGL context (Mesa llvmpipe on CPU hosts, the vendor's EGL on GPU hosts)."""
-    return moderngl.create_context(standalone=True, backend="egl", require=GL_VERSION)
+    return moderngl.create_context(standalone=True, backend="egl", require=GL_VERSION)  # type: ignore[arg-type]  # the stub types backend as a dict
 
 
 class Renderer:
@@ -102,22 +114,22 @@ class Renderer:
         self.assignment = assignment
         self.spec = assignment.spec
         self.asset_set = asset_set
-        self.size = tuple(size or self.spec.render.size)
+        self.size: tuple[int, int] = _pair(size or self.spec.render.size)
         self.samples = samples
         self.ctx = ctx or create_context()
         self.mesh = scene.build_mesh(self.spec.mesh)
         self._buffers: dict[str, moderngl.Buffer] = {}
-        self._textures: dict[tuple[str, str | None], moderngl.Texture] = {}
+        self._textures: dict[tuple[str, str | None], moderngl.Texture | moderngl.TextureCube] = {}
         self._index = self.ctx.buffer(self.mesh.indices.tobytes())
         # texture-space cases draw at their own size, into the corner of one framebuffer
         self._atlas_sizes = {c.name: self._atlas_size(c) for c in self.spec.cases if c.is_atlas}
-        self._fb_size = tuple(max([self.size[i], *(s[i] for s in self._atlas_sizes.values())]) for i in (0, 1))
+        self._fb_size = _pair([max([self.size[i], *(s[i] for s in self._atlas_sizes.values())]) for i in (0, 1)])
         self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms})
         self._initial_uniforms: dict[int, dict] = {}
         self._vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> its vertex array
         self._matrices: dict[tuple, dict[str, bytes]] = {}
         self._fbo, self._resolve = self._framebuffers()
-        self._color_only = None  # framebuffer without depth, for draws whose coverage is known
+        self._color_only: moderngl.Framebuffer | None = None  # framebuffer without depth, for draws whose coverage is known
 
     @property
     def renderer_string(self) -> str:
@@ -128,7 +140,7 @@ class Renderer:
         """An atlas case's render size: declared, or the first 2-D texture's resolution (one
         fragment per texel)."""
         if case.size is not None:
-            return tuple(case.size)
+            return _pair(case.size)
         tex = next((t for t in self.spec.textures if not t.is_cube), None)
         if tex is None:
             raise ValueError(f"atlas case {case.name!r} needs size: the assignment has no 2-D texture")
@@ -181,6 +193,7 @@ class Renderer:
         key = (sampler, override.model_dump_json() if override else None)
         if key not in self._textures and tex.is_cube:  # the normalization cube map: built, not loaded
             n = tex.face_size
+            assert n is not None  # the spec requires face_size for a cube map
             gl_cube = self.ctx.texture_cube((n, n), 3, assets_mod.normalization_cube(n).tobytes())
             filt = moderngl.LINEAR if tex.filter == "linear" else moderngl.NEAREST
             gl_cube.filter = (filt, filt)
@@ -237,7 +250,7 @@ class Renderer:
         return self.collect(self.submit(program, case, jitter_rad, region))
 
     def submit(self, program: moderngl.Program, case: Case, jitter_rad: float = 0.0,
-               region: tuple[slice, slice] | None = None, coverage: np.ndarray | None = None) -> "_Pending":
+               region: tuple[slice, slice] | None = None, coverage: np.ndarray | None = None) -> _Pending:
         """Queue one case's draw and flush, so the driver renders while the caller works;
         :meth:`collect` reads it back. One pending draw at a time.
 
@@ -249,21 +262,21 @@ class Renderer:
         members = set(program)
         for name, data in self._case_matrices(case, jitter_rad).items():
             if name in members:
-                program[name].write(data)
+                _uniform(program, name).write(data)
         # Uniform values persist in a program across draws: a case that does not set one gets the
         # value the program linked with (its initializer), not the previous case's.
         initial = self._initial_uniforms.setdefault(program.glo, {
-            name: program[name].value for name in self._case_uniform_names if name in members})
+            name: _uniform(program, name).value for name in self._case_uniform_names if name in members})
         for name, value in initial.items():
             wanted = case.uniforms.get(name, value)
             if isinstance(wanted, list):
                 wanted = tuple(type(v)(w) for v, w in zip(value, wanted)) if isinstance(value, tuple) else tuple(wanted)
             elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
                 wanted = type(value)(round(wanted))
-            program[name].value = wanted
+            _uniform(program, name).value = wanted
         for tex in self.spec.textures:
             if tex.sampler in members:
-                program[tex.sampler].value = tex.unit
+                _uniform(program, tex.sampler).value = tex.unit
                 self._texture(tex.sampler, case).use(location=tex.unit)
         vao = self._vertex_array(program, members)
         size = self.case_size(case)
@@ -326,16 +339,16 @@ class Renderer:
         if vao is not None:
             vao.release()
 
-    def collect(self, pending: "_Pending") -> Frame:
+    def collect(self, pending: _Pending) -> Frame:
         x, y, w, h = pending.viewport
         if pending.coverage is not None:
             raw = self._colour_framebuffer().read(pending.viewport, components=4, dtype="f4")
             return Frame(np.frombuffer(raw, dtype=np.float32).reshape(h, w, 4), pending.coverage)
         source = self._resolve if self._resolve is not None else self._fbo
         # RGBA as stored: a straight copy (reading 3 of 4 channels costs a conversion)
-        raw = np.frombuffer(source.read(pending.viewport, components=4, dtype="f4"), dtype=np.float32).reshape(h, w, 4)
+        rgba = np.frombuffer(source.read(pending.viewport, components=4, dtype="f4"), dtype=np.float32).reshape(h, w, 4)
         depth = np.frombuffer(source.read(pending.viewport, attachment=-1, components=1, dtype="f4"), dtype=np.float32).reshape(h, w)
-        return Frame(raw, np.ascontiguousarray(depth[::-1] < 1.0))
+        return Frame(rgba, np.ascontiguousarray(depth[::-1] < 1.0))
 
     def release(self) -> None:
         for obj in (*self._vaos.values(), *self._buffers.values(), *self._textures.values(), self._index):
@@ -346,8 +359,8 @@ class Renderer:
         self._fbo.release()
         if self._resolve is not None:
             self._resolve.release()
-        for obj in self._attachments:
-            obj.release()
+        for attachment in self._attachments:
+            attachment.release()
         self._buffers.clear()
         self._textures.clear()
 

@@ -207,7 +207,7 @@ class Result(BaseModel):
         split = shares([c.weight for c in self.cases], self.max_score)
         return [c.max_points if c.max_points is not None else m for c, m in zip(self.cases, split)]
 
-    def for_student(self) -> "Result":
+    def for_student(self) -> Result:
         """A copy with hidden cases reduced to a number, their score, weight and points ("hidden case 2":
         a hidden case's own name says what it tests, the moved light or the glossy surface);
         findings kept, naming visible cases only."""
@@ -222,7 +222,7 @@ class Result(BaseModel):
                     for f in self.findings]
         return self.model_copy(update={"cases": cases, "findings": findings})
 
-    def localized(self, lang: str | None) -> "Result":
+    def localized(self, lang: str | None) -> Result:
         """A copy whose student-facing texts (message, our diagnostics' explanations, notes)
         are in ``lang``, each rendered from its key and values; the driver's own words stay as
         the driver wrote them, and the JSON's fields, names and values are otherwise the same.

@@ -39,4 +39,6 @@ def shares(weights: list[float], total: float, *, decimals: int = 2) -> list[flo
     step = 10.0 ** -decimals
     w = np.nan_to_num(np.asarray(weights, dtype=np.float64), nan=0.0)
     exact = w / w.sum() * total / step if w.size and w.sum() > 0 else np.zeros_like(w)
-    return [round(float(v) * step, decimals) for v in steps(exact, int(round(total / step)))]
+    parts = steps(exact, int(round(total / step)))
+    assert parts is not None  # without a cap the steps always add up
+    return [round(float(v) * step, decimals) for v in parts]

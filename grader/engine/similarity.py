@@ -20,8 +20,8 @@ A metric that needs a measurement ``CaseMetrics`` does not hold yet needs it add
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 MIN_STARTER_ERROR = 1e-6  # a starter error below this (the starter nearly is the reference) divides by this instead
 

@@ -23,9 +23,10 @@ import hashlib
 import json
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.intake import DEFAULT_MAX_BYTES

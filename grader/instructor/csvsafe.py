@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import csv
 import re
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 BOM = "\ufeff"  # first in a file, it makes Excel read the CSV as UTF-8 (Japanese names)
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r")

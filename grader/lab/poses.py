@@ -49,7 +49,7 @@ def study(a: assignment_mod.Assignment, asset_sets: list[str | None], n: int = 2
         stable.append(({k: m[k] for k in noisy}, noisy, {k: gold_noisy[k] - gold[k] for k in noisy}))
     pick, key = search_joint(a, mats, plan, stable=stable, tolerance=1.0, groups=len(scales), shown_between=shown_between)
     out["pick"] = {c.label: [(360.0 * (i % n) / n, scales[i // n]) for i in idx] for c, idx in zip(conds, pick)}
-    for kind, s in out["sets"].items():
+    for s in out["sets"].values():
         got = selection_points(a, s["matrix"], pick)
         s["pick_err"] = errors(got, s["gold"])
     return out

@@ -132,7 +132,7 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
                 c["angle_offset_deg"] = c.get("angle_offset_deg", 0.0) + kw["angle_offset_deg"]  # jitter about its own pose
             if "noise_lsb" in kw:
                 tex = {t.sampler: dict(c.get("textures", {}).get(t.sampler, {})) for t in a.spec.textures}
-                for sampler, o in tex.items():
+                for o in tex.values():
                     o.update(noise_lsb=kw["noise_lsb"], seed=7)
                 c["textures"] = tex
             out.append(c)

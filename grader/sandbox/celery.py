@@ -26,7 +26,7 @@ from __future__ import annotations
 import base64
 import os
 import time
-from typing import Iterable, Iterator
+from collections.abc import Iterable, Iterator
 
 from celery import Celery, signals
 
@@ -193,7 +193,7 @@ class CeleryPool:
     def close(self) -> None:
         pass
 
-    def __enter__(self) -> "CeleryPool":
+    def __enter__(self) -> CeleryPool:
         return self
 
     def __exit__(self, *exc) -> None:

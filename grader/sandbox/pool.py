@@ -24,8 +24,8 @@ import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from typing import Iterable, Iterator
 
 from grader.engine import intake
 from grader.engine.result import Result, Status
@@ -345,7 +345,7 @@ class WorkerPool:
                 w.proc.join(5)
         self._starter.stop()
 
-    def __enter__(self) -> "WorkerPool":
+    def __enter__(self) -> WorkerPool:
         return self
 
     def __exit__(self, *exc) -> None:

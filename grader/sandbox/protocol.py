@@ -5,9 +5,10 @@ an outcome, and the :class:`GradingPool` protocol that the local pool and the Ce
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from typing import Iterable, Iterator, Protocol
+from typing import Protocol
 
 from grader.engine import intake
 from grader.engine.result import Result

@@ -16,9 +16,9 @@ from grader.service.catalogue import CatalogueCache
 from grader.service.dispatcher import GradingService
 from grader.service.headers import SecurityHeaders, origins
 from grader.service.lti import routes as lti_routes
-from grader.service.refusal import message_of
 from grader.service.lti.config import load_platforms
 from grader.service.lti.tool import LtiTool
+from grader.service.refusal import message_of
 from grader.service.store import DiskFull, Store, StoreBusy
 from grader.settings import Settings
 

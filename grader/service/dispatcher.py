@@ -23,7 +23,7 @@ import queue
 import sqlite3
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import anyio
 
@@ -156,7 +156,7 @@ class GradingService:
                 return sub is not None and sub.state == "done"
             try:
                 await asyncio.wait_for(fut, timeout)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 return False
             sub = await anyio.to_thread.run_sync(self.store.get, sid)
             return sub is not None and sub.state == "done"

@@ -29,9 +29,9 @@ from grader.service.deps import (
     page_language,
 )
 from grader.service.lti.scores import open_posts
+from grader.service.refusal import message_of
 from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
 from grader.service.uploads import upload_bytes
-from grader.service.refusal import message_of
 from grader.service.views import check_rate, gradable_assignment, owned, rate_info, view
 from grader.settings import Settings
 

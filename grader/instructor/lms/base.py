@@ -51,7 +51,7 @@ class ExportContext:
     """What an exporter sees: the graded run and the options it was started with."""
 
     summary: Summary
-    assignment: "Assignment"
+    assignment: Assignment
     out: Path
     options: dict[str, Any] = field(default_factory=dict)
     written: list[Path] = field(default_factory=list)  # every file the exporters wrote (for the manifest)

@@ -26,7 +26,8 @@ from __future__ import annotations
 import hashlib
 import threading
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jwt
 import requests
@@ -205,7 +206,7 @@ class GraderMessageLaunch(MessageLaunch):
                 AttributeError) as exc:  # AttributeError: the library reading a claim of another JSON type
             raise LaunchRefused(name, str(exc) or type(exc).__name__) from exc
 
-    def validate(self) -> "GraderMessageLaunch":
+    def validate(self) -> GraderMessageLaunch:
         if self._restored:
             raise LtiException("Can't validate restored launch")
         self._validated = True  # the library's flag: claims may be read from here on
@@ -236,7 +237,7 @@ class GraderMessageLaunch(MessageLaunch):
                                "was not made in this browser, it expired, or the browser refused a SameSite=None; "
                                "Secure cookie (the tool must be served over HTTPS)") from None
 
-    def validate_state(self) -> "GraderMessageLaunch":
+    def validate_state(self) -> GraderMessageLaunch:
         try:
             super().validate_state()
         except LtiException as exc:
@@ -246,7 +247,7 @@ class GraderMessageLaunch(MessageLaunch):
                                "browser did not start, or one older than 5 minutes)") from None
         return self
 
-    def validate_nonce(self) -> "GraderMessageLaunch":
+    def validate_nonce(self) -> GraderMessageLaunch:
         nonce = self._get_jwt_body().get("nonce")
         if not nonce or not isinstance(nonce, str):
             raise LtiException('the id_token has no "nonce"' if not nonce else
@@ -317,7 +318,7 @@ class GraderMessageLaunch(MessageLaunch):
             raise LtiException(f"{exc} (the platform's keys were fetched again less than {JWKS_REFETCH_S} s ago)") \
                 from None
 
-    def validate_jwt_signature(self) -> "GraderMessageLaunch":
+    def validate_jwt_signature(self) -> GraderMessageLaunch:
         assert self._registration is not None
         id_token = self._get_id_token()
         try:
