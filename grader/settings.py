@@ -65,6 +65,8 @@ class Settings(BaseSettings):
     # how long a write waits for the database's write lock (another process holding it) before the
     # request is answered 503 with Retry-After; reads never wait for it (WAL)
     db_busy_s: float = Field(5.0, validation_alias="GRADER_DB_BUSY")
+    # the course's time zone: times without an offset are read in it, and every time a person sees is shown in it
+    timezone: str = "Asia/Tokyo"  # GRADER_TIMEZONE
     # tests only: a file holding the ISO time that is "now" for the course's rules (grader/course/clock.py)
     clock_file: Path | None = None  # GRADER_CLOCK_FILE
     # a connection must send a whole request head within this many seconds (slow or stuck clients)

@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from grader import i18n
+from grader.course.clock import clock_for
 from grader.service import pages as web
 from grader.service import routes
 from grader.service.catalogue import CatalogueCache
@@ -29,6 +30,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         store = Store(settings.data_dir, busy_s=settings.db_busy_s)
+        store.clock = clock_for(settings.clock_file)  # the course's one clock
         service = GradingService(settings, store)
         lti = LtiTool(settings, store)  # LTI 1.3: launches from an LMS, scores back to its gradebook
         service.finished_hooks.append(lti.poster.submission_finished)

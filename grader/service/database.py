@@ -17,6 +17,7 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+from grader.course.clock import Clock, SystemClock
 from grader.errors import GraderError
 from grader.i18n import N_
 from grader.settings import Settings
@@ -66,6 +67,9 @@ class StoreBase:
     tables up to date."""
 
     SCHEMAS: tuple[str, ...] = ()
+    # "now" for every time a rule reads (a submission's time, the rate window, the audit): the
+    # system's, or the app's clock_for(GRADER_CLOCK_FILE); tests set a FixedClock
+    clock: Clock = SystemClock()
 
     def __init__(self, root: str | os.PathLike | None = None, *, busy_s: float | None = None):
         settings = Settings() if root is None or busy_s is None else None

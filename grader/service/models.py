@@ -23,6 +23,10 @@ class SubmissionOut(BaseModel):
     images: dict[str, dict[str, str]] = Field(default_factory=dict, description="visible case -> {student, reference, diff} URL")
     detail: str | None = Field(None, description="why an unfinished submission waits, e.g. the grader could not "
                                                  "store the result and will retry; null otherwise")
+    late_seconds: int = Field(0, description="seconds after the student's due time it was submitted (0: on time)")
+    penalty_points: float = Field(0.0, description="points the late policy takes from score")
+    final_score: float | None = Field(None, description="score after the late penalty, or the instructor's override; "
+                                                        "null until graded (unless overridden)")
 
 
 class SubmissionList(BaseModel):

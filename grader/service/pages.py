@@ -32,7 +32,7 @@ from grader.service.lti.scores import open_posts
 from grader.service.refusal import message_of
 from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
 from grader.service.uploads import upload_bytes
-from grader.service.views import check_rate, gradable_assignment, owned, rate_info, view
+from grader.service.views import check_open, check_rate, gradable_assignment, owned, rate_info, view
 from grader.settings import Settings
 
 router = APIRouter(include_in_schema=False)
@@ -193,7 +193,8 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
         return _refused(request, user, store, settings, catalogue, None, message_of(exc), exc.status_code)
     assignment = str(form.get("assignment") or settings.default_assignment)
     try:
-        check_rate(store, settings, user, gradable_assignment(catalogue, assignment))
+        check_open(store, settings, user, gradable_assignment(catalogue, assignment))
+        check_rate(store, settings, user, assignment)
     except HTTPException as exc:
         known = assignment if exc.status_code != 404 else None
         return _refused(request, user, store, settings, catalogue, known, message_of(exc), exc.status_code,

@@ -36,6 +36,7 @@ from grader.service.store import RateLimited, Store
 from grader.service.uploads import upload_bytes
 from grader.service.views import (
     IMAGE_KINDS,
+    check_open,
     check_rate,
     gradable_assignment,
     known_assignment,
@@ -60,6 +61,7 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
                  wait: Annotated[bool, Query(description="answer with the finished result")] = False):
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
     gradable_assignment(catalogue, assignment)
+    check_open(store, settings, user, assignment)  # before the rate check: a closed assignment counts nothing
     info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
     try:
@@ -69,7 +71,7 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
     done = False
     if wait:
         done = await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
-    body = view(store.get(sub.id), user, lang)  # type: ignore[arg-type]
+    body = view(store.get(sub.id), user, lang, store)  # type: ignore[arg-type]
     headers = {"Location": f"/api/v1/submissions/{sub.id}",
                "X-RateLimit-Remaining": str(max(info.remaining - 1, 0) if not user.is_instructor else info.limit)}
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if done else 202, headers=headers)
@@ -78,7 +80,7 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
 @router.get("/submissions/{sid}", response_model=SubmissionOut, responses={404: {"model": Problem}})
 def get_submission(sid: str, user: CurrentUser, store: StoreDep, lang: ApiLang):
     """A submission's state and, once graded, its result."""
-    return view(owned(store, sid, user), user, lang)
+    return view(owned(store, sid, user), user, lang, store)
 
 
 @router.get("/submissions/{sid}/images/{case}/{kind}", response_class=FileResponse, responses={404: {"model": Problem}})
@@ -101,7 +103,7 @@ def get_image(sid: str, case: str, kind: str, user: CurrentUser, store: StoreDep
 @router.get("/submissions", response_model=SubmissionList)
 def my_submissions(user: CurrentUser, store: StoreDep, lang: ApiLang, assignment: str | None = None):
     """The caller's own submissions, newest first."""
-    return SubmissionList(submissions=[view(s, user, lang) for s in store.for_user(user, assignment)])
+    return SubmissionList(submissions=[view(s, user, lang, store) for s in store.for_user(user, assignment)])
 
 
 @router.get("/assignments")
@@ -121,7 +123,7 @@ def my_rate(assignment: str, user: CurrentUser, store: StoreDep, settings: Setti
 def class_submissions(assignment: str, user: InstructorUser, store: StoreDep, lang: ApiLang, catalogue: CatalogueDep):
     """Instructor: every submission of an assignment."""
     subs = store.for_assignment(known_assignment(catalogue, assignment))
-    return SubmissionList(submissions=[view(s, user, lang) for s in subs])
+    return SubmissionList(submissions=[view(s, user, lang, store) for s in subs])
 
 
 def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
@@ -153,7 +155,7 @@ def regrade(sid: str, user: BearerInstructor, store: StoreDep, service: ServiceD
     stored result kept, if the assignment's spec does not load."""
     loadable_spec(catalogue, owned(store, sid, user).assignment)
     service.regrade(sid)
-    return view(store.get(sid), user, lang)  # type: ignore[arg-type]
+    return view(store.get(sid), user, lang, store)  # type: ignore[arg-type]
 
 
 @router.post("/assignments/{assignment}/regrade", status_code=202, response_model=Regraded)

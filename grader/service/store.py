@@ -19,6 +19,8 @@ the CLI and the tests hold one object, and names what they import.
 
 from __future__ import annotations
 
+from grader.course import store as course_store
+from grader.course.store import CourseStore
 from grader.service import accounts, submissions
 from grader.service.accounts import AccountStore, LaunchedAccount, User, hash_token
 from grader.service.database import (
@@ -41,12 +43,12 @@ __all__ = ["DISK_FULL", "STORE_BUSY", "DiskFull", "LaunchedAccount", "LtiLink", 
            "StoreBusy", "Submission", "User", "hash_token", "is_disk_full", "retry_after"]
 
 
-class Store(AccountStore, SubmissionStore, LtiStore):
+class Store(AccountStore, SubmissionStore, LtiStore, CourseStore):
     """Thread-safe access to one data directory."""
 
     # in this order, as one script was before: a new grader.db is laid out as it always was, and
     # the origin migration below reads lti_users
-    SCHEMAS = (accounts.SCHEMA, submissions.SCHEMA, lti_store.SCHEMA)
+    SCHEMAS = (accounts.SCHEMA, submissions.SCHEMA, lti_store.SCHEMA, course_store.SCHEMA)
 
     def _migrate(self) -> None:
         self._add_detail()

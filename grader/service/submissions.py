@@ -225,7 +225,7 @@ class SubmissionStore(StoreBase):
         a count taken before any of them was stored: over a cap raises :class:`RateLimited`."""
         sid = secrets.token_urlsafe(16)
         with self._transaction() as db:
-            now = time.time()
+            now = self.clock.now().timestamp()  # the course's clock: lateness is read from this time
             self._check_limits(db, user, assignment, limit, total_limit, window_s, now)
             sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
             db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
@@ -237,7 +237,7 @@ class SubmissionStore(StoreBase):
                      window_s: float = 3600.0) -> None:
         """Raise :class:`RateLimited` if a submission now would be over a cap. A plain read, for a
         quick answer before an upload is read; the check that holds is create_submission's."""
-        self._check_limits(self._reader(), user, assignment, limit, total_limit, window_s, time.time())
+        self._check_limits(self._reader(), user, assignment, limit, total_limit, window_s, self.clock.now().timestamp())
 
     def _check_limits(self, db: sqlite3.Connection, user: User, assignment: str, limit: int, total_limit: int,
                       window_s: float, now: float) -> None:

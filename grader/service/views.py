@@ -9,6 +9,7 @@ import time
 from fastapi import HTTPException, status
 
 from grader import i18n
+from grader.course.term import closed_reason, standing_of
 from grader.engine.assignment import SpecError
 from grader.engine.result import Result
 from grader.i18n import N_, Text
@@ -96,10 +97,17 @@ def loadable_spec(catalogue: Catalogue, name: str) -> str:
     return name
 
 
-def view(sub: Submission, user: User, lang: str | None = None) -> SubmissionOut:
-    """``sub`` as ``user`` may see it, its student-facing texts in ``lang`` (none: English)."""
+def view(sub: Submission, user: User, lang: str | None = None, store: Store | None = None) -> SubmissionOut:
+    """``sub`` as ``user`` may see it, its student-facing texts in ``lang`` (none: English); with
+    the ``store``, its lateness, penalty and final score under the course's rules."""
     result = None
     images: dict[str, dict[str, str]] = {}
+    term = {}
+    if store is not None:
+        max_score = Result.model_validate_json(sub.result_json).max_score if sub.result_json else 100.0
+        raw = sub.score if sub.state == "done" and sub.status == "graded" else (0.0 if sub.state == "done" else None)
+        final = standing_of(store, sub.id, sub.student_id, sub.assignment, sub.created_at, raw, max_score)
+        term = {"late_seconds": final.late_seconds, "penalty_points": final.penalty_points, "final_score": final.final_score}
     if sub.result_json:
         full = Result.model_validate_json(sub.result_json)
         result = full if user.is_instructor else full.for_student()
@@ -110,7 +118,17 @@ def view(sub: Submission, user: User, lang: str | None = None) -> SubmissionOut:
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
                          filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
                          grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images,
-                         detail=i18n.say(sub.detail, lang) if sub.state != "done" and sub.detail else None)
+                         detail=i18n.say(sub.detail, lang) if sub.state != "done" and sub.detail else None, **term)
+
+
+def check_open(store: Store, settings: Settings, user: User, assignment: str) -> None:
+    """403, nothing stored and no submission counted, when the assignment takes no upload from
+    this student now (before it opens, after it closes); instructors may always submit."""
+    if user.is_instructor:
+        return
+    why = closed_reason(store, user.student_id, assignment, store.clock.now(), settings.timezone)
+    if why is not None:
+        raise Refusal(status.HTTP_403_FORBIDDEN, why)
 
 
 def owned(store: Store, sid: str, user: User) -> Submission:

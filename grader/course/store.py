@@ -1,0 +1,190 @@
+"""The course's own tables in grader.db: each assignment's schedule, students' extensions,
+instructors' overrides, and the audit log of every change to them (appended, never rewritten:
+the store has no UPDATE or DELETE for it). Part of :class:`grader.service.store.Store`; the
+rules that read them are :mod:`grader.course.rules`."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from datetime import datetime
+
+from grader.course.clock import as_utc, from_epoch
+from grader.course.rules import Schedule
+from grader.service.database import StoreBase
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS course_schedules (
+    assignment TEXT PRIMARY KEY,
+    schedule TEXT NOT NULL,           -- JSON: Schedule's fields, times as UNIX seconds (UTC)
+    updated_at REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS course_extensions (
+    student_id TEXT NOT NULL,
+    assignment TEXT NOT NULL,
+    due REAL NOT NULL,
+    close REAL,
+    PRIMARY KEY (student_id, assignment)
+);
+CREATE TABLE IF NOT EXISTS course_overrides (
+    student_id TEXT NOT NULL,
+    assignment TEXT NOT NULL,
+    score REAL NOT NULL,
+    reason TEXT NOT NULL,
+    PRIMARY KEY (student_id, assignment)
+);
+CREATE TABLE IF NOT EXISTS course_audit (
+    id INTEGER PRIMARY KEY,
+    at REAL NOT NULL,
+    who TEXT NOT NULL,
+    what TEXT NOT NULL,               -- schedule, extension, override, regrade
+    assignment TEXT NOT NULL,
+    student_id TEXT,
+    old TEXT,
+    new TEXT,
+    reason TEXT NOT NULL DEFAULT ''
+);
+"""
+
+_TIMES = ("due", "opens", "close")
+
+
+def schedule_json(s: Schedule | None) -> str | None:
+    if s is None:
+        return None
+    data = asdict(s)
+    for k in _TIMES:
+        data[k] = data[k].timestamp() if data[k] is not None else None
+    return json.dumps(data, sort_keys=True)
+
+
+def schedule_from_json(text: str) -> Schedule:
+    data = json.loads(text)
+    for k in _TIMES:
+        data[k] = from_epoch(data[k]) if data.get(k) is not None else None
+    return Schedule(**data)
+
+
+@dataclass(frozen=True)
+class Extension:
+    student_id: str
+    assignment: str
+    due: datetime
+    close: datetime | None
+
+
+@dataclass(frozen=True)
+class Override:
+    student_id: str
+    assignment: str
+    score: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class AuditEntry:
+    at: datetime
+    who: str
+    what: str
+    assignment: str
+    student_id: str | None
+    old: str | None
+    new: str | None
+    reason: str
+
+
+class CourseStore(StoreBase):
+    """Schedules, extensions, overrides and their audit log; each change and its audit entry
+    are one transaction; their times are the store's clock's (:class:`StoreBase`)."""
+
+    def _audit(self, db, who: str, what: str, assignment: str, student_id: str | None, old: str | None,
+               new: str | None, reason: str = "") -> None:
+        db.execute("INSERT INTO course_audit (at, who, what, assignment, student_id, old, new, reason) "
+                   "VALUES (?, ?, ?, ?, ?, ?, ?, ?)", (self.clock.now().timestamp(), who, what, assignment, student_id, old, new, reason))
+
+    def schedule(self, assignment: str) -> Schedule | None:
+        rows = self._query("SELECT schedule FROM course_schedules WHERE assignment = ?", (assignment,))
+        return schedule_from_json(rows[0]["schedule"]) if rows else None
+
+    def set_schedule(self, assignment: str, schedule: Schedule | None, who: str, reason: str = "") -> None:
+        """Set (None: remove) an assignment's schedule; audited with the old and new value."""
+        with self._transaction() as db:
+            row = db.execute("SELECT schedule FROM course_schedules WHERE assignment = ?", (assignment,)).fetchone()
+            old, new = (row["schedule"] if row else None), schedule_json(schedule)
+            if new is None:
+                db.execute("DELETE FROM course_schedules WHERE assignment = ?", (assignment,))
+            else:
+                db.execute("INSERT INTO course_schedules (assignment, schedule, updated_at) VALUES (?, ?, ?) "
+                           "ON CONFLICT(assignment) DO UPDATE SET schedule = excluded.schedule, updated_at = excluded.updated_at",
+                           (assignment, new, self.clock.now().timestamp()))
+            self._audit(db, who, "schedule", assignment, None, old, new, reason)
+
+    def extension(self, student_id: str, assignment: str) -> Extension | None:
+        rows = self._query("SELECT * FROM course_extensions WHERE student_id = ? AND assignment = ?", (student_id, assignment))
+        return _extension(rows[0]) if rows else None
+
+    def extensions(self, assignment: str | None = None) -> list[Extension]:
+        sql = "SELECT * FROM course_extensions" + (" WHERE assignment = ?" if assignment else "") + " ORDER BY assignment, student_id"
+        return [_extension(r) for r in self._query(sql, (assignment,) if assignment else ())]
+
+    def grant_extension(self, student_id: str, assignment: str, due: datetime, close: datetime | None, who: str,
+                        reason: str = "") -> None:
+        due_s, close_s = as_utc(due).timestamp(), (as_utc(close).timestamp() if close else None)
+        with self._transaction() as db:
+            old = db.execute("SELECT due, close FROM course_extensions WHERE student_id = ? AND assignment = ?",
+                             (student_id, assignment)).fetchone()
+            db.execute("INSERT INTO course_extensions (student_id, assignment, due, close) VALUES (?, ?, ?, ?) "
+                       "ON CONFLICT(student_id, assignment) DO UPDATE SET due = excluded.due, close = excluded.close",
+                       (student_id, assignment, due_s, close_s))
+            self._audit(db, who, "extension", assignment, student_id, json.dumps(dict(old)) if old else None,
+                        json.dumps({"due": due_s, "close": close_s}), reason)
+
+    def revoke_extension(self, student_id: str, assignment: str, who: str, reason: str = "") -> bool:
+        with self._transaction() as db:
+            old = db.execute("SELECT due, close FROM course_extensions WHERE student_id = ? AND assignment = ?",
+                             (student_id, assignment)).fetchone()
+            if old is None:
+                return False
+            db.execute("DELETE FROM course_extensions WHERE student_id = ? AND assignment = ?", (student_id, assignment))
+            self._audit(db, who, "extension", assignment, student_id, json.dumps(dict(old)), None, reason)
+        return True
+
+    def override(self, student_id: str, assignment: str) -> Override | None:
+        rows = self._query("SELECT * FROM course_overrides WHERE student_id = ? AND assignment = ?", (student_id, assignment))
+        return Override(**dict(rows[0])) if rows else None
+
+    def overrides(self, assignment: str) -> dict[str, Override]:
+        rows = self._query("SELECT * FROM course_overrides WHERE assignment = ?", (assignment,))
+        return {r["student_id"]: Override(**dict(r)) for r in rows}
+
+    def set_override(self, student_id: str, assignment: str, score: float | None, reason: str, who: str) -> bool:
+        """Set (None: clear) the student's final score for the assignment, with a reason (required)."""
+        if not reason.strip():
+            raise ValueError("an override needs a reason")
+        with self._transaction() as db:
+            old = db.execute("SELECT score FROM course_overrides WHERE student_id = ? AND assignment = ?",
+                             (student_id, assignment)).fetchone()
+            if score is None:
+                if old is None:
+                    return False
+                db.execute("DELETE FROM course_overrides WHERE student_id = ? AND assignment = ?", (student_id, assignment))
+            else:
+                db.execute("INSERT INTO course_overrides (student_id, assignment, score, reason) VALUES (?, ?, ?, ?) "
+                           "ON CONFLICT(student_id, assignment) DO UPDATE SET score = excluded.score, reason = excluded.reason",
+                           (student_id, assignment, score, reason))
+            self._audit(db, who, "override", assignment, student_id, None if old is None else f"{old['score']:g}",
+                        None if score is None else f"{score:g}", reason)
+        return True
+
+    def audit(self, assignment: str | None = None) -> list[AuditEntry]:
+        sql = "SELECT * FROM course_audit" + (" WHERE assignment = ?" if assignment else "") + " ORDER BY id"
+        return [AuditEntry(from_epoch(r["at"]), r["who"], r["what"], r["assignment"], r["student_id"], r["old"], r["new"],
+                           r["reason"]) for r in self._query(sql, (assignment,) if assignment else ())]
+
+    def audit_regrade(self, assignment: str, who: str, requeued: int) -> None:
+        with self._transaction() as db:
+            self._audit(db, who, "regrade", assignment, None, None, f"{requeued} requeued")
+
+
+def _extension(r) -> Extension:
+    return Extension(r["student_id"], r["assignment"], from_epoch(r["due"]), from_epoch(r["close"]) if r["close"] else None)

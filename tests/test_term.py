@@ -1,0 +1,123 @@
+"""A course term through the API, with time from an injected clock (no test sleeps toward a
+deadline): on time, late with its penalty, closed and refused, an extension, an override, and
+the audit log; the CLI that sets them. In process (TestClient) on the real app and store."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from datetime import timedelta
+
+from grader.course import rules
+from grader.course.clock import FixedClock, parse_time
+from grader.engine.result import Result
+
+from .conftest import ROOT
+from .test_api import Api
+
+DUE = parse_time("2027-01-15T23:59")  # Asia/Tokyo
+
+
+def _term(tmp_path) -> tuple[Api, FixedClock]:
+    api = Api(tmp_path)
+    clock = FixedClock(DUE - timedelta(days=1))
+    api.store.clock = clock
+    api.store.set_schedule("ggsample09", rules.Schedule(opens=DUE - timedelta(days=7), due=DUE, close=DUE + timedelta(days=3),
+                                                        late_penalty=10, per="day", late_floor=50), "teacher")
+    return api, clock
+
+
+def _graded(api: Api, sid: str, score: float) -> None:
+    assert api.store.mark_running(sid) is not None
+    result = Result(assignment="ggsample09", status="graded", score=score).model_dump_json()
+    assert api.store.finish(sid, result, "graded", score, 0.1, attempt=api.store.get(sid).attempts)
+
+
+def _at(api: Api, clock: FixedClock, when, who: str = "s1"):
+    clock.set(when)
+    r = api.submit(who)
+    if r.status_code == 202:  # the row's time is the clock's
+        assert api.store.get(r.json()["id"]).created_at == when.timestamp()
+    return r
+
+
+def test_on_time_late_and_closed(tmp_path):
+    api, clock = _term(tmp_path)
+    try:
+        on_time = _at(api, clock, DUE).json()["id"]  # exactly at due is on time
+        late = _at(api, clock, DUE + timedelta(days=1, seconds=1)).json()["id"]  # two started days
+        for sid in (on_time, late):
+            _graded(api, sid, 90)
+        got = {sid: api.get(f"/api/v1/submissions/{sid}", "s1").json() for sid in (on_time, late)}
+        assert [(g["score"], g["late_seconds"], g["penalty_points"], g["final_score"]) for g in got.values()] == [
+            (90, 0, 0.0, 90.0), (90, 86401, 20.0, 70.0)]
+        before = api.stored()
+        r = _at(api, clock, DUE + timedelta(days=3, seconds=1))
+        assert r.status_code == 403
+        assert r.json() == {"detail": "ggsample09 closed at 2027-01-18 23:59 JST; your file was not accepted"}
+        r = api.submit("s1", headers={"Accept-Language": "ja"})
+        assert r.status_code == 403 and "2027-01-18 23:59 JST" in r.json()["detail"] and "締め切" in r.json()["detail"]
+        assert api.stored() == before  # nothing stored
+        assert api.get("/api/v1/assignments/ggsample09/rate", "s1").json()["remaining"] == 1  # 3 a hour, 2 used
+        assert api.submit("teacher").status_code == 202  # instructors may still submit
+        clock.set(DUE - timedelta(days=8))
+        r = api.submit("s2")
+        assert (r.status_code, r.json()["detail"]) == (403, "ggsample09 opens at 2027-01-08 23:59 JST; your file was not accepted")
+    finally:
+        api.store.close()
+
+
+def test_an_extension_an_override_and_the_audit_log(tmp_path):
+    api, clock = _term(tmp_path)
+    try:
+        api.store.grant_extension("s2", "ggsample09", DUE + timedelta(days=5), None, "teacher", "sick note")
+        sid = _at(api, clock, DUE + timedelta(days=4), who="s2")  # after the class's close, before their own
+        assert sid.status_code == 202
+        sid = sid.json()["id"]
+        _graded(api, sid, 80)
+        body = api.get(f"/api/v1/submissions/{sid}", "s2").json()
+        assert (body["late_seconds"], body["final_score"]) == (0, 80.0)
+        api.store.set_override("s2", "ggsample09", 95.0, "oral exam", "teacher")
+        assert api.get(f"/api/v1/submissions/{sid}", "s2").json()["final_score"] == 95.0
+        assert api.store.requeue(sid)  # a regrade: graded again later, lateness from the submission's own time
+        clock.set(DUE + timedelta(days=30))
+        _graded(api, sid, 80)
+        body = api.get(f"/api/v1/submissions/{sid}", "s2").json()
+        assert (body["late_seconds"], body["final_score"]) == (0, 95.0)  # the override survives the regrade
+        api.store.set_override("s2", "ggsample09", None, "mistake", "teacher")
+        assert api.get(f"/api/v1/submissions/{sid}", "s2").json()["final_score"] == 80.0
+        log = [(e.what, e.student_id, e.old, e.new, e.reason) for e in api.store.audit("ggsample09")]
+        assert [row[0] for row in log] == ["schedule", "extension", "override", "override"]
+        assert log[2][2:] == (None, "95", "oral exam") and log[3][2:] == ("95", None, "mistake")
+        assert api.store.audit("ggsample09")[1].at == DUE - timedelta(days=1)  # the clock's time, not the machine's
+    finally:
+        api.store.close()
+
+
+def _grader(*args: str, data) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "grader.cli", *args, "--data", str(data)], cwd=ROOT, capture_output=True,
+                          text=True)
+
+
+def test_the_cli_sets_shows_and_refuses(tmp_path):
+    data = tmp_path / "data"
+    r = _grader("schedule", "set", "ggsample09", "--due", "2027-01-15T23:59", "--close", "2027-01-18T23:59+09:00",
+                "--late-penalty", "10", "--late-floor", "50", data=data)
+    assert r.returncode == 0, r.stderr
+    r = _grader("schedule", "show", "ggsample09", data=data)
+    assert r.stdout == ("ggsample09\topens -\tdue 2027-01-15 23:59 JST\tcloses 2027-01-18 23:59 JST\t"
+                        "late 10% per day, floor 50%\tcounts latest\n")
+    r = _grader("schedule", "set", "ggsample09", "--due", "tomorrow", data=data)
+    assert r.returncode == 2 and "not an ISO time: 'tomorrow'" in r.stderr
+    r = _grader("schedule", "set", "ggsample09", "--due", "2027-01-15T23:59", "--close", "2027-01-14T00:00", data=data)
+    assert r.returncode == 2 and "close is before due" in r.stderr
+    assert _grader("override", "set", "--student", "s1", "--assignment", "ggsample09", "--score", "88",
+                   "--reason", "regraded by hand", data=data).returncode == 0
+    r = _grader("override", "clear", "--student", "s9", "--assignment", "ggsample09", "--reason", "x", data=data)
+    assert r.returncode == 2 and "s9 has no override" in r.stderr
+    r = _grader("audit", "--assignment", "ggsample09", data=data)
+    lines = r.stdout.splitlines()
+    assert [ln.split("\t")[2] for ln in lines] == ["schedule", "override"] and lines[1].endswith("- -> 88\tregraded by hand")
+    assert all(ln.split("\t")[0].endswith(" JST") for ln in lines)
+
+
