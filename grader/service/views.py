@@ -100,14 +100,8 @@ def loadable_spec(catalogue: Catalogue, name: str) -> str:
 def view(sub: Submission, user: User, lang: str | None = None, store: Store | None = None) -> SubmissionOut:
     """``sub`` as ``user`` may see it, its student-facing texts in ``lang`` (none: English); with
     the ``store``, its lateness, penalty and final score under the course's rules."""
-    result = None
+    result = full = None
     images: dict[str, dict[str, str]] = {}
-    term = {}
-    if store is not None:
-        max_score = Result.model_validate_json(sub.result_json).max_score if sub.result_json else 100.0
-        raw = sub.score if sub.state == "done" and sub.status == "graded" else (0.0 if sub.state == "done" else None)
-        final = standing_of(store, sub.id, sub.student_id, sub.assignment, sub.created_at, raw, max_score)
-        term = {"late_seconds": final.late_seconds, "penalty_points": final.penalty_points, "final_score": final.final_score}
     if sub.result_json:
         full = Result.model_validate_json(sub.result_json)
         result = full if user.is_instructor else full.for_student()
@@ -115,6 +109,12 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
         if full.status.value == "graded":
             images = {c.name: {k: f"/api/v1/submissions/{sub.id}/images/{c.name}/{k}" for k in IMAGE_KINDS}
                       for c in full.cases if c.visible}
+    term = {}
+    if store is not None:  # a verdict other than graded is 0 points; no verdict yet is no grade (no penalty)
+        raw = None if full is None or sub.state != "done" else (sub.score if full.status.value == "graded" else 0.0)
+        final = standing_of(store, sub.id, sub.student_id, sub.assignment, sub.created_at, raw,
+                            full.max_score if full is not None else 0.0)
+        term = {"late_seconds": final.late_seconds, "penalty_points": final.penalty_points, "final_score": final.final_score}
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
                          filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
                          grade_s=sub.grade_s, status=sub.status, score=sub.score, result=result, images=images,
