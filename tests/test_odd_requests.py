@@ -116,7 +116,8 @@ def test_grades_csv_neutralises_formulas_and_has_a_bom(site):
         raw = t.get("/api/v1/assignments/ggsample09/grades.csv").content
     assert raw.startswith(BOM) and not raw.startswith(BOM * 2)
     rows = list(csv.reader(io.StringIO(raw.decode("utf-8-sig"))))
-    assert rows[0] == ["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id"]
+    assert rows[0] == ["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id",
+                       "final_score", "late_seconds", "penalty_points", "override", "submissions", "best"]
     got = {r[0]: (r[1], r[3], r[4], r[5]) for r in rows[1:] if r[0] in NAMES}
     assert got == {
         "c1": ('\'=HYPERLINK("http://evil.example/?"&A1,"click")', "0", "100", "compile_error"),

@@ -63,8 +63,24 @@ def test_on_time_late_and_closed(tmp_path):
         clock.set(DUE - timedelta(days=8))
         r = api.submit("s2")
         assert (r.status_code, r.json()["detail"]) == (403, "ggsample09 opens at 2027-01-08 23:59 JST; your file was not accepted")
+        rows = _csv(api)
+        assert rows["s1"][3:] == ["90", "100", "graded", "2027-01-16T14:59:01Z", late, "70", "86401", "20", "", "2", "90"]
+        api.store.set_schedule("ggsample09", rules.Schedule(due=DUE, late_penalty=10, late_floor=50, counts="best"), "teacher")
+        api.store.set_override("s2", "ggsample09", 55.0, "make-up exam", "teacher")
+        rows = _csv(api)  # the best after penalties is the on-time 90; s2 has no submission, so no row
+        assert rows["s1"][7:] == [on_time, "90", "0", "0", "", "2", "90"] and "s2" not in rows
     finally:
         api.store.close()
+
+
+def _csv(api: Api) -> dict[str, list[str]]:
+    import csv
+    import io
+
+    r = api.get("/api/v1/assignments/ggsample09/grades.csv", "teacher")
+    rows = list(csv.reader(io.StringIO(r.text.lstrip("\ufeff"))))
+    assert rows[0][8:] == ["final_score", "late_seconds", "penalty_points", "override", "submissions", "best"]
+    return {row[0]: row for row in rows[1:]}
 
 
 def test_an_extension_an_override_and_the_audit_log(tmp_path):
@@ -84,6 +100,7 @@ def test_an_extension_an_override_and_the_audit_log(tmp_path):
         _graded(api, sid, 80)
         body = api.get(f"/api/v1/submissions/{sid}", "s2").json()
         assert (body["late_seconds"], body["final_score"]) == (0, 95.0)  # the override survives the regrade
+        assert _csv(api)["s2"][8:] == ["95", "0", "0", "95", "1", "80"]  # the override is the final score
         api.store.set_override("s2", "ggsample09", None, "mistake", "teacher")
         assert api.get(f"/api/v1/submissions/{sid}", "s2").json()["final_score"] == 80.0
         log = [(e.what, e.student_id, e.old, e.new, e.reason) for e in api.store.audit("ggsample09")]

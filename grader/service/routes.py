@@ -10,6 +10,9 @@ import anyio
 from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse, JSONResponse
 
+from grader.course import rules
+from grader.course.clock import from_epoch
+from grader.course.term import schedule_for
 from grader.engine.result import Result
 from grader.instructor import csvsafe
 from grader.service.deps import (
@@ -126,22 +129,54 @@ def class_submissions(assignment: str, user: InstructorUser, store: StoreDep, la
     return SubmissionList(submissions=[view(s, user, lang, store) for s in subs])
 
 
+GRADES_COLUMNS = ["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id",
+                  "final_score", "late_seconds", "penalty_points", "override", "submissions", "best"]
+
+
 def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
-    """Latest submission per student, with a BOM so that Excel reads UTF-8 (Japanese names), and
-    every cell formula-safe (a roster name like ``=HYPERLINK(...)`` stays text)."""
+    """One row per student: the submission that counts under the assignment's rule (the latest
+    before close by default; docs/COURSE.md), its raw score, lateness, penalty and final score
+    (the instructor's override, where there is one), how many they submitted and their best
+    final score. With a BOM so that Excel reads UTF-8 (Japanese names), and every cell
+    formula-safe (a roster name like ``=HYPERLINK(...)`` stays text)."""
     buf = io.StringIO()
     buf.write(csvsafe.BOM)
     w = csvsafe.writer(buf)
-    w.writerow(["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id"])
-    for s in store.latest_per_student(assignment):
+    w.writerow(GRADES_COLUMNS)
+    by_student: dict[str, list] = {}
+    for sub in sorted(store.for_assignment(assignment), key=lambda s: (s.student_id, s.created_at)):
+        by_student.setdefault(sub.student_id, []).append(sub)
+    overrides = store.overrides(assignment)
+    for student_id, subs in by_student.items():
+        schedule = schedule_for(store, student_id, assignment) or rules.Schedule()
+        graded = [rules.Graded(s.id, from_epoch(s.created_at), _raw(s)) for s in subs]
+        counts = rules.counting(schedule, graded, max_score)
+        s = next(x for x in subs if x.id == counts.id) if counts is not None else subs[-1]
+        finals = [f for f in (rules.standing(schedule, g, max_score).final_score for g in graded) if f is not None]
+        override = overrides.get(student_id)
+        final = override.score if override else (counts.final_score if counts is not None else None)
         w.writerow([s.student_id, s.name, s.assignment, "" if s.score is None else f"{s.score:g}", f"{max_score:g}",
-                    s.status or s.state, time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(s.created_at)), s.id])
+                    s.status or s.state, time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(s.created_at)), s.id,
+                    _num(final), counts.late_seconds if counts else "", _num(counts.penalty_points if counts else None),
+                    _num(override.score if override else None), len(subs), _num(max(finals, default=None))])
     return buf.getvalue()
+
+
+def _raw(sub) -> float | None:
+    """A submission's grade for the rules: its score once graded, 0 for another verdict, None
+    while it has none."""
+    if sub.state != "done":
+        return None
+    return sub.score if sub.status == "graded" and sub.score is not None else 0.0
+
+
+def _num(value: float | None) -> str:
+    return "" if value is None else f"{value:g}"
 
 
 @router.get("/assignments/{assignment}/grades.csv")
 def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep):
-    """Instructor: latest submission per student as CSV."""
+    """Instructor: one row per student, the submission that counts, as CSV."""
     name = known_assignment(catalogue, assignment)
     text = grades_csv_text(store, name, catalogue.load(name).spec.assignment.max_score)
     return Response(text, media_type="text/csv; charset=utf-8",
