@@ -37,6 +37,14 @@ def closed_reason(store: CourseStore, student_id: str, assignment: str, now: dat
     return None
 
 
+def raw_grade(state: str, status: str | None, score: float | None) -> float | None:
+    """A submission's grade for the rules: its score once graded, 0 for another verdict (a
+    compile error earns nothing), None while it has no verdict (no grade, no penalty)."""
+    if state != "done":
+        return None
+    return score if status == "graded" and score is not None else 0.0
+
+
 def standing_of(store: CourseStore, sub_id: str, student_id: str, assignment: str, created_at: float,
                 raw: float | None, max_score: float) -> rules.Final:
     """One submission's lateness (from its own submission time, never a regrade's), penalty and

@@ -12,7 +12,7 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from grader.course import rules
 from grader.course.clock import from_epoch
-from grader.course.term import schedule_for
+from grader.course.term import raw_grade, schedule_for
 from grader.engine.result import Result
 from grader.instructor import csvsafe
 from grader.service.deps import (
@@ -149,7 +149,7 @@ def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
     overrides = store.overrides(assignment)
     for student_id, subs in by_student.items():
         schedule = schedule_for(store, student_id, assignment) or rules.Schedule()
-        graded = [rules.Graded(s.id, from_epoch(s.created_at), _raw(s)) for s in subs]
+        graded = [rules.Graded(s.id, from_epoch(s.created_at), raw_grade(s.state, s.status, s.score)) for s in subs]
         counts = rules.counting(schedule, graded, max_score)
         s = next(x for x in subs if x.id == counts.id) if counts is not None else subs[-1]
         finals = [f for f in (rules.standing(schedule, g, max_score).final_score for g in graded) if f is not None]
@@ -160,14 +160,6 @@ def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
                     _num(final), counts.late_seconds if counts else "", _num(counts.penalty_points if counts else None),
                     _num(override.score if override else None), len(subs), _num(max(finals, default=None))])
     return buf.getvalue()
-
-
-def _raw(sub) -> float | None:
-    """A submission's grade for the rules: its score once graded, 0 for another verdict, None
-    while it has none."""
-    if sub.state != "done":
-        return None
-    return sub.score if sub.status == "graded" and sub.score is not None else 0.0
 
 
 def _num(value: float | None) -> str:

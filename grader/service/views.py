@@ -9,7 +9,7 @@ import time
 from fastapi import HTTPException, status
 
 from grader import i18n
-from grader.course.term import closed_reason, standing_of
+from grader.course.term import closed_reason, raw_grade, standing_of
 from grader.engine.assignment import SpecError
 from grader.engine.result import Result
 from grader.i18n import N_, Text
@@ -110,8 +110,8 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
             images = {c.name: {k: f"/api/v1/submissions/{sub.id}/images/{c.name}/{k}" for k in IMAGE_KINDS}
                       for c in full.cases if c.visible}
     term = {}
-    if store is not None:  # a verdict other than graded is 0 points; no verdict yet is no grade (no penalty)
-        raw = None if full is None or sub.state != "done" else (sub.score if full.status.value == "graded" else 0.0)
+    if store is not None:
+        raw = raw_grade(sub.state, sub.status, sub.score) if full is not None else None
         final = standing_of(store, sub.id, sub.student_id, sub.assignment, sub.created_at, raw,
                             full.max_score if full is not None else 0.0)
         term = {"late_seconds": final.late_seconds, "penalty_points": final.penalty_points, "final_score": final.final_score}
