@@ -4,11 +4,14 @@ score (an override is the final score). Reads the course's tables through the st
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import dataclass
 from datetime import datetime
+from typing import Protocol
 
 from grader.course import rules
 from grader.course.clock import from_epoch, show
-from grader.course.store import CourseStore
+from grader.course.store import CourseStore, Extension, Override
 from grader.i18n import N_, Text
 
 
@@ -53,3 +56,69 @@ def standing_of(store: CourseStore, sub_id: str, student_id: str, assignment: st
     override = store.override(student_id, assignment)
     return rules.standing(schedule, rules.Graded(sub_id, from_epoch(created_at), raw), max_score,
                           override.score if override else None)
+
+
+class Graded(Protocol):
+    """What the rules read of a stored submission (the service's ``Submission`` has it)."""
+
+    id: str
+    student_id: str
+    state: str
+    status: str | None
+    score: float | None
+    created_at: float
+
+
+@dataclass
+class Standing:
+    """One student's standing in one assignment: every submission (oldest first) with its own
+    lateness, penalty and final score, the one that counts under the assignment's rule, the
+    best final score, and the extension and override that apply. The one place that decides
+    which grade counts: the student page, grades.csv, the instructor table and LTI passback all
+    read it."""
+
+    student_id: str
+    submissions: list  # of Graded, oldest first
+    finals: dict[str, rules.Final]  # by submission id, without the override
+    counting_id: str | None  # the submission that counts (None: none before close, or none yet)
+    best: float | None  # the best final score after penalties (no override)
+    override: Override | None
+    extension: Extension | None
+    schedule: rules.Schedule | None  # with the extension applied; None: no schedule
+
+    @property
+    def counting(self) -> Graded | None:
+        return next((s for s in self.submissions if s.id == self.counting_id), None)
+
+    @property
+    def latest(self) -> Graded | None:
+        return self.submissions[-1] if self.submissions else None
+
+    @property
+    def final_score(self) -> float | None:
+        """The student's grade for the assignment: the override, else the counting submission's
+        final score (None before anything counts)."""
+        if self.override is not None:
+            return self.override.score
+        return self.finals[self.counting_id].final_score if self.counting_id else None
+
+
+def standing(store: CourseStore, student_id: str, assignment: str, subs: Iterable[Graded], max_score: float) -> Standing:
+    """``student_id``'s standing from their submissions of ``assignment`` (any order)."""
+    mine = sorted(subs, key=lambda s: (s.created_at, s.id))
+    schedule = schedule_for(store, student_id, assignment)
+    rule = schedule or rules.Schedule()
+    graded = [rules.Graded(s.id, from_epoch(s.created_at), raw_grade(s.state, s.status, s.score)) for s in mine]
+    finals = {g.id: rules.standing(rule, g, max_score) for g in graded}
+    counts = rules.counting(rule, [g for g in graded if g.raw is not None], max_score)
+    best = max((f.final_score for f in finals.values() if f.final_score is not None), default=None)
+    return Standing(student_id, mine, finals, counts.id if counts else None, best,
+                    store.override(student_id, assignment), store.extension(student_id, assignment), schedule)
+
+
+def standings(store: CourseStore, assignment: str, subs: Iterable[Graded], max_score: float) -> list[Standing]:
+    """Every student's standing in ``assignment`` from its submissions, by student id."""
+    by_student: dict[str, list[Graded]] = {}
+    for s in subs:
+        by_student.setdefault(s.student_id, []).append(s)
+    return [standing(store, sid, assignment, by_student[sid], max_score) for sid in sorted(by_student)]

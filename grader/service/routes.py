@@ -10,9 +10,7 @@ import anyio
 from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse, JSONResponse
 
-from grader.course import rules
-from grader.course.clock import from_epoch
-from grader.course.term import raw_grade, schedule_for
+from grader.course.term import standings
 from grader.engine.result import Result
 from grader.instructor import csvsafe
 from grader.service.deps import (
@@ -143,22 +141,14 @@ def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
     buf.write(csvsafe.BOM)
     w = csvsafe.writer(buf)
     w.writerow(GRADES_COLUMNS)
-    by_student: dict[str, list] = {}
-    for sub in sorted(store.for_assignment(assignment), key=lambda s: (s.student_id, s.created_at)):
-        by_student.setdefault(sub.student_id, []).append(sub)
-    overrides = store.overrides(assignment)
-    for student_id, subs in by_student.items():
-        schedule = schedule_for(store, student_id, assignment) or rules.Schedule()
-        graded = [rules.Graded(s.id, from_epoch(s.created_at), raw_grade(s.state, s.status, s.score)) for s in subs]
-        counts = rules.counting(schedule, graded, max_score)
-        s = next(x for x in subs if x.id == counts.id) if counts is not None else subs[-1]
-        finals = [f for f in (rules.standing(schedule, g, max_score).final_score for g in graded) if f is not None]
-        override = overrides.get(student_id)
-        final = override.score if override else (counts.final_score if counts is not None else None)
+    for st in standings(store, assignment, store.for_assignment(assignment), max_score):
+        s = st.counting or st.latest
+        f = st.finals[s.id]
+        counted = st.counting is not None
         w.writerow([s.student_id, s.name, s.assignment, "" if s.score is None else f"{s.score:g}", f"{max_score:g}",
                     s.status or s.state, time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(s.created_at)), s.id,
-                    _num(final), counts.late_seconds if counts else "", _num(counts.penalty_points if counts else None),
-                    _num(override.score if override else None), len(subs), _num(max(finals, default=None))])
+                    _num(st.final_score), f.late_seconds if counted else "", _num(f.penalty_points if counted else None),
+                    _num(st.override.score if st.override else None), len(st.submissions), _num(st.best)])
     return buf.getvalue()
 
 
