@@ -7,9 +7,12 @@ real-server tests."""
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
+
 import pytest
 from fastapi.testclient import TestClient
 
+from grader.course.clock import FixedClock
 from grader.service.app import create_app
 from grader.service.deps import get_service, get_settings, get_store
 from grader.service.dispatcher import GradingService
@@ -126,13 +129,18 @@ def test_binary_or_empty_uploads_are_422_and_nothing_is_kept(api, send, detail):
 
 
 def test_over_the_hourly_limit_is_429_with_retry_after(api):
+    """The student is told when they may submit again as a clock time in the course's zone
+    (rounded up to the minute), not as seconds; Retry-After keeps the seconds."""
+    api.store.clock = FixedClock(datetime(2027, 1, 15, 4, 20, 30, tzinfo=UTC))  # 13:20:30 JST
     for left in (2, 1, 0):  # rate_limit 3 per assignment
         r = api.submit("s1")
         assert r.status_code == 202 and r.headers["x-ratelimit-remaining"] == str(left)
     assert api.get("/api/v1/assignments/ggsample09/rate", "s1").json()["remaining"] == 0
     r = api.submit("s1")
-    assert r.status_code == 429 and 3000 < int(r.headers["retry-after"]) <= 3600
-    assert r.json()["detail"].startswith("limit of 3 submissions per hour reached; try again in ")
+    assert r.status_code == 429 and r.headers["retry-after"] == "3600"
+    assert r.json()["detail"] == "limit of 3 submissions per hour reached; you can submit again from 2027-01-15 14:21 JST"
+    ja = api.submit("s1", headers={"Accept-Language": "ja"}).json()["detail"]
+    assert "2027-01-15 14:21 JST" in ja and "limit" not in ja
     # the total across assignments (5): two more elsewhere, then that cap answers
     assert [api.submit("s1", assignment="phong").status_code for _ in range(2)] == [202, 202]
     r = api.submit("s1", assignment="decal")

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import sqlite3
 import threading
+import time
+from datetime import datetime
+from zoneinfo import ZoneInfo
 
 import pytest
 
@@ -53,6 +56,16 @@ def together(n: int, send) -> list:
     return out
 
 
+def assert_again(r, lead: str) -> None:
+    """The refusal names the clock time (course zone, whole minutes, never early) at which the
+    next upload is allowed: Retry-After seconds from now, rounded up to the minute."""
+    detail = r.json()["detail"]
+    assert detail.startswith(lead), detail
+    when = datetime.strptime(detail[len(lead):], "%Y-%m-%d %H:%M JST").replace(tzinfo=ZoneInfo("Asia/Tokyo"))
+    allowed = time.time() + int(r.headers["retry-after"])
+    assert allowed - 5 <= when.timestamp() <= allowed + 65, (detail, allowed)
+
+
 @pytest.mark.server
 def test_concurrent_uploads_cannot_pass_the_hourly_limit(env):
     """Limit 10: nine uploads, then sixteen at once. Exactly one of the sixteen gets in; the
@@ -67,7 +80,7 @@ def test_concurrent_uploads_cannot_pass_the_hourly_limit(env):
     for r in answers:
         if r.status_code == 429:
             assert 3500 <= int(r.headers["retry-after"]) <= 3600
-            assert r.json()["detail"] == f"limit of 10 submissions per hour reached; try again in {r.headers['retry-after']} s"
+            assert_again(r, "limit of 10 submissions per hour reached; you can submit again from ")
     assert rows_of(server, "r1") == {"ggsample09": 10}
 
 
@@ -83,8 +96,7 @@ def test_the_total_across_assignments_is_capped_too(env):
         assert sorted(r.status_code for r in answers) == [202, 202, 429, 429, 429, 429]
         r = c.post(SUBMIT.format("decal"), content=QUICK)
         assert r.status_code == 429
-        assert r.json()["detail"] == ("limit of 12 submissions per hour across all assignments reached; "
-                                      f"try again in {r.headers['retry-after']} s")
+        assert_again(r, "limit of 12 submissions per hour across all assignments reached; you can submit again from ")
         rate = c.get("/api/v1/assignments/decal/rate").json()
         assert (rate["limit"], rate["remaining"], rate["total_limit"], rate["total_remaining"]) == (10, 0, 12, 0)
     assert rows_of(server, "r2") == {"ggsample09": 10, "phong": 2}
@@ -108,7 +120,7 @@ def test_the_page_shows_the_limit_when_concurrent_uploads_race(env):
     assert sorted(r.status_code for r in answers) == [303] + [429] * 15
     refused = [r for r in answers if r.status_code == 429]
     for r in refused:
-        assert "limit of 10 submissions per hour reached; try again in" in r.text and 'id="error"' in r.text
+        assert "limit of 10 submissions per hour reached; you can submit again from " in r.text and 'id="error"' in r.text
         assert 3500 <= int(r.headers["retry-after"]) <= 3600
     assert rows_of(server, "r3") == {"ggsample09": 10}
 

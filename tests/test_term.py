@@ -58,7 +58,7 @@ def test_on_time_late_and_closed(tmp_path):
         r = api.submit("s1", headers={"Accept-Language": "ja"})
         assert r.status_code == 403 and "2027-01-18 23:59 JST" in r.json()["detail"] and "締め切" in r.json()["detail"]
         assert api.stored() == before  # nothing stored
-        assert api.get("/api/v1/assignments/ggsample09/rate", "s1").json()["remaining"] == 1  # 3 a hour, 2 used
+        assert api.get("/api/v1/assignments/ggsample09/rate", "s1").json()["remaining"] == 3  # the two refusals used none
         assert api.submit("teacher").status_code == 202  # instructors may still submit
         clock.set(DUE - timedelta(days=8))
         r = api.submit("s2")
@@ -138,3 +138,54 @@ def test_the_cli_sets_shows_and_refuses(tmp_path):
     assert all(ln.split("\t")[0].endswith(" JST") for ln in lines)
 
 
+
+
+def _put(api: Api, url: str, body: dict | None = None, who: str = "teacher", method: str = "put"):
+    return api.http.request(method.upper(), url, headers=api.as_(who), json=body)
+
+
+def test_the_api_sets_schedules_extensions_and_overrides_and_audits_them(tmp_path):
+    """Instructors set the term through the API (bearer token); final scores follow at once,
+    nothing is graded again; a student gets 404; every change and a class regrade is in the
+    audit log, in UTC and as the course's clock shows it."""
+    api, clock = _term(tmp_path)
+    base = "/api/v1/assignments/ggsample09"
+    try:
+        sid = _at(api, clock, DUE + timedelta(hours=30)).json()["id"]  # two started days late
+        _graded(api, sid, 90)
+        assert api.get(f"{base}/schedule", "s1").status_code == 404
+        assert _put(api, f"{base}/schedule", {"due": "2027-01-15T23:59"}, who="s1").status_code == 404
+        r = _put(api, f"{base}/schedule", {"due": "2027-01-16T23:59", "close": "2027-01-20T23:59", "late_penalty": 5,
+                                           "per": "day", "late_floor": 0, "reason": "snow day"})
+        assert r.status_code == 200, r.text
+        assert (r.json()["due"], r.json()["shown"]["due"]) == ("2027-01-16T14:59:00Z", "2027-01-16 23:59 JST")
+        assert api.get(f"/api/v1/submissions/{sid}", "s1").json()["final_score"] == 85.0  # 6 h late: one day, 5 %
+        assert _put(api, f"{base}/schedule", {"due": "someday"}).status_code == 422
+        assert _put(api, f"{base}/schedule", {"due": "2027-01-16T23:59", "close": "2027-01-10T00:00"}).status_code == 422
+        r = _put(api, f"{base}/extensions/s1", {"due": "2027-01-17T12:00", "reason": "flu"})
+        assert (r.status_code, r.json()["shown"]) == (200, {"due": "2027-01-17 12:00 JST", "close": "2027-01-20 23:59 JST"})
+        assert api.get(f"/api/v1/submissions/{sid}", "s1").json()["final_score"] == 90.0
+        assert [e["student_id"] for e in api.get(f"{base}/extensions", "teacher").json()] == ["s1"]
+        r = _put(api, f"{base}/overrides/s1", {"score": 77, "reason": "oral exam"})
+        assert (r.status_code, r.json()["final_score"], r.json()["override_reason"]) == (200, 77.0, "oral exam")
+        assert _put(api, f"{base}/overrides/s1", {"score": 77, "reason": ""}).status_code == 422
+        assert _put(api, f"{base}/overrides/s1", {"score": 101, "reason": "x"}).status_code == 422
+        st = api.get(f"{base}/standings", "teacher").json()
+        assert [(s["student_id"], s["submissions"], s["final_score"], s["best"], s["override"]) for s in st] == [
+            ("s1", 1, 77.0, 90.0, 77.0)]
+        assert _put(api, f"{base}/overrides/s1", {"reason": "mistake"}, method="delete").json()["final_score"] == 90.0
+        assert _put(api, f"{base}/overrides/s1", {"reason": "again"}, method="delete").status_code == 404
+        assert _put(api, f"{base}/extensions/s1", method="delete").status_code == 204
+        assert _put(api, f"{base}/extensions/s1", method="delete").status_code == 404
+        assert api.post(f"{base}/regrade", "teacher").json()["requeued"] == 1
+        log = api.get("/api/v1/audit?assignment=ggsample09", "teacher").json()
+        assert [(e["what"], e["who"], e["reason"]) for e in log] == [
+            ("schedule", "teacher", ""), ("schedule", "api:teacher", "snow day"), ("extension", "api:teacher", "flu"),
+            ("override", "api:teacher", "oral exam"), ("override", "api:teacher", "mistake"),
+            ("extension", "api:teacher", ""), ("regrade", "api:teacher", "")]
+        assert log[3]["new"] == "77" and log[-1]["new"] == "1 requeued"
+        assert log[1]["shown"] == "2027-01-17 05:59 JST" and log[1]["at"] == "2027-01-16T20:59:00Z"
+        assert api.store.get(sid).state == "queued"  # the regrade; lateness stays the submission's own
+        assert api.get(f"/api/v1/submissions/{sid}", "s1").json()["late_seconds"] == 6 * 3600
+    finally:
+        api.store.close()

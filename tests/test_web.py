@@ -117,7 +117,8 @@ def test_the_page_says_when_the_hourly_limit_is_reached(tmp_path, browser):
             page.click("text=Grade it")
         assert answer.value.status == 429
         message = page.inner_text("#error")
-        assert "limit of 1 submissions per hour reached" in message and "try again in" in message
+        assert "limit of 1 submissions per hour reached" in message and "you can submit again from" in message
+        assert message.rstrip().endswith(" JST")
         assert page.locator("table tr").count() == 2  # history: the header and the one accepted submission
         page.close()
     finally:

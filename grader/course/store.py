@@ -6,7 +6,7 @@ rules that read them are :mod:`grader.course.rules`."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from datetime import datetime
 
 from grader.course.clock import as_utc, from_epoch
@@ -119,6 +119,17 @@ class CourseStore(StoreBase):
                            (assignment, new, self.clock.now().timestamp()))
             self._audit(db, who, "schedule", assignment, None, old, new, reason)
 
+    def counts(self, assignment: str) -> str:
+        """Which submission counts for ``assignment``: ``latest`` (the default) or ``best``."""
+        schedule = self.schedule(assignment)
+        return schedule.counts if schedule else "latest"
+
+    def set_counts(self, assignment: str, counts: str, who: str, reason: str = "") -> None:
+        """Change only the rule for which submission counts (``grader lti score-policy`` and the
+        instructor page's LTI box say the same through this); the rest of the schedule stays,
+        and an assignment without one gets a schedule of just this rule (always open)."""
+        self.set_schedule(assignment, replace(self.schedule(assignment) or Schedule(), counts=counts), who, reason)  # type: ignore[arg-type]
+
     def extension(self, student_id: str, assignment: str) -> Extension | None:
         rows = self._query("SELECT * FROM course_extensions WHERE student_id = ? AND assignment = ?", (student_id, assignment))
         return _extension(rows[0]) if rows else None
@@ -180,6 +191,12 @@ class CourseStore(StoreBase):
         sql = "SELECT * FROM course_audit" + (" WHERE assignment = ?" if assignment else "") + " ORDER BY id"
         return [AuditEntry(from_epoch(r["at"]), r["who"], r["what"], r["assignment"], r["student_id"], r["old"], r["new"],
                            r["reason"]) for r in self._query(sql, (assignment,) if assignment else ())]
+
+    def audit_mark(self) -> int:
+        """The newest audit entry's id (0 without one): a change to the course's rules from
+        another process (the CLI) is seen by comparing marks."""
+        rows = self._query("SELECT MAX(id) AS m FROM course_audit")
+        return int(rows[0]["m"] or 0)
 
     def audit_regrade(self, assignment: str, who: str, requeued: int) -> None:
         with self._transaction() as db:

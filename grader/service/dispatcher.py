@@ -116,7 +116,7 @@ class GradingService:
         store.DiskFull (HTTP 507) when the data directory cannot take it."""
         s = self.settings
         caps = {} if user.is_instructor else {"limit": s.rate_limit, "total_limit": s.rate_limit_total,
-                                               "window_s": s.rate_window_s}
+                                               "window_s": s.rate_window_s, "zone": s.timezone}
         try:
             sub = self.store.create_submission(user, assignment, data, filename, **caps)  # durable before we answer
         except Exception as exc:
@@ -135,11 +135,13 @@ class GradingService:
             return True
         return False
 
-    def regrade_assignment(self, assignment: str) -> int:
+    def regrade_assignment(self, assignment: str, who: str = "service") -> int:
         """Grade every finished submission of ``assignment`` again, oldest first: how many. They
         wait behind every upload, so that a student who submits during a class regrade is
-        answered as fast as without it."""
+        answered as fast as without it. The audit log records who asked and how many. (Lateness
+        is kept: it is computed from each submission's own time, which a regrade never moves.)"""
         sids = self.store.requeue_assignment(assignment)
+        self.store.audit_regrade(assignment, who, len(sids))
         for sid in sids:
             self._enqueue(sid, BACKGROUND)
         return len(sids)

@@ -186,7 +186,7 @@ def regrade_assignment(assignment: str, user: BearerInstructor, store: StoreDep,
     those still queued or being graded are left to their one grading. A launched
     student's score is sent to the LMS once all of their submissions are graded again."""
     name = loadable_spec(catalogue, known_assignment(catalogue, assignment))  # a broken edit is refused, not retried for a class
-    requeued = service.regrade_assignment(name)
+    requeued = service.regrade_assignment(name, f"api:{user.student_id}")
     return Regraded(assignment=name, requeued=requeued,
                     unfinished=sum(s.state != "done" for s in store.for_assignment(name)) - requeued)
 

@@ -53,3 +53,4 @@ class Store(AccountStore, SubmissionStore, LtiStore, CourseStore):
     def _migrate(self) -> None:
         self._add_detail()
         self._add_origin()
+        self._adopt_lti_policies()

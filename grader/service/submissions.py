@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from grader.course.clock import from_epoch, show
 from grader.fileio import atomic_write
 from grader.i18n import N_, Text
 from grader.service.accounts import User
@@ -216,7 +217,7 @@ class SubmissionStore(StoreBase):
     # --- accepting, with the hourly caps ------------------------------------------------------
 
     def create_submission(self, user: User, assignment: str, data: bytes, filename: str = "", *,
-                          limit: int = 0, total_limit: int = 0, window_s: float = 3600.0) -> Submission:
+                          limit: int = 0, total_limit: int = 0, window_s: float = 3600.0, zone: str = "UTC") -> Submission:
         """Durably accept a submission: source fsynced, row committed, state ``queued``.
 
         ``limit`` (per assignment) and ``total_limit`` (across assignments) cap the user's
@@ -226,7 +227,7 @@ class SubmissionStore(StoreBase):
         sid = secrets.token_urlsafe(16)
         with self._transaction() as db:
             now = self.clock.now().timestamp()  # the course's clock: lateness is read from this time
-            self._check_limits(db, user, assignment, limit, total_limit, window_s, now)
+            self._check_limits(db, user, assignment, limit, total_limit, window_s, now, zone)
             sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
             db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "
                        "VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
@@ -234,13 +235,17 @@ class SubmissionStore(StoreBase):
         return self.get(sid)  # type: ignore[return-value]
 
     def check_limits(self, user: User, assignment: str, *, limit: int = 0, total_limit: int = 0,
-                     window_s: float = 3600.0) -> None:
+                     window_s: float = 3600.0, zone: str = "UTC") -> None:
         """Raise :class:`RateLimited` if a submission now would be over a cap. A plain read, for a
         quick answer before an upload is read; the check that holds is create_submission's."""
-        self._check_limits(self._reader(), user, assignment, limit, total_limit, window_s, self.clock.now().timestamp())
+        self._check_limits(self._reader(), user, assignment, limit, total_limit, window_s, self.clock.now().timestamp(),
+                           zone)
 
     def _check_limits(self, db: sqlite3.Connection, user: User, assignment: str, limit: int, total_limit: int,
-                      window_s: float, now: float) -> None:
+                      window_s: float, now: float, zone: str = "UTC") -> None:
+        """Raise :class:`RateLimited` when a cap is reached. The student is told when they may
+        submit again as a clock time in the course's ``zone`` (rounded up to the minute, so that
+        it is never early), not as a count of seconds; ``Retry-After`` keeps the seconds."""
         if limit <= 0 and total_limit <= 0:
             return
         rows = db.execute("SELECT assignment, created_at FROM submissions WHERE user_id = ? AND created_at >= ? "
@@ -250,15 +255,16 @@ class SubmissionStore(StoreBase):
         waits = []
         if limit > 0 and len(mine) >= limit:
             waits.append((retry_after(mine, limit, window_s, now), limit, "assignment",
-                          N_("limit of %(limit)s submissions per hour reached; try again in %(seconds)s s")))
+                          N_("limit of %(limit)s submissions per hour reached; you can submit again from %(time)s")))
         if total_limit > 0 and len(every) >= total_limit:
             waits.append((retry_after(every, total_limit, window_s, now), total_limit, "total",
                           N_("limit of %(limit)s submissions per hour across all assignments reached; "
-                             "try again in %(seconds)s s")))
+                             "you can submit again from %(time)s")))
         if waits:
             wait, cap, scope, text = max(waits, key=lambda w: w[0])
             seconds = max(math.ceil(wait), 1)
-            raise RateLimited(Text(text, {"limit": cap, "seconds": seconds}), seconds, cap, scope)
+            again = from_epoch(math.ceil((now + seconds) / 60) * 60)
+            raise RateLimited(Text(text, {"limit": cap, "time": show(again, zone)}), seconds, cap, scope)
 
     def recent_times(self, user: User, assignment: str | None, since: float) -> list[float]:
         """Creation times of the user's submissions since ``since``, oldest first (of one

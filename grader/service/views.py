@@ -4,7 +4,6 @@ ownership (another student's submission is 404), known assignments, and the hour
 from __future__ import annotations
 
 import logging
-import time
 
 from fastapi import HTTPException, status
 
@@ -28,7 +27,7 @@ def rate_info(store: Store, settings: Settings, user: User, assignment: str) -> 
     """Remaining submissions in the window (the lower of the per-assignment and the total cap),
     and seconds until the next one is allowed. Informative only: the cap that counts is checked
     with the INSERT (store.create_submission)."""
-    now = time.time()
+    now = store.clock.now().timestamp()  # the course's clock, as the caps count by
     since = now - settings.rate_window_s
     times = store.recent_times(user, assignment, since)
     remaining = max(settings.rate_limit - len(times), 0)
@@ -53,7 +52,7 @@ def check_rate(store: Store, settings: Settings, user: User, assignment: str, la
     if not user.is_instructor:
         try:
             store.check_limits(user, assignment, limit=settings.rate_limit, total_limit=settings.rate_limit_total,
-                               window_s=settings.rate_window_s)
+                               window_s=settings.rate_window_s, zone=settings.timezone)
         except RateLimited as exc:
             raise too_many(exc, lang) from None
     return rate_info(store, settings, user, assignment)[0]

@@ -30,7 +30,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from urllib.parse import urljoin, urlsplit
 
 import requests
@@ -42,6 +42,7 @@ from pylti1p3.service_connector import ServiceConnector
 from urllib3.exceptions import LocationParseError
 from urllib3.util import parse_url
 
+from grader.course.term import standing
 from grader.engine.result import Result
 from grader.service.lti.config import ToolConf
 from grader.service.lti.launch import TimeoutSession, http_session
@@ -64,8 +65,19 @@ class Permanent(Exception):
     """A post that no retry can make succeed."""
 
 
-def now_iso() -> str:
-    return datetime.now(UTC).isoformat(timespec="milliseconds")
+def ags_timestamp(submitted_at: float, last: ScorePost | None) -> str:
+    """The AGS ``timestamp`` of a score: the time of the submission that earned it, except where
+    the link's last post already carried that time or a later one (an override, a schedule
+    change or a regrade of the same submission; under ``best``, an older submission counting
+    again): then one second after it. Moodle refuses (409) a score whose timestamp is not after
+    the grade's (mod/lti/service/gradebookservices/classes/local/resources/scores.php,
+    ``Refusing score with an earlier timestamp``, compared in whole seconds)."""
+    at = datetime.fromtimestamp(submitted_at, UTC).replace(microsecond=0)
+    if last is not None:
+        before = datetime.fromisoformat(last.timestamp).replace(microsecond=0)
+        if at <= before:
+            at = before + timedelta(seconds=1)
+    return at.isoformat(timespec="milliseconds")
 
 
 def comment_for(sub: Submission) -> tuple[float, str]:
@@ -201,6 +213,13 @@ class ScorePoster:
         if self._thread is not None:
             self._thread.join(timeout=15)
 
+    def _audit_mark(self) -> int:
+        try:
+            return self.store.audit_mark()
+        except Exception:
+            log.exception("could not read the course's audit log")
+            return -1
+
     def wake(self) -> None:
         self._wake.set()
 
@@ -230,14 +249,25 @@ class ScorePoster:
         queues it."""
         if self.store.has_unfinished(link.user_id, link.assignment):
             return False
-        sub = self.store.lti_counting(link.user_id, link.assignment, self.store.lti_policy(link.assignment))
-        if sub is None or sub.score is None:
+        user = self.store.user_by_id(link.user_id)
+        subs = self.store.for_user(user, link.assignment, limit=1_000_000) if user is not None else []
+        if user is None or not subs:
+            return False
+        max_score = next((comment_for(s)[0] for s in subs if s.result_json), 100.0)
+        st = standing(self.store, user.student_id, link.assignment, subs, max_score)
+        sub, score = st.counting, st.final_score
+        if sub is None or score is None:
             return False
         last = self.store.lti_last_score(link.id)
-        if last is not None and last.submission_id == sub.id and last.score_given == sub.score:
+        if last is not None and last.submission_id == sub.id and last.score_given == score:
             return False
         maximum, comment = comment_for(sub)
-        self.store.lti_queue_score(link.id, sub.id, sub.score, maximum, comment, now_iso())
+        final = st.finals[sub.id]
+        if st.override is not None:
+            comment = f"set by your instructor: {st.override.reason}"[:COMMENT_MAX]
+        elif final.penalty_points:
+            comment = f"{comment} (late by {final.late_seconds} s: -{final.penalty_points:g} points)"[:COMMENT_MAX]
+        self.store.lti_queue_score(link.id, sub.id, score, maximum, comment, ags_timestamp(sub.created_at, last))
         return True
 
     def queue_assignment(self, assignment: str | None = None) -> int:
@@ -254,7 +284,11 @@ class ScorePoster:
             self.store.lti_due_now()
         except Exception:
             log.exception("could not make the pending LMS score posts due")
+        seen = self._audit_mark()
         while not self._stop.is_set():
+            mark = self._audit_mark()
+            if mark != seen:  # a schedule, extension or override changed (maybe from the CLI)
+                seen, self._dirty = mark, True
             if self._dirty:
                 try:
                     self._dirty = False

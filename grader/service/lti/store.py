@@ -12,8 +12,6 @@ from dataclasses import dataclass
 
 from grader.service.accounts import User, free_id, launch_ids
 from grader.service.database import StoreBase
-from grader.service.submissions import SELECT as SUBMISSIONS
-from grader.service.submissions import Submission
 
 # CREATE ... IF NOT EXISTS: a data directory from before gets them at its next start.
 SCHEMA = """
@@ -208,24 +206,25 @@ class LtiStore(StoreBase):
         return [LtiLink(**{k: r[k] for k in r.keys()}) for r in self._query(sql, tuple(args))]
 
     def lti_policy(self, assignment: str) -> str:
-        """Which of a student's scores goes to the LMS for ``assignment``: ``latest`` (default) or ``best``."""
-        rows = self._query("SELECT policy FROM lti_policies WHERE assignment = ?", (assignment,))
-        return rows[0]["policy"] if rows else "latest"
+        """Which of a student's scores goes to the LMS: the course's rule for which submission
+        counts (``grader schedule set --counts``; :mod:`grader.course.term`), the one rule the
+        page, grades.csv and the instructor table use too."""
+        return self.counts(assignment)  # type: ignore[attr-defined]
 
-    def set_lti_policy(self, assignment: str, policy: str) -> None:
+    def set_lti_policy(self, assignment: str, policy: str, who: str = "lti score-policy") -> None:
+        """``grader lti score-policy``, kept as an alias of ``grader schedule set --counts``."""
         if policy not in ("latest", "best"):
             raise ValueError(f"score policy must be latest or best, not {policy!r}")
-        self._tx("INSERT INTO lti_policies (assignment, policy) VALUES (?, ?) "
-                 "ON CONFLICT(assignment) DO UPDATE SET policy=excluded.policy", (assignment, policy))
+        self.set_counts(assignment, policy, who)  # type: ignore[attr-defined]
 
-    def lti_counting(self, user_id: int, assignment: str, policy: str) -> Submission | None:
-        """The graded submission whose score counts: the newest finished one (``latest``), or the
-        highest-scoring (``best``; the newer of equals). Finished rows only, so the submissions'
-        in-memory notes (of unfinished ones) never apply."""
-        order = "s.created_at DESC" if policy == "latest" else "s.score DESC, s.created_at DESC"
-        rows = self._query(f"{SUBMISSIONS} WHERE s.user_id = ? AND s.assignment = ? AND s.state = 'done' "
-                           f"AND s.score IS NOT NULL ORDER BY {order} LIMIT 1", (user_id, assignment))
-        return Submission.from_row(rows[0]) if rows else None
+    def _adopt_lti_policies(self) -> None:
+        """A data directory from before the course term kept the LMS's score policy in its own
+        table: each such policy becomes the assignment's counting rule, once (the row is
+        removed in the same transaction as the schedule is written)."""
+        for row in self._query("SELECT assignment, policy FROM lti_policies"):
+            if self.schedule(row["assignment"]) is None and row["policy"] != "latest":  # type: ignore[attr-defined]
+                self.set_counts(row["assignment"], row["policy"], "migration: lti score policy")  # type: ignore[attr-defined]
+            self._tx("DELETE FROM lti_policies WHERE assignment = ?", (row["assignment"],))
 
     # --- the score-post queue -----------------------------------------------------------------
 

@@ -1,0 +1,272 @@
+"""The course term in the JSON API, for instructors: an assignment's schedule, students'
+extensions and overrides, the standings they give, and the audit log (docs/COURSE.md).
+
+Writes take a bearer token (the API has no CSRF check; the instructor page has its own forms).
+Times in a body are ISO 8601; one without an offset is in the course's time zone
+(``GRADER_TIMEZONE``); answers give them in UTC (``...Z``) and, beside each, as people read them
+in the course's zone. A change takes effect at once: final scores are computed from it when read,
+and every LTI link whose counting score changed is queued to be posted again (nothing is
+rendered again)."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Literal
+
+from fastapi import APIRouter, HTTPException, Request, status
+from pydantic import BaseModel, Field
+
+from grader.course import rules
+from grader.course.clock import parse_time, show
+from grader.course.store import AuditEntry, Extension
+from grader.course.term import schedule_for, standings
+from grader.service.deps import BearerInstructor, CatalogueDep, InstructorUser, SettingsDep, StoreDep
+from grader.service.views import known_assignment
+
+router = APIRouter(prefix="/api/v1", tags=["course"])
+
+
+class ScheduleIn(BaseModel):
+    due: str | None = Field(None, description="ISO time; without an offset, in the course's time zone")
+    opens: str | None = None
+    close: str | None = None
+    late_penalty: float = Field(0.0, description="percent of max_score per started interval after due")
+    per: Literal["hour", "day"] = "day"
+    late_floor: float = Field(0.0, description="percent of max_score a penalty never takes a grade below")
+    counts: Literal["latest", "best"] = "latest"
+    reason: str = ""
+
+
+class ScheduleOut(BaseModel):
+    assignment: str
+    scheduled: bool = Field(description="false: no schedule (always open, nothing late)")
+    due: str | None = None
+    opens: str | None = None
+    close: str | None = None
+    shown: dict[str, str | None] = Field(default_factory=dict, description="due/opens/close in the course's time zone")
+    late_penalty: float = 0.0
+    per: str = "day"
+    late_floor: float = 0.0
+    counts: str = "latest"
+
+
+class ExtensionIn(BaseModel):
+    due: str
+    close: str | None = None
+    reason: str = ""
+
+
+class ExtensionOut(BaseModel):
+    student_id: str
+    assignment: str
+    due: str
+    close: str | None = Field(description="the close that applies to the student: their own, else the later of the "
+                                          "class's close and their due")
+    shown: dict[str, str | None]
+
+
+class OverrideIn(BaseModel):
+    score: float = Field(ge=0)
+    reason: str = Field(min_length=1, description="required: why, for the student and the audit log")
+
+
+class Reason(BaseModel):
+    reason: str = Field(min_length=1)
+
+
+class StandingOut(BaseModel):
+    student_id: str
+    submissions: int
+    counting_id: str | None
+    final_score: float | None
+    late_seconds: int | None
+    penalty_points: float | None
+    best: float | None
+    override: float | None
+    override_reason: str | None
+    extension_due: str | None
+
+
+class AuditOut(BaseModel):
+    at: str
+    shown: str
+    who: str
+    what: str
+    assignment: str
+    student_id: str | None
+    old: str | None
+    new: str | None
+    reason: str
+
+
+def _utc(t: datetime | None) -> str | None:
+    return None if t is None else t.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _time(text: str | None, zone: str, field: str) -> datetime | None:
+    if not text:
+        return None
+    try:
+        return parse_time(text, zone)
+    except ValueError as exc:
+        raise HTTPException(422, f"{field}: {exc}") from None
+
+
+def _schedule_out(name: str, s: rules.Schedule | None, zone: str) -> ScheduleOut:
+    if s is None:
+        return ScheduleOut(assignment=name, scheduled=False)
+    return ScheduleOut(assignment=name, scheduled=True, due=_utc(s.due), opens=_utc(s.opens), close=_utc(s.close),
+                       shown={k: show(getattr(s, k), zone) for k in ("due", "opens", "close")},
+                       late_penalty=s.late_penalty, per=s.per, late_floor=s.late_floor, counts=s.counts)
+
+
+def _extension_out(store, e: Extension, zone: str) -> ExtensionOut:
+    """An extension with the close that applies to the student (their own, else the later of
+    the class's close and their due)."""
+    mine = schedule_for(store, e.student_id, e.assignment)
+    close = mine.close if mine else e.close
+    return ExtensionOut(student_id=e.student_id, assignment=e.assignment, due=_utc(e.due) or "", close=_utc(close),
+                        shown={"due": show(e.due, zone), "close": show(close, zone)})
+
+
+def rules_changed(request: Request, assignment: str) -> None:
+    """Queue the LMS scores the change moved (a link whose counting score is what it last
+    posted is left alone)."""
+    lti = getattr(request.app.state, "lti", None)
+    if lti is not None:
+        lti.poster.queue_assignment(assignment)
+
+
+def who(user) -> str:
+    return f"api:{user.student_id}"
+
+
+@router.get("/assignments/{assignment}/schedule", response_model=ScheduleOut)
+def get_schedule(assignment: str, user: InstructorUser, store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
+    """Instructor: the assignment's schedule (``scheduled: false`` without one)."""
+    name = known_assignment(catalogue, assignment)
+    return _schedule_out(name, store.schedule(name), settings.timezone)
+
+
+@router.put("/assignments/{assignment}/schedule", response_model=ScheduleOut)
+def put_schedule(assignment: str, body: ScheduleIn, request: Request, user: BearerInstructor, store: StoreDep,
+                 settings: SettingsDep, catalogue: CatalogueDep):
+    """Instructor: set the assignment's schedule (422 for a time that does not read or an order
+    that cannot be: opens after due, close before due)."""
+    name, zone = known_assignment(catalogue, assignment), settings.timezone
+    try:
+        schedule = rules.Schedule(due=_time(body.due, zone, "due"), opens=_time(body.opens, zone, "opens"),
+                                  close=_time(body.close, zone, "close"), late_penalty=body.late_penalty, per=body.per,
+                                  late_floor=body.late_floor, counts=body.counts)
+    except ValueError as exc:
+        raise HTTPException(422, str(exc)) from None
+    store.set_schedule(name, schedule, who(user), body.reason)
+    rules_changed(request, name)
+    return _schedule_out(name, schedule, zone)
+
+
+@router.delete("/assignments/{assignment}/schedule", response_model=ScheduleOut)
+def delete_schedule(assignment: str, request: Request, user: BearerInstructor, store: StoreDep, settings: SettingsDep,
+                    catalogue: CatalogueDep):
+    """Instructor: remove the schedule (always open, nothing late)."""
+    name = known_assignment(catalogue, assignment)
+    store.set_schedule(name, None, who(user))
+    rules_changed(request, name)
+    return _schedule_out(name, None, settings.timezone)
+
+
+@router.get("/assignments/{assignment}/extensions", response_model=list[ExtensionOut])
+def list_extensions(assignment: str, user: InstructorUser, store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
+    """Instructor: the assignment's extensions."""
+    return [_extension_out(store, e, settings.timezone) for e in store.extensions(known_assignment(catalogue, assignment))]
+
+
+@router.put("/assignments/{assignment}/extensions/{student_id}", response_model=ExtensionOut)
+def put_extension(assignment: str, student_id: str, body: ExtensionIn, request: Request, user: BearerInstructor,
+                  store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
+    """Instructor: the student's own due (and close; without one, the later of the class's
+    close and their due)."""
+    name, zone = known_assignment(catalogue, assignment), settings.timezone
+    due, close = _time(body.due, zone, "due"), _time(body.close, zone, "close")
+    if due is None or (close is not None and close < due):
+        raise HTTPException(422, "an extension needs a due time, and its close is not before it")
+    store.grant_extension(student_id, name, due, close, who(user), body.reason)
+    rules_changed(request, name)
+    return _extension_out(store, store.extension(student_id, name), zone)  # type: ignore[arg-type]
+
+
+@router.delete("/assignments/{assignment}/extensions/{student_id}", status_code=204)
+def delete_extension(assignment: str, student_id: str, request: Request, user: BearerInstructor, store: StoreDep,
+                     catalogue: CatalogueDep, reason: str = ""):
+    """Instructor: revoke the student's extension (404 when they have none)."""
+    name = known_assignment(catalogue, assignment)
+    if not store.revoke_extension(student_id, name, who(user), reason):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{student_id} has no extension for {name}")
+    rules_changed(request, name)
+
+
+@router.put("/assignments/{assignment}/overrides/{student_id}", response_model=StandingOut)
+def put_override(assignment: str, student_id: str, body: OverrideIn, request: Request, user: BearerInstructor,
+                 store: StoreDep, catalogue: CatalogueDep):
+    """Instructor: the student's final score for the assignment, with a reason; it stands
+    through later uploads and regrades until cleared."""
+    name = known_assignment(catalogue, assignment)
+    if body.score > (top := catalogue.load(name).spec.assignment.max_score):
+        raise HTTPException(422, f"the score is at most max_score ({top:g})")
+    store.set_override(student_id, name, body.score, body.reason, who(user))
+    rules_changed(request, name)
+    return _standing_of(store, catalogue, name, student_id)
+
+
+@router.delete("/assignments/{assignment}/overrides/{student_id}", response_model=StandingOut)
+def delete_override(assignment: str, student_id: str, body: Reason, request: Request, user: BearerInstructor,
+                    store: StoreDep, catalogue: CatalogueDep):
+    """Instructor: clear the override (with a reason); 404 when there is none."""
+    name = known_assignment(catalogue, assignment)
+    if not store.set_override(student_id, name, None, body.reason, who(user)):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{student_id} has no override for {name}")
+    rules_changed(request, name)
+    return _standing_of(store, catalogue, name, student_id)
+
+
+def _standing_of(store, catalogue, name: str, student_id: str) -> StandingOut:
+    rows = [s for s in _standings(store, catalogue, name) if s.student_id == student_id]
+    if rows:
+        return rows[0]
+    o = store.override(student_id, name)
+    return StandingOut(student_id=student_id, submissions=0, counting_id=None, final_score=o.score if o else None,
+                       late_seconds=None, penalty_points=None, best=None, override=o.score if o else None,
+                       override_reason=o.reason if o else None, extension_due=None)
+
+
+def _standings(store, catalogue, name: str) -> list[StandingOut]:
+    max_score = catalogue.load(name).spec.assignment.max_score
+    out = []
+    for st in standings(store, name, store.for_assignment(name), max_score):
+        f = st.finals.get(st.counting_id) if st.counting_id else None
+        out.append(StandingOut(student_id=st.student_id, submissions=len(st.submissions), counting_id=st.counting_id,
+                               final_score=st.final_score, late_seconds=f.late_seconds if f else None,
+                               penalty_points=f.penalty_points if f else None, best=st.best,
+                               override=st.override.score if st.override else None,
+                               override_reason=st.override.reason if st.override else None,
+                               extension_due=_utc(st.extension.due) if st.extension else None))
+    return out
+
+
+@router.get("/assignments/{assignment}/standings", response_model=list[StandingOut])
+def get_standings(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep):
+    """Instructor: every student's standing: the submission that counts, its lateness and
+    penalty, the final score (the override where there is one), their count and best."""
+    return _standings(store, catalogue, known_assignment(catalogue, assignment))
+
+
+def _audit_out(e: AuditEntry, zone: str) -> AuditOut:
+    return AuditOut(at=_utc(e.at) or "", shown=show(e.at, zone) or "", who=e.who, what=e.what, assignment=e.assignment,
+                    student_id=e.student_id, old=e.old, new=e.new, reason=e.reason)
+
+
+@router.get("/audit", response_model=list[AuditOut])
+def get_audit(user: InstructorUser, store: StoreDep, settings: SettingsDep, assignment: str | None = None):
+    """Instructor: the audit log (every schedule, extension and override change and every class
+    regrade), oldest first, optionally of one assignment."""
+    return [_audit_out(e, settings.timezone) for e in store.audit(assignment)]
