@@ -184,6 +184,9 @@ def test_the_api_sets_schedules_extensions_and_overrides_and_audits_them(tmp_pat
             ("override", "api:teacher", "oral exam"), ("override", "api:teacher", "mistake"),
             ("extension", "api:teacher", ""), ("regrade", "api:teacher", "")]
         assert log[3]["new"] == "77" and log[-1]["new"] == "1 requeued"
+        assert log[1]["new_shown"] == ("due 2027-01-16 23:59 JST, close 2027-01-20 23:59 JST; late 5% per day, floor 0%; "
+                                       "counts latest")
+        assert (log[2]["old_shown"], log[2]["new_shown"]) == ("-", "due 2027-01-17 12:00 JST")
         assert log[1]["shown"] == "2027-01-17 05:59 JST" and log[1]["at"] == "2027-01-16T20:59:00Z"
         assert api.store.get(sid).state == "queued"  # the regrade; lateness stays the submission's own
         assert api.get(f"/api/v1/submissions/{sid}", "s1").json()["late_seconds"] == 6 * 3600

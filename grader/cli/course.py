@@ -12,6 +12,7 @@ import typer
 from grader.cli.common import DataOpt, settings, usage_error
 from grader.course import rules
 from grader.course.clock import clock_for, parse_time, show
+from grader.course.term import describe
 from grader.service.store import Store
 
 app = typer.Typer()
@@ -129,7 +130,7 @@ def audit(assignment: Annotated[str | None, typer.Option()] = None, data: DataOp
     """Every schedule, extension, override and class regrade change, oldest first."""
     store, zone = _open(data)
     for e in store.audit(assignment):
-        print(f"{show(e.at, zone)}\t{e.who}\t{e.what}\t{e.assignment}\t{e.student_id or '-'}\t{e.old or '-'} -> {e.new or '-'}"
-              f"\t{e.reason}")
+        print(f"{show(e.at, zone)}\t{e.who}\t{e.what}\t{e.assignment}\t{e.student_id or '-'}"
+              f"\t{describe(e.old, zone)} -> {describe(e.new, zone)}\t{e.reason}")
 
 

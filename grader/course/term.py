@@ -4,6 +4,7 @@ score (an override is the final score). Reads the course's tables through the st
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
@@ -122,3 +123,22 @@ def standings(store: CourseStore, assignment: str, subs: Iterable[Graded], max_s
     for s in subs:
         by_student.setdefault(s.student_id, []).append(s)
     return [standing(store, sid, assignment, by_student[sid], max_score) for sid in sorted(by_student)]
+
+
+def describe(value: str | None, zone: str) -> str:
+    """An audit entry's old or new value as a person reads it: a schedule's or an extension's
+    times in the course's zone (``due 2027-01-15 23:59 JST, close ...; late 10% per day, floor
+    50%; counts latest``), other values as stored; ``-`` for none."""
+    if value is None:
+        return "-"
+    try:
+        data = json.loads(value)
+    except ValueError:
+        return value
+    if not isinstance(data, dict):
+        return value
+    times = ", ".join(f"{k} {show(from_epoch(data[k]), zone)}" for k in ("opens", "due", "close") if data.get(k) is not None)
+    if "counts" not in data:  # an extension
+        return times or "-"
+    rules_text = f"late {data.get('late_penalty', 0):g}% per {data.get('per', 'day')}, floor {data.get('late_floor', 0):g}%"
+    return "; ".join(p for p in (times, rules_text, f"counts {data.get('counts', 'latest')}") if p)

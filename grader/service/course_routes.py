@@ -19,7 +19,7 @@ from pydantic import BaseModel, Field
 from grader.course import rules
 from grader.course.clock import parse_time, show
 from grader.course.store import AuditEntry, Extension
-from grader.course.term import schedule_for, standings
+from grader.course.term import describe, schedule_for, standings
 from grader.service.deps import BearerInstructor, CatalogueDep, InstructorUser, SettingsDep, StoreDep
 from grader.service.views import known_assignment
 
@@ -94,8 +94,10 @@ class AuditOut(BaseModel):
     what: str
     assignment: str
     student_id: str | None
-    old: str | None
+    old: str | None = Field(description="as stored (a schedule or extension as JSON, times in UNIX seconds)")
     new: str | None
+    old_shown: str = Field(description="the old value as people read it, times in the course's zone")
+    new_shown: str
     reason: str
 
 
@@ -262,7 +264,8 @@ def get_standings(assignment: str, user: InstructorUser, store: StoreDep, catalo
 
 def _audit_out(e: AuditEntry, zone: str) -> AuditOut:
     return AuditOut(at=_utc(e.at) or "", shown=show(e.at, zone) or "", who=e.who, what=e.what, assignment=e.assignment,
-                    student_id=e.student_id, old=e.old, new=e.new, reason=e.reason)
+                    student_id=e.student_id, old=e.old, new=e.new, old_shown=describe(e.old, zone),
+                    new_shown=describe(e.new, zone), reason=e.reason)
 
 
 @router.get("/audit", response_model=list[AuditOut])
