@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from grader import i18n
-from grader.engine import intake
+from grader.engine import explain, intake
 from grader.engine import metrics as score
 from grader.engine.result import Finding
 from grader.i18n import N_
@@ -324,3 +324,22 @@ def split_cases(names: list[str], visible: dict[str, bool]) -> tuple[list[str], 
     """Visible case names (in order) and the number of hidden ones: a hidden case is never named."""
     shown = [n for n in names if visible.get(n)]
     return shown, sum(1 for n in names if not visible.get(n))
+
+
+CORE_PROFILE = N_("Line %(line)s uses %(name)s, which Mesa (the grader) accepts in a core shader but a strict core "
+                  "profile, as on macOS, refuses: the shader may not compile there. Its core form is %(core)s.")
+CORE_PROFILE_OUTPUT = N_("Line %(line)s writes %(name)s, which Mesa (the grader) accepts in a core shader but a strict "
+                         "core profile, as on macOS, refuses: the shader may not compile there. Declare an output "
+                         "of your own (out vec4 %(output)s;) and write to that instead.")
+
+
+def core_profile_findings(text: str, output: str) -> list[Finding]:
+    """A finding for each construct of old GLSL that the shader uses although Mesa grades it
+    (``texture2D``, ``gl_FragColor``, ``varying``): the course's program also runs on macOS,
+    whose strict core profile refuses them, so a student hears it here rather than there.
+    ``output`` is the assignment's fragment output (its spec), named as the core form."""
+    out = []
+    for name, core, line in explain.core_profile_uses(text):
+        params = {"name": name, "core": core, "line": line, "output": output}
+        out.append(finding("core_profile", CORE_PROFILE_OUTPUT if name.startswith("gl_Frag") else CORE_PROFILE, params))
+    return out

@@ -19,7 +19,7 @@ import moderngl
 import numpy as np
 
 from grader.engine import assets as assets_mod
-from grader.engine import intake, pictures, scene, similarity
+from grader.engine import findings, intake, pictures, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
 from grader.engine.config import cache_dir
@@ -207,6 +207,8 @@ class Grader:
             known_coverage = scene.occlusion_free(self.spec) and not src.may_drop_fragments
             graded = self._score(programs, options or Options(), finish, known_coverage)
             r = graded.result
+            # graded as Mesa sees it, and told what a strict core profile (macOS) would refuse
+            r.findings += findings.core_profile_findings(src.text, self.spec.render.fragment_output)
             if r.score < r.max_score:  # what the linked program reads and declares
                 r.findings += self.finder.program_findings(src, programs[self.assignment.vertex_source()])
             return graded
@@ -346,5 +348,5 @@ def _r(v: float | None) -> float | None:
 
 
 def _diag(d: intake.Diagnostic) -> Diagnostic:
-    return Diagnostic(line=d.line, severity=d.severity, message=d.message)
+    return Diagnostic(line=d.line, severity=d.severity, message=d.message, explanation=d.explanation)
 

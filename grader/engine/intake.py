@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from grader.engine import explain
 from grader.engine.precheck import Rejected, check, strip_comments
 from grader.engine.result import line_prefix
 from grader.i18n import N_, Text
@@ -19,6 +20,7 @@ class Diagnostic:
     line: int | None
     severity: str  # "error" or "warning"
     message: str | Text  # the driver's own words (str), or ours
+    explanation: Text | None = None  # ours beside it: what it means and what to do (grader/engine/explain.py)
 
     def __str__(self) -> str:
         return f"{line_prefix(self.line)}{self.message}"
@@ -159,11 +161,13 @@ def check_interface(fragment: Source, vertex_text: str) -> list[Diagnostic]:
         if name not in outs:
             have: str | Text = ", ".join(sorted(outs)) or Text(N_("nothing"))
             problems.append(Diagnostic(line, "error", Text(N_("input '%(name)s' is not an output of the vertex shader "
-                                                               "(it provides: %(have)s)"), {"name": name, "have": have})))
+                                                               "(it provides: %(have)s)"), {"name": name, "have": have}),
+                                       explain.text("unwritten_input")))
         elif outs[name][0] != typ:
             problems.append(Diagnostic(line, "error", Text(N_("input '%(name)s' is declared %(type)s but the vertex shader "
                                                                "outputs %(vertex_type)s"),
-                                                            {"name": name, "type": typ, "vertex_type": outs[name][0]})))
+                                                            {"name": name, "type": typ, "vertex_type": outs[name][0]}),
+                                       explain.text("interface_type", vertex_type=outs[name][0])))
     return problems
 
 
@@ -219,6 +223,7 @@ def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[D
             continue
         if text is not None:
             diag = _missing_semicolon(diag, text)
+        diag = _explained(diag, text)
         key = (diag.line, diag.message)
         if key not in seen:
             seen.add(key)
@@ -244,7 +249,18 @@ def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
         return diag
     # Ours, translated on the page; the compiler's words in it stay as the driver wrote them.
     return Diagnostic(k + 1, diag.severity, Text(N_("missing ';' at the end of this line? (compiler: %(compiler)s)"),
-                                                 {"compiler": diag.message}))
+                                                 {"compiler": diag.message}), explain.text("missing_semicolon"))
+
+
+def _explained(diag: Diagnostic, text: str | None) -> Diagnostic:
+    """``diag`` with our explanation of the driver's words beside them (:mod:`grader.engine.explain`),
+    on the line the explanation is about where the driver named another one (or none)."""
+    if diag.explanation is not None or not isinstance(diag.message, str):
+        return diag
+    found = explain.explain(diag.message, diag.line, text)
+    if found is None:
+        return diag
+    return Diagnostic(found.line if found.line is not None else diag.line, diag.severity, diag.message, found.text)
 
 
 def _tidy(msg: str) -> str:

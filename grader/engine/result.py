@@ -88,15 +88,23 @@ class Diagnostic(BaseModel):
     message: str = Field(description="English; the driver's own words where the driver said it")
     text: dict | None = Field(None, description="our message as its msgid and values (grader/i18n.py Text), for "
                               "rendering in the reader's language; None for the driver's own words")
+    explanation: str | None = Field(None, description="ours beside the message (never instead of it): what it means and "
+                                    "what to do; None where the grader has none (grader/engine/explain.py)")
+    explanation_text: dict | None = Field(None, description="the explanation as its msgid and values, for rendering in "
+                                          "the reader's language")
 
     @model_validator(mode="before")
     @classmethod
     def _text(cls, data: object) -> object:
-        return _keyed(data, "message", "text")
+        return _keyed(_keyed(data, "message", "text"), "explanation", "explanation_text")
 
     def render(self, lang: str | None = None) -> str:
         """The message in ``lang``: ours translated, the driver's as it wrote it."""
         return Text.from_json(self.text).render(lang) if self.text else self.message
+
+    def explain(self, lang: str | None = None) -> str | None:
+        """Our explanation in ``lang`` (None where there is none)."""
+        return Text.from_json(self.explanation_text).render(lang) if self.explanation_text else self.explanation
 
     def located(self, lang: str | None = None) -> str:
         """The message after ``line N: `` (see :func:`line_prefix`)."""
@@ -139,7 +147,7 @@ class Finding(BaseModel):
     """One thing the grader noticed about a submission, in the student's words (see
     docs/FEEDBACK.md). ``cases`` names visible cases only; hidden evidence is counted."""
 
-    kind: Literal["known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit"]
+    kind: Literal["known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit", "core_profile"]
     mistake: str | None = Field(None, description="the known mistake's id (known_mistake only)")
     message: str = Field(description="English text")
     message_ja: str | None = Field(None, description="Japanese text, where the hint or the catalogue has it")
@@ -236,7 +244,7 @@ class Result(BaseModel):
             message = Text.from_json(self.message_text).render(code)
         elif self.status == Status.graded and message == summary_text(self.score, self.max_score, self.flags):
             message = summary_text(self.score, self.max_score, self.flags, code)
-        diagnostics = [d.model_copy(update={"message": d.render(code)}) for d in self.diagnostics]
+        diagnostics = [d.model_copy(update={"message": d.render(code), "explanation": d.explain(code)}) for d in self.diagnostics]
         findings = [f.model_copy(update={"message": f.localized_message(code)}) for f in self.findings]
         notes = [Text.from_json(t).render(code) for t in self.note_texts] if len(self.note_texts) == len(self.notes) \
             else self.notes
