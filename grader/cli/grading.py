@@ -54,7 +54,9 @@ def print_result(file: Path, r: Result) -> None:
     if r.message and r.status != Status.graded:
         console.print(f"  {r.message}")
     for d in r.diagnostics:
-        console.print(f"  [red]{d.severity}[/red] {d.located()}")
+        console.print(f"  [red]{d.severity}[/red] {escape(d.located())}")
+        if d.explanation:  # ours, beside the compiler's words
+            console.print(f"      [dim]{escape(d.explanation)}[/dim]")
     if r.cases:
         table = Table("case", "shown", "score", "SSIM", "SSIM p5", "relief", "FLIP", "NaN px")
         for c in r.cases:

@@ -37,12 +37,12 @@ TEXTS: dict[str, str] = {
                         "swizzle (v.xyz), or build the type you need (vec4(v, 1.0))."),
     "vector_size": N_("The two sides of this operator are vectors of different sizes (say a vec3 and a vec4). "
                       "Make them the same size with a swizzle (v.xyz) or a constructor (vec4(v, 1.0))."),
-    "int_float": N_("A %(have)s cannot go into a %(want)s: GLSL turns an int into a float by itself, but never a "
+    "int_float": N_("A value of type %(have)s cannot go into a variable of type %(want)s: GLSL turns an int into a float by itself, but never a "
                     "float into an int. Write the number as the type you mean (2.0 for a float), declare the "
                     "variable with the type of its value, or convert explicitly: int(x), float(i)."),
     "int_float_operator": N_("The operands have types that GLSL cannot bring together here (a float where an int is "
                              "needed, or the other way round). Convert one of them explicitly: int(x), float(i)."),
-    "modulo_float": N_("The % operator works on integers only. For floats use mod(x, y)."),
+    "modulo_float": N_("The operator %(op)s works on integers only. For floats use mod(x, y)."),
     "index_float": N_("An array index must be an int: write a[1], or a[int(x)] for a computed index."),
     "undeclared": N_("'%(name)s' is not declared at this point. Declare it before its first use (for example "
                      "vec3 %(name)s = ...;), and check its spelling: GLSL tells upper and lower case apart."),
@@ -69,8 +69,8 @@ TEXTS: dict[str, str] = {
     "old_qualifier": N_("'%(name)s' is the old name of a shader input: core GLSL (from version 4.20, and a strict "
                         "core profile, as on macOS) writes 'in' instead, as in: in vec3 l;"),
     "read_only": N_("'%(name)s' cannot be assigned here: a fragment shader's inputs (in), its uniforms and its "
-                    "constants are read-only. Copy the value into a local variable of your own (for example "
-                    "vec3 n%(name)s = normalize(%(name)s);) and change the copy."),
+                    "constants are read-only. Copy the value into a local variable of the same type and change "
+                    "the copy."),
     "swizzle": N_("'.%(mask)s' is not a selection of components: use letters of one set only (x y z w, or r g b a, "
                   "or s t p q), and only those the vector has (a vec3 has no w, a vec2 no z)."),
     "missing_main": N_("The shader has no function void main(void), where GL starts it for every fragment. Check "
@@ -188,7 +188,7 @@ _rule(r"^vector size mismatch for arithmetic operator$")(_simple("vector_size"))
 # ast_to_hir.cpp, arithmetic_result_type() / relational_result_type()
 _rule(r"^could not implicitly convert operands to (?:arithmetic|relational) operator$")(_simple("int_float_operator"))
 # ast_to_hir.cpp, modulus_result_type(): "LHS of operator %% must be an integer" (and RHS)
-_rule(r"^[LR]HS of operator % must be an integer$")(_simple("modulo_float"))
+_rule(r"^[LR]HS of operator (?P<op>%) must be an integer$")(_simple("modulo_float"))
 # ast_array_index.cpp, _mesa_ast_array_index_to_hir(): "array index must be integer type"
 _rule(r"^array index must be integer type$")(_simple("index_float"))
 
@@ -312,8 +312,8 @@ def _unclosed(_m, src, line):
 
 # glsl_parser.yy: code after a function's body closed too early, "syntax error, unexpected X, expecting end of file"
 @_rule(r"^syntax error, unexpected .*, expecting end of file$")
-def _extra_brace(_m, src, line):
-    if not src or line is None:
+def _extra_brace(m, src, line):
+    if not src or line is None or "ERROR_TOK" in m.string:  # ERROR_TOK: after a lexer error, which has its own
         return None
     code = strip_comments(src)
     before = len("\n".join(code.split("\n")[: line - 1]))

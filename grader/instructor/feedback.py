@@ -88,10 +88,15 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
         lines += [f.message for f in result.findings]
     else:
         diags = result.diagnostics[:max_diagnostics]
-        lines += [f"{d.severity} {d.located()}" for d in diags]
+        lines += [line for d in diags for line in _diagnostic_lines(d)]
         if len(result.diagnostics) > len(diags):
             lines.append(f"… and {len(result.diagnostics) - len(diags)} more")
     return lines
+
+
+def _diagnostic_lines(d) -> list[str]:
+    """A diagnostic as the compiler said it, then our explanation of it (indented) where there is one."""
+    return [f"{d.severity} {d.located()}"] + ([f"  {d.explanation}"] if d.explanation else [])
 
 
 def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zero: bool = False) -> str:
@@ -146,7 +151,8 @@ def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None
                 out.append(f"<figure>{_img(data, label, mime)}<figcaption>{label}</figcaption></figure>")
         out.append("</section>")
     if result.diagnostics:
-        out.append("<h2>Compiler messages</h2><pre>" + e("\n".join(f"{d.severity} {d.located()}" for d in result.diagnostics)) + "</pre>")
+        out.append("<h2>Compiler messages</h2><pre>" + e("\n".join(line for d in result.diagnostics for line in _diagnostic_lines(d)))
+                   + "</pre>")
     if entry.notes:
         out.append("<p>" + e("; ".join(entry.notes)) + "</p>")
     out.append("</body></html>")

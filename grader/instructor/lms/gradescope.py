@@ -41,7 +41,7 @@ VISIBLE, HIDDEN = "visible", "hidden"
 def results_json(result: Result, output: str, *, execution_time: float | None = None) -> dict:
     """The results.json object for one graded submission."""
     graded = result.status == Status.graded
-    diag = "\n".join(f"{d.severity} {d.located()}" for d in result.diagnostics)
+    diag = "\n".join(f"{d.severity} {d.located()}" + (f"\n  {d.explanation}" if d.explanation else "") for d in result.diagnostics)
     compiled = result.status not in (Status.compile_error, Status.link_error, Status.rejected)
     tests = [{"name": "Compiles and links", "score": 0.0, "max_score": 0.0,
               "status": "passed" if compiled else "failed", "visibility": VISIBLE,
