@@ -12,7 +12,7 @@ from babel.messages.frontend import parse_mapping_cfg
 from babel.messages.pofile import read_po
 
 from grader import i18n
-from grader.engine import intake
+from grader.engine import explain, intake
 from grader.engine.result import Diagnostic, Finding, Result, flag_text, summary_text
 
 from .conftest import ROOT
@@ -185,3 +185,34 @@ def test_a_long_adversarial_message_is_left_as_it_is_at_once():
     located = intake.Diagnostic(3, "error", ", on ;" * 150).as_text()
     assert located.render("ja") == "3 行目: " + ", on ;" * 150
 
+
+
+@pytest.mark.parametrize("which", sorted(explain.TEXTS))
+def test_every_compile_explanation_renders_in_both_languages(which):
+    """Each explanation beside a compiler message (grader/engine/explain.py) has Japanese that takes
+    the same values: every value shows in both languages, and the Japanese is not the English."""
+    names = re.findall(r"%\((\w+)\)s", explain.TEXTS[which])
+    values = {name: f"v{k}x" for k, name in enumerate(names)}
+    ours = explain.text(which, **values)
+    en, ja = ours.render("en"), ours.render("ja")
+    assert en != ja and re.search(r"[ぁ-んァ-ン一-龥]", ja), which
+    assert all(v in en and v in ja for v in values.values()), (which, ja)
+    assert "%(" not in ja and "%(" not in en
+
+
+def test_an_explanation_travels_with_the_result_and_the_drivers_words_stay():
+    mesa = "0:31(12): error: no function with name 'normalise'\n"
+    d = intake.parse_log(mesa, 0, "void main(void)\n{\n}\n")[0]
+    r = Result(assignment="ggsample09", status="compile_error", message=d.as_text(),
+               diagnostics=[Diagnostic(line=d.line, severity=d.severity, message=d.message, explanation=d.explanation)])
+    stored = Result.model_validate_json(r.model_dump_json())
+    first = stored.diagnostics[0]
+    assert first.explanation == ("There is no function called 'normalise'. Did you mean normalize()? "
+                                 "(GLSL's names are in American spelling and case-sensitive.)")
+    assert first.explanation_text == {"key": explain.TEXTS["unknown_function_similar"],
+                                      "params": {"name": "normalise", "similar": "normalize"}}
+    ja = stored.localized("ja").diagnostics[0]
+    assert ja.message == "no function with name 'normalise'"  # the compiler's words, untranslated
+    assert ja.explanation == ("'normalise' という関数はありません。normalize() のつもりではありませんか? "
+                              "(GLSL の名前はアメリカ式の綴りで、大文字と小文字を区別します。)")
+    assert stored.localized("en") is stored and first.explain("ja") == ja.explanation

@@ -2,7 +2,7 @@
 
 import pytest
 
-from grader.engine import assignment, intake, precheck
+from grader.engine import assignment, explain, intake, precheck
 from grader.lab import samples
 
 VERTEX = (
@@ -299,3 +299,65 @@ def test_every_shipped_shader_is_far_inside_the_limits():
             text = path.read_bytes().decode("utf-8", "surrogateescape")
             intake.decode(path.read_bytes())
             assert precheck.inlined_tokens(text) < precheck.MAX_INLINED_TOKENS / 10, path
+
+
+# --- explanations beside the driver's words (grader/engine/explain.py); logs as Mesa 22.3.6 wrote them ---
+
+def _mesa(*lines: str) -> str:
+    return "GLSL Compiler failed\n\nfragment_shader\n===============\n" + "\n".join(lines) + "\n"
+
+
+SHADER = ("#version 410 core\nin vec3 l;\nout vec4 fc;\nvoid main(void)\n{\n  vec3 nn = normalize(l);\n"
+          "  fc = vec4(nn, 1.0);\n")  # no closing brace: Mesa reports the end of the file
+
+
+def _explained(log: str, text: str | None = None, offset: int = 0) -> list[tuple[int | None, str | None, dict]]:
+    return [(d.line, explain.kind_of(d.explanation), dict(d.explanation.params) if d.explanation else {})
+            for d in intake.parse_log(log, offset, text)]
+
+
+def test_a_missing_closing_brace_is_explained_on_the_unclosed_brace():
+    assert _explained(_mesa("0:7(22): error: syntax error, unexpected end of file"), SHADER) == [
+        (5, "unbalanced_braces", {"end": 7})]
+    assert _explained(_mesa("0:7(22): error: syntax error, unexpected end of file")) == [  # no text: the driver's line
+        (7, "unbalanced_braces", {})]
+
+
+def test_a_similar_name_is_suggested_and_cascades_get_no_explanation():
+    log = _mesa("0:6(22): error: `nm' undeclared",
+                "0:6(12): error: no matching function for call to `normalize(error)'; candidates are:",
+                "0:6(12): error:    float normalize(float)")
+    d = intake.parse_log(log, 0, SHADER.replace("normalize(l)", "normalize(nm)") + "  vec3 nnn = l;\n}\n")
+    assert [(x.line, explain.kind_of(x.explanation)) for x in d] == [(6, "undeclared"), (6, None), (6, None)]
+    assert d[0].explanation is not None and d[0].explanation.params == {"name": "nm", "similar": "nn"}
+    assert d[0].message == "'nm' undeclared"  # the driver's words stay as they were
+
+
+def test_lineless_link_and_compile_messages_are_put_on_the_line_they_are_about():
+    text = "#version 410 core\nin vec4 h;\nout vec4 fc;\nvoid main(void)\n{\n  gl_FragColor = h;\n  fc = h;\n}\n"
+    link = ("GLSL Linker failed\n\nProgram\n=======\nerror: vertex shader output `h' declared as type `vec3', "
+            "but fragment shader input declared as type `vec4'\n")
+    assert _explained(link, text) == [(2, "interface_type", {"vertex_type": "vec3"})]
+    both = _mesa("0:0(0): error: fragment shader writes to both `gl_FragColor' and `fc'")
+    assert _explained(both, text) == [(6, "core_profile", {"name": "fc"})]
+    lacks = "GLSL Linker failed\n\nProgram\n=======\nerror: fragment shader lacks `main'\n"
+    assert _explained(lacks, text.replace("void main", "void Main")) == [(4, "missing_main", {"name": "Main"})]
+    assert _explained(lacks, "#version 410 core\n") == [(None, "missing_main", {})]
+
+
+def test_int_float_and_size_mismatches_are_told_apart():
+    log = _mesa("0:3(2): error: initializer of type vec2 cannot be assigned to variable of type ivec2",
+                "0:4(2): error: initializer of type vec4 cannot be assigned to variable of type vec3",
+                "0:5(13): error: could not implicitly convert float to int",
+                "0:6(2): error: value of type vec4 cannot be assigned to variable of type error")
+    assert [(line, kind) for line, kind, _ in _explained(log)] == [(3, "int_float"), (4, "type_mismatch"), (5, "int_float"),
+                                                                  (6, None)]
+
+
+def test_core_profile_uses_skip_comments_and_name_the_first_line():
+    text = ("#version 410 core\n// texture2D(x) in a comment\nvarying vec2 tc;\nuniform sampler2D c;\nvoid main(void)\n{\n"
+            "  gl_FragColor = texture2D(c, tc) + texture2D(c, tc);\n}\n")
+    assert explain.core_profile_uses(text) == [("varying", "in", 3), ("texture2D", "texture()", 7),
+                                               ("gl_FragColor", "out vec4", 7)]
+    assert explain.core_profile_uses(text.replace("varying", "in").replace("texture2D", "texture")
+                                     .replace("gl_FragColor", "fc")) == []

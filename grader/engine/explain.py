@@ -206,8 +206,27 @@ _DECLARED = re.compile(r"\b(?:float|int|uint|bool|[biud]?vec[234]|mat[234](?:x[2
 _DEFINED = re.compile(r"^\s*\w+\s+(\w+)\s*\([^;{]*\)\s*\{?\s*$", re.M)
 
 
+def _one_edit(a: str, b: str) -> bool:
+    """Whether ``b`` is ``a`` with one character changed, added or dropped."""
+    if abs(len(a) - len(b)) > 1:
+        return False
+    if len(a) == len(b):
+        return sum(x != y for x, y in zip(a, b)) == 1
+    short, long = sorted((a, b), key=len)
+    return any(long[:k] + long[k + 1:] == short for k in range(len(long)))
+
+
 def _similar(name: str, candidates) -> str | None:
-    found = difflib.get_close_matches(name, sorted(set(candidates) - {name}), n=1, cutoff=0.6)
+    """The one name the student probably meant: the same but for case, else (a short name, where
+    any two look alike) the only one a single typing slip away, else the closest by difflib."""
+    pool = sorted(set(candidates) - {name})
+    same = [c for c in pool if c.lower() == name.lower()]
+    if same:
+        return same[0]
+    if len(name) <= 3:
+        near = [c for c in pool if _one_edit(name, c)]
+        return near[0] if len(near) == 1 else None
+    found = difflib.get_close_matches(name, pool, n=1, cutoff=0.6)
     return found[0] if found else None
 
 
