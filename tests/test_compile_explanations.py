@@ -146,9 +146,10 @@ def test_each_mistake_is_explained_on_the_edited_line(pool, mistake):
 
 def _old_glsl(lines: Lines) -> tuple[Lines, dict[str, int]]:
     """The reference in the compatibility GLSL that Mesa still compiles as ``#version 410 core``:
-    ``varying`` inputs, ``texture2D`` lookups and gl_FragColor for the output; and the line of each."""
+    ``varying`` inputs, ``texture2D`` lookups (of 2D samplers) and gl_FragColor for the output; and the line of each."""
     out = [re.sub(r"^in ", "varying ", s) for s in lines]
-    out = [re.sub(r"\btexture\(", "texture2D(", s) for s in out]
+    flat = "|".join(re.findall(r"^uniform sampler2D (\w+);", "\n".join(lines), re.M))  # textureCube for a cube map
+    out = [re.sub(rf"\btexture\((?=(?:{flat})\b)", "texture2D(", s) for s in out]
     k = _first(out, r"^out vec4 fc;")
     out = [re.sub(r"\bfc\b", "gl_FragColor", s) for s in out]
     out[k] = ""

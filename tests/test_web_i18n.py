@@ -76,6 +76,7 @@ def test_compile_error_explanation_in_both_languages_driver_words_unchanged(site
         page = _page(browser, server, token, language)
         _grade(page, NO_SEMICOLON, button, "#diagnostics")
         texts[language[:2]] = (page.inner_text("#status"), page.inner_text("#diagnostics"))
+        texts[language[:2] + "-explain"] = page.inner_text("#diagnostics .explain")
         page.context.close()
     ja_status, ja_diag = texts["ja"]
     en_status, en_diag = texts["en"]
@@ -84,6 +85,9 @@ def test_compile_error_explanation_in_both_languages_driver_words_unchanged(site
     assert "30 行目: エラー: この行の末尾に ';' が抜けていませんか？（コンパイラのメッセージ: " in ja_diag
     driver = en_diag.split("(compiler: ", 1)[1].rsplit(")", 1)[0]  # the driver's own words
     assert "syntax error" in driver and driver in ja_diag
+    # our explanation beside the compiler's words (grader/engine/explain.py), in the page's language
+    assert texts["en-explain"].startswith("Every statement and declaration ends with ';'.")
+    assert texts["ja-explain"].startswith("文や宣言はすべて ';' で終わります。")
 
 
 def test_a_finding_in_both_languages(site, browser):
