@@ -105,10 +105,26 @@ def test_unknown_assignment_is_404(api):
 def test_a_body_over_the_limit_is_413_and_nothing_is_kept(api):
     big = b"// x\n" * 14000  # 70,000 bytes; the limit is 65,536
     r = api.submit("s1", big)
-    assert (r.status_code, r.json()) == (413, {"detail": "upload is over the 65,536-byte limit"})
+    assert (r.status_code, r.json()) == (413, {"detail": "the file is over the limit of 65,536 bytes (64 KiB)"})
     r = api.post(SUBMIT.format("ggsample09"), "s1", files={"file": ("ggsample09.frag", big)})
-    assert r.status_code == 413 and "limit" in r.json()["detail"]
+    assert (r.status_code, r.json()) == (413, {"detail": "the file is 70,000 bytes; the limit is 65,536 bytes (64 KiB)"})
+    huge = b"// x\n" * 20000  # 100,000 bytes: over the body's cap too, and still the file's limit is named
+    r = api.post(SUBMIT.format("ggsample09"), "s1", files={"file": ("ggsample09.frag", huge)})
+    assert (r.status_code, r.json()) == (413, {"detail": "the file is over the limit of 65,536 bytes (64 KiB)"})
     assert api.stored() == 0 and not any((api.settings.data_dir / "sources").iterdir())
+
+
+PNG = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(range(256)) * 400  # 102,416 bytes: over the limit, and an image
+
+
+def test_an_image_is_not_a_shader_whatever_its_size(api):
+    """A PNG picked instead of the shader is told that it is not a shader (422), not that it is
+    too big: the first bytes say what it is, in a raw body and inside a form alike."""
+    said = "this is not a shader: the file is a PNG image, not GLSL source text; upload your shader's source (the .frag file)"
+    for send in ({"content": PNG}, {"files": {"file": ("render.png", PNG)}}, {"files": {"file": ("small.png", PNG[:3000])}}):
+        r = api.post(SUBMIT.format("ggsample09"), "s1", **send)
+        assert (r.status_code, r.json()) == (422, {"detail": said}), send.keys()
+    assert api.stored() == 0
 
 
 @pytest.mark.parametrize("send,detail", [
@@ -205,7 +221,7 @@ def test_api_errors_answer_in_the_callers_language(api):
     en = api.submit("s1", big)
     ja = api.submit("s1", big, headers={"Accept-Language": "ja"})
     assert en.status_code == ja.status_code == 413
-    assert en.json()["detail"] == "upload is over the 65,536-byte limit"
+    assert en.json()["detail"] == "the file is over the limit of 65,536 bytes (64 KiB)"
     assert ja.json()["detail"] != en.json()["detail"] and "65,536" in ja.json()["detail"]
     assert any("\u3040" <= ch <= "\u30ff" or "\u4e00" <= ch <= "\u9fff" for ch in ja.json()["detail"])
     unknown = api.submit("s1", assignment="nope", headers={"Accept-Language": "ja"})

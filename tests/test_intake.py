@@ -143,8 +143,12 @@ def test_a_syntax_error_past_the_last_line_does_not_crash_the_mapping():
 
 @pytest.mark.parametrize("data,message", [
     (b"", "file is empty"), (b"\xef\xbb\xbf \n\t", "file is empty"),
-    (b"#version 410 core\x00", "file contains NUL bytes: this looks like a binary file, not GLSL source"),
-    (b"\xef\xbb\xbf#version\x1b[2J\x07", "file contains 2 control byte(s): this looks like a binary file, not GLSL source"),
+    (b"#version 410 core\x00", "this is not a shader: the file is binary data (it holds NUL bytes), not GLSL source text; "
+                               "upload your shader's source (the .frag file)"),
+    (b"\xef\xbb\xbf#version\x1b[2J\x07", "this is not a shader: the file is binary data (it holds 2 control byte(s)), not GLSL "
+                                     "source text; upload your shader's source (the .frag file)"),
+    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "this is not a shader: the file is a PNG image, not GLSL source text; upload "
+                                            "your shader's source (the .frag file)"),
 ])
 def test_the_service_door_and_decode_screen_bytes_alike(data, message):
     for check in (intake.decode, intake.check_text):

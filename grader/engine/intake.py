@@ -13,6 +13,42 @@ from grader.i18n import N_, Text
 
 DEFAULT_MAX_BYTES = 64 * 1024
 
+# One wording of the upload limit for every channel (the page, the API, the CLI): the file's own
+# size against GRADER_MAX_BYTES, never the body's (which has a form's envelope around it).
+TOO_BIG = N_("the file is %(size)s bytes; the limit is %(limit)s")
+OVER_LIMIT = N_("the file is over the limit of %(limit)s")
+NOT_SHADER = N_("this is not a shader: the file is %(what)s, not GLSL source text; upload your shader's source (the .frag file)")
+
+
+def limit_text(max_bytes: int) -> str:
+    """``65,536 bytes (64 KiB)``: the limit as every message and the README state it."""
+    return f"{max_bytes:,} bytes" + (f" ({max_bytes // 1024} KiB)" if max_bytes % 1024 == 0 else "")
+
+
+def too_big(size: int, max_bytes: int) -> Text:
+    return Text(TOO_BIG, {"size": f"{size:,}", "limit": limit_text(max_bytes)})
+
+
+# What a binary file a student might pick instead of their shader starts with.
+_MAGIC = ((b"\x89PNG\r\n\x1a\n", N_("a PNG image")), (b"\xff\xd8\xff", N_("a JPEG image")), (b"GIF8", N_("a GIF image")),
+          (b"%PDF-", N_("a PDF document")), (b"PK\x03\x04", N_("a ZIP archive (or a Word or Excel file)")),
+          (b"\x7fELF", N_("a program")), (b"MZ\x90", N_("a program")))
+
+
+def binary_kind(head: bytes) -> Text | None:
+    """What ``head`` (a file's first bytes, or a form body holding it) is when it is plainly
+    not text: a known file type by its signature (at the start, or at a form part's start), else
+    "binary data" for NUL bytes; None for anything that may be text. The door says "this is not a shader" with it, before size."""
+    starts = [0] + [m.end() for m in re.finditer(rb"\r\n\r\n", head[:4096])]  # a form part's data follows its headers
+    for magic, what in _MAGIC:
+        if any(head.startswith(magic, at) for at in starts):
+            return Text(what)
+    return Text(N_("binary data (it holds NUL bytes)")) if b"\x00" in head else None
+
+
+def not_a_shader(what: Text) -> Text:
+    return Text(NOT_SHADER, {"what": what})
+
 
 @dataclass
 class Diagnostic:
@@ -65,7 +101,8 @@ def decode(data: bytes, max_bytes: int = DEFAULT_MAX_BYTES, *, precheck: bool = 
     nesting, huge statements, exponential macros) away from the driver.
     """
     if len(data) > max_bytes:
-        raise Rejected(Text(N_("file is %(size)s bytes; the limit is %(limit)s bytes"), {"size": f"{len(data):,}", "limit": f"{max_bytes:,}"}))
+        what = binary_kind(data)
+        raise Rejected(not_a_shader(what) if what is not None else too_big(len(data), max_bytes))
     data, notes = _screen(data)
     text, encoding = _decode_text(data) or (data.decode("latin-1"), "latin-1")
     if encoding != "utf-8":
@@ -100,11 +137,12 @@ def _screen(data: bytes) -> tuple[bytes, list[Text]]:
         notes.append(Text(N_("removed a UTF-8 byte-order mark")))
     if not data.strip():
         raise Rejected(Text(N_("file is empty")))
-    if b"\x00" in data:
-        raise Rejected(Text(N_("file contains NUL bytes: this looks like a binary file, not GLSL source")))
+    what = binary_kind(data)
+    if what is not None:
+        raise Rejected(not_a_shader(what))
     controls = len(_CONTROL_RE.findall(data))
     if controls:
-        raise Rejected(Text(N_("file contains %(n)s control byte(s): this looks like a binary file, not GLSL source"), {"n": controls}))
+        raise Rejected(not_a_shader(Text(N_("binary data (it holds %(n)s control byte(s))"), {"n": controls})))
     return data, notes
 
 

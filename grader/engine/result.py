@@ -139,7 +139,8 @@ class Finding(BaseModel):
     """One thing the grader noticed about a submission, in the student's words (see
     docs/FEEDBACK.md). ``cases`` names visible cases only; hidden evidence is counted."""
 
-    kind: Literal["known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit"]
+    kind: Literal["known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit", "vertex_shader",
+                  "wrong_assignment"]
     mistake: str | None = Field(None, description="the known mistake's id (known_mistake only)")
     message: str = Field(description="English text")
     message_ja: str | None = Field(None, description="Japanese text, where the hint or the catalogue has it")

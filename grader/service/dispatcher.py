@@ -27,9 +27,13 @@ from collections.abc import Callable
 
 import anyio
 
+from grader.engine import assignment as assignment_mod
+from grader.engine import intake
+from grader.engine.assignment import Assignment
 from grader.engine.result import Result
 from grader.i18n import N_
 from grader.sandbox import GradingPool, open_pool
+from grader.service import hints
 from grader.service.store import DiskFull, Store, Submission, User, is_disk_full
 from grader.settings import Settings
 
@@ -222,7 +226,7 @@ class GradingService:
                 if outcome.abandoned:  # no verdict (the machine starved its worker): grade it again shortly
                     self._retry_later(sid, Starved(outcome.result.message))
                     continue
-                r: Result = outcome.result
+                r: Result = self._hinted(sub, data, outcome.result, attempt)
                 stored = self.store.finish(sid, r.model_dump_json(), r.status.value, r.score,
                                            time.perf_counter() - started, outcome.images, attempt=attempt)
             except Exception as exc:  # keep serving; the submission is tried again shortly
@@ -236,6 +240,26 @@ class GradingService:
                     hook(sid)
                 except Exception:  # grading goes on whatever a hook does
                     log.exception("a finished-submission hook failed for %s", sid)
+
+    def _hinted(self, sub: Submission, data: bytes, r: Result, attempt: int) -> Result:
+        """``r``, with the wrong-assignment hint when the submission is plainly another
+        assignment's or a vertex shader (grader/service/hints.py: at most one more grading,
+        and none for an ordinary submission). A hint that fails is no reason to lose the verdict."""
+        assert self.pool is not None
+        pool = self.pool
+        try:
+            text = intake.decode(data, max_bytes=len(data) + 1, precheck=False).text
+            if not hints.is_vertex_shader(text) and not hints.plainly_wrong(r):
+                return r  # the ordinary case: nothing loaded, nothing graded
+            current = assignment_mod.load(sub.assignment)
+            others = [a for a in (_loads(n) for n in assignment_mod.available() if n != sub.assignment) if a is not None]
+
+            def grade_as(name: str) -> Result:
+                return pool.grade(data, assignment=name, task_id=f"{sub.id}-{attempt}-as-{name}").result
+            return hints.add_hint(r, hints.hint(text, r, current, others, grade_as))
+        except Exception:
+            log.exception("the wrong-assignment hint for %s failed; the verdict is stored without it", sub.id)
+            return r
 
     def _retry_later(self, sid: str, exc: Exception) -> None:
         """The submission goes back to the queue, with a note for the student, and is tried
@@ -263,6 +287,14 @@ class GradingService:
             self._timers.pop(sid, None)
         if not self._stopping:
             self._enqueue(sid)
+
+
+def _loads(name: str) -> Assignment | None:
+    """An installed assignment, or None when its spec does not load (it can be no one's answer)."""
+    try:
+        return assignment_mod.load(name)
+    except Exception:
+        return None
 
 
 def _resolve(fut: asyncio.Future) -> None:

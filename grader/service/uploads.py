@@ -11,17 +11,25 @@ from grader.i18n import N_, Text
 from grader.service.refusal import Refusal
 from grader.settings import Settings
 
+NOTHING_CHOSEN = N_("nothing to grade: choose your shader file or paste its source, then press Grade it")
 
-async def read_capped(request: Request, cap: int) -> bytes:
-    """The request body, refusing (413) anything over ``cap`` bytes without reading it all."""
+
+async def read_capped(request: Request, cap: int, limit: int | None = None) -> bytes:
+    """The request body, refusing (413) anything over ``cap`` bytes without reading it all. The
+    refusal names the file's ``limit`` (``cap`` less a form's envelope), the one limit every
+    message states; a body that is plainly a binary file (an image picked by mistake) is told
+    it is not a shader (422) instead, which is what the student needs to hear."""
+    limit = cap if limit is None else limit
     length = request.headers.get("content-length")
-    if length and length.isdigit() and int(length) > cap:
-        raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(N_("upload is over the %(limit)s-byte limit"), {"limit": f"{cap:,}"}))
+    over = Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(intake.OVER_LIMIT, {"limit": intake.limit_text(limit)}))
     chunks, n = [], 0
     async for chunk in request.stream():
         n += len(chunk)
-        if n > cap:
-            raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(N_("upload is over the %(limit)s-byte limit"), {"limit": f"{cap:,}"}))
+        if n > cap or (length and length.isdigit() and int(length) > cap):
+            what = intake.binary_kind(b"".join(chunks) + chunk)
+            if what is not None:
+                raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, intake.not_a_shader(what))
+            raise over
         chunks.append(chunk)
     return b"".join(chunks)
 
@@ -38,7 +46,7 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
     urlencoded = ctype == "application/x-www-form-urlencoded"
     if ctype == "multipart/form-data" or (page and urlencoded):
         # room for the multipart envelope; urlencoding writes a non-ASCII byte as three
-        request._body = await read_capped(request, (3 * cap if urlencoded else cap) + 16 * 1024)
+        request._body = await read_capped(request, (3 * cap if urlencoded else cap) + 16 * 1024, cap)
         form = await request.form()
         upload = form.get(field)
         pasted = form.get("source")
@@ -46,6 +54,9 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
         name = (getattr(upload, "filename", "") or "") if data else ""
         if not data and isinstance(pasted, str) and pasted.strip():  # the page's paste box
             data, name = pasted.encode("utf-8"), "pasted.frag"
+        chosen = getattr(upload, "filename", "") or (isinstance(pasted, str) and pasted.strip())
+        if page and not data and not chosen and (upload is not None or pasted is not None):
+            raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, Text(NOTHING_CHOSEN))  # not "the file is empty"
         if not data and urlencoded and pasted is None:
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
                                 N_("the form has no 'source' field: paste the shader, or upload the file as "
@@ -60,9 +71,11 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
                            {"type": ctype or Text(N_("a body without a Content-Type"))}))
     else:
         data, name = await read_capped(request, cap), ""
+    what = intake.binary_kind(data)
+    if what is not None:  # an image picked instead of the shader: say so, whatever its size
+        raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, intake.not_a_shader(what))
     if len(data) > cap:
-        raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(N_("file is %(size)s bytes; the limit is %(limit)s"),
-                                                                     {"size": f"{len(data):,}", "limit": f"{cap:,}"}))
+        raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, intake.too_big(len(data), cap))
     try:
         intake.check_text(data)
     except intake.Rejected as why:
