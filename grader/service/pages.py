@@ -14,7 +14,10 @@ from jinja2 import pass_context
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from grader import i18n
+from grader.course.clock import from_epoch, show
+from grader.engine import intake
 from grader.engine.result import FLAGS, Result, flag_text
+from grader.service import student_page
 from grader.service.catalogue import Catalogue
 from grader.service.deps import (
     COOKIE,
@@ -30,6 +33,7 @@ from grader.service.deps import (
 )
 from grader.service.lti.scores import open_posts
 from grader.service.refusal import message_of
+from grader.service.source_view import source_lines
 from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
 from grader.service.uploads import upload_bytes
 from grader.service.views import check_open, check_rate, gradable_assignment, owned, rate_info, view
@@ -60,12 +64,13 @@ def _message(context, text):
 
 templates.env.filters["msg"] = _message
 
-# Words the pages show for values of the data (statuses, states, severities, texture sets):
-# English shows the value itself, other languages its translation.
-LABELS = {v: v for v in (
-    i18n.N_("graded"), i18n.N_("compile_error"), i18n.N_("link_error"), i18n.N_("rejected"), i18n.N_("timeout"),
-    i18n.N_("crashed"), i18n.N_("queued"), i18n.N_("running"), i18n.N_("done"), i18n.N_("error"),
-    i18n.N_("warning"), i18n.N_("builtin"), i18n.N_("course"))}
+# Words the pages show for values of the data (statuses, states, severities, texture sets): people's
+# words in every language, never the internal names ("compile_error").
+LABELS = {
+    "graded": i18n.N_("graded"), "compile_error": i18n.N_("compile error"), "link_error": i18n.N_("link error"),
+    "rejected": i18n.N_("not accepted"), "timeout": i18n.N_("took too long"), "crashed": i18n.N_("crashed the renderer"),
+    "queued": i18n.N_("waiting to be graded"), "running": i18n.N_("being graded"), "done": i18n.N_("done"),
+    "error": i18n.N_("error"), "warning": i18n.N_("warning"), "builtin": i18n.N_("built-in"), "course": i18n.N_("course")}
 
 
 @pass_context
@@ -98,7 +103,8 @@ def _home(request: Request, user: User, store: Store, settings: Settings, catalo
     rate, _ = rate_info(store, settings, user, current)
     return templates.TemplateResponse(request, "home.html", {
         "user": user, "assignments": _assignments(catalogue), "current": current, "rate": rate, "error": error,
-        "submissions": [_row(s) for s in store.for_user(user)]}, status_code=status_code)
+        "limit": intake.limit_text(settings.max_bytes), "deadline": student_page.deadline(store, settings, user, current),
+        "submissions": student_page.history(store, settings, catalogue, user)}, status_code=status_code)
 
 
 @router.get("/", response_class=HTMLResponse)
@@ -212,7 +218,11 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
 
 
 @router.get("/s/{sid}", response_class=HTMLResponse)
-def submission_page(sid: str, request: Request, user: OptionalUser, store: StoreDep, lang: PageLang):
+def submission_page(sid: str, request: Request, user: OptionalUser, store: StoreDep, settings: SettingsDep,
+                    catalogue: CatalogueDep, lang: PageLang):
+    """A submission's result: the score and what it is made of, the pictures, the student's own
+    source with each diagnostic on its line, the term (deadline, lateness, what counts) and how
+    the grade is worked out (grader/service/student_page.py; docs/PAGES.md)."""
     if user is None:
         return RedirectResponse("/", status_code=303)
     sub = owned(store, sid, user)
@@ -220,10 +230,17 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
     result: Result | None = out.result
     done = sub.state == "done" and result is not None
     max_score = result.max_score if result else 100
+    graded = result is not None and result.status.value == "graded"
+    lines = source_lines(store.read_source(sub.sha256), result.diagnostics) if done and result else []
     return templates.TemplateResponse(request, "submission.html", {
-        "user": user, "sub": sub, "r": result, "done": done, "images": out.images, "created": _when(sub.created_at),
+        "user": user, "sub": sub, "r": result, "done": done, "images": out.images,
+        "created": show(from_epoch(sub.created_at), settings.timezone),
         "score_text": f"{sub.score:g} / {max_score:g}" if done else "",
-        "flag_text": {name: flag_text(name, lang) for name in FLAGS},
+        "score_class": student_page.score_class(sub.score, max_score, graded),
+        "flag_text": {name: flag_text(name, lang) for name in FLAGS}, "lines": lines,
+        "source_open": bool(result and (result.status.value in ("compile_error", "link_error") or any(ln.diagnostics for ln in lines))),
+        "term": student_page.term_info(store, settings, user, sub, max_score) if done else None,
+        "how": student_page.grading_info(student_page.spec_of(catalogue, sub.assignment), result),
         "status_text": i18n.translator(lang)(LABELS.get(result.status.value, result.status.value)) if result else ""})
 
 
