@@ -47,7 +47,7 @@ def test_student_logs_in_uploads_and_sees_score_and_images(site, browser, tmp_pa
     assert round(sum(float(of.split()[0]) for _, of in shown), 2) == 100.0
     assert all(float(got) <= float(of.split()[0]) for got, of in shown)
     images = page.locator("img")
-    assert images.count() == 9  # three visible cases x (yours, reference, difference)
+    assert images.count() == 12  # three visible cases x (yours, reference, difference, the reference in place of yours)
     # the score shows before every picture has arrived: wait (bounded) until all have loaded
     page.wait_for_function("() => [...document.images].every(e => e.complete)", timeout=30_000)
     widths = page.eval_on_selector_all("img", "els => els.map(e => e.complete ? e.naturalWidth : 0)")

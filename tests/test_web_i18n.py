@@ -79,7 +79,7 @@ def test_compile_error_explanation_in_both_languages_driver_words_unchanged(site
         page.context.close()
     ja_status, ja_diag = texts["ja"]
     en_status, en_diag = texts["en"]
-    assert en_status.startswith("compile_error") and "line 30: error: missing ';' at the end of this line?" in en_diag
+    assert en_status.startswith("compile error: ") and "line 30: error: missing ';' at the end of this line?" in en_diag
     assert ja_status.startswith("コンパイルエラー")
     assert "30 行目: エラー: この行の末尾に ';' が抜けていませんか？（コンパイラのメッセージ: " in ja_diag
     driver = en_diag.split("(compiler: ", 1)[1].rsplit(")", 1)[0]  # the driver's own words
