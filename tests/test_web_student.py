@@ -141,7 +141,13 @@ def test_a_graded_submission_shows_its_source_collapsed_and_the_numbers_explaine
         assert page.locator(anchor).count() == 1
     assert "the grader renders 6 hidden cases" in page.inner_text("#how-hidden + dd")
     assert page.inner_text("#how-deadline + dd") == "This assignment has no deadline set."
-    assert page.inner_text("#counts").startswith("This submission counts for your grade.")
+    mine = httpx.get(f"{server.url}/api/v1/submissions?assignment=ggsample09", headers={"Authorization": f"Bearer {token}"}).json()
+    latest = mine["submissions"][0]["id"]  # no schedule: the latest submission counts, whichever test sent it
+    if latest == flipped:
+        assert page.inner_text("#counts").startswith("This submission counts for your grade.")
+    else:
+        assert "counts for your grade, not this one." in page.inner_text("#counts")
+        assert page.get_attribute("#counts a[href^='/s/']", "href") == f"/s/{latest}"
     page.context.close()
 
 
