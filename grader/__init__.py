@@ -25,11 +25,10 @@ from typing import TYPE_CHECKING
 
 from grader.engine.result import Result, Status
 from grader.settings import DEFAULT_ASSIGNMENT
+from grader.version import __version__
 
 if TYPE_CHECKING:
     from grader.sandbox import GradingPool
-
-__version__ = "0.1.0"
 
 
 def grade(source: bytes, assignment: str = DEFAULT_ASSIGNMENT, *, assets: str | None = None,

@@ -67,6 +67,9 @@ class Settings(BaseSettings):
     db_busy_s: float = Field(5.0, validation_alias="GRADER_DB_BUSY")
     # the course's time zone: times without an offset are read in it, and every time a person sees is shown in it
     timezone: str = "Asia/Tokyo"  # GRADER_TIMEZONE
+    # the language of instructor outputs (worksheet comments, feedback pages, report.html, grades.csv,
+    # Gradescope's output); None: the course's (grader course set --language), else English
+    language: str | None = None  # GRADER_LANGUAGE
     # tests only: a file holding the ISO time that is "now" for the course's rules (grader/course/clock.py)
     clock_file: Path | None = None  # GRADER_CLOCK_FILE
     # a connection must send a whole request head within this many seconds (slow or stuck clients)

@@ -11,7 +11,7 @@ module                 commands
 :mod:`.service`        ``serve``, ``worker``
 :mod:`.accounts`       ``roster import``, ``token create``
 :mod:`.lti`            ``lti add-platform|show|allow-instructor|score-policy``
-:mod:`.course`         ``schedule set|show``, ``extension grant|list|revoke``, ``override set|clear``, ``audit``
+:mod:`.course`         ``course set|show``, ``schedule set|show``, ``extension grant|list|revoke``, ``override set|clear``, ``audit``
 =====================  ==================================================
 
 A group's module is imported only when one of its commands runs (or help lists them), so
@@ -33,7 +33,7 @@ COMMANDS = {
     "grade": "grading", "render": "grading", "calibrate": "assignments", "bulk": "bulk", "tradeoff": "lab",
     "stress": "lab", "bench": "lab", "worker": "service", "serve": "service", "refs": "assignments",
     "gradescope": "bulk", "roster": "accounts", "token": "accounts", "lti": "lti", "assignment": "assignments",
-    "schedule": "course", "extension": "course", "override": "course", "audit": "course",
+    "course": "course", "schedule": "course", "extension": "course", "override": "course", "audit": "course",
 }
 
 

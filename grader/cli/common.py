@@ -20,6 +20,7 @@ from pydantic import ValidationError
 from rich.console import Console
 from rich.markup import escape
 
+from grader.course import settings as course_settings
 from grader.engine import assignment as assignment_mod
 from grader.engine.assets import AssetError, resolve
 from grader.engine.intake import DEFAULT_MAX_BYTES
@@ -44,7 +45,10 @@ def setting(name: str) -> Any:
 
 
 AssignmentOpt = Annotated[str, typer.Option("--assignment", "-a", help="assignment name or folder")]
-AssetsOpt = Annotated[str | None, typer.Option("--assets", help="course assets folder (default: $GRADER_ASSETS, else built-in)")]
+AssetsOpt = Annotated[str | None, typer.Option("--assets", help="texture folder for this run only (default: $GRADER_ASSETS, "
+                                                                 "else the course's, else built-in)")]
+LangOpt = Annotated[str | None, typer.Option("--lang", help="language of what is written: ja or en (default: "
+                                                            "$GRADER_LANGUAGE, else the course's, else en)")]
 TimeoutOpt = Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")]
 DataOpt = Annotated[Path | None, typer.Option("--data", help="data directory (default: $GRADER_DATA_DIR, else submissions/)")]
 ASSIGNMENT = setting("default_assignment")
@@ -98,6 +102,25 @@ def settings(**flags: Any) -> Settings:
         return Settings.with_overrides(**flags)
     except ValidationError as exc:
         raise invalid_settings(exc) from None
+
+
+def course(data: Path | None = None, *, assets: str | None = None, lang: str | None = None,
+           quiet: bool = False) -> tuple[Settings, course_settings.Course]:
+    """The settings of a command that grades or writes for people, with the course of ``data``
+    (default ``$GRADER_DATA_DIR``, else ``submissions/``) applied: its textures, language and
+    time zone, the flags ``assets`` and ``lang`` on top. Every override that differs from the
+    course is printed on stderr (``quiet`` leaves that to the caller); a course setting that
+    cannot be used, or a folder without the textures, is a usage error (exit 2)."""
+    s = settings(data_dir=data)
+    try:
+        c = course_settings.course(s, assets=assets, lang=lang)
+    except course_settings.CourseError as exc:
+        raise usage_error(escape(str(exc))) from None
+    if not quiet:
+        for warning in c.warnings:
+            err.print(f"[yellow]warning:[/yellow] {escape(warning)}")
+    check_assets(c.assets)
+    return course_settings.applied(s, c), c
 
 
 def local_pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = TIMEOUT) -> WorkerPool:

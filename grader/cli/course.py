@@ -1,6 +1,7 @@
-"""The course term from the command line: ``grader schedule set|show``, ``grader extension
+"""The course from the command line: ``grader course set|show`` (its textures, language and time
+zone, kept in the data directory), ``grader schedule set|show``, ``grader extension
 grant|list|revoke``, ``grader override set|clear`` and ``grader audit``. Times are read and shown
-in the course's time zone (``GRADER_TIMEZONE``); every change is in the audit log."""
+in the course's time zone (``GRADER_TIMEZONE`` overrides it); every term change is in the audit log."""
 
 from __future__ import annotations
 
@@ -9,12 +10,16 @@ from typing import Annotated
 
 import typer
 
-from grader.cli.common import DataOpt, settings, usage_error
+from grader.cli.common import DataOpt, course, settings, usage_error
 from grader.course import rules
+from grader.course import settings as course_settings
 from grader.course.clock import clock_for, parse_time, show
 from grader.service.store import Store
 
 app = typer.Typer()
+course_app = typer.Typer(help="The course's textures, language and time zone, in the data directory: every "
+                              "command and the service use them.", no_args_is_help=True)
+app.add_typer(course_app, name="course")
 schedule_app = typer.Typer(help="When an assignment opens, is due and closes, and its late policy.", no_args_is_help=True)
 extension_app = typer.Typer(help="A student's own due time.", no_args_is_help=True)
 override_app = typer.Typer(help="An instructor's final score for a student, with a reason.", no_args_is_help=True)
@@ -27,10 +32,45 @@ TimeOpt = Annotated[str | None, typer.Option(help="ISO time; without an offset, 
 
 
 def _open(data) -> tuple[Store, str]:
-    s = settings(data_dir=data)
+    s, _ = course(data)  # the course's time zone, unless GRADER_TIMEZONE overrides it (said on stderr)
     store = Store(s.data_dir)
     store.clock = clock_for(s.clock_file)
     return store, s.timezone
+
+
+@course_app.command("set")
+def course_set(assets: Annotated[str | None, typer.Option(help="folder with the course's textures (color.tga, height.tga)")] = None,
+               language: Annotated[str | None, typer.Option(help="language of everything students and instructors "
+                                                                     "receive: ja or en")] = None,
+               timezone: Annotated[str | None, typer.Option(help="IANA time zone of the course's times (Asia/Tokyo)")] = None,
+               data: DataOpt = None) -> None:
+    """Set the course's textures, language or time zone (what is not given is kept); restart
+    the service and its workers afterwards, which read it when they start."""
+    s = settings(data_dir=data)
+    try:
+        course_settings.save(s.data_dir, assets=assets, language=language, timezone=timezone)
+    except course_settings.CourseError as exc:
+        raise usage_error(str(exc)) from None
+    _show(data)
+
+
+@course_app.command("show")
+def course_show(data: DataOpt = None) -> None:
+    """What every channel grades and writes with here: the course's settings after any override."""
+    _show(data)
+
+
+def _show(data) -> None:
+    from grader.engine import assignment as assignment_mod
+    from grader.engine.assets import resolve, texture_set
+
+    s, c = course(data)
+    a = assignment_mod.load(s.default_assignment)
+    print(f"course in {course_settings.path(s.data_dir)}")
+    print(f"textures\t{c.texture_label}" + (f" ({c.assets})" if c.assets else "")
+          + f"\tset {texture_set(resolve(c.assets), a)} ({a.name})\t[{c.source['assets']}]")
+    print(f"language\t{c.language}\t[{c.source['language']}]")
+    print(f"time zone\t{c.timezone}\t[{c.source['timezone']}]")
 
 
 def _time(text: str | None, zone: str):

@@ -163,6 +163,13 @@ def fingerprint(asset_set: AssetSet, assignment: Assignment) -> str:
     return digest.hexdigest()
 
 
+def texture_set(asset_set: AssetSet, assignment: Assignment) -> str:
+    """The texture set a result records (``Result.textures``): the first 16 hex digits of
+    :func:`fingerprint`. Two runs with the same files get the same id wherever the folder lies,
+    so a class graded partly with other files (or the built-in textures) can be found."""
+    return fingerprint(asset_set, assignment)[:16]
+
+
 # --- built-in procedural textures -------------------------------------------------------------
 
 

@@ -28,6 +28,7 @@ from grader.engine.render import BuildError, Frame, Renderer
 from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
 from grader.fileio import atomic_write
 from grader.i18n import N_, Text
+from grader.version import __version__
 
 # the engine's files whose code shapes the cached reference arrays: a change to one renders them afresh
 _ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py", "findings.py", "finder.py")
@@ -77,6 +78,7 @@ class Grader:
         self.vertex = {c.name: assignment.vertex_source(c) for c in self.spec.cases}
         self.finder = Finder(assignment, self.renderer, self.vertex)
         self.references = self._references(use_cache)
+        self.textures = assets_mod.texture_set(asset_set, assignment)  # what every result records
 
     @property
     def timings(self) -> dict[str, float]:
@@ -168,7 +170,8 @@ class Grader:
     def _begin(self, src: intake.Source, sha256: str):
         start = time.perf_counter()
         base = dict(assignment=self.assignment.name, max_score=self.spec.assignment.max_score,
-                    assets=self.asset_set.kind, renderer=self.renderer.renderer_string,
+                    assets=self.asset_set.kind, textures=self.textures, grader_version=__version__,
+                    renderer=self.renderer.renderer_string,
                     source_sha256=sha256, notes=list(src.notes))
 
         def finish(**kw) -> Graded:

@@ -11,6 +11,7 @@ from pydantic import BaseModel, Field, model_validator
 from grader import i18n
 from grader.engine.rounding import shares
 from grader.i18n import N_, Text, translator
+from grader.version import __version__
 
 
 class Status(str, Enum):
@@ -170,6 +171,11 @@ class Finding(BaseModel):
         return f"{self.kind}:{name}" if name else self.kind
 
 
+def texture_label(assets: str) -> str:
+    """What people read about a result's textures (English; translate with ``_()``)."""
+    return N_("course textures") if assets == "course" else N_("built-in textures")
+
+
 class Result(BaseModel):
     assignment: str
     status: Status
@@ -180,6 +186,9 @@ class Result(BaseModel):
     diagnostics: list[Diagnostic] = []
     cases: list[CaseResult] = []
     assets: str = "builtin"
+    textures: str = Field("", description="the texture set that graded it: a fingerprint of the texture files "
+                          "(grader.engine.assets.texture_set); empty in a result stored before it was recorded")
+    grader_version: str = Field("", description="the grader's version that graded it")
     renderer: str = ""
     source_sha256: str = ""
     render_sha256: str = Field("", description="hash of every case's 8-bit render: equal renders, equal hash")

@@ -32,6 +32,7 @@ from grader.engine.result import Result, Status
 from grader.i18n import N_, Text
 from grader.sandbox import worker as worker_process
 from grader.sandbox.protocol import Outcome, PoolConfig, Task, stream
+from grader.version import __version__
 
 _CTX = mp.get_context("spawn")
 log = logging.getLogger("grader.sandbox")
@@ -263,6 +264,7 @@ class WorkerPool:
         self._closed = False
         self._workers: set[_Worker] = set()
         self._specs: dict = {}
+        self._texture_sets: dict[str, str] = {}
         self._starter = _Starter()
         n = self.config.worker_count()
         try:
@@ -362,7 +364,8 @@ class WorkerPool:
     def _verdict(self, status: Status, message: str | Text, sha: str, start: float, assignment: str | None = None) -> Result:
         spec = self._spec(assignment or self.config.assignment)
         return Result(assignment=spec.assignment.name, status=status, max_score=spec.assignment.max_score,
-                      message=message, assets=self._asset_kind(), source_sha256=sha, renderer=self.renderer,
+                      message=message, assets=self._asset_kind(), textures=self._textures(assignment or self.config.assignment),
+                      grader_version=__version__, source_sha256=sha, renderer=self.renderer,
                       elapsed_s=round(time.perf_counter() - start, 4))
 
     def _spec(self, name: str):
@@ -372,6 +375,15 @@ class WorkerPool:
 
             self._specs[name] = load(name).spec
         return self._specs[name]
+
+    def _textures(self, name: str) -> str:
+        """The texture set of a verdict given here (no worker result to take it from), once per assignment."""
+        if name not in self._texture_sets:
+            from grader.engine.assets import resolve, texture_set
+            from grader.engine.assignment import load
+
+            self._texture_sets[name] = texture_set(resolve(self.config.assets), load(name))
+        return self._texture_sets[name]
 
     def _asset_kind(self) -> str:
         from grader.engine.assets import resolve
