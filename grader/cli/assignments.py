@@ -9,7 +9,19 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from grader.cli.common import ASSIGNMENT, AssetsOpt, AssignmentOpt, console, default, err, load, local_pool, usage_error
+from grader.cli.common import (
+    ASSIGNMENT,
+    AssetsOpt,
+    AssignmentOpt,
+    DataOpt,
+    console,
+    course,
+    default,
+    err,
+    load,
+    local_pool,
+    usage_error,
+)
 from grader.engine import assignment as assignment_mod
 from grader.engine.assets import resolve
 from grader.instructor import calibrate as calibrate_mod
@@ -26,8 +38,10 @@ app.add_typer(assignment_app, name="assignment")
 @app.command()
 def calibrate(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
               check: Annotated[bool, typer.Option("--check", help="exit 1 when a band or the margin fails")] = False,
-              workers: Annotated[int, typer.Option("--workers", "-j")] = default(PoolConfig, "workers")) -> None:
-    """Grade the calibration set and compare every shader with its expected band."""
+              workers: Annotated[int, typer.Option("--workers", "-j")] = default(PoolConfig, "workers"),
+              data: DataOpt = None) -> None:
+    """Grade the calibration set and compare every shader with its expected band (the course's textures)."""
+    assets = course(data, assets=assets)[0].assets
     spec = load(assignment, assets)
     with local_pool(assignment, assets, workers=workers) as pool:
         report = calibrate_mod.run(spec, pool)
@@ -64,8 +78,10 @@ def _references(name: str, assets: str | None) -> tuple[dict, dict]:
 @refs_app.command("check")
 def refs_check(assignment: Annotated[str | None, typer.Option("--assignment", "-a", help="default: every installed one")] = None,
                assets: AssetsOpt = None,
-               out: Annotated[Path, typer.Option("--out", help="where new and difference images go on failure")] = Path("refs-failures")) -> None:
+               out: Annotated[Path, typer.Option("--out", help="where new and difference images go on failure")] = Path("refs-failures"),
+               data: DataOpt = None) -> None:
     """Re-render every reference and starter and compare with the goldens; exit 1 on drift."""
+    assets = course(data, assets=assets)[0].assets
     failed = False
     loaded = _loaded(assignment, assets)
     kind = resolve(assets).kind
@@ -88,8 +104,10 @@ def refs_check(assignment: Annotated[str | None, typer.Option("--assignment", "-
 
 
 @refs_app.command("update")
-def refs_update(assignment: Annotated[str | None, typer.Option("--assignment", "-a")] = None, assets: AssetsOpt = None) -> None:
+def refs_update(assignment: Annotated[str | None, typer.Option("--assignment", "-a")] = None, assets: AssetsOpt = None,
+                data: DataOpt = None) -> None:
     """Regenerate goldens and manifest (built-in: PNGs and numbers; course assets: numbers only)."""
+    assets = course(data, assets=assets)[0].assets
     loaded = _loaded(assignment, assets)
     kind = resolve(assets).kind
     for name, a in loaded.items():

@@ -19,9 +19,12 @@ from grader.cli.common import (
     TIMEOUT,
     AssetsOpt,
     AssignmentOpt,
+    DataOpt,
     FlagHelp,
+    LangOpt,
     TimeoutOpt,
     console,
+    course,
     err,
     invalid_settings,
     load,
@@ -32,6 +35,7 @@ from grader.instructor.lms import gradescope as gs
 from grader.instructor.lms.archive import SourceError
 from grader.instructor.lms.moodle import NoRowMatches
 from grader.instructor.lms.worksheet import WorksheetError
+from grader.instructor.run import MixedTextures, describe_sets
 from grader.settings import Settings
 
 app = typer.Typer()
@@ -69,7 +73,9 @@ BULK_EPILOG = (
     "feedback files in a zip\") and pictures/; with --worksheet the filled worksheet (same name; upload it "
     "with \"Upload grading worksheet\"); with --gradescope gradescope/<id>/results.json; manifest.json (what "
     "the run wrote: a later run into OUT removes what it no longer writes). docs/LMS.md walks through it.\n\n"
-    "Exit codes: 0 done; 1 the worksheet matches none of the submissions (nothing graded); 2 usage error "
+    "Textures, language: the course's (grader course show --data DATA), --assets and --lang for this run only.\n\n"
+    "Exit codes: 0 done; 1 the worksheet matches none of the submissions (nothing graded), or the results were "
+    "graded with different texture sets (nothing exported; --allow-mixed); 2 usage error "
     "(input that is no ZIP or folder, a worksheet Moodle would refuse, unknown assignment or assets); "
     "130 interrupted (the output holds what was graded: run again with --resume).")
 _DEFAULT = bulk_mod.Options()  # every flag's default is the library's: a default Options' field
@@ -102,16 +108,23 @@ def bulk(source: Annotated[Path, typer.Argument(
          gradescope: Annotated[bool, typer.Option("--gradescope", help="also write Gradescope results.json files")] = _DEFAULT.gradescope,
          progress_every: Annotated[int, typer.Option("--progress-every", help="when stderr is not a terminal: a progress line every N entries")] = 25,
          timeout: TimeoutOpt = TIMEOUT,
-         broker: Annotated[str | None, typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = _DEFAULT.broker) -> None:
-    """Grade a whole class: grades.csv, per-entry JSON, report.html, and the Moodle worksheet and
-    feedback files (or Gradescope results) to upload."""
-    load(assignment, assets)
+         broker: Annotated[str | None, typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = _DEFAULT.broker,
+         data: DataOpt = None, lang: LangOpt = None,
+         allow_mixed: Annotated[bool, typer.Option("--allow-mixed",
+                                                   help="export results graded with different texture sets "
+                                                        "(default: refuse, saying how many of each)")] = _DEFAULT.allow_mixed) -> None:
+    """Grade a whole class with the course's textures, in the course's language: grades.csv,
+    per-entry JSON, report.html, and the Moodle worksheet and feedback files (or Gradescope
+    results) to upload."""
+    s, c = course(data, assets=assets, lang=lang)
+    load(assignment, s.assets)
     opts = bulk_mod.Options(jobs=jobs, worksheet=worksheet, encoding=encoding, delimiter=delimiter, overwrite=overwrite,
                             missing_as_zero=missing_as_zero, feedback_zip=feedback_zip, resume=resume,
-                            gradescope=gradescope, assets=assets, timeout_s=timeout, broker=broker)
+                            gradescope=gradescope, assets=s.assets, timeout_s=timeout, broker=broker, lang=c.language,
+                            allow_mixed=allow_mixed)
     try:
         summary = _run_with_progress(source, assignment, out, opts, progress_every)
-    except NoRowMatches as exc:
+    except (NoRowMatches, MixedTextures) as exc:
         err.print(f"[red]error:[/red] {escape(str(exc))}")
         raise typer.Exit(1) from None
     except (SourceError, WorksheetError) as exc:
@@ -120,7 +133,7 @@ def bulk(source: Annotated[Path, typer.Argument(
         if exc.title != Settings.__name__:
             raise
         raise invalid_settings(exc) from None
-    _print_summary(summary, out)
+    _print_summary(summary, out, c.texture_label)
     if summary.interrupted:
         err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
         raise typer.Exit(130)
@@ -137,13 +150,16 @@ def _run_with_progress(source: Path, assignment: str, out: Path, opts: bulk_mod.
                             progress=lambda done, total: bar.update(task, completed=done, total=total))
 
 
-def _print_summary(summary: bulk_mod.Summary, out: Path) -> None:
+def _print_summary(summary: bulk_mod.Summary, out: Path, textures: str) -> None:
+    """What the run did, the texture set first: a grade is only the course's when its textures are."""
     graded, errors = summary.graded(), summary.errors()
     median = summary.median()
     reused = sum(r.reused for r in summary.rows)
+    sets = describe_sets(summary.textures) if summary.textures else f"nothing graded with {textures}"
     console.print(f"{len(summary.rows)} entries: {len(graded)} graded, {len(errors)} with errors"
                   + (f", {reused} reused (--resume)" if reused else "")
-                  + f"; median score {'-' if median is None else f'{median:g}'}; {summary.wall_s:.1f} s", markup=False)
+                  + f"; median score {'-' if median is None else f'{median:g}'}; {summary.wall_s:.1f} s; graded {sets}",
+                  markup=False)
     for s in summary.skipped:
         console.print(f"  skipped {s}", markup=False)
     ws = summary.worksheet
@@ -163,23 +179,27 @@ def _print_summary(summary: bulk_mod.Summary, out: Path) -> None:
 
 @gradescope_app.command("package", cls=FlagHelp, epilog="Exit codes: 0 written; 2 usage error (unknown assignment or assets).")
 def gradescope_package(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
-                       out: Annotated[Path, typer.Option("--out", help="the zip to write")] = Path("autograder.zip")) -> None:
-    """Write autograder.zip (setup.sh, run_autograder, the grader, the assignment): upload it as
-    the Gradescope assignment's autograder."""
-    load(assignment, assets)
-    names = gs.package(assignment, out, assets=assets)
-    console.print(f"wrote {out} ({len(names)} files: setup.sh, run_autograder, the grader, {assignment}"
-                  + (", the course textures" if assets else ", built-in textures") + ")", markup=False)
+                       out: Annotated[Path, typer.Option("--out", help="the zip to write")] = Path("autograder.zip"),
+                       data: DataOpt = None, lang: LangOpt = None) -> None:
+    """Write autograder.zip (setup.sh, run_autograder, the grader, the assignment, the course's
+    textures and language): upload it as the Gradescope assignment's autograder."""
+    s, c = course(data, assets=assets, lang=lang)
+    load(assignment, s.assets)
+    names = gs.package(assignment, out, assets=s.assets, lang=c.language)
+    console.print(f"wrote {out} ({len(names)} files: setup.sh, run_autograder, the grader, {assignment}, "
+                  f"{c.texture_label}, language {c.language})", markup=False)
 
 
 @gradescope_app.command("run", cls=FlagHelp, epilog="Exit codes: 0 results.json written; 2 usage error.")
 def gradescope_run(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
                    root: Annotated[Path | None, typer.Option("--root",
                                                              help="Gradescope's folder (default: $AUTOGRADER_ROOT, else /autograder)")] = None,
-                   timeout: TimeoutOpt = TIMEOUT) -> None:
-    """Grade ROOT/submission/ and write ROOT/results/results.json (what run_autograder does)."""
+                   timeout: TimeoutOpt = TIMEOUT, data: DataOpt = None, lang: LangOpt = None) -> None:
+    """Grade ROOT/submission/ and write ROOT/results/results.json (what run_autograder does, with
+    the package's course: --data is the folder holding its course.json)."""
     # AUTOGRADER_ROOT is Gradescope's variable (its run_autograder script reads it too), not a grader setting
     base = root or Path(os.environ.get("AUTOGRADER_ROOT") or gs.DEFAULT_ROOT)
-    load(assignment, assets)
-    body = gs.grade_submission(assignment, base, assets=assets, timeout_s=timeout)
+    s, c = course(data, assets=assets, lang=lang)
+    load(assignment, s.assets)
+    body = gs.grade_submission(assignment, base, assets=s.assets, timeout_s=timeout, lang=c.language)
     print(f"{body['extra_data']['status']}: score {body['score']}; wrote {base / 'results' / 'results.json'}")

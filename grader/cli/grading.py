@@ -11,8 +11,20 @@ from rich.markup import escape
 from rich.table import Table
 
 from grader import i18n
-from grader.cli.common import ASSIGNMENT, TIMEOUT, AssetsOpt, AssignmentOpt, TimeoutOpt, console, err, local_pool, read
-from grader.engine.result import Result, Status
+from grader.cli.common import (
+    ASSIGNMENT,
+    TIMEOUT,
+    AssetsOpt,
+    AssignmentOpt,
+    DataOpt,
+    TimeoutOpt,
+    console,
+    course,
+    err,
+    local_pool,
+    read,
+)
+from grader.engine.result import Result, Status, texture_label
 
 app = typer.Typer()
 
@@ -22,16 +34,18 @@ def grade(file: Path, assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt 
           as_json: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
           images: Annotated[Path | None, typer.Option("--images", help="write student/reference/diff PNGs of visible cases here")] = None,
           flip: Annotated[bool, typer.Option("--flip", help="also compute NVIDIA FLIP (slower)")] = False,
-          timeout: TimeoutOpt = TIMEOUT,
-          lang: Annotated[str, typer.Option("--lang", help="language of the messages: en (default) or ja")] = "en") -> None:
-    """Grade one fragment shader."""
-    if i18n.normalize(lang) is None:
+          timeout: TimeoutOpt = TIMEOUT, data_dir: DataOpt = None,
+          lang: Annotated[str | None, typer.Option("--lang", help="language of the messages: ja or en (default: the "
+                                                               "course's; --json: en, the API's contract)")] = None) -> None:
+    """Grade one fragment shader with the course's textures (those of --data)."""
+    if lang is not None and i18n.normalize(lang) is None:
         err.print(f"[red]unknown language {lang!r}[/red]: use one of {', '.join(i18n.LANGUAGES)}")
         raise typer.Exit(2)
+    s, c = course(data_dir, assets=assets, lang=lang)
     data = read(file)
-    with local_pool(assignment, assets, timeout=timeout) as pool:
+    with local_pool(assignment, s.assets, timeout=timeout) as pool:
         outcome = pool.grade(data, images=images is not None, flip=flip or images is not None)
-    result = outcome.result.localized(lang)
+    result = outcome.result.localized(lang if as_json else c.language)
     if outcome.abandoned:  # no verdict: the machine did not run the worker enough to reach its budget
         err.print(f"[red]no verdict:[/red] {result.message}")
         raise typer.Exit(3)
@@ -50,7 +64,8 @@ def print_result(file: Path, r: Result) -> None:
     """A result for a person: status and score, the compiler's diagnostics, a table of cases, flags, findings, notes."""
     colour = {"graded": "green" if r.score >= 0.95 * r.max_score else "yellow"}.get(r.status.value, "red")
     console.print(f"[bold]{file.name}[/bold]  [{colour}]{r.status.value}[/{colour}]  "
-                  f"score [bold]{r.score:g}[/bold] / {r.max_score:g}   ({r.assets} assets, {r.elapsed_s:.2f} s)")
+                  f"score [bold]{r.score:g}[/bold] / {r.max_score:g}   ({texture_label(r.assets)} {r.textures}, "
+                  f"grader {r.grader_version}, {r.elapsed_s:.2f} s)")
     if r.message and r.status != Status.graded:
         console.print(f"  {r.message}")
     for d in r.diagnostics:
@@ -73,14 +88,16 @@ def print_result(file: Path, r: Result) -> None:
 @app.command()
 def render(file: Path, t: Annotated[float, typer.Option("--t", help="animation phase in [0, 1)")] = 0.0,
            out: Annotated[Path, typer.Option("--out", help="PNG to write")] = Path("frame.png"),
-           assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None, timeout: TimeoutOpt = TIMEOUT) -> None:
-    """Render one frame exactly as the course's program shows it at phase t."""
+           assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None, timeout: TimeoutOpt = TIMEOUT,
+           data_dir: DataOpt = None) -> None:
+    """Render one frame exactly as the course's program shows it at phase t (the course's textures)."""
+    s, _ = course(data_dir, assets=assets)
     data = read(file)
-    with local_pool(assignment, assets, timeout=timeout) as pool:
+    with local_pool(assignment, s.assets, timeout=timeout) as pool:
         outcome = pool.render(data, t)
     if outcome.png is None:
         print_result(file, outcome.result)
         raise typer.Exit(1)
     out.write_bytes(outcome.png)
     flags = f" (flags: {', '.join(outcome.result.flags)})" if outcome.result.flags else ""
-    console.print(f"wrote {out} at t = {t:g} with {outcome.result.assets} assets{flags}")
+    console.print(f"wrote {out} at t = {t:g} with {texture_label(outcome.result.assets)}{flags}")

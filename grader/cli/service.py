@@ -9,8 +9,7 @@ from typing import Annotated
 import typer
 import uvicorn
 
-from grader.cli.common import AssetsOpt, DataOpt, check_assets, console, setting, settings
-from grader.engine.assets import resolve
+from grader.cli.common import AssetsOpt, DataOpt, console, course, setting
 from grader.service.app import create_app
 from grader.service.server import uvicorn_options
 from grader.service.store import Store
@@ -21,10 +20,12 @@ app = typer.Typer()
 @app.command()
 def worker(concurrency: Annotated[int, typer.Option("--concurrency", "-c", help="grading processes on this machine")] = 2,
            loglevel: Annotated[str, typer.Option("--loglevel")] = "INFO",
-           assets: AssetsOpt = None) -> None:
-    """Run a Celery grading worker (broker: $GRADER_BROKER_URL); each process keeps a warm sandbox."""
-    s = settings(assets=assets)
-    check_assets(s.assets)
+           assets: AssetsOpt = None, data: DataOpt = None) -> None:
+    """Run a Celery grading worker (broker: $GRADER_BROKER_URL); each process keeps a warm sandbox
+    and grades with the course's textures (those of --data, a copy of the service's data
+    directory's course.json being enough)."""
+    s, c = course(data, assets=assets)
+    console.print(f"grading worker: {c.texture_label}" + (f" ({c.assets})" if c.assets else ""), markup=False)
     # imported here, not above: Celery is the ``distributed`` extra, which only this command needs
     from grader.sandbox import celery as celery_mod
 
@@ -38,12 +39,13 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
           workers: Annotated[int, typer.Option("--workers", "-j", help="grading workers (0: one per core, plus one)")] = setting("workers"),
           demo: Annotated[bool, typer.Option("--demo", help="create a demo roster and print its tokens")] = False) -> None:
     """Run the grading service (FastAPI + uvicorn over the warm worker pool)."""
-    s = settings(data_dir=data, assets=assets, workers=workers or None)  # -j 0: $GRADER_WORKERS, else per core
-    check_assets(s.assets)
+    s, c = course(data, assets=assets)
+    if workers:  # -j 0: $GRADER_WORKERS, else per core
+        s = s.model_copy(update={"workers": workers})
     if demo:
         _demo_roster(s.data_dir)
     console.print(f"grading service on [bold]http://{host}:{port}/[/bold] (API docs at /docs; data in {s.data_dir}; "
-                  f"{resolve(s.assets).kind} assets)")
+                  f"{c.texture_label}{f' {c.assets}' if c.assets else ''}; language {c.language}; time zone {c.timezone})")
     # a request head must arrive within GRADER_HEADER_TIMEOUT s; idle keep-alive ends after 5 s
     uvicorn.run(create_app(s), host=host, port=port, log_level="warning", **uvicorn_options(s))
 

@@ -11,7 +11,6 @@ from pydantic import BaseModel, Field, model_validator
 from grader import i18n
 from grader.engine.rounding import shares
 from grader.i18n import N_, Text, translator
-from grader.version import __version__
 
 
 class Status(str, Enum):
@@ -38,9 +37,9 @@ FLAGS = {
     "nonfinite": Flag(N_("Some pixels came out NaN or infinite: look for a division by zero, normalize() of a "
                          "zero vector, or sqrt() / pow() of a negative number."),
                       N_("some pixels are NaN or infinite (check normalize() of zero vectors and divisions)"),
-                      "some pixels are NaN/Inf"),
+                      N_("some pixels are NaN/Inf")),
     "empty_render": Flag(N_("Nothing was drawn where the object is: every fragment was discarded or left out."),
-                         N_("nothing was drawn"), "nothing was drawn"),
+                         N_("nothing was drawn"), N_("nothing was drawn")),
     "missing_object": Flag(N_("Less than half of the object was drawn.")),
     "reference_nonfinite": Flag(N_("The reference itself is undefined at a few pixels; they were left out of the score.")),
     "retried_after_crash": Flag(N_("The grader's worker failed once while grading this and graded it again; "
@@ -64,9 +63,10 @@ def summary_text(points: float, max_score: float, flags, lang: str | None = None
     return sep.join([f"{round(points, 2):g} / {max_score:g}", *(_(f.message) for n, f in FLAGS.items() if n in flags and f.message)])
 
 
-def feedback_clauses(flags) -> list[str]:
-    """The feedback line's clauses for ``flags``, in :data:`FLAGS` order."""
-    return [f.feedback for n, f in FLAGS.items() if n in flags and f.feedback]
+def feedback_clauses(flags, lang: str | None = None) -> list[str]:
+    """The feedback line's clauses for ``flags``, in :data:`FLAGS` order, in ``lang`` (English without one)."""
+    _ = translator(lang)
+    return [_(f.feedback) for n, f in FLAGS.items() if n in flags and f.feedback]
 
 
 def line_prefix(line: int | None, lang: str | None = None) -> str:

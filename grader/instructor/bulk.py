@@ -34,7 +34,7 @@ from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
 from grader.instructor.lms import registry
 from grader.instructor.lms.base import ExportContext, Exporter
-from grader.instructor.run import Entry, Row, Summary, file_key
+from grader.instructor.run import Entry, MixedTextures, Row, Summary, file_key, texture_sets
 from grader.sandbox import open_pool
 from grader.settings import DEFAULT_TIMEOUT_S, Settings
 
@@ -57,6 +57,8 @@ class Options:
     assets: str | None = None
     timeout_s: float = DEFAULT_TIMEOUT_S
     broker: str | None = None
+    lang: str | None = None  # the outputs' language (the CLI passes the course's); None: English
+    allow_mixed: bool = False  # export results graded with different texture sets all the same
 
 
 @dataclass
@@ -87,6 +89,7 @@ def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, in
     ctx = ExportContext(summary, a, out, options=inputs)
     ctx.shared["pictures_of"] = lambda key: pictures_of(out, key)
     plan = _plan(rows, a, out, opts.resume)
+    _check_reused(rows, a, opts)
     try:
         _grade(plan, a, out, opts, summary, progress, pictures=any(x.pictures and x.enabled(ctx) for x in exporters))
     except KeyboardInterrupt:
@@ -94,16 +97,36 @@ def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, in
     finally:
         _write_missing_json(rows, out)
         summary.wall_s = time.perf_counter() - start
-        _export(ctx, exporters)
-        _tidy(out, summary, OUR_FOLDERS + tuple(f for x in exporters for f in x.folders))
+        summary.textures = texture_sets(r.result for r in rows if r.result)
+        if len(summary.textures) <= 1 or opts.allow_mixed:
+            _export(ctx, exporters)
+            _tidy(out, summary, OUR_FOLDERS + tuple(f for x in exporters for f in x.folders))
+    if len(summary.textures) > 1 and not opts.allow_mixed:  # Celery workers with other textures, say
+        raise MixedTextures(summary.textures, f"nothing was exported from {out} (the JSON of each entry is there)")
     return summary
+
+
+def _check_reused(rows: list[Row], a: assignment_mod.Assignment, opts: Options) -> None:
+    """``--resume`` would mix: results kept from an earlier run graded with another texture set
+    than this run's (the course's textures were set, or changed, in between). Refused before
+    anything is graded, with the counts, unless ``opts.allow_mixed``. Celery workers bring their
+    own textures, so with a broker only the run's end can tell."""
+    if opts.allow_mixed or opts.broker or not any(r.reused for r in rows):
+        return
+    from grader.engine.assets import resolve, texture_set
+
+    now = (resolve(opts.assets).kind, texture_set(resolve(opts.assets), a))
+    sets = texture_sets(r.result for r in rows if r.reused and r.result)
+    if any(s != now for s in sets):
+        sets[now] += sum(1 for r in rows if r.result is None)  # what this run would grade
+        raise MixedTextures(sets, "--resume would keep results graded with other textures than this run's")
 
 
 def _inputs(opts: Options) -> dict[str, Any]:
     """The options the plugins read (and add to: :meth:`grader.instructor.lms.base.Collector.prepare`)."""
     return {"worksheet": opts.worksheet, "encoding": opts.encoding, "delimiter": opts.delimiter,
             "overwrite": opts.overwrite, "missing_as_zero": opts.missing_as_zero, "gradescope": opts.gradescope,
-            "feedback_zip": opts.feedback_zip}
+            "feedback_zip": opts.feedback_zip, "lang": opts.lang}
 
 
 def _rows(entries: list[Entry]) -> list[Row]:

@@ -6,151 +6,157 @@ sources). Hidden cases are counted and scored, never named."""
 
 from __future__ import annotations
 
-import base64
 import hashlib
-import html
 import re
 from collections import defaultdict
 
+from markupsafe import escape
+
 from grader.engine import intake
-from grader.engine.result import FLAG_TEXT, Result, Status, feedback_clauses
+from grader.engine.result import Result, Status, feedback_clauses, flag_text
+from grader.i18n import N_, translator
+from grader.instructor import templating
 from grader.instructor.run import Entry, Row
 
 WEAK = 0.9  # where a result has no per-case points (ramp = "mean"): a case matched below this "differs from the reference"
 
+# a verdict in the student's words (the JSON keeps the short names)
+STATUS_WORDS = {"graded": N_("graded"), "compile_error": N_("compile error"), "link_error": N_("link error"),
+                "rejected": N_("rejected"), "timeout": N_("timeout"), "crashed": N_("crashed")}
 
-def feedback(result: Result, entry: Entry) -> str:
-    """One line a student can act on."""
-    notes = "; ".join(entry.notes)
-    tail = f" ({notes})" if notes else ""
+
+def status_words(result: Result, lang: str | None = None) -> str:
+    return translator(lang)(STATUS_WORDS.get(result.status.value, result.status.value))
+
+
+def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: bool = True) -> str:
+    """One line a student can act on, in ``lang`` (English without one): grades.csv's
+    ``feedback`` and the report's. ``finding``: end with the most telling finding (the
+    gradebook's summary lists every finding on lines of their own, so it leaves it out)."""
+    _ = translator(lang)
+    result = result.localized(lang)
+    tail = f" ({_(N_('; ')).join(entry.notes)})" if entry.notes else ""
     if result.status == Status.graded:
         weak = [c.name for c in result.cases if c.short(WEAK) and c.visible]
         weak_hidden = sum(1 for c in result.cases if c.short(WEAK) and not c.visible)
         if weak_hidden:  # hidden cases are counted, never named
-            weak.append(f"{weak_hidden} hidden case{'s' if weak_hidden > 1 else ''}")
+            weak.append(_(N_("1 hidden case")) if weak_hidden == 1 else _(N_("%(n)s hidden cases")) % {"n": weak_hidden})
         parts = [f"{result.score:g}/{result.max_score:g}"]
         if weak:
-            parts.append("differs from the reference in: " + ", ".join(weak))
-        parts += feedback_clauses(result.flags)
-        if result.findings:  # the most telling finding (a known mistake comes first)
+            parts.append(_(N_("differs from the reference in: %(cases)s")) % {"cases": ", ".join(weak)})
+        parts += feedback_clauses(result.flags, lang)
+        if finding and result.findings:  # the most telling finding (a known mistake comes first)
             parts.append(result.findings[0].message)
-        return "; ".join(parts) + tail
+        return _(N_("; ")).join(parts) + tail
     if entry.data is None and entry.problem:
-        return f"not graded: {entry.problem}{tail}"
+        return _(N_("not graded: %(why)s")) % {"why": entry.problem} + tail
     if result.diagnostics:
-        return f"{result.status.value.replace('_', ' ')}: {result.diagnostics[0].located()}{tail}"
-    return f"{result.status.value}: {result.message}{tail}"
+        return f"{status_words(result, lang)}: {result.diagnostics[0].located(lang)}{tail}"
+    return f"{status_words(result, lang)}: {result.message}{tail}"
 
 
-def unusable(result: Result, entry: Entry) -> str | None:
+def unusable(result: Result, entry: Entry, lang: str | None = None) -> str | None:
     """Why this entry deserves no grade at all (left blank in the gradebook, with this as the
     comment), or None when its result is a verdict on the shader (a compile error or an endless
     loop earns its 0). Nothing gradable was found, the file is not a shader the grader could
     read (binary, too big, hostile), or the grader itself failed on it."""
+    _ = translator(lang)
     if entry.data is None:
-        return entry.problem or "nothing to grade was submitted"
+        return entry.problem or _(N_("nothing to grade was submitted"))
     if result.status == Status.rejected:
-        return f"your file {entry.chosen} could not be graded: {result.message}"
+        return _(N_("your file %(file)s could not be graded: %(why)s")) % {
+            "file": entry.chosen, "why": result.localized(lang).message}
     if result.status == Status.crashed:
-        return "the grader failed while grading this submission; your teacher will grade it by hand"
+        return _(N_("the grader failed while grading this submission; your teacher will grade it by hand"))
     return None
 
 
-def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, zero: bool = False) -> list[str]:
-    """The summary a student reads in the gradebook: the score line, each visible case, hidden
-    cases counted, hints for the render's flags, the compiler's messages with line numbers.
-    ``zero``: an unusable submission was given 0 (``--missing-as-zero``), not left ungraded."""
-    why = unusable(result, entry)
-    if why is not None:
-        return [f"{'0 points' if zero else 'No grade'}: {why}."]
-    if result.status != Status.graded and result.diagnostics:  # the status, then every message once
-        lines = [result.status.value.replace("_", " ") + (f" ({'; '.join(entry.notes)})" if entry.notes else "")]
-    else:
-        lines = [feedback(result, entry)]
-    if result.status == Status.graded:
-        worth = result.worths()
-        for c, of in zip(result.cases, worth):
-            if c.visible:
-                ssim = f", SSIM {c.ssim:.4f}" if c.ssim is not None else ""
-                if c.points is not None:  # each case ramped on its own: what it earned of its worth
-                    lines.append(f"{c.name}: {c.points:g} of {of:g} points (match {c.score * 100:.0f}%{ssim})")
-                else:
-                    lines.append(f"{c.name}: match {c.score * 100:.0f}%{ssim}")
-        hidden = [(c, of) for c, of in zip(result.cases, worth) if not c.visible]
-        if hidden:
-            ok = sum(not c.short(WEAK) for c, _ in hidden)
-            line = f"hidden cases: {ok} of {len(hidden)} match the reference"
-            if all(c.points is not None for c, _ in hidden):  # where the rest of the grade went, in one sum
-                got = round(sum(c.points for c, _ in hidden), 2)
-                line += f", {got:g} of {round(sum(of for _, of in hidden), 2):g} points"
-            lines.append(line)
-        lines += [FLAG_TEXT[f] for f in result.flags if f in FLAG_TEXT]
-        lines += [f.message for f in result.findings]
-    else:
-        diags = result.diagnostics[:max_diagnostics]
-        lines += [f"{d.severity} {d.located()}" for d in diags]
-        if len(result.diagnostics) > len(diags):
-            lines.append(f"… and {len(result.diagnostics) - len(diags)} more")
+def case_lines(result: Result, lang: str | None = None) -> list[str]:
+    """A line per visible case (what it earned of its worth, its match and SSIM), then the hidden
+    cases counted in one line (how many match, and their points in one sum)."""
+    _ = translator(lang)
+    lines, worth = [], result.worths()
+    for c, of in zip(result.cases, worth):
+        if c.visible:
+            match = _(N_("match %(match)s")) % {"match": f"{c.score * 100:.0f}%"}
+            ssim = f", SSIM {c.ssim:.4f}" if c.ssim is not None else ""
+            if c.points is not None:  # each case ramped on its own: what it earned of its worth
+                pts = _(N_("%(points)s of %(worth)s points")) % {"points": f"{c.points:g}", "worth": f"{of:g}"}
+                lines.append(f"{c.name}: {pts} ({match}{ssim})")
+            else:
+                lines.append(f"{c.name}: {match}{ssim}")
+    hidden = [(c, of) for c, of in zip(result.cases, worth) if not c.visible]
+    if hidden:
+        ok = sum(not c.short(WEAK) for c, _of in hidden)
+        line = _(N_("hidden cases: %(ok)d of %(n)d match the reference")) % {"ok": ok, "n": len(hidden)}
+        if all(c.points is not None for c, _of in hidden):  # where the rest of the grade went, in one sum
+            got = round(sum(c.points for c, _of in hidden), 2)  # type: ignore[misc]
+            line += _(N_(", %(points)s of %(worth)s points")) % {"points": f"{got:g}",
+                                                                 "worth": f"{round(sum(of for _c, of in hidden), 2):g}"}
+        lines.append(line)
     return lines
 
 
-def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zero: bool = False) -> str:
+def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, zero: bool = False,
+                   lang: str | None = None) -> list[str]:
+    """The summary a student reads in the gradebook, in ``lang``: the score line, each visible
+    case, hidden cases counted, hints for the render's flags, every finding once, the compiler's
+    messages with line numbers. ``zero``: an unusable submission was given 0
+    (``--missing-as-zero``), not left ungraded."""
+    _ = translator(lang)
+    why = unusable(result, entry, lang)
+    if why is not None:
+        return [(_(N_("0 points: %(why)s.")) if zero else _(N_("No grade: %(why)s."))) % {"why": why}]
+    result = result.localized(lang)
+    if result.status != Status.graded and result.diagnostics:  # the status, then every message once
+        lines = [status_words(result, lang) + (f" ({_(N_('; ')).join(entry.notes)})" if entry.notes else "")]
+    else:
+        lines = [feedback(result, entry, lang, finding=False)]
+    if result.status == Status.graded:
+        lines += case_lines(result, lang)
+        lines += [flag_text(f, lang) for f in result.flags if flag_text(f) != f"flag: {f}"]
+        lines += [f.message for f in result.findings]
+    else:
+        diags = result.diagnostics[:max_diagnostics]
+        lines += [f"{_(d.severity)} {d.located(lang)}" for d in diags]
+        if len(result.diagnostics) > len(diags):
+            lines.append(_(N_("… and %(n)d more")) % {"n": len(result.diagnostics) - len(diags)})
+    return lines
+
+
+def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zero: bool = False,
+                  lang: str | None = None) -> str:
     """:func:`feedback_lines` as the HTML that Moodle's comments editor stores (FORMAT_HTML):
     text escaped, one paragraph per line. ``grade`` ("8.50 / 10.00") leads when the gradebook's
     scale is not the grader's."""
-    lines = feedback_lines(result, entry, zero=zero)
+    lines = feedback_lines(result, entry, zero=zero, lang=lang)
     if grade and unusable(result, entry) is None:
-        lines.insert(0, f"Grade: {grade}")
-    return "".join(f"<p>{html.escape(line, quote=False)}</p>" for line in lines)
-
-
-def _img(data: bytes | None, alt: str, mime: str) -> str:
-    if not data:
-        return ""
-    return (f'<img alt="{html.escape(alt)}" src="data:{mime};base64,{base64.b64encode(data).decode()}">')
+        lines.insert(0, translator(lang)(N_("Grade: %(grade)s")) % {"grade": grade})
+    return "".join(f"<p>{escape(line)}</p>" for line in lines)
 
 
 def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None = None,
-                  pictures: dict[str, dict[str, bytes]] | None = None) -> str:
-    """A student's feedback page, one self-contained HTML file (inline CSS and pictures): the
-    grade, the summary, each visible case with the student's render, the reference and the
-    difference, and the compiler's messages."""
-    e = html.escape
-    pictures = pictures or {}
-    why = unusable(result, entry)
-    out = ["<!doctype html><html><head><meta charset='utf-8'>",
-           f"<title>{e(title)}</title><style>body{{font:15px/1.45 system-ui,sans-serif;margin:1.5em;color:#1d1d1f}}"
-           "figure{display:inline-block;margin:.3em}img{width:220px;height:auto;border:1px solid #ccc}"
-           "figcaption{font-size:12px;color:#555}pre{background:#f5f5f7;padding:.6em;white-space:pre-wrap}"
-           ".bad{color:#c62828}</style></head><body>",
-           f"<h1>{e(title)}</h1>"]
-    if why is not None:
-        out.append(f"<p class='bad'><strong>No grade:</strong> {e(why)}.</p>")
-    else:
-        score = f"{result.score:g} / {result.max_score:g}"
-        out.append(f"<p><strong>Score: {e(grade or score)}</strong>" + (f" ({e(score)})" if grade else "")
-                   + f" · {e(result.status.value.replace('_', ' '))}</p>")
-        out += [f"<p>{e(line)}</p>" for line in feedback_lines(result, entry)[1:]
-                if not any(line.startswith(c.name + ":") for c in result.cases)]
-    for c, of in zip(result.cases, result.worths()):
-        if not c.visible:
-            continue
-        pics = pictures.get(c.name, {})
-        ssim = f" · SSIM {c.ssim:.4f}" if c.ssim is not None else ""
-        pts = f" · {c.points:g} of {of:g} points" if c.points is not None else ""
-        out.append(f"<section><h2>{e(c.name)}: {c.score * 100:.0f}%{pts}{ssim}</h2>")
-        for kind, label in (("student", "your render"), ("reference", "reference"), ("diff", "difference")):
-            data = pics.get(kind)
-            if data:
-                mime = "image/png" if data[:4] == b"\x89PNG" else "image/jpeg"
-                out.append(f"<figure>{_img(data, label, mime)}<figcaption>{label}</figcaption></figure>")
-        out.append("</section>")
-    if result.diagnostics:
-        out.append("<h2>Compiler messages</h2><pre>" + e("\n".join(f"{d.severity} {d.located()}" for d in result.diagnostics)) + "</pre>")
-    if entry.notes:
-        out.append("<p>" + e("; ".join(entry.notes)) + "</p>")
-    out.append("</body></html>")
-    return "\n".join(out)
+                  pictures: dict[str, dict[str, bytes]] | None = None, lang: str | None = None) -> str:
+    """A student's feedback page, one self-contained HTML file (inline CSS and pictures), in
+    ``lang``: the grade, the summary, each visible case with the student's render, the reference
+    and the difference, and the compiler's messages (templates/feedback.html)."""
+    _ = translator(lang)
+    why = unusable(result, entry, lang)
+    shown = result.localized(lang)
+    cases = []
+    for c, of in zip(shown.cases, shown.worths()):
+        if c.visible:
+            pts = _(N_("%(points)s of %(worth)s points")) % {"points": f"{c.points:g}", "worth": f"{of:g}"} \
+                if c.points is not None else ""
+            cases.append({"name": c.name, "match": f"{c.score * 100:.0f}%", "points": pts,
+                          "ssim": f"{c.ssim:.4f}" if c.ssim is not None else "", "pictures": (pictures or {}).get(c.name, {})})
+    summary = [] if why is not None else feedback_lines(result, entry, lang=lang)[1:]
+    names = {c.name + ":" for c in result.cases}
+    return templating.render("feedback.html", lang, title=title, why=why, grade=grade, result=shown,
+                             score=f"{result.score:g} / {result.max_score:g}", status=status_words(result, lang),
+                             summary=[line for line in summary if not any(line.startswith(n) for n in names)],
+                             cases=cases, diagnostics=[f"{_(d.severity)} {d.located(lang)}" for d in shown.diagnostics],
+                             notes=_(N_("; ")).join(entry.notes))
 
 
 def normalized_source(data: bytes) -> str | None:

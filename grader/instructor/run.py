@@ -9,10 +9,12 @@ from __future__ import annotations
 import hashlib
 import re
 import statistics
+from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from grader.engine.result import Result, Status
+from grader.engine.result import Result, Status, texture_label
 from grader.instructor.lms.archive import Member
 from grader.instructor.lms.pick import Pick, pick
 
@@ -38,6 +40,30 @@ def file_key(identifier: str, *, hashed: bool = False) -> str:
     while len(cut.encode()) > KEY_BYTES - 11:
         cut = cut[:-1]
     return f"{cut}-{digest}"
+
+
+def texture_sets(results: Iterable[Result]) -> Counter[tuple[str, str]]:
+    """How many graded results each texture set graded: ``{(assets kind, texture set id): n}``
+    (the id is empty for a result stored before it was recorded). Results without a grade used
+    no texture that counts for a score, so they are left out."""
+    return Counter((r.assets, r.textures) for r in results if r.status == Status.graded)
+
+
+def describe_sets(sets: Counter[tuple[str, str]]) -> str:
+    """``12 graded with course textures 70db5538a749026f, 3 with built-in textures 44ea1d03356be5c5``."""
+    parts = [f"{n} with {texture_label(kind)}" + (f" {ts}" if ts else " (set not recorded)")
+             for (kind, ts), n in sets.most_common()]
+    return ", ".join(parts)
+
+
+class MixedTextures(Exception):
+    """A run whose results were graded with more than one texture set: its grades are not one
+    class's grades, so nothing is exported unless the instructor says so (``--allow-mixed``)."""
+
+    def __init__(self, sets: Counter[tuple[str, str]], what: str) -> None:
+        self.sets = sets
+        super().__init__(f"{what}: results graded with different texture sets ({describe_sets(sets)}); grade them "
+                         "again with one set (the course's: grader course show), or pass --allow-mixed")
 
 
 @dataclass
@@ -109,6 +135,7 @@ class Summary:
     worksheet: WorksheetReport | None = None
     messages: list[str] = field(default_factory=list)
     written: list[Path] = field(default_factory=list)
+    textures: Counter[tuple[str, str]] = field(default_factory=Counter)  # graded results per texture set (texture_sets)
 
     @property
     def unmatched(self) -> list[str]:

@@ -4,6 +4,7 @@ all exporters run in is :data:`.registry.EXPORTERS`)."""
 from __future__ import annotations
 
 from grader.fileio import atomic_open, atomic_write
+from grader.i18n import N_, translator
 from grader.instructor import csvsafe, report
 from grader.instructor.feedback import feedback
 from grader.instructor.lms.base import ExportContext, Exporter
@@ -18,20 +19,22 @@ class GradesCsvExporter(Exporter):
     def write(self, ctx: ExportContext) -> None:
         a = ctx.assignment
         cases = [c.name for c in a.spec.cases]
+        lang = ctx.options.get("lang")
+        _ = translator(lang)
         buf = [["identifier", "full_name", "score", "max_score", "status", "flags", "findings",
                 *[f"{c}_score" for c in cases], *[f"{c}_ssim" for c in cases], "feedback", "file", "source_sha256"]]
         for row in ctx.summary.rows:
             r = row.result
             if r is None:
                 buf.append([row.entry.identifier, row.entry.full_name, "", f"{a.spec.assignment.max_score:g}",
-                            "not graded (interrupted)", "", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
+                            _(N_("not graded (interrupted)")), "", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
                 continue
             by_name = {c.name: c for c in r.cases}
             buf.append([row.entry.identifier, row.entry.full_name, f"{r.score:g}", f"{r.max_score:g}", r.status.value,
                         " ".join(r.flags), " ".join(f.tag for f in r.findings),
                         *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
                         *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
-                        feedback(r, row.entry), row.entry.chosen or "", r.source_sha256])
+                        feedback(r, row.entry, lang), row.entry.chosen or "", r.source_sha256])
         with atomic_open(ctx.wrote(ctx.out / "grades.csv"), "w", newline="", encoding="utf-8-sig") as fh:
             csvsafe.writer(fh).writerows(buf)
 
@@ -42,5 +45,5 @@ class ReportExporter(Exporter):
     name = "report"
 
     def write(self, ctx: ExportContext) -> None:
-        atomic_write(ctx.wrote(ctx.out / "report.html"), report.render_html(ctx.summary, ctx.assignment).encode("utf-8"))
+        atomic_write(ctx.wrote(ctx.out / "report.html"), report.render_html(ctx.summary, ctx.assignment, ctx.options.get("lang")).encode("utf-8"))
 

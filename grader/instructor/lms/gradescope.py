@@ -30,7 +30,8 @@ from pathlib import Path
 
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
-from grader.instructor.feedback import feedback_lines
+from grader.i18n import N_, translator
+from grader.instructor.feedback import feedback_lines, status_words
 from grader.instructor.lms.base import ExportContext, Exporter
 from grader.instructor.run import Entry
 
@@ -38,14 +39,18 @@ DEFAULT_ROOT = "/autograder"
 VISIBLE, HIDDEN = "visible", "hidden"
 
 
-def results_json(result: Result, output: str, *, execution_time: float | None = None) -> dict:
-    """The results.json object for one graded submission."""
+def results_json(result: Result, output: str, *, execution_time: float | None = None, lang: str | None = None) -> dict:
+    """The results.json object for one graded submission; its ``output`` fields in ``lang``
+    (the test names stay English: Gradescope's instructors' views and regrade requests key on
+    them)."""
+    _ = translator(lang)
     graded = result.status == Status.graded
-    diag = "\n".join(f"{d.severity} {d.located()}" for d in result.diagnostics)
+    shown = result.localized(lang)
+    diag = "\n".join(f"{_(d.severity)} {d.located(lang)}" for d in result.diagnostics)
     compiled = result.status not in (Status.compile_error, Status.link_error, Status.rejected)
     tests = [{"name": "Compiles and links", "score": 0.0, "max_score": 0.0,
               "status": "passed" if compiled else "failed", "visibility": VISIBLE,
-              "output": diag or ("compiled and linked" if compiled else result.message)}]
+              "output": diag or (_(N_("compiled and linked")) if compiled else shown.message)}]
     hidden_n = 0
     for c, per_case in zip(result.cases, result.worths()):  # each case's share, adding up to max_score
         if c.visible:
@@ -60,10 +65,12 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
                       "visibility": vis, "output": detail})
     if not result.cases:  # nothing rendered: the case tests still add up to the assignment's points, all failed
         tests.append({"name": "Render and compare", "score": 0.0, "max_score": round(result.max_score, 2),
-                      "status": "failed", "visibility": VISIBLE, "output": f"not rendered: {result.status.value.replace('_', ' ')}"})
+                      "status": "failed", "visibility": VISIBLE,
+                      "output": _(N_("not rendered: %(status)s")) % {"status": status_words(result, lang)}})
     got: dict = {"score": round(result.score, 2) if graded else 0.0, "output": output, "tests": tests,
                  "visibility": VISIBLE, "stdout_visibility": HIDDEN,
                  "extra_data": {"status": result.status.value, "flags": result.flags, "assets": result.assets,
+                                "textures": result.textures, "grader_version": result.grader_version,
                                 "findings": [f.model_dump(mode="json") for f in result.for_student().findings]}}
     if execution_time is not None:
         got["execution_time"] = round(execution_time, 2)
@@ -85,15 +92,18 @@ class GradescopeExporter(Exporter):
                 continue
             folder = ctx.out / "gradescope" / row.key
             folder.mkdir(parents=True, exist_ok=True)
-            body = results_json(row.result, "\n".join(feedback_lines(row.result, row.entry, zero=True)),
-                                execution_time=row.result.elapsed_s)
+            lang = ctx.options.get("lang")
+            body = results_json(row.result, "\n".join(feedback_lines(row.result, row.entry, zero=True, lang=lang)),
+                                execution_time=row.result.elapsed_s, lang=lang)
             atomic_write(ctx.wrote(folder / "results.json"), json.dumps(body, indent=2, ensure_ascii=False).encode())
 
 
 # --- the autograder inside Gradescope's container --------------------------------------------------
 
-def grade_submission(assignment: str, root: Path, *, assets: str | None = None, timeout_s: float | None = None) -> dict:
-    """Grade ``<root>/submission`` and write ``<root>/results/results.json``; returns the object."""
+def grade_submission(assignment: str, root: Path, *, assets: str | None = None, timeout_s: float | None = None,
+                     lang: str | None = None) -> dict:
+    """Grade ``<root>/submission`` and write ``<root>/results/results.json``, its texts in
+    ``lang``; returns the object."""
     from grader.engine import assignment as assignment_mod
     from grader.instructor.lms.archive import read_folder
     from grader.sandbox import PoolConfig, WorkerPool
@@ -114,7 +124,8 @@ def grade_submission(assignment: str, root: Path, *, assets: str | None = None, 
             if outcome.abandoned:  # the container starved the worker: one more try before a verdict of none
                 outcome = pool.grade(entry.data)
         result = outcome.result.model_copy(update={"notes": outcome.result.notes + entry.notes})
-    body = results_json(result, "\n".join(feedback_lines(result, entry, zero=True)), execution_time=time.perf_counter() - start)
+    body = results_json(result, "\n".join(feedback_lines(result, entry, zero=True, lang=lang)),
+                        execution_time=time.perf_counter() - start, lang=lang)
     (root / "results").mkdir(parents=True, exist_ok=True)
     atomic_write(root / "results" / "results.json", json.dumps(body, indent=2, ensure_ascii=False).encode())
     return body
@@ -146,7 +157,7 @@ fi
 mkdir -p /autograder/cache
 cd "$SRC"
 GRADER_CACHE=/autograder/cache PYTHONPATH="$SRC" /autograder/venv/bin/python -m grader.cli grade \
-    "$SRC/reference_shaders/{assignment}/{reference}" --assignment {assignment} {assets_flag}>/dev/null
+    "$SRC/reference_shaders/{assignment}/{reference}" --assignment {assignment} --data "$SRC" >/dev/null
 """
 
 RUN_AUTOGRADER = r"""#!/usr/bin/env bash
@@ -160,9 +171,10 @@ PY="${{GRADER_PYTHON:-$ROOT/venv/bin/python}}"
 [ -x "$PY" ] || PY=python3
 export PYTHONPATH="$SRC${{PYTHONPATH:+:$PYTHONPATH}}"
 export GRADER_CACHE="${{GRADER_CACHE:-$ROOT/cache}}"
-if [ -d "$SRC/assets" ]; then export GRADER_ASSETS="$SRC/assets"; fi
+# the course's textures and language travel in $SRC/course.json (grader gradescope package --data)
+unset GRADER_ASSETS GRADER_LANGUAGE
 cd "$ROOT"
-exec "$PY" -m grader.cli gradescope run --assignment {assignment} --root "$ROOT"
+exec "$PY" -m grader.cli gradescope run --assignment {assignment} --root "$ROOT" --data "$SRC"
 """
 
 RUNTIME_DEPENDENCIES = ("moderngl", "glcontext", "numpy", "pillow", "scikit-image", "opencv-python-headless",
@@ -190,9 +202,11 @@ def _add(zf: zipfile.ZipFile, name: str, data: bytes, executable: bool = False) 
     zf.writestr(info, data)
 
 
-def package(assignment: str, out: Path, *, assets: str | None = None) -> list[str]:
+def package(assignment: str, out: Path, *, assets: str | None = None, lang: str | None = None) -> list[str]:
     """Write Gradescope's ``autograder.zip``: setup.sh and run_autograder at the root, the grader's
-    code, the assignment and (with ``assets``) the course textures. Returns the zip's names."""
+    code, the assignment, and the course: ``course.json`` with its language and (with ``assets``)
+    the course textures in ``assets/``, which both scripts read with ``--data``, so the
+    autograder grades and speaks as the course does. Returns the zip's names."""
     from grader.engine import assignment as assignment_mod
     from grader.engine.assets import resolve
 
@@ -200,28 +214,35 @@ def package(assignment: str, out: Path, *, assets: str | None = None) -> list[st
     package_dir = Path(__file__).resolve().parents[2]  # grader/, this file being grader/instructor/lms/gradescope.py
     names: list[str] = []
     with zipfile.ZipFile(out, "w") as zf:
-        assets_flag = ""
+        course: dict[str, str] = {"language": lang} if lang else {}
         if assets is not None:
             folder = resolve(assets).folder or Path(assets)
             for tex in sorted(p for p in folder.iterdir() if p.suffix.lower() in (".tga", ".png", ".jpg", ".jpeg")):
                 _add(zf, f"assets/{tex.name}", tex.read_bytes())
                 names.append(f"assets/{tex.name}")
-            assets_flag = "--assets \"$SRC/assets\" "
-        setup = SETUP_SH.replace("{assignment}", a.name).replace("{reference}", a.spec.shaders.reference) \
-                        .replace("{assets_flag}", assets_flag)
+            course["assets"] = "assets"  # relative to course.json's folder, wherever Gradescope unpacks it
+        _add(zf, "course.json", (json.dumps(course, indent=2) + "\n").encode())
+        setup = SETUP_SH.replace("{assignment}", a.name).replace("{reference}", a.spec.shaders.reference)
         _add(zf, "setup.sh", setup.encode(), executable=True)
         _add(zf, "run_autograder", RUN_AUTOGRADER.format(assignment=a.name).encode(), executable=True)
         _add(zf, "requirements.txt", _requirements().encode())
-        names += ["setup.sh", "run_autograder", "requirements.txt"]
-        for path in sorted(package_dir.rglob("*")):
-            rel = path.relative_to(package_dir)
-            if path.is_file() and "__pycache__" not in rel.parts and path.suffix != ".pyc" and rel.parts[0] != "reference_shaders":
-                _add(zf, f"grader/{rel.as_posix()}", path.read_bytes())
-                names.append(f"grader/{rel.as_posix()}")
-        for path in sorted(a.folder.rglob("*")):
-            if path.is_file() and "__pycache__" not in path.parts:
-                name = f"reference_shaders/{a.name}/{path.relative_to(a.folder).as_posix()}"
-                _add(zf, name, path.read_bytes())
-                names.append(name)
+        names += ["course.json", "setup.sh", "run_autograder", "requirements.txt"]
+        names += _add_tree(zf, package_dir, a)
     os.chmod(out, 0o644)
+    return names
+
+
+def _add_tree(zf: zipfile.ZipFile, package_dir: Path, a) -> list[str]:
+    """The grader's code (no reference_shaders: only the assignment's own) and the assignment."""
+    names = []
+    for path in sorted(package_dir.rglob("*")):
+        rel = path.relative_to(package_dir)
+        if path.is_file() and "__pycache__" not in rel.parts and path.suffix != ".pyc" and rel.parts[0] != "reference_shaders":
+            _add(zf, f"grader/{rel.as_posix()}", path.read_bytes())
+            names.append(f"grader/{rel.as_posix()}")
+    for path in sorted(a.folder.rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts:
+            name = f"reference_shaders/{a.name}/{path.relative_to(a.folder).as_posix()}"
+            _add(zf, name, path.read_bytes())
+            names.append(name)
     return names

@@ -283,7 +283,7 @@ class MoodleWorksheetExporter(Exporter):
             report.overwritten += unformat_float(existing) != unformat_float(text)
         shown = f"{text} / {shown_max}" if shown_max is not None and text else None
         ws.set(i, "grade", text)
-        ws.set(i, "feedback", feedback_html(result, entry, grade=shown, zero=zero))
+        ws.set(i, "feedback", feedback_html(result, entry, grade=shown, zero=zero, lang=options.get("lang")))
         if text:
             report.filled += 1
         else:
@@ -335,7 +335,8 @@ class MoodleFeedbackZipExporter(Exporter):
                     without.append(row.entry.full_name)
                     continue
                 page = feedback_page(row.result, row.entry, title=f"{a}: {row.entry.full_name}",
-                                     grade=grades.get(id(row.entry)), pictures=pictures_of(row.key))
+                                     grade=grades.get(id(row.entry)), pictures=pictures_of(row.key),
+                                     lang=ctx.options.get("lang"))
                 zf.writestr(f"{folder}/{a}-feedback.html", page.encode("utf-8"))
                 written += 1
         ctx.shared["feedback_zip"] = path
