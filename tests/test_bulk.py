@@ -154,7 +154,7 @@ def test_report_html_parses_and_references_every_student(graded):
     assert {"histogram", "compile-errors", "timeouts", "duplicates", "students"} <= p.ids
     assert p.imgs >= 2 * 7  # thumbnails beside the reference for graded entries
     assert "http://" not in text and "https://" not in text  # self-contained
-    dup = text[text.index("id='duplicates'"):]
+    dup = text[text.index('id="duplicates"'):]
     assert "Alice Smith (101)" in dup.split("<h3>")[1] and "Ivy Chen (110)" in dup.split("<h3>")[1]
 
 
