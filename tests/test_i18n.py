@@ -13,7 +13,7 @@ from babel.messages.pofile import read_po
 
 from grader import i18n
 from grader.engine import intake
-from grader.engine.result import Diagnostic, Finding, Result, flag_text, summary_text
+from grader.engine.result import Diagnostic, Finding, Result, Status, flag_text, summary_text
 
 from .conftest import ROOT
 
@@ -185,3 +185,71 @@ def test_a_long_adversarial_message_is_left_as_it_is_at_once():
     located = intake.Diagnostic(3, "error", ", on ;" * 150).as_text()
     assert located.render("ja") == "3 行目: " + ", on ;" * 150
 
+
+
+# --- the instructor outputs (issue 27): every text a student or instructor receives through the LMS ---
+
+def _instructor_outputs(lang: str) -> list[str]:
+    """Every instructor output for a graded result (a case short of full marks, a hidden case, a
+    flag, a finding), a compile error and a submission with nothing to grade, in ``lang``: the
+    worksheet comment, the one-line feedback (grades.csv), the feedback page, Gradescope's
+    output fields and report.html."""
+    from grader.engine import assignment
+    from grader.engine.result import CaseResult
+    from grader.instructor import feedback, report
+    from grader.instructor.lms import gradescope
+    from grader.instructor.run import Entry, Row, Summary
+
+    finding = Finding(kind="unread_input", message="Your shader never reads the colour map (`colorMap`).",
+                      key="Your shader never reads the colour map (`%(name)s`).", params={"name": "colorMap"})
+    graded = Result(assignment="ggsample09", status=Status.graded, score=59.27, flags=["nonfinite"], findings=[finding],
+                    assets="course", textures="70db5538a749026f",
+                    cases=[CaseResult(name="front", visible=True, score=0.99, ssim=0.995, points=33.34, max_points=33.34),
+                           CaseResult(name="side", visible=True, score=0.5, ssim=0.8, points=16.67, max_points=33.33),
+                           CaseResult(name="secret", visible=False, score=0.3, points=9.26, max_points=33.33)])
+    broken = Result(assignment="ggsample09", status=Status.compile_error,
+                    diagnostics=[Diagnostic(line=31, message=i18n.Text("missing ';' at the end of this line? (compiler: %(compiler)s)",
+                                                                       {"compiler": "syntax error"}))])
+    empty = Result(assignment="ggsample09", status=Status.rejected, message="nothing to grade")
+    entries = [Entry("101", "Alice", "participant", chosen="ggsample09.frag", data=b"void main() {}"),
+               Entry("102", "Bob", "participant", chosen="ggsample09.frag", data=b"void main() {"),
+               Entry("103", "Carol", "participant")]
+    out = []
+    for r, e in zip((graded, broken, empty), entries):
+        out += [feedback.feedback(r, e, lang), feedback.feedback_html(r, e, grade="5.93 / 10.00", lang=lang),
+                feedback.feedback_page(r, e, title="ggsample09", lang=lang)]
+        body = gradescope.results_json(r, "\n".join(feedback.feedback_lines(r, e, zero=True, lang=lang)), lang=lang)
+        out += [body["output"], *(t["output"] for t in body["tests"])]
+    summary = Summary([Row(e, r) for r, e in zip((graded, broken, empty), entries)], ["notes.pdf (not a shader)"])
+    out.append(report.render_html(summary, assignment.load("ggsample09"), lang))
+    return out
+
+
+def _english_fragments() -> set[str]:
+    """The English of every marked string, cut at its placeholders: the fragments of a few words
+    that an untranslated sentence would leave in a Japanese output."""
+    with PO.open("rb") as fh:
+        ids = [m.id for m in read_po(fh, locale="ja") if m.id and isinstance(m.id, str)]
+    pieces = (p.strip(" .,:;()") for msgid in ids for p in re.split(r"%\(\w+\)[sd]", msgid))
+    return {p for p in pieces if len(p) >= 10 and " " in p}
+
+
+def test_instructor_outputs_are_japanese_through_and_through():
+    """Japanese and English are both complete in what goes through the LMS: no sentence of ours
+    reaches a Japanese output in English (the English outputs do use them, so the check bites)."""
+    english, japanese = " ".join(_instructor_outputs("en")), " ".join(_instructor_outputs("ja"))
+    used = {p for p in _english_fragments() if p in english}
+    assert len(used) > 15  # the English outputs say these; the Japanese ones must not
+    left = sorted(p for p in used if p in japanese)
+    assert not left, left
+    for text in ("非公開のテストケース", "正解と異なるケース", "クラスのレポート", "コンパイラのメッセージ", "評点なし"):
+        assert text in japanese
+
+
+def test_a_worksheet_comment_says_each_finding_once():
+    """The gradebook's summary lists every finding on a line of its own, and never again in its
+    first line (issue 27: each comment repeated the finding sentence twice)."""
+    for lang in ("en", "ja"):
+        comment = next(t for t in _instructor_outputs(lang) if t.startswith("<p>") and "5.93" in t)
+        sentence = i18n.Text("Your shader never reads the colour map (`%(name)s`).", {"name": "colorMap"}).render(lang)
+        assert comment.count(sentence) == 1, comment

@@ -228,7 +228,7 @@ def test_pre41_group_members_and_a_semicolon_worksheet(tmp_path):
     rows = mf.php_fgetcsv_all((out / "worksheet.csv").read_bytes().decode("utf-8-sig").strip(), ";")
     assert rows[1][rows[0].index("Grade")] == "10,00"  # the worksheet's own decimal comma
     report = (out / "report.html").read_text(encoding="utf-8")
-    copies = report[report.index("id='duplicates'"):].split("<h3>")[1]
+    copies = report[report.index('id="duplicates"'):].split("<h3>")[1]
     assert "Ana_Maria" not in copies and "Luis Perez" not in copies  # a group's shared files are no copies
 
 

@@ -7,10 +7,9 @@ sources). Hidden cases are counted and scored, never named."""
 from __future__ import annotations
 
 import hashlib
+import html
 import re
 from collections import defaultdict
-
-from markupsafe import escape
 
 from grader.engine import intake
 from grader.engine.result import Result, Status, feedback_clauses, flag_text
@@ -132,7 +131,8 @@ def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zer
     lines = feedback_lines(result, entry, zero=zero, lang=lang)
     if grade and unusable(result, entry) is None:
         lines.insert(0, translator(lang)(N_("Grade: %(grade)s")) % {"grade": grade})
-    return "".join(f"<p>{escape(line)}</p>" for line in lines)
+    # quotes stay as they are (Moodle's editor stores them so): only <, > and & are escaped
+    return "".join(f"<p>{html.escape(line, quote=False)}</p>" for line in lines)
 
 
 def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None = None,
