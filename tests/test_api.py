@@ -282,3 +282,26 @@ def test_pages_cannot_be_framed_outside_lti_and_nothing_personal_is_cached(api):
     keys = api.http.get("/lti/jwks.json")
     assert keys.status_code == 200 and keys.headers.get("cache-control") != "no-store"
     assert api.http.get("/healthz").headers.get("cache-control") is None
+
+
+def test_grades_csv_refuses_to_mix_texture_sets_and_says_how_many(api):
+    """Grades of one assignment graded with two texture sets (the course's textures were set
+    between them) are not one class's grades: grades.csv answers 409 with the count of each set,
+    in the caller's language, until the class is graded again or the instructor asks for
+    ``allow_mixed``. (The store's own finish() stands in for the workers.)"""
+    from grader.engine.result import Result, Status
+
+    for who, assets, textures, score in (("s1", "builtin", "44ea1d03356be5c5", 30.34),
+                                         ("s2", "course", "70db5538a749026f", 25.67)):
+        sid = api.submit(who).json()["id"]
+        assert api.store.mark_running(sid) == 1
+        result = Result(assignment="ggsample09", status=Status.graded, score=score, assets=assets, textures=textures)
+        assert api.store.finish(sid, result.model_dump_json(), "graded", score, 0.1, attempt=1)
+    url = "/api/v1/assignments/ggsample09/grades.csv"
+    refused = api.get(url, "teacher")
+    assert refused.status_code == 409
+    assert "1 builtin 44ea1d03356be5c5" in refused.json()["detail"] and "1 course 70db5538a749026f" in refused.json()["detail"]
+    ja = api.http.get(url, headers={**api.as_("teacher"), "Accept-Language": "ja"})
+    assert "テクスチャ" in ja.json()["detail"] and "1 course 70db5538a749026f" in ja.json()["detail"]
+    allowed = api.get(url + "?allow_mixed=true", "teacher")
+    assert allowed.status_code == 200 and "30.34" in allowed.text and "25.67" in allowed.text

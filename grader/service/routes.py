@@ -14,6 +14,7 @@ from grader.course import rules
 from grader.course.clock import from_epoch
 from grader.course.term import raw_grade, schedule_for
 from grader.engine.result import Result
+from grader.i18n import N_, Text
 from grader.instructor import csvsafe
 from grader.service.deps import (
     ApiLang,
@@ -35,6 +36,7 @@ from grader.service.models import (
     SubmissionList,
     SubmissionOut,
 )
+from grader.service.refusal import Refusal
 from grader.service.store import RateLimited, Store
 from grader.service.uploads import upload_bytes
 from grader.service.views import (
@@ -166,10 +168,33 @@ def _num(value: float | None) -> str:
     return "" if value is None else f"{value:g}"
 
 
+def texture_sets(store: Store, assignment: str) -> dict[tuple[str, str], int]:
+    """How many graded submissions of ``assignment`` each texture set graded (kind, set id)."""
+    sets: dict[tuple[str, str], int] = {}
+    for sub in store.for_assignment(assignment):
+        if sub.status != "graded" or not sub.result_json:
+            continue
+        try:
+            r = Result.model_validate_json(sub.result_json)
+        except ValueError:  # not a result (nothing to say about its textures)
+            continue
+        sets[(r.assets, r.textures)] = sets.get((r.assets, r.textures), 0) + 1
+    return sets
+
+
 @router.get("/assignments/{assignment}/grades.csv")
-def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep):
-    """Instructor: one row per student, the submission that counts, as CSV."""
+def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep,
+               allow_mixed: Annotated[bool, Query(description="export grades graded with different texture sets")] = False):
+    """Instructor: one row per student, the submission that counts, as CSV; 409, saying how many
+    of each it found, when the grades come from different texture sets (the course's textures
+    were set or changed since some were graded: regrade the class), unless ``allow_mixed``."""
     name = known_assignment(catalogue, assignment)
+    sets = texture_sets(store, name)
+    if len(sets) > 1 and not allow_mixed:
+        found = ", ".join(f"{n} {kind} {ts or '-'}" for (kind, ts), n in sorted(sets.items(), key=lambda kv: -kv[1]))
+        raise Refusal(status.HTTP_409_CONFLICT, Text(N_(
+            "the grades of %(assignment)s were graded with different texture sets (%(sets)s): grade the class again, "
+            "or ask for ?allow_mixed=true"), {"assignment": name, "sets": found}))
     text = grades_csv_text(store, name, catalogue.load(name).spec.assignment.max_score)
     return Response(text, media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="{assignment}-grades.csv"'})
