@@ -14,6 +14,7 @@ from grader.cli.common import DataOpt, course, settings, usage_error
 from grader.course import rules
 from grader.course import settings as course_settings
 from grader.course.clock import clock_for, parse_time, show
+from grader.course.term import describe
 from grader.service.store import Store
 
 app = typer.Typer()
@@ -169,7 +170,7 @@ def audit(assignment: Annotated[str | None, typer.Option()] = None, data: DataOp
     """Every schedule, extension, override and class regrade change, oldest first."""
     store, zone = _open(data)
     for e in store.audit(assignment):
-        print(f"{show(e.at, zone)}\t{e.who}\t{e.what}\t{e.assignment}\t{e.student_id or '-'}\t{e.old or '-'} -> {e.new or '-'}"
-              f"\t{e.reason}")
+        print(f"{show(e.at, zone)}\t{e.who}\t{e.what}\t{e.assignment}\t{e.student_id or '-'}"
+              f"\t{describe(e.old, zone)} -> {describe(e.new, zone)}\t{e.reason}")
 
 

@@ -117,10 +117,16 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
         lines += [f.message for f in result.findings]
     else:
         diags = result.diagnostics[:max_diagnostics]
-        lines += [f"{_(d.severity)} {d.located(lang)}" for d in diags]
+        lines += [line for d in diags for line in diagnostic_lines(d, lang)]
         if len(result.diagnostics) > len(diags):
             lines.append(_(N_("… and %(n)d more")) % {"n": len(result.diagnostics) - len(diags)})
     return lines
+
+
+def diagnostic_lines(d, lang: str | None = None) -> list[str]:
+    """A diagnostic as the compiler said it, then our explanation of it (indented, in ``lang``) where there is one."""
+    explanation = d.explain(lang) if d.explanation else None
+    return [f"{translator(lang)(d.severity)} {d.located(lang)}"] + ([f"  {explanation}"] if explanation else [])
 
 
 def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zero: bool = False,
@@ -155,7 +161,7 @@ def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None
     return templating.render("feedback.html", lang, title=title, why=why, grade=grade, result=shown,
                              score=f"{result.score:g} / {result.max_score:g}", status=status_words(result, lang),
                              summary=[line for line in summary if not any(line.startswith(n) for n in names)],
-                             cases=cases, diagnostics=[f"{_(d.severity)} {d.located(lang)}" for d in shown.diagnostics],
+                             cases=cases, diagnostics=[line for d in shown.diagnostics for line in diagnostic_lines(d, lang)],
                              notes=_(N_("; ")).join(entry.notes))
 
 

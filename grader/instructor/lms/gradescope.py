@@ -31,7 +31,7 @@ from pathlib import Path
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
 from grader.i18n import N_, translator
-from grader.instructor.feedback import feedback_lines, status_words
+from grader.instructor.feedback import diagnostic_lines, feedback_lines, status_words
 from grader.instructor.lms.base import ExportContext, Exporter
 from grader.instructor.run import Entry
 
@@ -46,7 +46,7 @@ def results_json(result: Result, output: str, *, execution_time: float | None = 
     _ = translator(lang)
     graded = result.status == Status.graded
     shown = result.localized(lang)
-    diag = "\n".join(f"{_(d.severity)} {d.located(lang)}" for d in result.diagnostics)
+    diag = "\n".join(line for d in result.diagnostics for line in diagnostic_lines(d, lang))
     compiled = result.status not in (Status.compile_error, Status.link_error, Status.rejected)
     tests = [{"name": "Compiles and links", "score": 0.0, "max_score": 0.0,
               "status": "passed" if compiled else "failed", "visibility": VISIBLE,
