@@ -11,8 +11,8 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from grader import i18n
 from grader.course.clock import clock_for
+from grader.service import instructor_pages, routes
 from grader.service import pages as web
-from grader.service import routes
 from grader.service.catalogue import CatalogueCache
 from grader.service.dispatcher import GradingService
 from grader.service.headers import SecurityHeaders, origins
@@ -85,5 +85,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes.probes)
     app.include_router(routes.router)
     app.include_router(web.router)
+    app.include_router(instructor_pages.router)
     app.include_router(lti_routes.router)
     return app

@@ -1,4 +1,5 @@
-"""Server-rendered pages for students and instructors (no JavaScript, nothing from a CDN)."""
+"""Server-rendered pages for students (no JavaScript, nothing from a CDN); the instructor's are in
+:mod:`grader.service.instructor_pages`, on the same templates."""
 
 from __future__ import annotations
 
@@ -20,7 +21,6 @@ from grader.service.deps import (
     COOKIE,
     LANG_COOKIE,
     CatalogueDep,
-    InstructorUser,
     OptionalUser,
     PageLang,
     ServiceDep,
@@ -28,7 +28,6 @@ from grader.service.deps import (
     StoreDep,
     page_language,
 )
-from grader.service.lti.scores import open_posts
 from grader.service.refusal import message_of
 from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
 from grader.service.uploads import upload_bytes
@@ -220,8 +219,10 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
     result: Result | None = out.result
     done = sub.state == "done" and result is not None
     max_score = result.max_score if result else 100
+    # an instructor reading a student's submission is told whose it is (not "yours")
+    owner = {"student_id": sub.student_id, "name": sub.name} if sub.user_id != user.id else None
     return templates.TemplateResponse(request, "submission.html", {
-        "user": user, "sub": sub, "r": result, "done": done, "images": out.images, "created": _when(sub.created_at),
+        "user": user, "sub": sub, "owner": owner, "r": result, "done": done, "images": out.images, "created": _when(sub.created_at),
         "score_text": f"{sub.score:g} / {max_score:g}" if done else "",
         "flag_text": {name: flag_text(name, lang) for name in FLAGS},
         "status_text": i18n.translator(lang)(LABELS.get(result.status.value, result.status.value)) if result else ""})
@@ -250,14 +251,3 @@ def switch_language(code: str, request: Request, next: str | None = None):
     else:
         raise HTTPException(404, "no such language")
     return resp
-
-
-@router.get("/instructor", response_class=HTMLResponse)
-def instructor_page(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
-                    catalogue: CatalogueDep, assignment: str | None = None):
-    current = assignment if assignment in catalogue else settings.default_assignment
-    return templates.TemplateResponse(request, "instructor.html", {
-        "user": user, "assignments": _assignments(catalogue), "current": current,
-        "latest": [_row(s) for s in store.latest_per_student(current)], "total": len(store.for_assignment(current)),
-        "lti_policy": store.lti_policy(current), "lti_posts": open_posts(store, current),
-        "lti_links": len(store.lti_links(assignment=current))})

@@ -352,5 +352,5 @@ def open_posts(store: Store, assignment: str) -> list[dict]:
         rows.append({"student_id": p.student_id, "name": p.name, "score": f"{p.score_given:g} / {p.score_maximum:g}",
                      "state": p.state, "attempts": p.attempts, "error": p.last_error or "",
                      "next": "" if p.state != "pending" else ("now" if wait < 1 else f"in {wait:.0f} s"),
-                     "platform": p.iss})
+                     "platform": p.iss, "wait_s": wait})
     return rows

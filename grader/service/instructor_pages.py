@@ -1,0 +1,241 @@
+"""The instructor's pages: the class table (``GET /instructor``), one student's every submission
+(``GET /instructor/students/{student_id}``), and the forms that change the term: the schedule,
+extensions, overrides and regrades. The LMS box's own forms are in
+:mod:`grader.service.lti.routes`.
+
+The forms call the course store directly (the same methods as the CLI and the JSON API), each
+change audited with the instructor's account as ``web:<student id>``; which submission counts is
+:func:`grader.course.term.standings`, never decided here. Every form is a plain POST (no
+JavaScript) behind :func:`grader.service.pages.same_origin`, the pages' CSRF guard: a foreign page
+cannot change a grade with an instructor's cookie. A refused form shows its page again, with the
+reason in the instructor's language and the status 422.
+"""
+
+from __future__ import annotations
+
+from urllib.parse import urlencode
+
+from fastapi import APIRouter, Depends, Form, HTTPException, Request
+from fastapi.responses import HTMLResponse, RedirectResponse
+
+from grader.course.term import standing, standings
+from grader.engine.assignment import SpecError
+from grader.i18n import N_, Text
+from grader.service import instructor_views as iv
+from grader.service.catalogue import Catalogue
+from grader.service.deps import CatalogueDep, InstructorUser, PageLang, ServiceDep, SettingsDep, StoreDep
+from grader.service.lti.scores import open_posts
+from grader.service.pages import _assignments, _local_path, same_origin, templates
+from grader.service.store import Store, User
+from grader.service.views import known_assignment, loadable_spec, owned
+from grader.settings import Settings
+
+router = APIRouter(include_in_schema=False)
+
+Guard = Depends(same_origin)
+
+
+def who(user: User) -> str:
+    """The audit log's name for a change made on these pages."""
+    return f"web:{user.student_id}"
+
+
+def max_score(catalogue: Catalogue, assignment: str) -> float:
+    """The assignment's points; 100 while its spec does not load (the page still shows the class)."""
+    try:
+        return catalogue.load(assignment).spec.assignment.max_score
+    except SpecError:
+        return 100.0
+
+
+def _current(catalogue: Catalogue, settings: Settings, assignment: str | None) -> str:
+    return assignment if assignment and assignment in catalogue else settings.default_assignment
+
+
+def _class_page(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue, lang: str,
+                current: str, error: Text | None = None, status_code: int = 200) -> HTMLResponse:
+    zone = settings.timezone
+    subs = store.for_assignment(current)
+    schedule = store.schedule(current)
+    students = store.users("student")
+    return templates.TemplateResponse(request, "instructor.html", {
+        "user": user, "assignments": _assignments(catalogue), "current": current, "zone": zone, "error": error,
+        "rows": iv.class_rows(standings(store, current, subs, max_score(catalogue, current)), students, zone, lang),
+        "total": len(subs), "students": students, "max_score": max_score(catalogue, current),
+        "schedule_text": iv.describe_schedule(schedule, zone, lang), "schedule": iv.schedule_fields(schedule, zone),
+        "has_schedule": schedule is not None, "audit": iv.audit_rows(store.audit(current), zone, lang),
+        "lti_policy": store.lti_policy(current), "lti_posts": iv.lti_rows(open_posts(store, current), lang),
+        "lti_links": len(store.lti_links(assignment=current)), "here_path": f"/instructor?{urlencode({'assignment': current})}"},
+        status_code=status_code)
+
+
+def _student_page(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue, lang: str,
+                  student: User, current: str, error: Text | None = None, status_code: int = 200) -> HTMLResponse:
+    zone = settings.timezone
+    subs = [s for s in store.for_assignment(current) if s.user_id == student.id]
+    st = standing(store, student.student_id, current, subs, max_score(catalogue, current))
+    counts = {a["name"]: sum(s.user_id == student.id for s in store.for_assignment(a["name"]))
+              for a in _assignments(catalogue)}
+    return templates.TemplateResponse(request, "instructor_student.html", {
+        "user": user, "student": student, "assignments": _assignments(catalogue), "counts": counts, "current": current,
+        "zone": zone, "error": error, "rows": iv.submission_rows(st, zone, lang), "final": iv.number(st.final_score),
+        "best": iv.number(st.best), "max_score": max_score(catalogue, current),
+        "schedule_text": iv.describe_schedule(st.schedule, zone, lang),
+        "override": st.override, "extension": iv.describe_extension(st.extension.due, st.extension.close, zone, lang)
+        if st.extension else "", "students": [student],
+        "here_path": f"/instructor/students/{student.student_id}?{urlencode({'assignment': current})}"},
+        status_code=status_code)
+
+
+@router.get("/instructor", response_class=HTMLResponse)
+def instructor_page(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                    catalogue: CatalogueDep, lang: PageLang, assignment: str | None = None):
+    """The class: one row per student (what counts, and why), the schedule, extensions,
+    overrides, the audit log and the LMS box, for one assignment."""
+    return _class_page(request, user, store, settings, catalogue, lang, _current(catalogue, settings, assignment))
+
+
+@router.get("/instructor/students/{student_id}", response_class=HTMLResponse)
+def student_page(student_id: str, request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                 catalogue: CatalogueDep, lang: PageLang, assignment: str | None = None):
+    """One student's every submission of an assignment, the counting one marked, with links to
+    each result and a regrade button for each."""
+    student = store.user(student_id)
+    if student is None:
+        raise HTTPException(404, "no such student")
+    return _student_page(request, user, store, settings, catalogue, lang, student,
+                         _current(catalogue, settings, assignment))
+
+
+def _back(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue, lang: str,
+          assignment: str, next_path: str, error: Text | None = None):
+    """Where a form goes once done: the page it came from (a path of this site), or that page
+    again with the reason a refused form was refused (422)."""
+    target = _local_path(next_path) if next_path else f"/instructor?{urlencode({'assignment': assignment})}"
+    if error is None:
+        return RedirectResponse(target, status_code=303)
+    if target.startswith("/instructor/students/"):
+        student = store.user(target.split("?")[0].rsplit("/", 1)[-1])
+        if student is not None:
+            return _student_page(request, user, store, settings, catalogue, lang, student, assignment, error, 422)
+    return _class_page(request, user, store, settings, catalogue, lang, assignment, error, 422)
+
+
+def _student(store: Store, student_id: str) -> User:
+    found = store.user(student_id.strip()) if student_id.strip() else None
+    if found is None:
+        raise iv.FormError(Text(N_("no student %(id)s"), {"id": student_id}))
+    return found
+
+
+def _reason(reason: str) -> str:
+    if not reason.strip():
+        raise iv.FormError(Text(N_("a reason is required")))
+    return reason.strip()
+
+
+@router.post("/instructor/schedule")
+async def set_schedule(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                       catalogue: CatalogueDep, lang: PageLang, _: None = Guard):
+    """Set the assignment's schedule from the form (``action=remove``: remove it); at once."""
+    form = {k: v for k, v in (await request.form()).items() if isinstance(v, str)}
+    assignment = known_assignment(catalogue, form.get("assignment", ""))
+    try:
+        schedule = None if form.get("action") == "remove" else iv.read_schedule(form, settings.timezone)
+    except iv.FormError as exc:
+        return _back(request, user, store, settings, catalogue, lang, assignment, "", exc.text)
+    store.set_schedule(assignment, schedule, who(user), form.get("reason", "").strip())
+    return _back(request, user, store, settings, catalogue, lang, assignment, "")
+
+
+@router.post("/instructor/extensions")
+def grant_extension(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                    catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...), student_id: str = Form(""),
+                    due: str = Form(""), close: str = Form(""), reason: str = Form(""), next: str = Form(""),
+                    _: None = Guard):
+    """Give one student their own due time (and close) for the assignment."""
+    known_assignment(catalogue, assignment)
+    try:
+        student = _student(store, student_id)
+        at = iv.read_time(due, settings.timezone, N_("due"), required=True)
+        until = iv.read_time(close, settings.timezone, N_("closes"))
+        if at and until and until < at:
+            raise iv.FormError(Text(N_("the assignment cannot close before it is due")))
+    except iv.FormError as exc:
+        return _back(request, user, store, settings, catalogue, lang, assignment, next, exc.text)
+    store.grant_extension(student.student_id, assignment, at, until, who(user), reason.strip())  # type: ignore[arg-type]
+    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+
+
+@router.post("/instructor/extensions/revoke")
+def revoke_extension(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                     catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...), student_id: str = Form(...),
+                     reason: str = Form(""), next: str = Form(""), _: None = Guard):
+    """Take a student's extension away: the class's schedule applies to them again."""
+    known_assignment(catalogue, assignment)
+    store.revoke_extension(student_id, assignment, who(user), reason.strip())
+    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+
+
+@router.post("/instructor/overrides")
+def set_override(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                 catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...), student_id: str = Form(""),
+                 score: str = Form(""), reason: str = Form(""), next: str = Form(""), _: None = Guard):
+    """Set a student's final score for the assignment, with a reason (required); it holds
+    through later uploads and regrades until it is cleared."""
+    known_assignment(catalogue, assignment)
+    try:
+        student = _student(store, student_id)
+        points = iv.read_number(score, N_("score"), 0, max_score(catalogue, assignment))
+        why = _reason(reason)
+    except iv.FormError as exc:
+        return _back(request, user, store, settings, catalogue, lang, assignment, next, exc.text)
+    store.set_override(student.student_id, assignment, points, why, who(user))
+    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+
+
+@router.post("/instructor/overrides/clear")
+def clear_override(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
+                   catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...), student_id: str = Form(...),
+                   reason: str = Form(""), next: str = Form(""), _: None = Guard):
+    """Clear a student's override (a reason is required here too): the counting submission's
+    final score is their grade again."""
+    known_assignment(catalogue, assignment)
+    try:
+        why = _reason(reason)
+    except iv.FormError as exc:
+        return _back(request, user, store, settings, catalogue, lang, assignment, next, exc.text)
+    store.set_override(student_id, assignment, None, why, who(user))
+    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+
+
+@router.post("/instructor/submissions/{sid}/regrade")
+def regrade(sid: str, request: Request, user: InstructorUser, store: StoreDep, service: ServiceDep,
+            settings: SettingsDep, catalogue: CatalogueDep, lang: PageLang, next: str = Form(""), _: None = Guard):
+    """Grade one submission again, as the API's regrade does (refused, the stored result kept,
+    while the assignment's spec does not load); then its page, which shows it being graded."""
+    sub = owned(store, sid, user)
+    try:
+        loadable_spec(catalogue, sub.assignment)
+    except HTTPException:
+        return _back(request, user, store, settings, catalogue, lang, sub.assignment, next,
+                     Text(N_("%(name)s does not load: nothing was regraded"), {"name": sub.assignment}))
+    service.regrade(sid)
+    return RedirectResponse(_local_path(next) if next else f"/s/{sid}", status_code=303)
+
+
+@router.post("/instructor/regrade")
+def regrade_assignment(request: Request, user: InstructorUser, store: StoreDep, service: ServiceDep,
+                       settings: SettingsDep, catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...),
+                       _: None = Guard):
+    """Grade every finished submission of the assignment again (the API's class regrade), and
+    say so in the audit log."""
+    name = known_assignment(catalogue, assignment)
+    try:
+        loadable_spec(catalogue, name)
+    except HTTPException:
+        return _back(request, user, store, settings, catalogue, lang, name, "",
+                     Text(N_("%(name)s does not load: nothing was regraded"), {"name": name}))
+    requeued = service.regrade_assignment(name)
+    store.audit_regrade(name, who(user), requeued)
+    return _back(request, user, store, settings, catalogue, lang, name, "")

@@ -1,0 +1,224 @@
+"""What the instructor's pages show, as plain rows for their templates: the class table (one row
+per student from :func:`grader.course.term.standings`, the one rule for which submission counts),
+one student's every submission, the audit log in words, the LTI box's score posts, and the
+schedule form read back into a :class:`~grader.course.rules.Schedule`.
+
+Every time is shown in the course's zone (:func:`grader.course.clock.show`) and every word in the
+page's language; nothing here decides a grade, it only shows what the course's rules decided.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable
+from datetime import datetime
+from zoneinfo import ZoneInfo
+
+from grader import i18n
+from grader.course import rules
+from grader.course.clock import as_utc, from_epoch, parse_time, show
+from grader.course.store import AuditEntry, schedule_from_json
+from grader.course.term import Standing
+from grader.i18n import N_, Text
+from grader.service.store import Submission, User
+
+# The words for values the forms and the audit log show (English shows the value itself).
+WORDS = {v: v for v in (N_("hour"), N_("day"), N_("latest"), N_("best"), N_("schedule"), N_("extension"),
+                        N_("override"), N_("regrade"), N_("pending"), N_("failed"))}
+
+
+class FormError(ValueError):
+    """A form the page refuses, with the sentence (in the instructor's language) saying why."""
+
+    def __init__(self, text: Text):
+        super().__init__(text.render())
+        self.text = text
+
+
+def word(value: str, lang: str | None) -> str:
+    """A value of the data (``day``, ``override``, ``pending``) in the page's language."""
+    return i18n.translator(lang)(WORDS[value]) if value in WORDS else value
+
+
+def number(value: float | None) -> str:
+    """A score as the pages print it (``95``, ``87.5``); empty for none."""
+    return "" if value is None else f"{value:g}"
+
+
+def late_text(seconds: int, lang: str | None) -> str:
+    """How late, for a person: ``2 d 3 h``, ``5 h 10 min``, ``4 min 2 s``; empty when on time."""
+    if seconds <= 0:
+        return ""
+    _ = i18n.translator(lang)
+    days, rest = divmod(seconds, 86400)
+    hours, rest = divmod(rest, 3600)
+    minutes, secs = divmod(rest, 60)
+    if days:
+        return _(N_("%(d)s d %(h)s h")) % {"d": days, "h": hours}
+    if hours:
+        return _(N_("%(h)s h %(m)s min")) % {"h": hours, "m": minutes}
+    return _(N_("%(m)s min %(s)s s")) % {"m": minutes, "s": secs}
+
+
+def local_input(at: datetime | None, zone: str) -> str:
+    """``at`` as an HTML ``datetime-local`` value in the course's zone (``2027-01-15T23:59``),
+    which :func:`grader.course.clock.parse_time` reads back as the same minute."""
+    return "" if at is None else f"{as_utc(at).astimezone(ZoneInfo(zone)):%Y-%m-%dT%H:%M}"
+
+
+def read_time(text: str, zone: str, field: str, required: bool = False) -> datetime | None:
+    """A time typed in a form (``datetime-local`` or ISO; no offset: the course's zone), or None
+    when the field is empty and may be."""
+    if not text.strip():
+        if required:
+            raise FormError(Text(N_("%(field)s is required"), {"field": Text(field)}))
+        return None
+    try:
+        return parse_time(text, zone)
+    except ValueError:
+        raise FormError(Text(N_("%(field)s is not a time: %(text)s"), {"field": Text(field), "text": text})) from None
+
+
+def read_number(text: str, field: str, low: float = 0.0, high: float = math.inf) -> float:
+    """A number from a form, from ``low`` to ``high``."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and low <= value <= high):
+        raise FormError(Text(N_("%(field)s must be a number from %(low)s to %(high)s"),
+                             {"field": Text(field), "low": f"{low:g}", "high": f"{high:g}"}))
+    return value
+
+
+def read_schedule(form: dict[str, str], zone: str) -> rules.Schedule:
+    """The schedule form as a Schedule; the page's own sentence for what does not fit (the
+    rules' ValueError is English, and English is never matched back to a message)."""
+    opens = read_time(form.get("opens", ""), zone, N_("opens"))
+    due = read_time(form.get("due", ""), zone, N_("due"))
+    close = read_time(form.get("close", ""), zone, N_("closes"))
+    if opens and due and opens > due:
+        raise FormError(Text(N_("the assignment cannot open after it is due")))
+    if due and close and close < due:
+        raise FormError(Text(N_("the assignment cannot close before it is due")))
+    penalty = read_number(form.get("late_penalty") or "0", N_("late penalty"), 0, 100)
+    floor = read_number(form.get("late_floor") or "0", N_("floor"), 0, 100)
+    per, counts = form.get("per", "day"), form.get("counts", "latest")
+    if per not in rules.INTERVAL_S or counts not in ("latest", "best"):
+        raise FormError(Text(N_("choose the interval and the rule from the lists")))
+    return rules.Schedule(due=due, opens=opens, close=close, late_penalty=penalty, per=per,  # type: ignore[arg-type]
+                          late_floor=floor, counts=counts)  # type: ignore[arg-type]
+
+
+def schedule_fields(schedule: rules.Schedule | None, zone: str) -> dict:
+    """The schedule form's values: the current schedule, or the defaults without one."""
+    s = schedule or rules.Schedule()
+    return {"opens": local_input(s.opens, zone), "due": local_input(s.due, zone), "close": local_input(s.close, zone),
+            "late_penalty": number(s.late_penalty), "late_floor": number(s.late_floor), "per": s.per, "counts": s.counts}
+
+
+def describe_schedule(s: rules.Schedule | None, zone: str, lang: str | None) -> str:
+    """A schedule in one line of the page's language: its times, its late policy and its rule."""
+    _ = i18n.translator(lang)
+    if s is None:
+        return _(N_("no schedule: always open, nothing is late"))
+    parts = [_(msgid) % {"time": show(at, zone)} for msgid, at in (
+        (N_("opens %(time)s"), s.opens), (N_("due %(time)s"), s.due), (N_("closes %(time)s"), s.close)) if at]
+    if s.late_penalty:
+        parts.append(_(N_("%(pct)s%% per started %(per)s late, never below %(floor)s%%")) % {
+            "pct": number(s.late_penalty), "per": word(s.per, lang), "floor": number(s.late_floor)})
+    parts.append(_(N_("the latest submission before close counts")) if s.counts == "latest"
+                 else _(N_("the best submission after penalties counts")))
+    return " · ".join(parts)
+
+
+def describe_extension(due: datetime, close: datetime | None, zone: str, lang: str | None) -> str:
+    _ = i18n.translator(lang)
+    text = _(N_("due %(time)s")) % {"time": show(due, zone)}
+    return text + (" · " + _(N_("closes %(time)s")) % {"time": show(close, zone)} if close else "")
+
+
+def _audit_value(what: str, value: str | None, zone: str, lang: str | None) -> str:
+    """An audit entry's old or new value in words (the log keeps JSON for schedules and
+    extensions, a number for overrides); a value it cannot read is shown as it is."""
+    if value is None:
+        return "—"
+    try:
+        if what == "schedule":
+            return describe_schedule(schedule_from_json(value), zone, lang)
+        if what == "extension":
+            data = json.loads(value)
+            return describe_extension(from_epoch(data["due"]), from_epoch(data["close"]) if data.get("close") else None,
+                                      zone, lang)
+        if what == "regrade":
+            count = int(value.split()[0])
+            return i18n.translator(lang)(N_("%(n)s submissions graded again")) % {"n": count}
+    except (ValueError, KeyError, TypeError, IndexError):
+        pass
+    return value
+
+
+def audit_rows(entries: Iterable[AuditEntry], zone: str, lang: str | None) -> list[dict]:
+    """The audit log, newest first, each change in words."""
+    return [{"when": show(e.at, zone), "who": e.who, "what": word(e.what, lang), "student_id": e.student_id or "",
+             "old": _audit_value(e.what, e.old, zone, lang), "new": _audit_value(e.what, e.new, zone, lang),
+             "reason": e.reason} for e in reversed(list(entries))]
+
+
+def _sub_cell(sub: Submission | None, zone: str) -> dict | None:
+    if sub is None:
+        return None
+    return {"id": sub.id, "when": show(from_epoch(sub.created_at), zone), "status": sub.status or sub.state,
+            "filename": sub.filename, "score": number(sub.score)}
+
+
+def class_row(st: Standing | None, user: User | None, zone: str, lang: str | None) -> dict:
+    """One student's row of the class table: how many submissions, the latest and the counting
+    one, the counting one's lateness, penalty and final score, their best, override and extension."""
+    latest = st.latest if st else None
+    counting = st.counting if st else None
+    final = st.finals[counting.id] if st and counting else None
+    ext, override = (st.extension, st.override) if st else (None, None)
+    return {"student_id": st.student_id if st else user.student_id,  # type: ignore[union-attr]
+            "name": (user.name if user else "") or (latest.name if latest else ""),
+            "count": len(st.submissions) if st else 0,
+            "latest": _sub_cell(latest, zone), "counting": _sub_cell(counting, zone),
+            "late_seconds": final.late_seconds if final else 0, "late": late_text(final.late_seconds, lang) if final else "",
+            "penalty": number(final.penalty_points) if final and final.penalty_points else "",
+            "final": number(st.final_score) if st else "", "best": number(st.best) if st else "",
+            "override": {"score": number(override.score), "reason": override.reason} if override else None,
+            "extension": describe_extension(ext.due, ext.close, zone, lang) if ext else ""}
+
+
+def class_rows(standings: list[Standing], students: list[User], zone: str, lang: str | None) -> list[dict]:
+    """Every student of the roster and everyone who submitted, by student id."""
+    accounts = {u.student_id: u for u in students}
+    by_id: dict[str, Standing | None] = {sid: None for sid in accounts}
+    by_id.update({st.student_id: st for st in standings})
+    return [class_row(by_id[sid], accounts.get(sid), zone, lang) for sid in sorted(by_id)]
+
+
+def submission_rows(st: Standing, zone: str, lang: str | None) -> list[dict]:
+    """Every submission of one student, oldest first and numbered, each with its own lateness,
+    penalty and final score, the one that counts marked."""
+    rows = []
+    for n, sub in enumerate(st.submissions, 1):
+        f = st.finals[sub.id]
+        rows.append({**_sub_cell(sub, zone), "n": n, "state": sub.state,  # type: ignore[dict-item]
+                     "late_seconds": f.late_seconds, "late": late_text(f.late_seconds, lang),
+                     "penalty": number(f.penalty_points) if f.penalty_points else "", "final": number(f.final_score),
+                     "counts": sub.id == st.counting_id})
+    return rows
+
+
+def lti_rows(posts: list[dict], lang: str | None) -> list[dict]:
+    """The LTI box's pending and failed score posts, with their state and next try in words."""
+    _ = i18n.translator(lang)
+    rows = []
+    for p in posts:
+        wait = p.get("wait_s")
+        nxt = "" if p["state"] != "pending" or wait is None else (
+            _(N_("now")) if wait < 1 else _(N_("in %(s)s s")) % {"s": f"{wait:.0f}"})
+        rows.append({**p, "state_text": word(p["state"], lang), "next": nxt})
+    return rows
