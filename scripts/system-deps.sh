@@ -7,8 +7,9 @@ set -euo pipefail
 
 runtime=(libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1)  # libgl1: libGL.so.1, which moderngl's EGL backend loads
 # the page test drives Debian's Chromium; Celery tests start their own Redis; the image tests
-# (tests/test_docker.py) build with the Docker engine on a base made by debootstrap
-tests=(chromium redis-server docker-compose docker.io debootstrap)
+# (tests/test_docker.py) build with the Docker engine on a base made by debootstrap; a Japanese
+# font, so that Chromium draws the Japanese pages (scripts/screenshots.py) instead of empty boxes
+tests=(chromium redis-server docker-compose docker.io debootstrap fonts-ipafont-gothic)
 
 need=()
 for pkg in "${runtime[@]}"; do dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg"); done
@@ -16,6 +17,7 @@ python3 -c "import venv, ensurepip" >/dev/null 2>&1 || need+=(python3-venv)
 if [ "${1:-all}" != runtime ]; then
   command -v chromium >/dev/null 2>&1 || need+=(chromium)
   command -v redis-server >/dev/null 2>&1 || need+=(redis-server)
+  dpkg -s fonts-ipafont-gothic >/dev/null 2>&1 || need+=(fonts-ipafont-gothic)
   command -v docker-compose >/dev/null 2>&1 || need+=(docker-compose)
   for tool in dockerd:docker.io debootstrap:debootstrap; do  # in /usr/sbin, off a user's PATH
     command -v "${tool%:*}" >/dev/null 2>&1 || [ -x "/usr/sbin/${tool%:*}" ] || need+=("${tool#*:}")
