@@ -228,14 +228,13 @@ def regrade(sid: str, request: Request, user: InstructorUser, store: StoreDep, s
 def regrade_assignment(request: Request, user: InstructorUser, store: StoreDep, service: ServiceDep,
                        settings: SettingsDep, catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...),
                        _: None = Guard):
-    """Grade every finished submission of the assignment again (the API's class regrade), and
-    say so in the audit log."""
+    """Grade every finished submission of the assignment again (the API's class regrade; the
+    service notes it, and who asked, in the audit log)."""
     name = known_assignment(catalogue, assignment)
     try:
         loadable_spec(catalogue, name)
     except HTTPException:
         return _back(request, user, store, settings, catalogue, lang, name, "",
                      Text(N_("%(name)s does not load: nothing was regraded"), {"name": name}))
-    requeued = service.regrade_assignment(name)
-    store.audit_regrade(name, who(user), requeued)
+    service.regrade_assignment(name, who(user))  # which also writes the audit entry
     return _back(request, user, store, settings, catalogue, lang, name, "")

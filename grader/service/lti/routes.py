@@ -396,7 +396,7 @@ def lti_policy(user: InstructorUser, tool: LtiDep, catalogue: CatalogueDep, assi
     """Which score goes to the LMS for an assignment: the latest or the best; the links whose
     counting score changes get it now."""
     if assignment in catalogue and policy in ("latest", "best"):
-        tool.store.set_lti_policy(assignment, policy)
+        tool.store.set_lti_policy(assignment, policy, f"web:{user.student_id}")  # the course's counting rule, audited
         tool.poster.queue_assignment(assignment)
     return _back(assignment)
 
