@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 ASSETS ?= $(wildcard ../shared/ggsample09)
 
-.PHONY: run test test-fast lint bench calibrate clean system-deps runtime-deps messages
+.PHONY: run test test-fast lint bench calibrate clean system-deps runtime-deps messages screenshots
 
 # Debian packages (Mesa EGL; Chromium, Redis, docker-compose, docker.io and debootstrap for the tests), installed when missing.
 system-deps:
@@ -51,6 +51,11 @@ LOCALE := grader/locale
 messages: $(BIN)/grader
 	$(BIN)/pybabel extract -F babel.cfg -o $(LOCALE)/messages.pot --project glsl-grader --no-wrap --sort-by-file .
 	$(BIN)/pybabel update -i $(LOCALE)/messages.pot -d $(LOCALE) --no-wrap --no-fuzzy-matching --ignore-obsolete
+
+# Every page at 1280 and 390 px, in Japanese and English, into docs/screenshots/ (a real server
+# with a demo roster and term; Chromium and a Japanese font from system-deps).
+screenshots: system-deps $(BIN)/grader
+	$(BIN)/python scripts/screenshots.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
