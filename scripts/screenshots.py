@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import httpx
+from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 SHADERS = ROOT / "reference_shaders" / "ggsample09"
@@ -87,10 +88,14 @@ def demo_term(data: Path, env: dict, clock: Path) -> tuple[dict[str, str], str]:
 
 def demo_submissions(url: str, tokens: dict[str, str], clock: Path) -> dict[str, str]:
     """A good, a broken, a partly wrong and a late submission: the pages' ids for each."""
-    clock.write_text("2027-01-14T20:00:00+09:00")
-    ids = {"graded": submit(url, tokens["s1001"], (SHADERS / "reference.frag").read_bytes()),
-           "compile_error": submit(url, tokens["s1001"], BROKEN.encode())}
-    submit(url, tokens["s1002"], (SHADERS / "calibration" / "bad" / "b05_flipped_y.frag").read_bytes())
+    ids = {}
+    for when, student, kind, source in (
+            ("2027-01-14T20:00:00+09:00", "s1001", "compile_error", BROKEN.encode()),
+            ("2027-01-14T21:30:00+09:00", "s1001", "graded", (SHADERS / "reference.frag").read_bytes()),
+            ("2027-01-15T10:00:00+09:00", "s1002", "partial",
+             (SHADERS / "calibration" / "bad" / "b05_flipped_y.frag").read_bytes())):
+        clock.write_text(when)  # one after the other: the latest is the good one
+        ids[kind] = submit(url, tokens[student], source)
     clock.write_text("2027-01-16T12:00:00+09:00")
     ids["late"] = submit(url, tokens["s1003"], (SHADERS / "reference.frag").read_bytes())
     clock.write_text("2027-01-17T09:00:00+09:00")
@@ -132,6 +137,7 @@ def photograph(url: str, tokens: dict[str, str], shots: list[tuple[str, str, str
                     page.wait_for_function("() => [...document.images].every(e => e.complete)", timeout=60_000)
                     target = out / f"{name}-{lang}-{width}.png"
                     page.screenshot(path=str(target), full_page=True)
+                    Image.open(target).save(target, optimize=True)  # smaller in the repository, the same pixels
                     saved.append(target)
                 for page in sessions.values():
                     page.context.close()
