@@ -62,7 +62,7 @@ def by_page(server: Server, token: str, name: str, source: bytes) -> dict:
             if 'id="score"' in page:
                 break
             time.sleep(0.5)
-    score = re.search(r'id="score">([\d.]+) / 100<', page)
+    score = re.search(r'id="score">(?:<a [^>]*>)?([\d.]+) / 100<', page)
     assert score, page
     findings = [m or k for k, m in re.findall(r'class="finding" data-kind="(\w+)"(?: data-mistake="([\w-]+)")?', page)]
     return {"score": float(score.group(1)), "findings": findings, "textures": "授業のテクスチャ" in page}

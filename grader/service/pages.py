@@ -1,8 +1,8 @@
-"""Server-rendered pages for students and instructors (no JavaScript, nothing from a CDN)."""
+"""Server-rendered pages for students (no JavaScript, nothing from a CDN); the instructor's are in
+:mod:`grader.service.instructor_pages`, on the same templates."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -23,7 +23,6 @@ from grader.service.deps import (
     COOKIE,
     LANG_COOKIE,
     CatalogueDep,
-    InstructorUser,
     OptionalUser,
     PageLang,
     ServiceDep,
@@ -31,10 +30,9 @@ from grader.service.deps import (
     StoreDep,
     page_language,
 )
-from grader.service.lti.scores import open_posts
 from grader.service.refusal import message_of
 from grader.service.source_view import source_lines
-from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, Submission, User
+from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, User
 from grader.service.uploads import upload_bytes
 from grader.service.views import check_open, check_rate, gradable_assignment, owned, rate_info, view
 from grader.settings import Settings
@@ -81,16 +79,6 @@ def _label(context, value):
 
 
 templates.env.filters["label"] = _label
-
-
-def _when(ts: float) -> str:
-    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(ts))
-
-
-def _row(s: Submission) -> dict:
-    return {"id": s.id, "assignment": s.assignment, "filename": s.filename, "status": s.status, "state": s.state,
-            "created": _when(s.created_at), "student_id": s.student_id, "name": s.name,
-            "score_text": "" if s.score is None else f"{s.score:g}"}
 
 
 def _assignments(catalogue: Catalogue) -> list[dict]:
@@ -232,8 +220,10 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
     max_score = result.max_score if result else 100
     graded = result is not None and result.status.value == "graded"
     lines = source_lines(store.read_source(sub.sha256), result.diagnostics) if done and result else []
+    # an instructor reading a student's submission is told whose it is (not "yours")
+    owner = {"student_id": sub.student_id, "name": sub.name} if sub.user_id != user.id else None
     return templates.TemplateResponse(request, "submission.html", {
-        "user": user, "sub": sub, "r": result, "done": done, "images": out.images,
+        "user": user, "sub": sub, "owner": owner, "r": result, "done": done, "images": out.images,
         "created": show(from_epoch(sub.created_at), settings.timezone),
         "score_text": f"{sub.score:g} / {max_score:g}" if done else "",
         "score_class": student_page.score_class(sub.score, max_score, graded),
@@ -267,14 +257,3 @@ def switch_language(code: str, request: Request, next: str | None = None):
     else:
         raise HTTPException(404, "no such language")
     return resp
-
-
-@router.get("/instructor", response_class=HTMLResponse)
-def instructor_page(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
-                    catalogue: CatalogueDep, assignment: str | None = None):
-    current = assignment if assignment in catalogue else settings.default_assignment
-    return templates.TemplateResponse(request, "instructor.html", {
-        "user": user, "assignments": _assignments(catalogue), "current": current,
-        "latest": [_row(s) for s in store.latest_per_student(current)], "total": len(store.for_assignment(current)),
-        "lti_policy": store.lti_policy(current), "lti_posts": open_posts(store, current),
-        "lti_links": len(store.lti_links(assignment=current))})
