@@ -123,3 +123,29 @@ def test_the_page_says_when_the_hourly_limit_is_reached(tmp_path, browser):
         page.close()
     finally:
         server.stop()
+
+
+def test_the_api_docs_work_with_no_other_host_reachable(site, browser):
+    """/docs is Swagger UI from this site's own files: with every request to another host
+    refused, the page still draws the API (its title and an operation), and nothing was asked
+    of another host."""
+    server, _, _ = site
+    context = browser.new_context()
+    elsewhere: list[str] = []
+
+    def only_here(route):
+        if route.request.url.startswith(server.url):
+            route.continue_()
+        else:
+            elsewhere.append(route.request.url)
+            route.abort()
+
+    context.route("**/*", only_here)
+    page = context.new_page()
+    page.goto(server.url + "/docs")
+    page.wait_for_selector(".swagger-ui .info .title", timeout=30_000)
+    assert page.inner_text(".swagger-ui .info .title").startswith("Shader grader")
+    page.wait_for_selector('[data-path="/api/v1/assignments/{assignment}/submissions"]', timeout=30_000)
+    assert elsewhere == []
+    assert server.client().get("/redoc").status_code == 404  # ReDoc came from a CDN: not offered
+    context.close()

@@ -13,6 +13,7 @@ from grader import i18n
 from grader.course.clock import clock_for
 from grader.service import course_routes, instructor_pages, routes
 from grader.service import pages as web
+from grader.service.apidocs import add_docs
 from grader.service.catalogue import CatalogueCache
 from grader.service.dispatcher import GradingService
 from grader.service.headers import SecurityHeaders, origins
@@ -44,10 +45,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             lti.stop()
             store.close()
 
-    app = FastAPI(title="Shader grader", version="1", lifespan=lifespan,
+    app = FastAPI(title="Shader grader", version="1", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Grades GLSL fragment shaders against reference renders. Authenticate with "
                               "`Authorization: Bearer TOKEN`.")
     app.state.catalogue = CatalogueCache()  # here, not in the lifespan: in-process tests run none
+    add_docs(app)  # Swagger UI from this site, not a CDN
 
     def _language(request: Request) -> str:
         return i18n.request_language(request.headers.get("accept-language"))

@@ -22,7 +22,7 @@ from urllib.parse import urlsplit
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-PUBLIC = ("/lti/jwks.json", "/docs", "/redoc", "/openapi.json", "/healthz", "/readyz")
+PUBLIC = ("/lti/jwks.json", "/docs", "/openapi.json", "/healthz", "/readyz")
 
 
 def origins(urls: list[str]) -> list[str]:
