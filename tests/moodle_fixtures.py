@@ -71,6 +71,7 @@ class Student:
     grade: str = ""  # the grade already entered, as the worksheet shows it
     canchange: str = "Yes"
     email: str = ""
+    modified: str | None = None  # Last modified (submission) as userdate() wrote it (None: USERDATE)
 
 
 def onlinetext_html(editor_html: str) -> bytes:
@@ -229,7 +230,8 @@ def worksheet_rows(students: list[Student], *, blind: bool = False, team: bool =
         row.append("Submitted for grading" + (" - Graded" if st.grade else ""))
         if team:
             row.append(st.group or DEFAULTTEAM)
-        row += [st.grade, maxgrade if scale is None else "\n".join(scale), st.canchange, USERDATE]
+        row += [st.grade, maxgrade if scale is None else "\n".join(scale), st.canchange,
+                USERDATE if st.modified is None else st.modified]
         if onlinetext:
             src = _team_files(students, st) if team else st
             row.append(src.onlinetext or "")
@@ -238,9 +240,12 @@ def worksheet_rows(students: list[Student], *, blind: bool = False, team: bool =
     return rows
 
 
-def worksheet(students: list[Student], **kw) -> bytes:
-    """The CSV Moodle's "Download grading worksheet" sends: BOM, fputcsv lines."""
-    return b"\xef\xbb\xbf" + "".join(php_fputcsv(r) for r in worksheet_rows(students, **kw)).encode("utf-8")
+def worksheet(students: list[Student], *, names: dict[str, str] | None = None, **kw) -> bytes:
+    """The CSV Moodle's "Download grading worksheet" sends: BOM, fputcsv lines. ``names``: the
+    header in another language (English name -> the language pack's, e.g. "最終更新日時 (提出)")."""
+    rows = worksheet_rows(students, **kw)
+    rows[0] = [(names or {}).get(h, h) for h in rows[0]]
+    return b"\xef\xbb\xbf" + "".join(php_fputcsv(r) for r in rows).encode("utf-8")
 
 
 def excel_resave(data: bytes, *, encoding: str = "cp932", delimiter: str = ",", bom: bool = False) -> bytes:

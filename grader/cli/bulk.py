@@ -30,6 +30,8 @@ from grader.cli.common import (
     load,
     usage_error,
 )
+from grader.course import rules
+from grader.course.clock import parse_time
 from grader.instructor import bulk as bulk_mod
 from grader.instructor.lms import gradescope as gs
 from grader.instructor.lms.archive import SourceError
@@ -110,6 +112,14 @@ def bulk(source: Annotated[Path, typer.Argument(
          timeout: TimeoutOpt = TIMEOUT,
          broker: Annotated[str | None, typer.Option("--broker", help="Celery broker URL: grade on the worker farm")] = _DEFAULT.broker,
          data: DataOpt = None, lang: LangOpt = None,
+         due: Annotated[str | None, typer.Option("--due", help="the due time (ISO; without an offset, in the course's "
+                                                  "time zone): lateness from each worksheet row's Last modified "
+                                                  "(submission); needs --worksheet")] = None,
+         late_penalty: Annotated[float | None, typer.Option("--late-penalty",
+                                                            help="percent of the points per started --per interval late")] = None,
+         per: Annotated[str | None, typer.Option("--per", help="hour or day")] = None,
+         late_floor: Annotated[float | None, typer.Option("--late-floor",
+                                                          help="percent of the points a penalty never goes below")] = None,
          allow_mixed: Annotated[bool, typer.Option("--allow-mixed",
                                                    help="export results graded with different texture sets "
                                                         "(default: refuse, saying how many of each)")] = _DEFAULT.allow_mixed) -> None:
@@ -118,10 +128,11 @@ def bulk(source: Annotated[Path, typer.Argument(
     results) to upload."""
     s, c = course(data, assets=assets, lang=lang)
     load(assignment, s.assets)
+    schedule = late_policy(due, late_penalty, per, late_floor, s.timezone)
     opts = bulk_mod.Options(jobs=jobs, worksheet=worksheet, encoding=encoding, delimiter=delimiter, overwrite=overwrite,
                             missing_as_zero=missing_as_zero, feedback_zip=feedback_zip, resume=resume,
                             gradescope=gradescope, assets=s.assets, timeout_s=timeout, broker=broker, lang=c.language,
-                            allow_mixed=allow_mixed)
+                            allow_mixed=allow_mixed, schedule=schedule, zone=s.timezone)
     try:
         summary = _run_with_progress(source, assignment, out, opts, progress_every)
     except (NoRowMatches, MixedTextures) as exc:
@@ -137,6 +148,22 @@ def bulk(source: Annotated[Path, typer.Argument(
     if summary.interrupted:
         err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
         raise typer.Exit(130)
+
+
+def late_policy(due: str | None, penalty: float | None, per: str | None, floor: float | None,
+                zone: str) -> rules.Schedule | None:
+    """The schedule ``--due`` and its late policy make (the service's rule, grader/course/rules.py:
+    its defaults are the policy's), or None without ``--due``; a usage error for a time that does
+    not read or a policy that cannot be."""
+    if due is None:
+        if any(v is not None for v in (penalty, per, floor)):
+            raise usage_error("--late-penalty, --per and --late-floor need --due")
+        return None
+    given = {k: v for k, v in (("late_penalty", penalty), ("per", per), ("late_floor", floor)) if v is not None}
+    try:
+        return rules.Schedule(due=parse_time(due, zone), **given)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise usage_error(escape(str(exc))) from None
 
 
 def _run_with_progress(source: Path, assignment: str, out: Path, opts: bulk_mod.Options, every: int) -> bulk_mod.Summary:

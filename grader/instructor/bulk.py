@@ -25,14 +25,20 @@ import time
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from grader.course import rules
+from grader.course.clock import DEFAULT_ZONE
+from grader.course.rules import Schedule
+from grader.course.term import raw_grade
 from grader.engine import assignment as assignment_mod
 from grader.engine.intake import DEFAULT_MAX_BYTES
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
 from grader.instructor.lms import registry
+from grader.instructor.lms.archive import SourceError
 from grader.instructor.lms.base import ExportContext, Exporter
 from grader.instructor.run import Entry, MixedTextures, Row, Summary, file_key, texture_sets
 from grader.sandbox import open_pool
@@ -59,6 +65,8 @@ class Options:
     broker: str | None = None
     lang: str | None = None  # the outputs' language (the CLI passes the course's); None: English
     allow_mixed: bool = False  # export results graded with different texture sets all the same
+    schedule: Schedule | None = None  # --due and the late policy (grader/course/rules.py); needs the worksheet
+    zone: str = DEFAULT_ZONE  # the course's: how the worksheet's submission times are read
 
 
 @dataclass
@@ -77,6 +85,8 @@ def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, in
     a = assignment_mod.load(assignment)
     collectors, exporters = registry.collectors(), registry.exporters()
     inputs = _inputs(opts)
+    if opts.schedule is not None and opts.worksheet is None:
+        raise SourceError("--due needs --worksheet: each submission's time is its row's Last modified (submission)")
     for collector in collectors:
         collector.prepare(inputs)
     collected = registry.collect(source, a.spec.assignment.student_file, collectors)
@@ -85,7 +95,7 @@ def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, in
         collector.check([r.entry for r in rows], inputs)
     for folder in ("", *OUR_FOLDERS):
         (out / folder).mkdir(parents=True, exist_ok=True)
-    summary = Summary(rows, collected.skipped, collected.format)
+    summary = Summary(rows, collected.skipped, collected.format, schedule=opts.schedule, zone=opts.zone)
     ctx = ExportContext(summary, a, out, options=inputs)
     ctx.shared["pictures_of"] = lambda key: pictures_of(out, key)
     plan = _plan(rows, a, out, opts.resume)
@@ -95,6 +105,7 @@ def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, in
     except KeyboardInterrupt:
         summary.interrupted = True
     finally:
+        _apply_schedule(rows, opts.schedule, a.spec.assignment.max_score)
         _write_missing_json(rows, out)
         summary.wall_s = time.perf_counter() - start
         summary.textures = texture_sets(r.result for r in rows if r.result)
@@ -104,6 +115,21 @@ def run(source: Path, assignment: str, out: Path, *, progress: Callable[[int, in
     if len(summary.textures) > 1 and not opts.allow_mixed:  # Celery workers with other textures, say
         raise MixedTextures(summary.textures, f"nothing was exported from {out} (the JSON of each entry is there)")
     return summary
+
+
+def _apply_schedule(rows: list[Row], schedule: Schedule | None, max_score: float) -> None:
+    """Each graded entry's lateness, penalty and final score under ``schedule``, by the service's
+    rule (:func:`grader.course.rules.standing`: Canvas's late policy), from its submission time
+    in the worksheet; an entry without one (no time, or nothing gradable) is on time."""
+    if schedule is None:
+        return
+    for row in rows:
+        r = row.result
+        if r is None or row.entry.data is None:
+            continue
+        raw = raw_grade("done", r.status.value, r.score)
+        at = row.entry.submitted_at or schedule.due or datetime.now(UTC)
+        row.entry.late = rules.standing(schedule, rules.Graded(row.key, at, raw), max_score)
 
 
 def _check_reused(rows: list[Row], a: assignment_mod.Assignment, opts: Options) -> None:
@@ -126,7 +152,7 @@ def _inputs(opts: Options) -> dict[str, Any]:
     """The options the plugins read (and add to: :meth:`grader.instructor.lms.base.Collector.prepare`)."""
     return {"worksheet": opts.worksheet, "encoding": opts.encoding, "delimiter": opts.delimiter,
             "overwrite": opts.overwrite, "missing_as_zero": opts.missing_as_zero, "gradescope": opts.gradescope,
-            "feedback_zip": opts.feedback_zip, "lang": opts.lang}
+            "feedback_zip": opts.feedback_zip, "lang": opts.lang, "schedule": opts.schedule, "zone": opts.zone}
 
 
 def _rows(entries: list[Entry]) -> list[Row]:

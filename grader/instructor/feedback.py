@@ -11,9 +11,10 @@ import html
 import re
 from collections import defaultdict
 
+from grader.course import wording
 from grader.engine import intake
 from grader.engine.result import Result, Status, feedback_clauses, flag_text
-from grader.i18n import N_, translator
+from grader.i18n import N_, Text, translator
 from grader.instructor import templating
 from grader.instructor.run import Entry, Row
 
@@ -40,7 +41,9 @@ def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: 
         weak_hidden = sum(1 for c in result.cases if c.short(WEAK) and not c.visible)
         if weak_hidden:  # hidden cases are counted, never named
             weak.append(_(N_("1 hidden case")) if weak_hidden == 1 else _(N_("%(n)s hidden cases")) % {"n": weak_hidden})
-        parts = [f"{result.score:g}/{result.max_score:g}"]
+        parts = [f"{entry.final_score(result):g}/{result.max_score:g}"]
+        if lateness(entry, lang):
+            parts.append(lateness(entry, lang))
         if weak:
             parts.append(_(N_("differs from the reference in: %(cases)s")) % {"cases": ", ".join(weak)})
         parts += feedback_clauses(result.flags, lang)
@@ -49,9 +52,23 @@ def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: 
         return _(N_("; ")).join(parts) + tail
     if entry.data is None and entry.problem:
         return _(N_("not graded: %(why)s")) % {"why": entry.problem} + tail
+    late = f" ({lateness(entry, lang)})" if lateness(entry, lang) else ""
     if result.diagnostics:
-        return f"{status_words(result, lang)}: {result.diagnostics[0].located(lang)}{tail}"
-    return f"{status_words(result, lang)}: {result.message}{tail}"
+        return f"{status_words(result, lang)}: {result.diagnostics[0].located(lang)}{late}{tail}"
+    return f"{status_words(result, lang)}: {result.message}{late}{tail}"
+
+
+def lateness(entry: Entry, lang: str | None = None) -> str | None:
+    """How late the entry was and what it cost (``bulk --due``), in ``lang``; None when on time
+    or without a schedule. The same wording as the service's pages (:mod:`grader.course.wording`)."""
+    late = entry.late
+    if late is None or late.late_seconds <= 0:
+        return None
+    if late.penalty_points:
+        return Text(N_("%(late)s: %(points)s points off, %(raw)s before the penalty"),
+                    {"late": wording.late(late.late_seconds), "points": f"{late.penalty_points:g}",
+                     "raw": f"{late.raw or 0:g}"}).render(lang)
+    return Text(N_("%(late)s (no points off)"), {"late": wording.late(late.late_seconds)}).render(lang)
 
 
 def unusable(result: Result, entry: Entry, lang: str | None = None) -> str | None:
@@ -109,6 +126,7 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
     result = result.localized(lang)
     if result.status != Status.graded and result.diagnostics:  # the status, then every message once
         lines = [status_words(result, lang) + (f" ({_(N_('; ')).join(entry.notes)})" if entry.notes else "")]
+        lines += [x for x in (lateness(entry, lang),) if x]
     else:
         lines = [feedback(result, entry, lang, finding=False)]
     if result.status == Status.graded:
@@ -159,7 +177,7 @@ def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None
     summary = [] if why is not None else feedback_lines(result, entry, lang=lang)[1:]
     names = {c.name + ":" for c in result.cases}
     return templating.render("feedback.html", lang, title=title, why=why, grade=grade, result=shown,
-                             score=f"{result.score:g} / {result.max_score:g}", status=status_words(result, lang),
+                             score=f"{entry.final_score(result):g} / {result.max_score:g}", status=status_words(result, lang),
                              summary=[line for line in summary if not any(line.startswith(n) for n in names)],
                              cases=cases, diagnostics=[line for d in shown.diagnostics for line in diagnostic_lines(d, lang)],
                              notes=_(N_("; ")).join(entry.notes))

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import time
 
+from grader.course.clock import show
 from grader.engine.assignment import Assignment
 from grader.engine.result import Status, texture_label
-from grader.i18n import N_, translator
+from grader.i18n import N_, Text, translator
 from grader.instructor import templating
-from grader.instructor.feedback import duplicate_groups, feedback, status_words
+from grader.instructor.feedback import duplicate_groups, feedback, lateness, status_words
 from grader.instructor.run import Row, Summary, texture_sets
 
 
@@ -52,7 +53,8 @@ def mistakes(graded: list[Row], lang: str | None) -> list[dict]:
 def _row(row: Row, lang: str | None) -> dict:
     r = row.result
     return {"key": row.key, "identifier": row.entry.identifier, "name": row.entry.full_name,
-            "score": "" if r is None else f"{r.score:g}", "sort": r.score if r else -1,
+            "score": "" if r is None else f"{row.entry.final_score(r):g}", "sort": row.entry.final_score(r) if r else -1,
+            "late": lateness(row.entry, lang) or "",
             "status": status_words(r, lang) if r else translator(lang)(N_("not graded")),
             "ok": bool(r and r.status == Status.graded), "flags": " ".join(r.flags) if r else "",
             "findings": " ".join(f.tag for f in r.findings) if r else "", "thumbnail": row.thumbnail,
@@ -80,4 +82,17 @@ def render_html(summary: Summary, a: Assignment, lang: str | None = None) -> str
         compile_errors=listing({"compile_error", "link_error"}), timeouts=listing({"timeout", "crashed"}),
         rejected=listing({"rejected"}), same_source=[[_row(r, lang) for r in g] for g in same_source],
         same_render=[[_row(r, lang) for r in g] for g in same_render],
-        unmatched_entries=summary.worksheet.unmatched_entries if summary.worksheet else [], ws=summary.worksheet)
+        unmatched_entries=summary.worksheet.unmatched_entries if summary.worksheet else [], ws=summary.worksheet,
+        late_policy=late_policy(summary, lang))
+
+
+def late_policy(summary: Summary, lang: str | None) -> str:
+    """The run's late policy in a sentence (``bulk --due``), or "" without one."""
+    s = summary.schedule
+    if s is None:
+        return ""
+    per = translator(lang)(N_("day") if s.per == "day" else N_("hour"))
+    return Text(N_("Due %(due)s: %(pct)s%% of the points off per started %(per)s late, never below %(floor)s%%; the "
+                   "scores are after the penalty."),
+                {"due": show(s.due, summary.zone), "pct": f"{s.late_penalty:g}", "per": per,
+                 "floor": f"{s.late_floor:g}"}).render(lang)

@@ -12,8 +12,10 @@ import statistics
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
+from grader.course.rules import Final, Schedule
 from grader.engine.result import Result, Status, texture_label
 from grader.instructor.lms.archive import Member
 from grader.instructor.lms.pick import Pick, pick
@@ -84,6 +86,12 @@ class Entry:
     moodle_id: str = ""  # the number in the folder's name: a participant's, or a Moodle 4.1+ group's ("" for Default group)
     form: str = ""  # "4.1" (<name>_<id>_assignsubmission_file/), "pre-4.1" (…_file_/), "flat" (…_file_<file>)
     group: str = ""  # the Moodle group it belongs to, once the worksheet has told
+    submitted_at: datetime | None = None  # when it was submitted (the worksheet's Last modified (submission)), for --due
+    late: Final | None = None  # its lateness, penalty and final score under the run's schedule (bulk --due)
+
+    def final_score(self, result: Result) -> float:
+        """The grade to enter: the score after the late penalty when the run has a schedule."""
+        return self.late.final_score if self.late is not None and self.late.final_score is not None else result.score
 
     def choose(self, student_file: str, *, named: bool = True) -> None:
         got: Pick = pick(self.files, student_file, onlinetext=self.onlinetext, named=named)
@@ -136,6 +144,8 @@ class Summary:
     messages: list[str] = field(default_factory=list)
     written: list[Path] = field(default_factory=list)
     textures: Counter[tuple[str, str]] = field(default_factory=Counter)  # graded results per texture set (texture_sets)
+    schedule: Schedule | None = None  # bulk --due: the late policy applied to every entry
+    zone: str = "Asia/Tokyo"  # the course's: how the run's times are read and shown
 
     @property
     def unmatched(self) -> list[str]:

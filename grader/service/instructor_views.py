@@ -16,7 +16,7 @@ from datetime import datetime
 from zoneinfo import ZoneInfo
 
 from grader import i18n
-from grader.course import rules
+from grader.course import rules, wording
 from grader.course.clock import as_utc, from_epoch, parse_time, show
 from grader.course.store import AuditEntry, schedule_from_json
 from grader.course.term import Standing
@@ -47,18 +47,8 @@ def number(value: float | None) -> str:
 
 
 def late_text(seconds: int, lang: str | None) -> str:
-    """How late, for a person: ``2 d 3 h``, ``5 h 10 min``, ``4 min 2 s``; empty when on time."""
-    if seconds <= 0:
-        return ""
-    _ = i18n.translator(lang)
-    days, rest = divmod(seconds, 86400)
-    hours, rest = divmod(rest, 3600)
-    minutes, secs = divmod(rest, 60)
-    if days:
-        return _(N_("%(d)s d %(h)s h")) % {"d": days, "h": hours}
-    if hours:
-        return _(N_("%(h)s h %(m)s min")) % {"h": hours, "m": minutes}
-    return _(N_("%(m)s min %(s)s s")) % {"m": minutes, "s": secs}
+    """How late, for a person (:mod:`grader.course.wording`); empty when on time."""
+    return wording.duration(seconds).render(lang) if seconds > 0 else ""
 
 
 def local_input(at: datetime | None, zone: str) -> str:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from grader.course import term
+from grader.course import term, wording
 from grader.course.clock import from_epoch, show
 from grader.engine.assignment import Assignment
 from grader.engine.result import Result
-from grader.i18n import N_, Text
+from grader.i18n import Text
 from grader.service.catalogue import Catalogue
 from grader.service.store import Store, Submission, User
 from grader.settings import Settings
@@ -32,15 +32,8 @@ def score_class(score: float | None, max_score: float, graded: bool) -> str:
 
 
 def late_words(seconds: int) -> Text:
-    """How late, as a person says it: whole days and hours, or hours and minutes (rounded up)."""
-    minutes = -(-seconds // 60)
-    days, rest = divmod(minutes, 24 * 60)
-    hours, mins = divmod(rest, 60)
-    if days:
-        return Text(N_("%(days)s d %(hours)s h late"), {"days": days, "hours": hours})
-    if hours:
-        return Text(N_("%(hours)s h %(minutes)s min late"), {"hours": hours, "minutes": mins})
-    return Text(N_("%(minutes)s min late"), {"minutes": mins})
+    """How late (the one wording of :mod:`grader.course.wording`)."""
+    return wording.late(seconds)
 
 
 def _mine(store: Store, user: User, sub: Submission) -> list[Submission]:

@@ -23,20 +23,31 @@ class GradesCsvExporter(Exporter):
         _ = translator(lang)
         buf = [["identifier", "full_name", "score", "max_score", "status", "flags", "findings",
                 *[f"{c}_score" for c in cases], *[f"{c}_ssim" for c in cases], "feedback", "file", "source_sha256"]]
+        term = ctx.summary.schedule is not None  # bulk --due: the late policy's columns, after today's
+        if term:
+            buf[0] += ["submitted_at", "late_seconds", "penalty_points", "final_score"]
         for row in ctx.summary.rows:
             r = row.result
             if r is None:
                 buf.append([row.entry.identifier, row.entry.full_name, "", f"{a.spec.assignment.max_score:g}",
-                            _(N_("not graded (interrupted)")), "", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""])
+                            _(N_("not graded (interrupted)")), "", "", *[""] * (2 * len(cases)), "", row.entry.chosen or "", ""]
+                           + ([""] * 4 if term else []))
                 continue
             by_name = {c.name: c for c in r.cases}
             buf.append([row.entry.identifier, row.entry.full_name, f"{r.score:g}", f"{r.max_score:g}", r.status.value,
                         " ".join(r.flags), " ".join(f.tag for f in r.findings),
                         *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
                         *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
-                        feedback(r, row.entry, lang), row.entry.chosen or "", r.source_sha256])
+                        feedback(r, row.entry, lang), row.entry.chosen or "", r.source_sha256] + (term_cells(row) if term else []))
         with atomic_open(ctx.wrote(ctx.out / "grades.csv"), "w", newline="", encoding="utf-8-sig") as fh:
             csvsafe.writer(fh).writerows(buf)
+
+
+def term_cells(row) -> list[str]:
+    """submitted_at (UTC, ISO), late_seconds, penalty_points and final_score of an entry."""
+    late, at = row.entry.late, row.entry.submitted_at
+    return [at.strftime("%Y-%m-%dT%H:%M:%SZ") if at else "", str(late.late_seconds) if late else "",
+            f"{late.penalty_points:g}" if late else "", f"{late.final_score:g}" if late and late.final_score is not None else ""]
 
 
 class ReportExporter(Exporter):

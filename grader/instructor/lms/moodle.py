@@ -44,6 +44,7 @@ from grader.instructor.feedback import feedback_html, feedback_page, unusable
 from grader.instructor.lms import worksheet as ws_mod
 from grader.instructor.lms.archive import MAX_MEMBER_BYTES, Files
 from grader.instructor.lms.base import Collector, ExportContext, Exporter
+from grader.instructor.lms.moodletime import MoodleTimeError, parse_moodle_time
 from grader.instructor.lms.worksheet import Worksheet, WorksheetError, unformat_float
 from grader.instructor.run import Entry, WorksheetReport
 
@@ -129,9 +130,13 @@ class MoodleCollector(Collector):
                                                 delimiter=options.get("delimiter"))
 
     def check(self, entries: list[Entry], options: dict[str, Any]) -> None:
-        """A worksheet must fill a row of the class collected (:func:`check_worksheet_matches`)."""
+        """A worksheet must fill a row of the class collected (:func:`check_worksheet_matches`);
+        with a schedule (``bulk --due``), each entry's submission time is read from it
+        (:func:`read_submission_times`)."""
         if options.get(WORKSHEET) is not None:
-            check_worksheet_matches(options[WORKSHEET], entries)
+            matches = check_worksheet_matches(options[WORKSHEET], entries)
+            if options.get("schedule") is not None:
+                read_submission_times(options[WORKSHEET], matches, options.get("zone") or "Asia/Tokyo")
 
     @staticmethod
     def _entry(entries: dict[tuple[str, str], Entry], p: NameParts) -> Entry:
@@ -272,7 +277,7 @@ class MoodleWorksheetExporter(Exporter):
             return None
         why = unusable(result, entry)
         zero = bool(why) and options.get("missing_as_zero", False)
-        text, shown_max = points(0.0 if why else result.score, result.max_score, ws.cell(i, "maxgrade"))
+        text, shown_max = points(0.0 if why else entry.final_score(result), result.max_score, ws.cell(i, "maxgrade"))
         if why and not zero:
             text = ""
         existing = (ws.cell(i, "grade") or "").strip()
@@ -289,6 +294,28 @@ class MoodleWorksheetExporter(Exporter):
         else:
             report.blank += 1
         return shown
+
+
+def read_submission_times(ws: Worksheet, matches: Matches, zone: str) -> None:
+    """Each matched entry's submission time, from the worksheet's "Last modified (submission)"
+    column in the forms Moodle writes in English and Japanese (:mod:`.moodletime`), read in the
+    course's ``zone`` (Moodle writes the downloading user's zone and does not name it: the
+    instructor's, which is the course's). A group's entry takes its members' latest. A cell
+    that does not read refuses the run, naming the row: a lateness guessed wrong is a grade
+    wrong. "-" (no submission) leaves the entry without a time (on time)."""
+    if "submitted" not in ws.roles:
+        raise WorksheetError("--due needs the worksheet's Last modified (submission) column (lastmodifiedsubmission); "
+                             "download the grading worksheet again from Moodle")
+    for i, entry in sorted(matches.rows.items()):
+        text = ws.cell(i, "submitted") or ""
+        try:
+            at = parse_moodle_time(text, zone)
+        except MoodleTimeError as exc:
+            who = ws.cell(i, "identifier") or ""
+            raise WorksheetError(f"worksheet row {i + 2} ({who}): the submission time {text!r} cannot be read "
+                                 f"({exc}); nothing was graded") from None
+        if at is not None and (entry.submitted_at is None or at > entry.submitted_at):
+            entry.submitted_at = at
 
 
 # --- feedback files --------------------------------------------------------------------------------

@@ -40,6 +40,9 @@ COLUMNS: dict[str, set[str]] = {
                  "valutazione massima", "maximaal cijfer", "nota máxima", "максимальная оценка", "最高分", "최대 점수"},
     "scale": {"scale", "尺度", "barème", "skala", "escala", "scala", "schaal", "шкала", "等级", "척도"},
     "canchange": {"grade can be changed", "評点は変更可能です"},
+    # lastmodifiedsubmission: when the submission was last changed, as userdate() writes it
+    # (grader/instructor/lms/moodletime.py reads it, for --due)
+    "submitted": {"last modified (submission)", "最終更新日時 (提出)"},
     "modified": {"last modified (grade)", "最終更新日時 (評点)", "dernière modification (note)",
                  "zuletzt geändert (bewertung)", "última modificación (calificación)", "ultima modifica (valutazione)",
                  "laatst gewijzigd (cijfer)", "последнее изменение (оценка)", "最后修改（教师）", "최종 수정 (성적)"},
