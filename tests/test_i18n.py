@@ -211,9 +211,15 @@ def _instructor_outputs(lang: str) -> list[str]:
                     diagnostics=[Diagnostic(line=31, message=i18n.Text("missing ';' at the end of this line? (compiler: %(compiler)s)",
                                                                        {"compiler": "syntax error"}))])
     empty = Result(assignment="ggsample09", status=Status.rejected, message="nothing to grade")
-    entries = [Entry("101", "Alice", "participant", chosen="ggsample09.frag", data=b"void main() {}"),
-               Entry("102", "Bob", "participant", chosen="ggsample09.frag", data=b"void main() {"),
-               Entry("103", "Carol", "participant")]
+    from . import moodle_fixtures as mf
+
+    # chosen by the real rules, so that their notes and problems are in the outputs too
+    entries = [Entry("101", "Alice", "participant", files={"GGSample09.FRAG": b"void main() {}", "README.txt": b"hi"}),
+               Entry("102", "Bob", "participant", files={"work.zip": mf.zip_bytes({"w/ggsample09.frag": b"void main() {"})}),
+               Entry("103", "Carol", "participant", files={"work.zip": mf.zip_bytes({"notes.txt": b"I forgot"})})]
+    for e in entries:
+        e.choose("ggsample09.frag")
+    assert entries[0].notes and entries[1].notes and entries[2].problem  # the check below covers them
     out = []
     for r, e in zip((graded, broken, empty), entries):
         out += [feedback.feedback(r, e, lang), feedback.feedback_html(r, e, grade="5.93 / 10.00", lang=lang),

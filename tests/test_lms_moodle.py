@@ -354,7 +354,7 @@ def test_one_submission_too_large_to_look_into_leaves_the_rest(tmp_path):
     students = [mf.Student(1, "Big Project", {"/project.zip": project}), mf.Student(2, "Fine Person", {"/ggsample09.frag": REF})]
     (tmp_path / "download.zip").write_bytes(mf.zip_bytes(mf.download_41(students)))
     got = {e.identifier: e for e in collect(tmp_path / "download.zip", "ggsample09.frag").entries}
-    assert got["1"].data is None and got["1"].problem == (
+    assert got["1"].data is None and str(got["1"].problem) == (
         "your submission is too large to look into (choosing its file would read more than 64 MiB); "
         "submit ggsample09.frag on its own")
     assert got["2"].data == REF

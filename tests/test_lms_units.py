@@ -108,13 +108,14 @@ def test_choosing_the_file():
     assert pick({"GGSample09.FRAG": frag}, "ggsample09.frag").chosen == "GGSample09.FRAG"
     assert pick({"ggsample09.frag.txt": frag}, "ggsample09.frag").chosen == "ggsample09.frag.txt"
     assert pick({"mine.glsl": frag, "README.txt": b"hello"}, "ggsample09.frag").chosen == "mine.glsl"
-    assert pick({"README.txt": b"hello"}, "ggsample09.frag").problem.startswith("no shader file among README.txt")
+    assert str(pick({"README.txt": b"hello"}, "ggsample09.frag").problem).startswith("no shader file among README.txt")
     inner = mf.zip_bytes({"hw/ggsample09.frag": frag, "__MACOSX/hw/._ggsample09.frag": b"\0"})
     got = pick({"hw.zip": inner}, "ggsample09.frag")
     assert got.chosen == "hw.zip/hw/ggsample09.frag" and got.data == frag
-    assert pick({"hw.zip": mf.zip_bytes({"a.txt": b"x"})}, "ggsample09.frag").problem == \
-        "you submitted a ZIP (hw.zip) without ggsample09.frag"
-    assert "several shader files" in pick({"a.frag": frag, "b.frag": frag}, "ggsample09.frag").problem
+    zipped = pick({"hw.zip": mf.zip_bytes({"a.txt": b"x"})}, "ggsample09.frag").problem
+    assert str(zipped) == "you submitted a ZIP (hw.zip) without ggsample09.frag"
+    assert zipped.render("ja") == "ZIP（hw.zip）を提出しましたが、ggsample09.frag が入っていません"  # the course's language
+    assert "several shader files" in str(pick({"a.frag": frag, "b.frag": frag}, "ggsample09.frag").problem)
     online = mf.onlinetext_html("<p>void main() {<br>}</p>")
     assert pick({}, "ggsample09.frag", onlinetext=online).data == b"void main() {\n}\n"
 

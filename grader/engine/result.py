@@ -240,6 +240,15 @@ class Result(BaseModel):
                     for f in self.findings]
         return self.model_copy(update={"cases": cases, "findings": findings})
 
+    def with_notes(self, extra: list[Text]) -> Result:
+        """A copy with ``extra`` notes after its own (English in ``notes``, the keys in
+        ``note_texts``, so that :meth:`localized` renders them in the reader's language)."""
+        if not extra:
+            return self
+        keyed = len(self.note_texts) == len(self.notes)
+        return self.model_copy(update={"notes": self.notes + [n.render() for n in extra],
+                                       "note_texts": self.note_texts + [n.as_json() for n in extra] if keyed else self.note_texts})
+
     def localized(self, lang: str | None) -> Result:
         """A copy whose student-facing texts (message, our diagnostics' explanations, notes)
         are in ``lang``, each rendered from its key and values; the driver's own words stay as

@@ -37,6 +37,7 @@ from grader.engine import assignment as assignment_mod
 from grader.engine.intake import DEFAULT_MAX_BYTES
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
+from grader.i18n import N_, Text
 from grader.instructor.lms import registry
 from grader.instructor.lms.archive import SourceError
 from grader.instructor.lms.base import ExportContext, Exporter
@@ -186,7 +187,7 @@ def _previous(out: Path) -> dict[str, Result]:
     return found
 
 
-def _rejected(a: assignment_mod.Assignment, message: str, data: bytes | None) -> Result:
+def _rejected(a: assignment_mod.Assignment, message: str | Text, data: bytes | None) -> Result:
     return Result(assignment=a.name, status=Status.rejected, max_score=a.spec.assignment.max_score, message=message,
                   source_sha256=hashlib.sha256(data).hexdigest() if data is not None else "")
 
@@ -199,7 +200,7 @@ def _plan(rows: list[Row], a: assignment_mod.Assignment, out: Path, resume: bool
     for row in rows:
         e = row.entry
         if e.data is None:
-            row.result = _rejected(a, e.problem or "nothing to grade", None)
+            row.result = _rejected(a, e.problem or Text(N_("nothing to grade was submitted")), None)
             continue
         sha = hashlib.sha256(e.data).hexdigest()
         old = previous.get(row.key)
@@ -258,7 +259,7 @@ def _record(out: Path, rows: list[Row], outcome) -> int:
     """Keep one grading's result for every entry with that file: its JSON, thumbnail and pictures."""
     thumb = outcome.images.get("_thumbnail", {}).get("student")
     for row in rows:
-        row.result = outcome.result.model_copy(update={"notes": outcome.result.notes + row.entry.notes})
+        row.result = outcome.result.with_notes(row.entry.notes)
         row.thumbnail = thumb
         atomic_write(out / "json" / f"{row.key}.json", row.result.model_dump_json(indent=2).encode())
         if thumb:

@@ -35,7 +35,7 @@ def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: 
     gradebook's summary lists every finding on lines of their own, so it leaves it out)."""
     _ = translator(lang)
     result = result.localized(lang)
-    tail = f" ({_(N_('; ')).join(entry.notes)})" if entry.notes else ""
+    tail = f" ({_(N_('; ')).join(n.render(lang) for n in entry.notes)})" if entry.notes else ""
     if result.status == Status.graded:
         weak = [c.name for c in result.cases if c.short(WEAK) and c.visible]
         weak_hidden = sum(1 for c in result.cases if c.short(WEAK) and not c.visible)
@@ -51,7 +51,7 @@ def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: 
             parts.append(result.findings[0].message)
         return _(N_("; ")).join(parts) + tail
     if entry.data is None and entry.problem:
-        return _(N_("not graded: %(why)s")) % {"why": entry.problem} + tail
+        return _(N_("not graded: %(why)s")) % {"why": entry.problem.render(lang)} + tail
     late = f" ({lateness(entry, lang)})" if lateness(entry, lang) else ""
     if result.diagnostics:
         return f"{status_words(result, lang)}: {result.diagnostics[0].located(lang)}{late}{tail}"
@@ -78,7 +78,7 @@ def unusable(result: Result, entry: Entry, lang: str | None = None) -> str | Non
     read (binary, too big, hostile), or the grader itself failed on it."""
     _ = translator(lang)
     if entry.data is None:
-        return entry.problem or _(N_("nothing to grade was submitted"))
+        return entry.problem.render(lang) if entry.problem else _(N_("nothing to grade was submitted"))
     if result.status == Status.rejected:
         return _(N_("your file %(file)s could not be graded: %(why)s")) % {
             "file": entry.chosen, "why": result.localized(lang).message}
@@ -125,7 +125,7 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
         return [(_(N_("0 points: %(why)s.")) if zero else _(N_("No grade: %(why)s."))) % {"why": why}]
     result = result.localized(lang)
     if result.status != Status.graded and result.diagnostics:  # the status, then every message once
-        lines = [status_words(result, lang) + (f" ({_(N_('; ')).join(entry.notes)})" if entry.notes else "")]
+        lines = [status_words(result, lang) + (f" ({_(N_('; ')).join(n.render(lang) for n in entry.notes)})" if entry.notes else "")]
         lines += [x for x in (lateness(entry, lang),) if x]
     else:
         lines = [feedback(result, entry, lang, finding=False)]
@@ -180,7 +180,7 @@ def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None
                              score=f"{entry.final_score(result):g} / {result.max_score:g}", status=status_words(result, lang),
                              summary=[line for line in summary if not any(line.startswith(n) for n in names)],
                              cases=cases, diagnostics=[line for d in shown.diagnostics for line in diagnostic_lines(d, lang)],
-                             notes=_(N_("; ")).join(entry.notes))
+                             notes=_(N_("; ")).join(n.render(lang) for n in entry.notes))
 
 
 def normalized_source(data: bytes) -> str | None:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from grader.course.rules import Final, Schedule
 from grader.engine.result import Result, Status, texture_label
+from grader.i18n import Text
 from grader.instructor.lms.archive import Member
 from grader.instructor.lms.pick import Pick, pick
 
@@ -79,8 +80,8 @@ class Entry:
     onlinetext: bytes | None = None  # a Moodle online-text submission's onlinetext.html
     chosen: str | None = None
     data: bytes | None = None
-    problem: str | None = None  # why nothing could be chosen
-    notes: list[str] = field(default_factory=list)
+    problem: Text | None = None  # why nothing could be chosen (rendered in the reader's language)
+    notes: list[Text] = field(default_factory=list)
     # where it came from in a Moodle download (the feedback-files ZIP and the worksheet use it)
     moodle_name: str = ""  # the name part of the folder: full name, "Participant", group name, "<group>-<full name>"
     moodle_id: str = ""  # the number in the folder's name: a participant's, or a Moodle 4.1+ group's ("" for Default group)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from grader.engine.result import Result, Status
 from grader.fileio import atomic_write
-from grader.i18n import N_, translator
+from grader.i18n import N_, Text, translator
 from grader.instructor.feedback import diagnostic_lines, feedback_lines, status_words
 from grader.instructor.lms.base import ExportContext, Exporter
 from grader.instructor.run import Entry
@@ -115,7 +115,7 @@ def grade_submission(assignment: str, root: Path, *, assets: str | None = None, 
     entry.choose(a.spec.assignment.student_file)
     if entry.data is None:
         result = Result(assignment=a.name, status=Status.rejected, max_score=a.spec.assignment.max_score,
-                        message=entry.problem or "nothing was submitted")
+                        message=entry.problem or Text(N_("nothing to grade was submitted")))
     else:
         config = PoolConfig(assignment=assignment, assets=assets, workers=1,
                             **({"timeout_s": timeout_s} if timeout_s else {}))
@@ -123,7 +123,7 @@ def grade_submission(assignment: str, root: Path, *, assets: str | None = None, 
             outcome = pool.grade(entry.data)
             if outcome.abandoned:  # the container starved the worker: one more try before a verdict of none
                 outcome = pool.grade(entry.data)
-        result = outcome.result.model_copy(update={"notes": outcome.result.notes + entry.notes})
+        result = outcome.result.with_notes(entry.notes)
     body = results_json(result, "\n".join(feedback_lines(result, entry, zero=True, lang=lang)),
                         execution_time=time.perf_counter() - start, lang=lang)
     (root / "results").mkdir(parents=True, exist_ok=True)

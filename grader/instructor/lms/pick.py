@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
+from grader.i18n import N_, Text
 from grader.instructor.lms.archive import (
     HEAD_BYTES,
     MAX_ENTRY_BYTES,
@@ -40,11 +41,11 @@ MAX_ZIP_DEPTH = 2  # a ZIP inside a ZIP inside the submission, no deeper
 class Pick:
     chosen: str | None = None  # the file's name inside the submission ("work.zip/ggsample09.frag", "onlinetext.html")
     data: bytes | None = None
-    problem: str | None = None  # why nothing was chosen
-    notes: list[str] = field(default_factory=list)
+    problem: Text | None = None  # why nothing was chosen (a message, rendered in the reader's language)
+    notes: list[Text] = field(default_factory=list)
 
 
-_AGAIN = Pick(problem="again")  # a file a rule took could not be read: choose again without it
+_AGAIN = Pick(problem=Text("again"))  # a file a rule took could not be read: choose again without it
 
 
 class _TooMuch(Exception):
@@ -125,8 +126,8 @@ def pick(files: Mapping[str, bytes | Member], student_file: str, *, onlinetext: 
     except _TooMuch:
         if _reads is not None:  # inside a submitted ZIP: the entry's own choice says it
             raise
-        return Pick(problem=f"your submission is too large to look into (choosing its file would read more than "
-                            f"{MAX_ENTRY_BYTES // MiB} MiB); submit {student_file} on its own")
+        return Pick(problem=Text(N_("your submission is too large to look into (choosing its file would read more than "
+                                    "%(mib)s MiB); submit %(file)s on its own"), {"mib": MAX_ENTRY_BYTES // MiB, "file": student_file}))
 
 
 def _by_name(files: dict[str, Member], student_file: str, reads: _Reads, *, count_note: bool, named: bool) -> Pick | None:
@@ -135,8 +136,8 @@ def _by_name(files: dict[str, Member], student_file: str, reads: _Reads, *, coun
     want = student_file.lower()
     by_rule = [
         ([n for n in files if _base(n) == student_file], None),
-        ([n for n in files if _base(n).lower() == want], "named {name}; the assignment's file is " + student_file),
-        ([n for n in files if _base(n).lower() == want + ".txt"], "named {name} (the .txt was ignored)"),
+        ([n for n in files if _base(n).lower() == want], N_("graded %(chosen)s: named %(name)s; the assignment's file is %(file)s")),
+        ([n for n in files if _base(n).lower() == want + ".txt"], N_("graded %(chosen)s: named %(name)s (the .txt was ignored)")),
     ]
     for names, why in by_rule:
         if names:
@@ -146,11 +147,12 @@ def _by_name(files: dict[str, Member], student_file: str, reads: _Reads, *, coun
                 return _AGAIN
             got = Pick(name, data)
             if why:
-                got.notes.append("graded " + name + ": " + why.format(name=_base(name)))
+                got.notes.append(Text(why, {"chosen": name, "name": _base(name), "file": student_file}))
             elif count_note and len(files) > 1:
-                got.notes.append(f"graded {name} (of {len(files)} file(s))")
+                got.notes.append(Text(N_("graded %(chosen)s (of %(n)s file(s))"), {"chosen": name, "n": len(files)}))
             if len(names) > 1:
-                got.notes.append(f"{len(names)} files named {student_file}; graded {name}")
+                got.notes.append(Text(N_("%(n)s files named %(file)s; graded %(chosen)s"),
+                                      {"n": len(names), "file": student_file, "chosen": name}))
             return got
     shaders = [n for n in files if _is_shader(n)]
     if len(shaders) == 1:
@@ -158,10 +160,12 @@ def _by_name(files: dict[str, Member], student_file: str, reads: _Reads, *, coun
         data = reads.read(files, name)
         if data is None:
             return _AGAIN
-        notes = [f"graded {name}: the only shader file (the assignment's file is {student_file})"] if named else []
+        notes = [Text(N_("graded %(chosen)s: the only shader file (the assignment's file is %(file)s)"),
+                      {"chosen": name, "file": student_file})] if named else []
         return Pick(name, data, notes=notes)
     if len(shaders) > 1:
-        return Pick(problem=f"several shader files ({', '.join(sorted(shaders))}) and none named {student_file}")
+        return Pick(problem=Text(N_("several shader files (%(files)s) and none named %(file)s"),
+                                 {"files": ", ".join(sorted(shaders)), "file": student_file}))
     return None
 
 
@@ -178,41 +182,48 @@ def _by_content(files: dict[str, Member], student_file: str, onlinetext: bytes |
         inner = _from_zip(name, data, student_file, depth_left, reads)
         if inner.data is not None:
             return inner
-        zip_problems.append(inner.problem or "")
+        zip_problems.append(inner.problem or Text(""))
     if onlinetext is not None:
         glsl = glsl_from_onlinetext(onlinetext)
         if glsl is not None:
             return Pick("onlinetext.html", glsl.encode("utf-8"),
-                        notes=["graded the online text (the shader was read out of the submission's HTML)"])
+                        notes=[Text(N_("graded the online text (the shader was read out of the submission's HTML)"))])
     others = [n for n in files if n not in zips and _looks_like_glsl(reads.head(files[n]))]
     if len(others) == 1:
         name = others[0]
         data = reads.read(files, name)
         if data is None:
             return _AGAIN
-        notes = [f"graded {name}: the only file holding a shader (the assignment's file is {student_file})"] if named else []
+        notes = [Text(N_("graded %(chosen)s: the only file holding a shader (the assignment's file is %(file)s)"),
+                      {"chosen": name, "file": student_file})] if named else []
         return Pick(name, data, notes=notes)
     if zip_problems:
-        return Pick(problem="; ".join(zip_problems))
+        # each ZIP's problem, in the reader's language, joined (the joining pattern is no message)
+        return Pick(problem=Text("; ".join(f"%(p{i})s" for i in range(len(zip_problems))),
+                                 {f"p{i}": p for i, p in enumerate(zip_problems)}))
     if onlinetext is not None and not files:
-        return Pick(problem=f"the online text is not a GLSL shader (no void main()); submit {student_file}")
+        return Pick(problem=Text(N_("the online text is not a GLSL shader (no void main()); submit %(file)s"), {"file": student_file}))
     if not files:
-        return Pick(problem="no files were submitted")
+        return Pick(problem=Text(N_("no files were submitted")))
     listing = ", ".join(sorted(_base(n) for n in files))
     if len(others) > 1:
-        return Pick(problem=f"several files hold a shader ({listing}) and none is named {student_file}")
-    return Pick(problem=f"no shader file among {listing}; submit {student_file}")
+        return Pick(problem=Text(N_("several files hold a shader (%(files)s) and none is named %(file)s"),
+                                 {"files": listing, "file": student_file}))
+    return Pick(problem=Text(N_("no shader file among %(files)s; submit %(file)s"), {"files": listing, "file": student_file}))
 
 
 def _from_zip(name: str, data: bytes, student_file: str, depth_left: int, reads: _Reads) -> Pick:
     if depth_left <= 0:
-        return Pick(problem=f"{_base(name)} is a ZIP inside ZIPs too deep to look into; submit {student_file} itself")
+        return Pick(problem=Text(N_("%(zip)s is a ZIP inside ZIPs too deep to look into; submit %(file)s itself"),
+                                 {"zip": _base(name), "file": student_file}))
     try:
         members, _ = read_zip_bytes(data, _base(name))
     except SourceError as exc:
-        return Pick(problem=f"you submitted {_base(name)}, which is not a readable ZIP ({exc}); submit {student_file}")
+        return Pick(problem=Text(N_("you submitted %(zip)s, which is not a readable ZIP (%(why)s); submit %(file)s"),
+                                 {"zip": _base(name), "why": str(exc), "file": student_file}))
     inner_files = {n: m for n, m in members if not n.endswith("/")}
     got = pick(inner_files, student_file, count_note=False, _depth_left=depth_left - 1, _reads=reads)
     if got.data is None:
-        return Pick(problem=f"you submitted a ZIP ({_base(name)}) without {student_file}")
-    return Pick(f"{name}/{got.chosen}", got.data, notes=[f"graded {got.chosen} from inside {_base(name)}", *got.notes])
+        return Pick(problem=Text(N_("you submitted a ZIP (%(zip)s) without %(file)s"), {"zip": _base(name), "file": student_file}))
+    return Pick(f"{name}/{got.chosen}", got.data,
+                notes=[Text(N_("graded %(chosen)s from inside %(zip)s"), {"chosen": got.chosen, "zip": _base(name)}), *got.notes])
