@@ -681,3 +681,24 @@ def test_a_roster_import_never_hands_an_account_a_launch_made_its_token(tool, tm
         tool.store.issue_token(moved)  # no token for a launched account, whoever asks
     again = _entered(tool, tool.browser(), "rl-1", "alice", enter=False)  # a later launch: the same account
     assert tool.store.lti_user(tool.lms.url, USERS["alice"][0]).id == launched.id and again
+
+
+def test_the_gradebook_comment_is_in_the_course_language(tmp_path):
+    """The LMS's comment is the result's summary in the course's language (GRADER_LANGUAGE or
+    grader course set --language); a compile error's status in words, not its JSON name."""
+    from grader.engine.result import Diagnostic, Result, Status
+    from grader.service.lti.scores import comment_for
+
+    store = Store(tmp_path)
+    try:
+        user = store.upsert_user("c1")
+        sub = store.create_submission(user, "ggsample09", b"void main() {")
+        assert store.mark_running(sub.id) is not None
+        broken = Result(assignment="ggsample09", status=Status.compile_error, message="the shader does not compile",
+                        diagnostics=[Diagnostic(line=3, message="syntax error")])
+        assert store.finish(sub.id, broken.model_dump_json(), "compile_error", 0.0, 0.1, attempt=1)
+        done = store.get(sub.id)
+        assert comment_for(done) == (100.0, "compile error: the shader does not compile")
+        assert comment_for(done, "ja")[1].startswith("コンパイルエラー: ")
+    finally:
+        store.close()

@@ -42,8 +42,10 @@ from pylti1p3.service_connector import ServiceConnector
 from urllib3.exceptions import LocationParseError
 from urllib3.util import parse_url
 
+from grader.course import wording
 from grader.course.term import standing
 from grader.engine.result import Result
+from grader.i18n import N_, Text, translator
 from grader.service.lti.config import ToolConf
 from grader.service.lti.launch import TimeoutSession, http_session
 from grader.service.lti.store import LtiLink, ScorePost
@@ -81,13 +83,19 @@ def ags_timestamp(submitted_at: float, last: ScorePost | None) -> str:
     return at.isoformat(timespec="milliseconds")
 
 
-def comment_for(sub: Submission) -> tuple[float, str]:
-    """(scoreMaximum, comment) of a finished submission: the result's summary line."""
+STATUS_WORDS = {"compile_error": N_("compile error"), "link_error": N_("link error"), "rejected": N_("rejected"),
+                "timeout": N_("timeout"), "crashed": N_("crashed")}
+
+
+def comment_for(sub: Submission, lang: str | None = None) -> tuple[float, str]:
+    """(scoreMaximum, comment) of a finished submission: the result's summary line, in the
+    course's language ``lang`` (None: English)."""
     try:
-        r = Result.model_validate_json(sub.result_json or "")
+        r = Result.model_validate_json(sub.result_json or "").localized(lang)
     except ValueError:
         return 100.0, ""
-    text = r.message if r.status.value == "graded" else f"{r.status.value.replace('_', ' ')}: {r.message}"
+    status = r.status.value
+    text = r.message if status == "graded" else f"{translator(lang)(STATUS_WORDS.get(status, status))}: {r.message}"
     return r.max_score, text[:COMMENT_MAX]
 
 
@@ -262,12 +270,15 @@ class ScorePoster:
         last = self.store.lti_last_score(link.id)
         if last is not None and last.submission_id == sub.id and last.score_given == score:
             return False
-        maximum, comment = comment_for(sub)
+        lang = self.settings.language
+        maximum, comment = comment_for(sub, lang)
         final = st.finals[sub.id]
         if st.override is not None:
-            comment = f"set by your instructor: {st.override.reason}"[:COMMENT_MAX]
+            comment = Text(N_("set by your instructor: %(reason)s"), {"reason": st.override.reason}).render(lang)[:COMMENT_MAX]
         elif final.penalty_points:
-            comment = f"{comment} (late by {final.late_seconds} s: -{final.penalty_points:g} points)"[:COMMENT_MAX]
+            comment = Text(N_("%(comment)s (%(late)s: %(points)s points off)"), {
+                "comment": comment, "late": wording.late(final.late_seconds),
+                "points": f"{final.penalty_points:g}"}).render(lang)[:COMMENT_MAX]
         self.store.lti_queue_score(link.id, sub.id, score, maximum, comment, ags_timestamp(sub.created_at, last))
         return True
 
