@@ -129,7 +129,7 @@ def _apply_schedule(rows: list[Row], schedule: Schedule | None, max_score: float
         if r is None or row.entry.data is None:
             continue
         raw = raw_grade("done", r.status.value, r.score)
-        at = row.entry.submitted_at or schedule.due or datetime.now(UTC)
+        at = row.entry.submitted_at or schedule.due or datetime.min.replace(tzinfo=UTC)  # no time: on time
         row.entry.late = rules.standing(schedule, rules.Graded(row.key, at, raw), max_score)
 
 

@@ -8,9 +8,7 @@ a student or instructor receives."""
 
 from __future__ import annotations
 
-import time
-
-from grader.course.clock import show
+from grader.course.clock import SystemClock, show
 from grader.engine.assignment import Assignment
 from grader.engine.result import Status, texture_label
 from grader.i18n import N_, Text, translator
@@ -76,7 +74,7 @@ def render_html(summary: Summary, a: Assignment, lang: str | None = None) -> str
         "report.html", lang, assignment=a.name, summary=summary, max_score=f"{a.spec.assignment.max_score:g}",
         median="" if median is None else f"{median:g}", graded=len(graded), errors=len(summary.errors()),
         textures=[{"label": _(texture_label(kind)), "set": ts, "n": n} for (kind, ts), n in sets.items()],
-        when=time.strftime("%Y-%m-%d %H:%M"), bars=histogram([r.result.score for r in graded],  # type: ignore[union-attr]
+        when=show(SystemClock().now(), summary.zone), bars=histogram([r.result.score for r in graded],  # type: ignore[union-attr]
                                                             a.spec.assignment.max_score),
         mistakes=mistakes(graded, lang), rows=[_row(row, lang) for row in rows],
         compile_errors=listing({"compile_error", "link_error"}), timeouts=listing({"timeout", "crashed"}),
