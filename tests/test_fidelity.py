@@ -33,7 +33,7 @@ def test_render_without_assets_uses_builtin_textures(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "grader.cli", "render", str(SHADERS / "reference.frag"),
                            "--t", "0.25", "--out", str(out)], check=True, cwd=ROOT, capture_output=True, text=True,
                           env={**__import__("os").environ, "GRADER_ASSETS": ""})
-    assert "builtin" in proc.stdout
+    assert proc.stdout.rstrip().endswith("with built-in textures")  # said to people, not the JSON name
     img = np.asarray(Image.open(out).convert("RGB"))
     assert img.shape == (480, 640, 3)
     assert (img[0, 0] == 255).all() and (img[240, 320] < 250).any()
