@@ -137,7 +137,9 @@ def photograph(url: str, tokens: dict[str, str], shots: list[tuple[str, str, str
                     page.wait_for_function("() => [...document.images].every(e => e.complete)", timeout=60_000)
                     target = out / f"{name}-{lang}-{width}.png"
                     page.screenshot(path=str(target), full_page=True)
-                    Image.open(target).save(target, optimize=True)  # smaller in the repository, the same pixels
+                    # a 256-colour palette: a third of the size in the repository, still sharp for a reader
+                    Image.open(target).convert("RGB").quantize(256, method=Image.Quantize.MAXCOVERAGE,
+                                                               dither=Image.Dither.NONE).save(target, optimize=True)
                     saved.append(target)
                 for page in sessions.values():
                     page.context.close()
