@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Annotated
 
@@ -69,10 +72,12 @@ def _loaded(assignment: str | None, assets: str | None) -> dict[str, assignment_
     return {name: load(name, assets) for name in ([assignment] if assignment else assignment_mod.available())}
 
 
-def _references(name: str, assets: str | None) -> tuple[dict, dict]:
-    """The assignment's references and starters rendered now, with the renderer's description."""
-    with local_pool(name, assets) as pool:
-        return pool.references(name)
+def _references(names: list[str], assets: str | None) -> Iterator[tuple[dict, dict]]:
+    """Each assignment's references and starters rendered now, with the renderer's description, in
+    the order named: one pool for all of them, a worker per core rendering one assignment each."""
+    with local_pool(names[0], assets, workers=max(1, min(len(names), os.cpu_count() or 1))) as pool, \
+            ThreadPoolExecutor(pool.size) as ex:
+        yield from ex.map(pool.references, names)
 
 
 @refs_app.command("check")
@@ -85,8 +90,7 @@ def refs_check(assignment: Annotated[str | None, typer.Option("--assignment", "-
     failed = False
     loaded = _loaded(assignment, assets)
     kind = resolve(assets).kind
-    for name, a in loaded.items():
-        arrays, info = _references(name, assets)
+    for a, (arrays, info) in zip(loaded.values(), _references(list(loaded), assets)):
         checks = refs.check(a, arrays, info, kind, out / a.name)
         table = Table("case", "role", "max |d| LSB", ">1 LSB", "SSIM", "FLIP", "", title=f"{a.name} references ({kind} assets; {info['renderer']})")
         for c in checks:
@@ -110,8 +114,7 @@ def refs_update(assignment: Annotated[str | None, typer.Option("--assignment", "
     assets = course(data, assets=assets)[0].assets
     loaded = _loaded(assignment, assets)
     kind = resolve(assets).kind
-    for name, a in loaded.items():
-        arrays, info = _references(name, assets)
+    for a, (arrays, info) in zip(loaded.values(), _references(list(loaded), assets)):
         changes = refs.update(a, arrays, info, kind)
         console.print(f"{a.name} ({kind} assets): " + (", ".join(changes) if changes else "no change"))
 
