@@ -127,15 +127,11 @@ def docker_env():
 
 
 @pytest.fixture(scope="module")
-def base_image(docker_env):
-    """local/bookworm:base, made from the cached debootstrap tarball (or by debootstrap on a fresh machine)."""
-    _timed("local base image", [ROOT / "docker" / "local-base.sh", BASE], docker_env, timeout=900)
-    return BASE
-
-
-@pytest.fixture(scope="module")
-def wheelhouse(docker_env):
-    """A fresh wheelhouse inside the build context (wheelhouse/ is in .dockerignore's allowlist)."""
+def _wheelhouse_job(docker_env):
+    """docker/wheelhouse.sh, started first and left running in the background: it needs neither the
+    engine nor the base image, so it is made while the base image is (debootstrap on a fresh
+    machine), not after it. The wheels land in a fresh folder inside the build context
+    (wheelhouse/ is in .dockerignore's allowlist)."""
     # the wheels must suit the image's Python to its patch release (environment markers): on a
     # Debian bookworm host, /usr/bin/python3 is the base's own Python 3.11.2
     version = subprocess.run(["/usr/bin/python3", "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
@@ -145,13 +141,44 @@ def wheelhouse(docker_env):
     for stale in (ROOT / "wheelhouse").glob("docker-test-*"):
         shutil.rmtree(stale, ignore_errors=True)
     folder = ROOT / "wheelhouse" / f"docker-test-{uuid.uuid4().hex[:8]}"
-    _timed("wheelhouse", [ROOT / "docker" / "wheelhouse.sh", folder, "/usr/bin/python3"], docker_env, timeout=900)
-    yield folder.relative_to(ROOT)
-    shutil.rmtree(folder, ignore_errors=True)
+    CACHE.mkdir(parents=True, exist_ok=True)
+    log = CACHE / "wheelhouse.log"  # a file, not a pipe (nobody reads it while the base image is made), outside the build context
+    with log.open("w") as out:
+        proc = subprocess.Popen([ROOT / "docker" / "wheelhouse.sh", folder, "/usr/bin/python3"], env=docker_env,
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    job = {"folder": folder, "proc": proc, "log": log, "start": time.monotonic()}
     try:
-        (ROOT / "wheelhouse").rmdir()
-    except OSError:
-        pass
+        yield job
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, 9)
+            proc.wait(10)
+        shutil.rmtree(folder, ignore_errors=True)
+        try:
+            (ROOT / "wheelhouse").rmdir()
+        except OSError:
+            pass
+
+
+@pytest.fixture(scope="module")
+def base_image(docker_env, _wheelhouse_job):
+    """local/bookworm:base, made from the cached debootstrap tarball (or by debootstrap on a fresh machine)."""
+    _timed("local base image", [ROOT / "docker" / "local-base.sh", BASE], docker_env, timeout=900)
+    return BASE
+
+
+@pytest.fixture(scope="module")
+def wheelhouse(_wheelhouse_job):
+    """The wheelhouse started by _wheelhouse_job, waited for (its path relative to the build context)."""
+    job = _wheelhouse_job
+    try:
+        code = job["proc"].wait(900)
+    except subprocess.TimeoutExpired:
+        pytest.fail("docker/wheelhouse.sh did not finish in 900 s")
+    TIMINGS["wheelhouse (beside the base image)"] = round(time.monotonic() - job["start"], 1)
+    if code != 0:
+        pytest.fail(f"wheelhouse failed ({code}):\n{job['log'].read_text(errors='replace')[-4000:]}")
+    return job["folder"].relative_to(ROOT)
 
 
 def _build(target: str, tag: str, base: str, wheels: Path, env: dict) -> str:
@@ -341,7 +368,7 @@ class Stack:
                 pass
             if time.monotonic() > deadline:
                 pytest.fail(f"the api did not become ready:\n{self('logs', '--tail', '50', check=False).stdout[-5000:]}")
-            time.sleep(1)
+            time.sleep(0.25)
         TIMINGS[label] = round(time.monotonic() - start, 1)
 
     def workers(self) -> list[str]:
@@ -358,7 +385,7 @@ def _wait_done(client: httpx.Client, sid: str, timeout: float) -> dict:
         body = client.get(f"/api/v1/submissions/{sid}").json()
         if body["state"] == "done":
             return body
-        time.sleep(0.5)
+        time.sleep(0.1)
     pytest.fail(f"submission {sid} not done in {timeout:g} s: {body}")
 
 

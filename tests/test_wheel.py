@@ -32,10 +32,16 @@ def _run(*args, cwd: Path, env: dict | None = None, timeout: float = 600) -> sub
 def installed(tmp_path_factory):
     base = tmp_path_factory.mktemp("wheel")
     wheels = base / "dist"
-    _run(sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", ROOT, "-w", wheels, cwd=base)
-    (wheel,) = wheels.glob("glsl_grader-*.whl")
     venv = base / "venv"
-    _run(sys.executable, "-m", "venv", venv, cwd=base)
+    # the fresh environment is made while the wheel is built (two processes, two cores)
+    making_venv = subprocess.Popen([sys.executable, "-m", "venv", venv], cwd=base, stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True)
+    try:
+        _run(sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", ROOT, "-w", wheels, cwd=base)
+    finally:
+        venv_out = making_venv.communicate(timeout=600)[0]
+    assert making_venv.returncode == 0, venv_out[-3000:]
+    (wheel,) = wheels.glob("glsl_grader-*.whl")
     _run(venv / "bin" / "pip", "install", "-q", f"{wheel}[distributed]", cwd=base)
     elsewhere = base / "elsewhere"
     elsewhere.mkdir()
