@@ -62,7 +62,7 @@ class Server:
                     return self
             except httpx.HTTPError:
                 pass
-            time.sleep(0.2)
+            time.sleep(0.05)
         raise RuntimeError("server did not become ready")
 
     def kill9(self) -> None:

@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
@@ -57,11 +58,11 @@ def by_page(server: Server, token: str, name: str, source: bytes) -> dict:
         assert c.post("/login", data={"token": token}).status_code == 303
         r = c.post("/submit", files={"file": (f"{name}.frag", source)}, data={"assignment": "ggsample09"})
         assert r.status_code == 303, r.text
-        for _ in range(120):
+        for _ in range(600):  # 60 s, as before
             page = c.get(r.headers["location"]).text
             if 'id="score"' in page:
                 break
-            time.sleep(0.5)
+            time.sleep(0.1)
     score = re.search(r'id="score">(?:<a [^>]*>)?([\d.]+) / 100<', page)
     assert score, page
     findings = [m or k for k, m in re.findall(r'class="finding" data-kind="(\w+)"(?: data-mistake="([\w-]+)")?', page)]
@@ -109,19 +110,26 @@ def test_five_channels_give_one_score_and_one_set_of_findings(course, tmp_path):
     folder.mkdir()
     for name, (path, _, _) in CASES.items():
         shutil.copy2(SHADERS / path, folder / f"{name}.frag")
-    bulk = grader("bulk", str(folder), "--out", str(tmp_path / "out"), "--data", str(data), "-j", "2")
-    grader("gradescope", "package", "--data", str(data), "--out", str(tmp_path / "autograder.zip"))
+    # the channels are independent processes (the CLI ones) and the server: two at a time, one per core
+    with ThreadPoolExecutor(2) as ex:
+        bulk_job = ex.submit(grader, "bulk", str(folder), "--out", str(tmp_path / "out"), "--data", str(data), "-j", "2")
+        package = ex.submit(grader, "gradescope", "package", "--data", str(data), "--out", str(tmp_path / "autograder.zip"))
+        grades = {name: ex.submit(by_grade, data, SHADERS / path) for name, (path, _, _) in CASES.items()}
+        served = {name: {"page": by_page(server, student, name, (SHADERS / path).read_bytes()),
+                         "api": by_api(server, student, name, (SHADERS / path).read_bytes())} for name, (path, _, _) in CASES.items()}
+        package.result()
+        scopes = {name: ex.submit(by_gradescope, tmp_path / "autograder.zip", tmp_path / f"gs-{name}", name, (SHADERS / path).read_bytes())
+                  for name, (path, _, _) in CASES.items()}
+        bulk = bulk_job.result()
     table = {}
-    for name, (path, course_score, _) in CASES.items():
-        source = (SHADERS / path).read_bytes()
+    for name, (_, course_score, _) in CASES.items():
         b = json.loads((tmp_path / "out" / "json" / f"{name}.json").read_text(encoding="utf-8"))
         table[name] = {
-            "page": by_page(server, student, name, source),
-            "api": by_api(server, student, name, source),
-            "grade": by_grade(data, SHADERS / path),
+            **served[name],
+            "grade": grades[name].result(),
             "bulk": {"score": b["score"], "findings": [f["mistake"] or f["kind"] for f in b["findings"]],
                      "textures": b["textures"], "assets": b["assets"]},
-            "gradescope": by_gradescope(tmp_path / "autograder.zip", tmp_path / f"gs-{name}", name, source),
+            "gradescope": scopes[name].result(),
         }
         print(name, {k: (v["score"], v["findings"]) for k, v in table[name].items()})  # the side-by-side table, for -s
         row = table[name]

@@ -144,8 +144,9 @@ def test_kill_9_mid_grading_loses_nothing(tmp_path):
     assert sorted(s["id"] for s in listed) == sorted(ids)
     # each with the score it gets alone, and graded once: only what the kill interrupted on the
     # two workers was started a second time
-    with WorkerPool(PoolConfig(workers=1, timeout_s=3.0)) as pool:
-        alone = [(r.status.value, r.score) for r in (pool.grade(p).result for p in payloads)]
+    with WorkerPool(PoolConfig(workers=2, timeout_s=3.0)) as pool:  # a fresh pool, nothing else on it (two at a time)
+        graded = dict(pool.grade_many(enumerate(payloads)))
+        alone = [(r.status.value, r.score) for r in (graded[i].result for i in range(len(payloads)))]
     assert [(d["status"], d["score"]) for d in done] == alone
     db = sqlite3.connect(f"file:{data / 'grader.db'}?mode=ro", uri=True)
     attempts = dict(db.execute("SELECT id, attempts FROM submissions").fetchall())

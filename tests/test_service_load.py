@@ -36,20 +36,26 @@ TIMEOUT = "4"  # CPU seconds: the slow correct shader needs about 2
 
 
 def _alone() -> dict[str, tuple[str, float]]:
-    """Each payload's verdict graded alone, on an idle pool with the service's budget."""
-    with WorkerPool(PoolConfig(workers=1, timeout_s=float(TIMEOUT))) as pool:
-        return {name: (r.status.value, r.score) for name, data in PAYLOADS.items()
-                for r in [pool.grade(data).result]}
+    """Each payload's verdict graded alone (no rush, no busy neighbours), on a fresh pool with the
+    service's budget: a CPU-time budget, so the server starting meanwhile changes no verdict."""
+    with WorkerPool(PoolConfig(workers=2, timeout_s=float(TIMEOUT))) as pool:
+        return {name: (o.result.status.value, o.result.score) for name, o in pool.grade_many(PAYLOADS.items())}
 
 
 def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_path):
-    alone = _alone()
-    data = tmp_path / "data"
-    data.mkdir()
-    roster = tmp_path / "roster.csv"
-    roster.write_text("student_id,name,email\n" + "".join(f"r{i},Rush {i},r{i}@example.org\n" for i in range(CLIENTS)))
-    tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
-    server = Server(data, GRADER_TIMEOUT=TIMEOUT).start()
+    with ThreadPoolExecutor(1) as ex:  # the alone verdicts while the roster is imported and the server starts
+        alone_job = ex.submit(_alone)
+        data = tmp_path / "data"
+        data.mkdir()
+        roster = tmp_path / "roster.csv"
+        roster.write_text("student_id,name,email\n" + "".join(f"r{i},Rush {i},r{i}@example.org\n" for i in range(CLIENTS)))
+        tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
+        server = Server(data, GRADER_TIMEOUT=TIMEOUT).start()
+        try:
+            alone = alone_job.result()  # done before the rush starts
+        except BaseException:
+            server.stop()
+            raise
     names = list(PAYLOADS)
     plan = {f"r{i}": [names[(i + k) % len(names)] for k in range(3)] for i in range(CLIENTS)}
     accepted: dict[str, str] = {}  # submission id -> payload name
@@ -70,13 +76,13 @@ def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_pat
             deadline = time.time() + 240
             with server.client(tokens["r0"]) as c:
                 while time.time() < deadline and c.get("/readyz").json()["queued"]:
-                    time.sleep(0.5)
+                    time.sleep(0.1)
             db = sqlite3.connect(f"file:{data / 'grader.db'}?mode=ro", uri=True)
             while time.time() < deadline:
                 left = db.execute("SELECT COUNT(*) FROM submissions WHERE state != 'done'").fetchone()[0]
                 if not left:
                     break
-                time.sleep(0.5)
+                time.sleep(0.1)
         rows = {sid: (state, status, score, attempts) for sid, state, status, score, attempts in
                 db.execute("SELECT id, state, status, score, attempts FROM submissions")}
         db.close()
