@@ -28,7 +28,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,12 +87,6 @@ def scoring_scaled(a: assignment_mod.Assignment, scale: float) -> dict:
     return {"ssim_sigma": sc.ssim_sigma * scale, "highpass_sigma": sc.highpass_sigma * scale}
 
 
-def lab_workers(items: int) -> int:
-    """Workers for a lab measurement of ``items`` submissions: one per core, no more than there are
-    submissions (each grading is deterministic, so which worker renders it changes no number)."""
-    return max(1, min(items, os.cpu_count() or 1))
-
-
 def case_matrix(a: assignment_mod.Assignment, subs: dict[str, bytes], n: int, assets: str | None, *,
                 scale: float = 1.0, scaled_window: bool = True, noise_lsb: int = 0, timeout_s: float = 120.0,
                 memory_mb: int = 4096) -> dict[str, np.ndarray]:
@@ -110,16 +103,16 @@ def case_matrix(a: assignment_mod.Assignment, subs: dict[str, bytes], n: int, as
     overrides = {"cases": cases}
     if scaled_window and scale != 1.0:
         overrides["scoring"] = scoring_scaled(a, scale)
-    cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=lab_workers(len(subs)), size=(int(w * scale), int(h * scale)),
+    cfg = PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=(int(w * scale), int(h * scale)),
                      overrides=json.dumps(overrides), timeout_s=timeout_s, memory_mb=memory_mb)
     out = {}
     with WorkerPool(cfg) as pool:
-        for name, outcome in pool.grade_many(subs.items()):
-            r = outcome.result
+        for name, data in subs.items():
+            r = pool.grade(data).result
             if len(r.cases) != len(conds) * n:  # not graded (a calibration shader always compiles)
                 raise RuntimeError(f"{name}: {r.status.value}: {r.message}")
             out[name] = case_values(a, [c.score for c in r.cases]).reshape(len(conds), n)
-    return {name: out[name] for name in subs}  # in the order given, whichever worker finished first
+    return out
 
 
 def case_values(a: assignment_mod.Assignment, scores) -> np.ndarray:

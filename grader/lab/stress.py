@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result, Status
-from grader.lab.spin import case_matrix, lab_workers, spin_gold
+from grader.lab.spin import case_matrix, spin_gold
 from grader.sandbox import PoolConfig, WorkerPool
 
 STRESS_TIMEOUT_S = 60.0  # CPU seconds per submission: extreme cases (2048x1536, 1e4 shininess) are slow by design
@@ -49,9 +49,9 @@ def load_cases(a: assignment_mod.Assignment) -> list[dict]:
         return tomllib.load(fh).get("cases", [])
 
 
-def _pool(a: assignment_mod.Assignment, assets: str | None, cases: list[dict], size=None, workers: int = 1, **over) -> WorkerPool:
+def _pool(a: assignment_mod.Assignment, assets: str | None, cases: list[dict], size=None, **over) -> WorkerPool:
     overrides = {"cases": cases, **over}
-    return WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=workers, size=size, timeout_s=STRESS_TIMEOUT_S,
+    return WorkerPool(PoolConfig(assignment=a.loaded_as, assets=assets, workers=1, size=size, timeout_s=STRESS_TIMEOUT_S,
                                  overrides=json.dumps(overrides)))
 
 
@@ -143,8 +143,8 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
                 f"-{jitter_deg:g} deg": with_(angle_offset_deg=-jitter_deg), noise: with_(noise_lsb=noise_lsb)}
     scores: dict[str, dict[str, float]] = {}
     for name, cases in variants.items():
-        with _pool(a, assets, cases, workers=lab_workers(len(subs))) as pool:
-            scores[name] = {f: o.result.score for f, o in pool.grade_many(subs.items())}
+        with _pool(a, assets, cases) as pool:
+            scores[name] = {f: pool.grade(d).result.score for f, d in subs.items()}
     moved = {f: 0.0 for f in files}  # the pose-free grade's own change under the noise
     if spin:
         g0 = spin_gold(a, case_matrix(a, subs, spin, assets))
