@@ -42,10 +42,12 @@ def installed(tmp_path_factory):
         venv_out = making_venv.communicate(timeout=600)[0]
     assert making_venv.returncode == 0, venv_out[-3000:]
     (wheel,) = wheels.glob("glsl_grader-*.whl")
-    _run(venv / "bin" / "pip", "install", "-q", f"{wheel}[distributed]", cwd=base)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRADER_") and k != "PYTHONPATH"}
+    # without PYTHONPATH: a checkout on it (with the glsl_grader.egg-info the wheel build leaves
+    # there) is "already installed" to pip, which then installs every dependency but the grader
+    _run(venv / "bin" / "pip", "install", "-q", f"{wheel}[distributed]", cwd=base, env=env)
     elsewhere = base / "elsewhere"
     elsewhere.mkdir()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("GRADER_") and k != "PYTHONPATH"}
     env["GRADER_CACHE"] = str(base / "cache")
     return venv / "bin", elsewhere, env
 
