@@ -56,23 +56,15 @@ def start_worker(url: str, name: str, log: Path) -> subprocess.Popen:
                             start_new_session=True)
 
 
-SUBMISSIONS = 100  # 95 good and 5 hostile (every hostile kind); 24 in flight at once, a worker killed after 20
-
-
-def test_100_submissions_two_workers_one_killed(redis_url, tmp_path):
-    """A class on two Celery workers, one SIGKILLed mid-run: nothing lost, nothing duplicated, each
-    with the score it gets alone. (200 submissions until 2026-12-21: the property is the same at
-    100, still 24 in flight when the worker dies and about 80 left for the survivor; the run is
-    about the redelivery, not the count.)"""
+def test_200_submissions_two_workers_one_killed(redis_url, tmp_path):
     from grader.sandbox.celery import CeleryPool
     from grader.service.store import Store
 
     a = assignment.load("ggsample09")
     good = samples.calibration_samples(a)
     hostile = [h for h in samples.hostile_samples(a) if h.name in ("endless-loop", "nan-factory", "binary-junk", "syntax-error")]
-    assert len(hostile) == 4 and SUBMISSIONS // 20 >= len(hostile)  # every hostile kind is in the class
     items = []
-    for i in range(SUBMISSIONS):
+    for i in range(200):
         if i % 20 == 7:
             h = hostile[(i // 20) % len(hostile)]
             items.append((f"h{i}", h.data, h.expect))
@@ -100,7 +92,7 @@ def test_100_submissions_two_workers_one_killed(redis_url, tmp_path):
                 store.finish(subs[key].id, r.model_dump_json(), r.status.value, r.score, r.elapsed_s)
                 store.finish(subs[key].id, r.model_dump_json(), r.status.value, -1.0, r.elapsed_s)  # a duplicate delivery
                 done += 1
-                if done == SUBMISSIONS // 5 and not killed:
+                if done == 40 and not killed:
                     os.killpg(workers[0].pid, signal.SIGKILL)  # worker 0 and its grading process, mid-run
                     killed = True
         assert killed
@@ -121,7 +113,7 @@ def test_100_submissions_two_workers_one_killed(redis_url, tmp_path):
             src_name = good[int(key[1:]) % len(good)].name
             assert r.status == "graded" and r.score == expected_score[src_name], (key, r.score, r.result_json[:400])  # one result, the first
     counts = store._query("SELECT COUNT(*) AS n, COUNT(DISTINCT id) AS d FROM submissions")[0]
-    assert counts["n"] == counts["d"] == SUBMISSIONS  # nothing duplicated
+    assert counts["n"] == counts["d"] == 200  # nothing duplicated
 
 
 def test_service_on_celery_gives_the_same_json(redis_url, tmp_path):
