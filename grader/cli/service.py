@@ -10,8 +10,6 @@ import typer
 import uvicorn
 
 from grader.cli.common import AssetsOpt, DataOpt, console, course, setting
-from grader.service.app import create_app
-from grader.service.server import uvicorn_options
 from grader.service.store import Store
 
 app = typer.Typer()
@@ -47,6 +45,9 @@ def serve(host: Annotated[str, typer.Option("--host")] = "127.0.0.1", port: Anno
     console.print(f"grading service on [bold]http://{host}:{port}/[/bold] (API docs at /docs; data in {s.data_dir}; "
                   f"{c.texture_label}{f' {c.assets}' if c.assets else ''}; language {c.language}; time zone {c.timezone})")
     # a request head must arrive within GRADER_HEADER_TIMEOUT s; idle keep-alive ends after 5 s
+    from grader.service.app import create_app  # here: every other command starts without FastAPI's import time
+    from grader.service.server import uvicorn_options
+
     uvicorn.run(create_app(s), host=host, port=port, log_level="warning", **uvicorn_options(s))
 
 
