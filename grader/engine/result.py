@@ -22,6 +22,16 @@ class Status(str, Enum):
     crashed = "crashed"
 
 
+# a verdict in words for the gradebook, its comments and the class report (the JSON keeps the short names)
+STATUS_WORDS = {"graded": N_("graded"), "compile_error": N_("compile error"), "link_error": N_("link error"),
+                "rejected": N_("rejected"), "timeout": N_("timeout"), "crashed": N_("crashed")}
+
+
+def status_words(status: str, lang: str | None = None) -> str:
+    """``status`` (a :class:`Status` value) in words, in ``lang`` (English without one)."""
+    return translator(lang)(STATUS_WORDS.get(status, status))
+
+
 @dataclass(frozen=True)
 class Flag:
     """What a flag says, in each place a student reads it."""

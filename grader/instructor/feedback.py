@@ -14,19 +14,16 @@ from collections import defaultdict
 from grader.course import wording
 from grader.engine import intake
 from grader.engine.result import Result, Status, feedback_clauses, flag_text
+from grader.engine.result import status_words as result_status_words
 from grader.i18n import N_, Text, translator
 from grader.instructor import templating
 from grader.instructor.run import Entry, Row
 
 WEAK = 0.9  # where a result has no per-case points (ramp = "mean"): a case matched below this "differs from the reference"
 
-# a verdict in the student's words (the JSON keeps the short names)
-STATUS_WORDS = {"graded": N_("graded"), "compile_error": N_("compile error"), "link_error": N_("link error"),
-                "rejected": N_("rejected"), "timeout": N_("timeout"), "crashed": N_("crashed")}
-
-
 def status_words(result: Result, lang: str | None = None) -> str:
-    return translator(lang)(STATUS_WORDS.get(result.status.value, result.status.value))
+    """The result's verdict in words (:func:`grader.engine.result.status_words`)."""
+    return result_status_words(result.status.value, lang)
 
 
 def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: bool = True) -> str:

@@ -15,7 +15,6 @@ from grader.course import term, wording
 from grader.course.clock import from_epoch, show
 from grader.engine.assignment import Assignment
 from grader.engine.result import Result
-from grader.i18n import Text
 from grader.service.catalogue import Catalogue
 from grader.service.store import Store, Submission, User
 from grader.settings import Settings
@@ -29,11 +28,6 @@ def score_class(score: float | None, max_score: float, graded: bool) -> str:
         return "poor"
     share = score / max_score
     return "good" if share >= GOOD else "fair" if share >= FAIR else "poor"
-
-
-def late_words(seconds: int) -> Text:
-    """How late (the one wording of :mod:`grader.course.wording`)."""
-    return wording.late(seconds)
 
 
 def _mine(store: Store, user: User, sub: Submission) -> list[Submission]:
@@ -72,7 +66,7 @@ def term_info(store: Store, settings: Settings, user: User, sub: Submission, max
     final = standing.finals.get(sub.id)
     counting = standing.counting
     return {"rule": rule_of(standing, settings.timezone), "final": final,
-            "late": late_words(final.late_seconds) if final and final.late_seconds else None,
+            "late": wording.late(final.late_seconds) if final and final.late_seconds else None,
             "counts": standing.counting_id == sub.id, "counting": counting,
             "counting_when": show(from_epoch(counting.created_at), settings.timezone) if counting else "",
             "override": standing.override, "grade": standing.final_score, "zone": settings.timezone}

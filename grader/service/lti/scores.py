@@ -44,8 +44,8 @@ from urllib3.util import parse_url
 
 from grader.course import wording
 from grader.course.term import standing
-from grader.engine.result import Result
-from grader.i18n import N_, Text, translator
+from grader.engine.result import Result, status_words
+from grader.i18n import N_, Text
 from grader.service.lti.config import ToolConf
 from grader.service.lti.launch import TimeoutSession, http_session
 from grader.service.lti.store import LtiLink, ScorePost
@@ -83,10 +83,6 @@ def ags_timestamp(submitted_at: float, last: ScorePost | None) -> str:
     return at.isoformat(timespec="milliseconds")
 
 
-STATUS_WORDS = {"compile_error": N_("compile error"), "link_error": N_("link error"), "rejected": N_("rejected"),
-                "timeout": N_("timeout"), "crashed": N_("crashed")}
-
-
 def comment_for(sub: Submission, lang: str | None = None) -> tuple[float, str]:
     """(scoreMaximum, comment) of a finished submission: the result's summary line, in the
     course's language ``lang`` (None: English)."""
@@ -95,7 +91,7 @@ def comment_for(sub: Submission, lang: str | None = None) -> tuple[float, str]:
     except ValueError:
         return 100.0, ""
     status = r.status.value
-    text = r.message if status == "graded" else f"{translator(lang)(STATUS_WORDS.get(status, status))}: {r.message}"
+    text = r.message if status == "graded" else f"{status_words(status, lang)}: {r.message}"
     return r.max_score, text[:COMMENT_MAX]
 
 
