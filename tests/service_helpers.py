@@ -29,6 +29,11 @@ def cli(*args: str, data: Path) -> str:
     return proc.stdout
 
 
+def new_token(*args: str, data: Path) -> str:
+    """The token ``grader token create ARGS`` prints on its last line (the contract scripts rely on)."""
+    return cli("token", "create", *args, data=data).strip().splitlines()[-1]
+
+
 class Server:
     def __init__(self, data: Path, **env: str):
         self.data = data

@@ -13,7 +13,7 @@ import httpx
 import pytest
 
 from .conftest import SHADERS
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -25,8 +25,8 @@ BLOCKING = ("serious", "critical")
 def site(tmp_path_factory):
     """A student who submitted a good shader and a broken one, and an instructor."""
     data = tmp_path_factory.mktemp("a11y")
-    student = cli("token", "create", "--student", "x1", "--name", "山田 花子", data=data).strip().splitlines()[-1]
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    student = new_token("--student", "x1", "--name", "山田 花子", data=data)
+    teacher = new_token("--instructor", data=data)
     server = Server(data).start()
     ids = {}
     for kind, source in (("graded", (SHADERS / "reference.frag").read_bytes()), ("compile_error", BROKEN.encode())):

@@ -17,7 +17,7 @@ import pytest
 from grader.service.store import Store
 
 from .conftest import ROOT
-from .service_helpers import Server, cli
+from .service_helpers import Server, cli, new_token
 
 COOKIE = "grader_session"
 
@@ -68,7 +68,7 @@ def test_rotate_replaces_the_token_of_every_row_in_the_file_and_no_other(tmp_pat
     data = tmp_path / "data"
     roster = write_roster(tmp_path / "r.csv", [("s1", "Alice Smith", ""), ("s2", "Bob Jones", "")])
     old = tokens_of(cli("roster", "import", str(roster), data=data))
-    outsider = cli("token", "create", "--student", "s9", data=data).strip().splitlines()[-1]
+    outsider = new_token("--student", "s9", data=data)
     new = tokens_of(cli("roster", "import", str(roster), "--rotate", data=data))
     assert sorted(new) == ["s1", "s2"] and set(new.values()).isdisjoint(old.values())
     store = Store(data)

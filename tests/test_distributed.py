@@ -117,11 +117,11 @@ def test_200_submissions_two_workers_one_killed(redis_url, tmp_path):
 
 
 def test_service_on_celery_gives_the_same_json(redis_url, tmp_path):
-    from .service_helpers import Server, cli
+    from .service_helpers import Server, new_token
 
     worker = start_worker(redis_url, "svc", tmp_path / "svc.log")
     data = tmp_path / "data"
-    token = cli("token", "create", "--student", "c1", data=data).strip().splitlines()[-1]
+    token = new_token("--student", "c1", data=data)
     server = Server(data, GRADER_BROKER_URL=redis_url).start()
     try:
         with server.client(token) as c:

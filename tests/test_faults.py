@@ -26,7 +26,7 @@ from grader.service.dispatcher import STORE_RETRY
 from grader.service.store import DISK_FULL, Store
 
 from .conftest import ENDLESS, shader
-from .service_helpers import Server, cli, wait_done
+from .service_helpers import Server, cli, new_token, wait_done
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -104,7 +104,7 @@ def test_regrade_replaces_pictures_and_drops_cases_it_no_longer_has(tmp_path):
 def pair(tmp_path_factory):
     """A two-worker server and an instructor token (regrades are the instructor's)."""
     data = tmp_path_factory.mktemp("once")
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    teacher = new_token("--instructor", data=data)
     server = Server(data).start()
     yield server, teacher
     server.stop()
@@ -158,7 +158,7 @@ def test_upload_while_the_server_starts_is_graded_once(tmp_path):
     row, including those uploads, which were queued already, and both dispatchers graded it."""
     data = tmp_path / "data"
     data.mkdir()
-    token = cli("token", "create", "--student", "early", data=data).strip().splitlines()[-1]
+    token = new_token("--student", "early", data=data)
     server = Server(data).spawn()
     try:
         deadline = time.time() + 60
@@ -188,7 +188,7 @@ def test_upload_while_the_server_starts_is_graded_once(tmp_path):
 def busy(tmp_path_factory):
     """One worker, a 2 s request-head limit, waits bounded at 8 s."""
     data = tmp_path_factory.mktemp("busy")
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    teacher = new_token("--instructor", data=data)
     server = Server(data, GRADER_WORKERS="1", GRADER_WAIT="8", GRADER_HEADER_TIMEOUT="2").start()
     yield server, teacher
     server.stop()
@@ -313,7 +313,7 @@ def test_full_disk_is_reported_retried_and_graded_once_there_is_room(small_disk)
     is not ready, and once there is room again the submission is graded on its own (back-off
     retry) with its normal score."""
     data = small_disk / "data"
-    student = cli("token", "create", "--student", "full", data=data).strip().splitlines()[-1]
+    student = new_token("--student", "full", data=data)
     ballast = small_disk / "ballast"
     server = Server(data, GRADER_WORKERS="1", GRADER_MIN_FREE_MB="1", GRADER_STORE_RETRY="1,2").start()
     try:
@@ -396,8 +396,8 @@ def test_a_held_write_lock_gives_a_clear_503_and_reads_do_not_wait(tmp_path):
     once the lock is gone everything works and is graded."""
     data = tmp_path / "data"
     cli("token", "create", "--student", "s1", data=data)
-    s1 = cli("token", "create", "--student", "s1", "--rotate", data=data).split()[-1]
-    s2 = cli("token", "create", "--student", "s2", data=data).split()[-1]
+    s1 = new_token("--student", "s1", "--rotate", data=data)
+    s2 = new_token("--student", "s2", data=data)
     server = Server(data, GRADER_DB_BUSY="3").start()
     try:
         with server.client(s2) as c2:

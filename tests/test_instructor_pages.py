@@ -16,7 +16,7 @@ import httpx
 import pytest
 
 from .conftest import SHADERS
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -47,8 +47,8 @@ def site(tmp_path_factory):
     clock = data.parent / "clock.txt"
     tokens = {}
     for lang, (sid, name) in STUDENTS.items():
-        tokens[lang] = cli("token", "create", "--student", sid, "--name", name, data=data).strip().splitlines()[-1]
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+        tokens[lang] = new_token("--student", sid, "--name", name, data=data)
+    teacher = new_token("--instructor", data=data)
     server = Server(data, GRADER_CLOCK_FILE=str(clock)).start()
     subs = {}
     for when, shader in (("2027-01-14T10:00:00+09:00", "starter.frag"), ("2027-01-16T12:00:00+09:00", "reference.frag")):

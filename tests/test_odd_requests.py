@@ -17,7 +17,7 @@ import pytest
 from grader.instructor import csvsafe
 
 from .conftest import ROOT, shader, variant
-from .service_helpers import Server, cli
+from .service_helpers import Server, cli, new_token
 
 QUICK = variant("normalize(h)", "normalize(nm)")  # a compile error: graded in milliseconds
 BOM = b"\xef\xbb\xbf"
@@ -41,7 +41,7 @@ def site(tmp_path_factory):
         w.writerows([[sid, name, ""] for sid, name in NAMES.items()])
         w.writerow(["page", "Page Student", ""])
     tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    teacher = new_token("--instructor", data=data)
     server = Server(data).start()
     yield server, tokens, teacher
     server.stop()

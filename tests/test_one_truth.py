@@ -24,7 +24,7 @@ import httpx
 import pytest
 
 from .conftest import ROOT, SHADERS, course_assets, requires_course
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 pytestmark = [pytest.mark.egl, pytest.mark.server, requires_course]
 
@@ -46,7 +46,7 @@ def course(tmp_path_factory):
     running service over it."""
     data = tmp_path_factory.mktemp("course") / "data"
     grader("course", "set", "--assets", str(course_assets()), "--language", "ja", "--data", str(data))
-    student = cli("token", "create", "--student", "s1", "--name", "Student One", data=data).strip().splitlines()[-1]
+    student = new_token("--student", "s1", "--name", "Student One", data=data)
     server = Server(data).start()
     yield data, server, student
     server.stop()

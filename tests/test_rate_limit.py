@@ -17,7 +17,7 @@ import pytest
 from grader.service.store import RateLimited, Store
 
 from .conftest import variant
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 SUBMIT = "/api/v1/assignments/{}/submissions"
 # a compile error: accepted and stored like any shader, and graded in milliseconds
@@ -27,8 +27,8 @@ QUICK = variant("normalize(h)", "normalize(nm)")
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     data = tmp_path_factory.mktemp("rate")
-    tokens = {s: cli("token", "create", "--student", s, data=data).strip().splitlines()[-1] for s in ("r1", "r2", "r3")}
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    tokens = {s: new_token("--student", s, data=data) for s in ("r1", "r2", "r3")}
+    teacher = new_token("--instructor", data=data)
     server = Server(data, GRADER_RATE_LIMIT="10", GRADER_RATE_LIMIT_TOTAL="12").start()
     yield server, tokens, teacher
     server.stop()

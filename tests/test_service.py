@@ -11,7 +11,7 @@ from PIL import Image
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import ENDLESS, shader, variant
-from .service_helpers import Server, cli, wait_done
+from .service_helpers import Server, cli, new_token, wait_done
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -23,7 +23,7 @@ def env(tmp_path_factory):
     roster.write_text("student_id,name,email\n" + "".join(f"s{i},Student {i},s{i}@example.org\n" for i in range(6)))
     lines = cli("roster", "import", str(roster), data=data).strip().splitlines()
     tokens = dict(line.split("\t") for line in lines)
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    teacher = new_token("--instructor", data=data)
     server = Server(data, GRADER_RATE_LIMIT="4").start()
     yield server, tokens, teacher
     server.stop()
@@ -124,7 +124,7 @@ def test_probes_and_openapi(env):
 def test_kill_9_mid_grading_loses_nothing(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
-    token = cli("token", "create", "--student", "k1", data=data).strip().splitlines()[-1]
+    token = new_token("--student", "k1", data=data)
     server = Server(data).start()
     slow = ENDLESS
     payloads = [slow, shader("reference.frag"), shader("starter.frag"), slow,

@@ -22,7 +22,7 @@ from grader.service.store import Store
 
 from .conftest import SHADERS
 from .lti_platform import LMS, USERS
-from .service_helpers import Server, cli
+from .service_helpers import Server, cli, new_token
 from .test_lti import deep_linked, launched, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
@@ -40,7 +40,7 @@ def term(tmp_path_factory):
     lms = LMS(server.url).start()
     cli("lti", "add-platform", *lms.tool_args(), data=data)
     cli("lti", "allow-instructor", "--issuer", lms.url, "--sub", USERS["teacher"][0], data=data)
-    token = cli("token", "create", "--instructor", "--student", "prof", data=data).strip().splitlines()[-1]
+    token = new_token("--instructor", "--student", "prof", data=data)
     server.start()
     yield server, lms, data, clock, token
     server.stop()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from .conftest import SHADERS
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -14,8 +14,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.server]
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     data = tmp_path_factory.mktemp("web")
-    student = cli("token", "create", "--student", "w1", "--name", "Web Student", data=data).strip().splitlines()[-1]
-    teacher = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    student = new_token("--student", "w1", "--name", "Web Student", data=data)
+    teacher = new_token("--instructor", data=data)
     server = Server(data).start()
     yield server, student, teacher
     server.stop()
@@ -102,7 +102,7 @@ def test_instructor_sees_class_table_and_csv(site, browser):
 
 def test_the_page_says_when_the_hourly_limit_is_reached(tmp_path, browser):
     data = tmp_path / "limited"
-    token = cli("token", "create", "--student", "w2", "--name", "Busy Student", data=data).strip().splitlines()[-1]
+    token = new_token("--student", "w2", "--name", "Busy Student", data=data)
     server = Server(data, GRADER_RATE_LIMIT="1").start()
     try:
         page = login(browser, server, token)

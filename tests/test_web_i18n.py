@@ -10,7 +10,7 @@ import httpx
 import pytest
 
 from .conftest import ROOT, SHADERS
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -23,7 +23,7 @@ FLIPPED_Y = ROOT / "reference_shaders" / "ggsample09" / "calibration" / "bad" / 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     data = tmp_path_factory.mktemp("web-i18n")
-    student = cli("token", "create", "--student", "j1", "--name", "山田 花子", data=data).strip().splitlines()[-1]
+    student = new_token("--student", "j1", "--name", "山田 花子", data=data)
     server = Server(data).start()
     yield server, student
     server.stop()

@@ -16,7 +16,7 @@ from grader.course import rules
 from grader.service.store import Store
 
 from .conftest import ROOT, SHADERS
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -29,7 +29,7 @@ LANGS = {"en": "en-US,en;q=0.9", "ja": "ja"}
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     data = tmp_path_factory.mktemp("web-student")
-    token = cli("token", "create", "--student", "p1", "--name", "Pat Student", data=data).strip().splitlines()[-1]
+    token = new_token("--student", "p1", "--name", "Pat Student", data=data)
     server = Server(data).start()
     yield server, token
     server.stop()

@@ -16,7 +16,7 @@ from grader.engine.result import Status
 from grader.sandbox import PoolConfig, WorkerPool, proc_stat
 
 from .conftest import ENDLESS, shader
-from .service_helpers import Server, cli
+from .service_helpers import Server, new_token
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -39,7 +39,7 @@ def _alive(pid: int) -> bool:
 def test_kill_9_of_the_server_alone_ends_its_workers(tmp_path):
     data = tmp_path / "data"
     data.mkdir()
-    token = cli("token", "create", "--instructor", data=data).strip().splitlines()[-1]
+    token = new_token("--instructor", data=data)
     server = Server(data, GRADER_TIMEOUT="30").start()
     try:
         workers = _children(server.proc.pid)
