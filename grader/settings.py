@@ -15,7 +15,12 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from grader.engine.intake import DEFAULT_MAX_BYTES
 
-DEFAULT_TIMEOUT_S = 10.0  # CPU seconds a submission may use (wall seconds on a GPU): every pool and command
+# A submission may use this many times what grading the assignment's own reference costs its
+# worker (CPU seconds of all its threads; wall seconds on a GPU): a budget that means the same on
+# a fast or slow, idle or saturated machine. About 7 CPU s for ggsample09 on the 2-core CI VM.
+DEFAULT_BUDGET_REFS = 80.0
+REFERENCE_COST_CAP_S = 0.5  # a measured reference cost counts at most this much: every budget is bounded
+DEFAULT_TIMEOUT_S: float | None = None  # a budget in plain seconds instead (GRADER_TIMEOUT, --timeout): lab runs and tests
 DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"  # where a Celery worker looks when GRADER_BROKER_URL is unset
 DEFAULT_ASSIGNMENT = "ggsample09"  # the one place it is written: every default assignment reads it
 
@@ -49,7 +54,8 @@ class Settings(BaseSettings):
     data_dir: Path = Path("submissions")  # GRADER_DATA_DIR: SQLite, sources, pictures
     assets: str | None = None  # GRADER_ASSETS: the course's texture folder; None: built-in textures
     workers: int = 0  # GRADER_WORKERS: local grading workers; 0: one per core, plus one
-    timeout_s: float = Field(DEFAULT_TIMEOUT_S, validation_alias="GRADER_TIMEOUT")  # budget per submission
+    budget_refs: float = Field(DEFAULT_BUDGET_REFS, validation_alias="GRADER_BUDGET")  # budget per submission, in references
+    timeout_s: float | None = Field(DEFAULT_TIMEOUT_S, validation_alias="GRADER_TIMEOUT")  # or in plain seconds
     max_bytes: int = DEFAULT_MAX_BYTES  # GRADER_MAX_BYTES: upload limit (413 above it)
     rate_limit: int = 30  # GRADER_RATE_LIMIT: per student, assignment and hour (0: no cap)
     # GRADER_RATE_LIMIT_TOTAL: per student across all assignments and hour (0: no such cap); 8 x 30 would be 240
@@ -74,6 +80,9 @@ class Settings(BaseSettings):
     clock_file: Path | None = None  # GRADER_CLOCK_FILE
     # a connection must send a whole request head within this many seconds (slow or stuck clients)
     header_timeout_s: float = Field(10.0, validation_alias="GRADER_HEADER_TIMEOUT")
+    # a term change from another process (the CLI) reaches the LMS poster when it next looks at the
+    # audit log, this often; the page's and the API's changes tell it at once (grader.course.changes)
+    course_poll_s: float = Field(5.0, gt=0, validation_alias="GRADER_COURSE_POLL")
 
     # --- LTI 1.3 (docs/LTI.md) -----------------------------------------------------------------
     # GRADER_PUBLIC_URL: the service's address as browsers and the LMS see it (https://grader.example.org):

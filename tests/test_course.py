@@ -48,8 +48,10 @@ def test_open_and_closed():
     assert rules.state(s, DUE + timedelta(days=2)) == "open"  # close itself still takes an upload
     assert rules.state(s, DUE + timedelta(days=2, seconds=1)) == "closed"
     assert rules.state(rules.Schedule(), DUE) == "open"  # no schedule: always open
-    with pytest.raises(ValueError, match="close is before due"):
-        rules.Schedule(due=DUE, close=DUE - timedelta(seconds=1))
+    # the rules never refuse an order (the one door, grader.course.changes, does): a combined
+    # schedule read back is total, whatever the store holds
+    odd = rules.Schedule(opens=DUE, due=DUE - timedelta(days=1), close=DUE - timedelta(days=2))
+    assert rules.state(odd, DUE - timedelta(days=3)) == "before" and rules.late_seconds(odd, DUE) == 86400
 
 
 def test_which_submission_counts():

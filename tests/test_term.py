@@ -11,6 +11,7 @@ from datetime import timedelta
 from grader.course import rules
 from grader.course.clock import FixedClock, parse_time
 from grader.engine.result import Result
+from grader.service.store import Store
 
 from .conftest import ROOT
 from .test_api import Api
@@ -67,8 +68,9 @@ def test_on_time_late_and_closed(tmp_path):
         assert rows["s1"][3:] == ["90", "100", "graded", "2027-01-16T14:59:01Z", late, "70", "86401", "20", "", "2", "90"]
         api.store.set_schedule("ggsample09", rules.Schedule(due=DUE, late_penalty=10, late_floor=50, counts="best"), "teacher")
         api.store.set_override("s2", "ggsample09", 55.0, "make-up exam", "teacher")
-        rows = _csv(api)  # the best after penalties is the on-time 90; s2 has no submission, so no row
-        assert rows["s1"][7:] == [on_time, "90", "0", "0", "", "2", "90"] and "s2" not in rows
+        rows = _csv(api)  # the best after penalties is the on-time 90; s2 has no submission: the override is her grade
+        assert rows["s1"][7:] == [on_time, "90", "0", "0", "", "2", "90"]
+        assert rows["s2"] == ["s2", "Name s2", "ggsample09", "", "100", "", "", "", "55", "", "", "55", "0", ""]
     finally:
         api.store.close()
 
@@ -127,9 +129,13 @@ def test_the_cli_sets_shows_and_refuses(tmp_path):
     r = _grader("schedule", "set", "ggsample09", "--due", "tomorrow", data=data)
     assert r.returncode == 2 and "not an ISO time: 'tomorrow'" in r.stderr
     r = _grader("schedule", "set", "ggsample09", "--due", "2027-01-15T23:59", "--close", "2027-01-14T00:00", data=data)
-    assert r.returncode == 2 and "close is before due" in r.stderr
-    assert _grader("override", "set", "--student", "s1", "--assignment", "ggsample09", "--score", "88",
-                   "--reason", "regraded by hand", data=data).returncode == 0
+    assert (r.returncode, r.stderr) == (2, "error: the assignment cannot close before it is due\n")
+    store = Store(data)
+    store.upsert_user("s1", "Student One")
+    store.close()
+    r = _grader("override", "set", "--student", "s1", "--assignment", "ggsample09", "--score", "88",
+                "--reason", "regraded by hand", data=data)
+    assert (r.returncode, r.stdout) == (0, "s1\tggsample09\tfinal score 88 of 100 (override)\tregraded by hand\n")
     r = _grader("override", "clear", "--student", "s9", "--assignment", "ggsample09", "--reason", "x", data=data)
     assert r.returncode == 2 and "s9 has no override" in r.stderr
     r = _grader("audit", "--assignment", "ggsample09", data=data)

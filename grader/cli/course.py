@@ -9,12 +9,14 @@ import getpass
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 
 from grader.cli.common import DataOpt, course, settings, usage_error
-from grader.course import rules
+from grader.course import changes, rules
 from grader.course import settings as course_settings
-from grader.course.clock import clock_for, parse_time, show
-from grader.course.term import describe
+from grader.course.clock import clock_for, show
+from grader.course.store import Extension
+from grader.course.term import Rules, describe
 from grader.service.store import Store
 
 app = typer.Typer()
@@ -74,29 +76,63 @@ def _show(data) -> None:
     print(f"time zone\t{c.timezone}\t[{c.source['timezone']}]")
 
 
-def _time(text: str | None, zone: str):
-    try:
-        return parse_time(text, zone) if text else None
-    except ValueError as exc:
-        raise usage_error(str(exc)) from None
+def _term(data) -> tuple[changes.Term, Store]:
+    """The one door for term changes (:mod:`grader.course.changes`) from the command line: the
+    data directory's store, the course's zone and the installed assignments. The running service
+    sees the change in its audit log (``GRADER_COURSE_POLL``) and posts what it moved."""
+    store, zone = _open(data)
+    from grader.engine import assignment as assignment_mod
+
+    def max_score(name: str) -> float:
+        if name not in assignment_mod.available():
+            raise KeyError(name)
+        return assignment_mod.load(name).spec.assignment.max_score
+
+    return changes.Term(store, zone, max_score), store
+
+
+def _refused(exc: changes.ChangeRefused) -> typer.Exit:
+    return usage_error(escape(exc.text.render()))
 
 
 @schedule_app.command("set")
 def schedule_set(assignment: str, due: TimeOpt = None, opens: TimeOpt = None, close: TimeOpt = None,
-                 late_penalty: Annotated[float, typer.Option(help="percent of max_score per started interval")] = 0.0,
-                 per: Annotated[str, typer.Option(help="hour or day")] = "day",
-                 late_floor: Annotated[float, typer.Option(help="percent of max_score a penalty never goes below")] = 0.0,
-                 counts: Annotated[str, typer.Option(help="latest or best")] = "latest",
+                 no_opens: Annotated[bool, typer.Option("--no-opens", help="remove the opening time")] = False,
+                 no_due: Annotated[bool, typer.Option("--no-due", help="remove the due time")] = False,
+                 no_close: Annotated[bool, typer.Option("--no-close", help="remove the closing time")] = False,
+                 late_penalty: Annotated[float | None, typer.Option(help="percent of max_score per started interval")] = None,
+                 per: Annotated[str | None, typer.Option(help="hour or day")] = None,
+                 late_floor: Annotated[float | None, typer.Option(help="percent of max_score a penalty never goes below")] = None,
+                 counts: Annotated[str | None, typer.Option(help="latest or best")] = None,
                  reason: Annotated[str, typer.Option(help="why, for the audit log")] = "", data: DataOpt = None) -> None:
-    """Set an assignment's schedule (it takes effect at once)."""
-    store, zone = _open(data)
+    """Change an assignment's schedule (at once): only what is given changes; --no-opens,
+    --no-due and --no-close remove a time (``grader schedule clear`` removes the schedule)."""
+    given = {"opens": opens, "due": due, "close": close, "late_penalty": late_penalty, "per": per,
+             "late_floor": late_floor, "counts": counts}
+    values: dict = {k: v for k, v in given.items() if v is not None}
+    for name, remove in (("opens", no_opens), ("due", no_due), ("close", no_close)):
+        if remove and name in values:
+            raise usage_error(f"--{name} and --no-{name} say opposite things")
+        if remove:
+            values[name] = None
+    term, _ = _term(data)
     try:
-        schedule = rules.Schedule(due=_time(due, zone), opens=_time(opens, zone), close=_time(close, zone),
-                                  late_penalty=late_penalty, per=per, late_floor=late_floor, counts=counts)  # type: ignore[arg-type]
-    except ValueError as exc:
-        raise usage_error(str(exc)) from None
-    store.set_schedule(assignment, schedule, WHO, reason)
-    _print_schedule(assignment, schedule, zone)
+        schedule = changes.set_schedule(term, assignment, WHO, reason, **values)
+    except changes.ChangeRefused as exc:
+        raise _refused(exc) from None
+    _print_schedule(assignment, schedule, term.zone)
+
+
+@schedule_app.command("clear")
+def schedule_clear(assignment: str, reason: Annotated[str, typer.Option(help="why, for the audit log")] = "",
+                   data: DataOpt = None) -> None:
+    """Remove an assignment's schedule: always open, nothing late."""
+    term, _ = _term(data)
+    try:
+        changes.clear_schedule(term, assignment, WHO, reason)
+    except changes.ChangeRefused as exc:
+        raise _refused(exc) from None
+    _print_schedule(assignment, None, term.zone)
 
 
 @schedule_app.command("show")
@@ -122,47 +158,76 @@ def extension_grant(student: Annotated[str, typer.Option()], assignment: Annotat
                     due: Annotated[str, typer.Option(help="ISO time; without an offset, in the course's time zone")],
                     close: TimeOpt = None, reason: Annotated[str, typer.Option()] = "", data: DataOpt = None) -> None:
     """Give a student their own due time (and close: without one, the later of the class's and theirs)."""
-    store, zone = _open(data)
-    store.grant_extension(student, assignment, _time(due, zone), _time(close, zone), WHO, reason)  # type: ignore[arg-type]
-    print(f"{student}\t{assignment}\tdue {show(_time(due, zone), zone)}")
+    term, store = _term(data)
+    try:
+        ext = changes.grant_extension(term, student, assignment, due, close, WHO, reason)
+    except changes.ChangeRefused as exc:
+        raise _refused(exc) from None
+    _print_extension(ext, Rules.read(store, ext.assignment), term.zone)
+
+
+def _print_extension(e: Extension, term: Rules, zone: str) -> None:
+    """One extension with the close that applies to the student, and where it comes from."""
+    mine = term.schedule_for(e.student_id)
+    close = mine.close if mine else e.close
+    where = "" if e.close is not None or close is None else " (the later of the class's close and this due)"
+    print(f"{e.student_id}\t{e.assignment}\tdue {show(e.due, zone)}\tcloses {show(close, zone) or 'never'}{where}")
 
 
 @extension_app.command("list")
 def extension_list(assignment: Annotated[str | None, typer.Option()] = None, data: DataOpt = None) -> None:
+    """Every extension, with the close that applies to the student."""
     store, zone = _open(data)
-    for e in store.extensions(assignment):
-        print(f"{e.student_id}\t{e.assignment}\tdue {show(e.due, zone)}\tcloses {show(e.close, zone) or '-'}")
+    found = store.extensions(assignment)
+    if not found:
+        print("no extensions" + (f" for {assignment}" if assignment else ""))
+    terms: dict[str, Rules] = {}
+    for e in found:
+        _print_extension(e, terms.setdefault(e.assignment, Rules.read(store, e.assignment)), zone)
 
 
 @extension_app.command("revoke")
 def extension_revoke(student: Annotated[str, typer.Option()], assignment: Annotated[str, typer.Option()],
                      reason: Annotated[str, typer.Option()] = "", data: DataOpt = None) -> None:
-    store, _ = _open(data)
-    if not store.revoke_extension(student, assignment, WHO, reason):
-        raise usage_error(f"{student} has no extension for {assignment}")
-
-
-def _override(student: str, assignment: str, score: float | None, reason: str, data) -> None:
-    store, _ = _open(data)
+    term, _ = _term(data)
     try:
-        changed = store.set_override(student, assignment, score, reason, WHO)
-    except ValueError as exc:
-        raise usage_error(str(exc)) from None
-    if not changed:
-        raise usage_error(f"{student} has no override for {assignment}")
+        changes.revoke_extension(term, student, assignment, WHO, reason)
+    except changes.ChangeRefused as exc:
+        raise _refused(exc) from None
+    print(f"{student}\t{assignment}\textension revoked")
 
 
 @override_app.command("set")
 def override_set(student: Annotated[str, typer.Option()], assignment: Annotated[str, typer.Option()],
-                 score: Annotated[float, typer.Option()], reason: Annotated[str, typer.Option()], data: DataOpt = None) -> None:
+                 score: Annotated[str, typer.Option(help="from 0 to the assignment's max_score")],
+                 reason: Annotated[str, typer.Option()], data: DataOpt = None) -> None:
     """The student's final score for the assignment everywhere, until cleared."""
-    _override(student, assignment, score, reason, data)
+    term, _ = _term(data)
+    try:
+        o = changes.set_override(term, student, assignment, score, reason, WHO)
+    except changes.ChangeRefused as exc:
+        raise _refused(exc) from None
+    print(f"{o.student_id}\t{o.assignment}\tfinal score {o.score:g} of {term.max_score(o.assignment):g} "
+          f"(override)\t{_one_line(o.reason)}")
 
 
 @override_app.command("clear")
 def override_clear(student: Annotated[str, typer.Option()], assignment: Annotated[str, typer.Option()],
                    reason: Annotated[str, typer.Option()], data: DataOpt = None) -> None:
-    _override(student, assignment, None, reason, data)
+    term, _ = _term(data)
+    try:
+        changes.clear_override(term, student, assignment, reason, WHO)
+    except changes.ChangeRefused as exc:
+        raise _refused(exc) from None
+    print(f"{student}\t{assignment}\toverride cleared")
+
+
+def _one_line(text: str | None) -> str:
+    """``text`` with every character that is not printable (a newline, a tab, an escape) written
+    as its escape: one audit entry is one line of tab-separated fields, whatever it holds."""
+    if text is None:
+        return "-"
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 @app.command("audit")
@@ -170,7 +235,6 @@ def audit(assignment: Annotated[str | None, typer.Option()] = None, data: DataOp
     """Every schedule, extension, override and class regrade change, oldest first."""
     store, zone = _open(data)
     for e in store.audit(assignment):
-        print(f"{show(e.at, zone)}\t{e.who}\t{e.what}\t{e.assignment}\t{e.student_id or '-'}"
-              f"\t{describe(e.old, zone)} -> {describe(e.new, zone)}\t{e.reason}")
-
-
+        fields = (show(e.at, zone), e.who, e.what, e.assignment, e.student_id, f"{describe(e.old, zone)} -> "
+                  f"{describe(e.new, zone)}", e.reason)
+        print("\t".join(_one_line(f) for f in fields))

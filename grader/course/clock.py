@@ -14,7 +14,23 @@ from pathlib import Path
 from typing import Protocol
 from zoneinfo import ZoneInfo
 
+from grader.i18n import N_, Text
+
 DEFAULT_ZONE = "Asia/Tokyo"  # the course is taught in Japan
+
+# The times the course keeps: each is shown in every zone (an offset of up to a day either way
+# stays inside datetime's years 1 to 9999) and stored as UNIX seconds.
+EARLIEST = datetime(1970, 1, 2, tzinfo=UTC)
+LATEST = datetime(9998, 12, 31, tzinfo=UTC)
+RANGE = "1970-01-02 .. 9998-12-31 UTC"
+
+
+class TimeRefused(ValueError):
+    """A time the course does not take, with the sentence (:class:`Text`) saying why."""
+
+    def __init__(self, text: Text):
+        super().__init__(text.render())
+        self.text = text
 
 
 class Clock(Protocol):
@@ -68,25 +84,74 @@ def as_utc(at: datetime) -> datetime:
 
 def parse_time(text: str, zone: str = DEFAULT_ZONE) -> datetime:
     """An ISO time as a person types it, in UTC: with an offset (``2027-01-15T23:59+09:00``, ``Z``)
-    as it says, without one in the course's ``zone``. Raises ValueError with the text."""
+    as it says, without one in the course's ``zone``. Raises :class:`TimeRefused` (a ValueError)
+    for a text that is not a time, a time outside :data:`RANGE`, a local time the clock change
+    skips, and a local time it makes ambiguous (then an offset says which)."""
     try:
         at = datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
     except ValueError:
-        raise ValueError(f"not an ISO time: {text!r} (e.g. 2027-01-15T23:59 or 2027-01-15T23:59+09:00)") from None
+        raise TimeRefused(Text(N_("not an ISO time: %(text)s (e.g. 2027-01-15T23:59 or 2027-01-15T23:59+09:00)"),
+                               {"text": repr(text)})) from None
     if at.tzinfo is None:
-        at = at.replace(tzinfo=ZoneInfo(zone))
-    return at.astimezone(UTC)
+        at = local_time(at, zone, text)
+    return kept(at, text)
+
+
+def local_time(naive: datetime, zone: str, text: str = "") -> datetime:
+    """``naive`` as a wall-clock time in ``zone``: refused when the zone's clocks skip it (a
+    spring-forward gap) or show it twice (fall-back: without an offset it could be either)."""
+    tz = ZoneInfo(zone)
+    first, second = naive.replace(tzinfo=tz, fold=0), naive.replace(tzinfo=tz, fold=1)
+    shown = text.strip() or naive.isoformat()
+    try:
+        if first.astimezone(UTC).astimezone(tz).replace(tzinfo=None) != naive:
+            raise TimeRefused(Text(N_("%(text)s does not exist in %(zone)s: the clocks skip it"),
+                                   {"text": shown, "zone": zone}))
+        if first.utcoffset() != second.utcoffset():
+            raise TimeRefused(Text(N_("%(text)s happens twice in %(zone)s (the clocks go back): add its offset, "
+                                      "%(first)s or %(second)s"),
+                                   {"text": shown, "zone": zone, "first": _offset(first), "second": _offset(second)}))
+    except OverflowError:
+        raise TimeRefused(_outside(shown)) from None
+    return first
+
+
+def _offset(at: datetime) -> str:
+    return at.isoformat(timespec="minutes" if at.second == 0 else "seconds")
+
+
+def _outside(text: str) -> Text:
+    return Text(N_("%(text)s is outside the times the grader keeps (%(range)s)"), {"text": text, "range": RANGE})
+
+
+def kept(at: datetime, text: str = "") -> datetime:
+    """``at`` (aware) in UTC, if the course keeps it (:data:`RANGE`); else :class:`TimeRefused`."""
+    try:
+        utc = as_utc(at)
+        if not EARLIEST <= utc <= LATEST:
+            raise OverflowError
+    except OverflowError:
+        raise TimeRefused(_outside(text or at.isoformat())) from None
+    return utc
 
 
 def show(at: datetime | None, zone: str = DEFAULT_ZONE) -> str:
-    """``at`` as a person reads it, in the course's zone and naming it:
-    ``2027-01-15 23:59 JST``; empty for None."""
+    """``at`` as a person reads it, in the course's zone and naming it: ``2027-01-15 23:59 JST``;
+    empty for None. Never raises: a time outside what the zone can show (an old entry) is
+    shown in UTC."""
     if at is None:
         return ""
-    local = as_utc(at).astimezone(ZoneInfo(zone))
+    try:
+        local = as_utc(at).astimezone(ZoneInfo(zone))
+    except (OverflowError, ValueError):
+        local = as_utc(at)
     return f"{local:%Y-%m-%d %H:%M} {local.tzname() or zone}"
 
 
 def from_epoch(seconds: float) -> datetime:
-    """A stored UNIX time as an aware UTC datetime."""
-    return datetime.fromtimestamp(seconds, UTC)
+    """A stored UNIX time as an aware UTC datetime (one outside what datetime holds, written by
+    something else, is clamped to the nearest end of :data:`RANGE`: reading never raises)."""
+    try:
+        return datetime.fromtimestamp(seconds, UTC)
+    except (OverflowError, OSError, ValueError):
+        return LATEST if seconds > 0 else EARLIEST

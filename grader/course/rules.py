@@ -17,7 +17,9 @@ class Schedule:
     """One assignment's term. ``due`` None: never late; ``opens``/``close`` None: open from the
     start / until for ever. The penalty is ``late_penalty`` percent of max_score per started
     ``per`` interval after ``due``, never taking a grade below ``late_floor`` percent of max_score
-    (nor raising one)."""
+    (nor raising one). The order of its times is not checked here (:mod:`grader.course.changes`
+    refuses a change that puts them out of order), so that reading a stored or combined schedule
+    never raises; every rule below is total in any order."""
 
     due: datetime | None = None
     opens: datetime | None = None
@@ -34,10 +36,6 @@ class Schedule:
             raise ValueError(f"counts must be latest or best, not {self.counts!r}")
         if not (0 <= self.late_penalty <= 100 and 0 <= self.late_floor <= 100):
             raise ValueError("late penalty and floor are percentages from 0 to 100")
-        if self.opens and self.due and self.opens > self.due:
-            raise ValueError("opens is after due")
-        if self.due and self.close and self.close < self.due:
-            raise ValueError("close is before due")
 
     def extended(self, due: datetime, close: datetime | None = None) -> Schedule:
         """The schedule of a student with an extension to ``due``: their close is ``close``,

@@ -6,6 +6,7 @@ rules that read them are :mod:`grader.course.rules`."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime
 
@@ -65,6 +66,20 @@ def schedule_from_json(text: str) -> Schedule:
     return Schedule(**data)
 
 
+def _readable_schedule(text: str) -> Schedule:
+    """A stored schedule; one that does not read (written by hand, or by something else) is
+    read as its times alone, never an error on every page."""
+    try:
+        return schedule_from_json(text)
+    except (ValueError, TypeError, KeyError):
+        try:
+            data = json.loads(text)
+        except ValueError:
+            data = None
+        data = data if isinstance(data, dict) else {}
+        return Schedule(**{k: from_epoch(data[k]) for k in _TIMES if isinstance(data.get(k), (int, float))})
+
+
 @dataclass(frozen=True)
 class Extension:
     student_id: str
@@ -104,12 +119,21 @@ class CourseStore(StoreBase):
 
     def schedule(self, assignment: str) -> Schedule | None:
         rows = self._query("SELECT schedule FROM course_schedules WHERE assignment = ?", (assignment,))
-        return schedule_from_json(rows[0]["schedule"]) if rows else None
+        return _readable_schedule(rows[0]["schedule"]) if rows else None
 
     def set_schedule(self, assignment: str, schedule: Schedule | None, who: str, reason: str = "") -> None:
-        """Set (None: remove) an assignment's schedule; audited with the old and new value."""
+        """Set (None: remove) an assignment's schedule as given; audited with the old and new
+        value. Unchecked: every door goes through :func:`grader.course.changes.set_schedule`."""
+        self.change_schedule(assignment, lambda old: schedule, who, reason)
+
+    def change_schedule(self, assignment: str, make: Callable[[Schedule | None], Schedule | None], who: str,
+                        reason: str = "") -> Schedule | None:
+        """The schedule ``make(old)`` gives (None: none), in one transaction with its audit
+        entry: ``make`` runs under the write lock, so what it checked (the extensions, the old
+        schedule) is what the write meets; an exception from it writes nothing."""
         with self._transaction() as db:
             row = db.execute("SELECT schedule FROM course_schedules WHERE assignment = ?", (assignment,)).fetchone()
+            schedule = make(_readable_schedule(row["schedule"]) if row else None)
             old, new = (row["schedule"] if row else None), schedule_json(schedule)
             if new is None:
                 db.execute("DELETE FROM course_schedules WHERE assignment = ?", (assignment,))
@@ -118,6 +142,7 @@ class CourseStore(StoreBase):
                            "ON CONFLICT(assignment) DO UPDATE SET schedule = excluded.schedule, updated_at = excluded.updated_at",
                            (assignment, new, self.clock.now().timestamp()))
             self._audit(db, who, "schedule", assignment, None, old, new, reason)
+        return schedule
 
     def counts(self, assignment: str) -> str:
         """Which submission counts for ``assignment``: ``latest`` (the default) or ``best``."""
@@ -139,9 +164,14 @@ class CourseStore(StoreBase):
         return [_extension(r) for r in self._query(sql, (assignment,) if assignment else ())]
 
     def grant_extension(self, student_id: str, assignment: str, due: datetime, close: datetime | None, who: str,
-                        reason: str = "") -> None:
+                        reason: str = "", check: Callable[[Schedule | None], None] | None = None) -> None:
+        """The student's own due and close, audited; ``check(the class's schedule)`` runs under
+        the write lock first (an exception from it writes nothing)."""
         due_s, close_s = as_utc(due).timestamp(), (as_utc(close).timestamp() if close else None)
         with self._transaction() as db:
+            if check is not None:
+                row = db.execute("SELECT schedule FROM course_schedules WHERE assignment = ?", (assignment,)).fetchone()
+                check(_readable_schedule(row["schedule"]) if row else None)
             old = db.execute("SELECT due, close FROM course_extensions WHERE student_id = ? AND assignment = ?",
                              (student_id, assignment)).fetchone()
             db.execute("INSERT INTO course_extensions (student_id, assignment, due, close) VALUES (?, ?, ?, ?) "

@@ -104,25 +104,53 @@ class Standing:
         return self.finals[self.counting_id].final_score if self.counting_id else None
 
 
-def standing(store: CourseStore, student_id: str, assignment: str, subs: Iterable[Graded], max_score: float) -> Standing:
-    """``student_id``'s standing from their submissions of ``assignment`` (any order)."""
+@dataclass(frozen=True)
+class Rules:
+    """An assignment's term as read once (one query each): the class's schedule, every
+    extension and every override, by student. What a page needs for any number of students."""
+
+    schedule: rules.Schedule | None
+    extensions: dict[str, Extension]
+    overrides: dict[str, Override]
+
+    @classmethod
+    def read(cls, store: CourseStore, assignment: str) -> Rules:
+        return cls(store.schedule(assignment), {e.student_id: e for e in store.extensions(assignment)},
+                   store.overrides(assignment))
+
+    def schedule_for(self, student_id: str) -> rules.Schedule | None:
+        """The class's schedule with the student's extension applied (total: never raises)."""
+        ext = self.extensions.get(student_id)
+        if ext is None:
+            return self.schedule
+        return (self.schedule or rules.Schedule()).extended(ext.due, ext.close)
+
+
+def standing(store: CourseStore, student_id: str, assignment: str, subs: Iterable[Graded], max_score: float,
+             term: Rules | None = None) -> Standing:
+    """``student_id``'s standing from their submissions of ``assignment`` (any order); ``term``:
+    the assignment's rules already read (else they are read here)."""
+    term = term or Rules.read(store, assignment)
     mine = sorted(subs, key=lambda s: (s.created_at, s.id))
-    schedule = schedule_for(store, student_id, assignment)
+    schedule = term.schedule_for(student_id)
     rule = schedule or rules.Schedule()
     graded = [rules.Graded(s.id, from_epoch(s.created_at), raw_grade(s.state, s.status, s.score)) for s in mine]
     finals = {g.id: rules.standing(rule, g, max_score) for g in graded}
     counts = rules.counting(rule, [g for g in graded if g.raw is not None], max_score)
     best = max((f.final_score for f in finals.values() if f.final_score is not None), default=None)
     return Standing(student_id, mine, finals, counts.id if counts else None, best,
-                    store.override(student_id, assignment), store.extension(student_id, assignment), schedule)
+                    term.overrides.get(student_id), term.extensions.get(student_id), schedule)
 
 
 def standings(store: CourseStore, assignment: str, subs: Iterable[Graded], max_score: float) -> list[Standing]:
-    """Every student's standing in ``assignment`` from its submissions, by student id."""
-    by_student: dict[str, list[Graded]] = {}
+    """Every student's standing in ``assignment``, by student id: everyone who submitted, and
+    everyone with an override (a grade without a submission: an oral exam). The term is read
+    once for all of them."""
+    term = Rules.read(store, assignment)
+    by_student: dict[str, list[Graded]] = {sid: [] for sid in term.overrides}
     for s in subs:
         by_student.setdefault(s.student_id, []).append(s)
-    return [standing(store, sid, assignment, by_student[sid], max_score) for sid in sorted(by_student)]
+    return [standing(store, sid, assignment, by_student[sid], max_score, term) for sid in sorted(by_student)]
 
 
 def describe(value: str | None, zone: str) -> str:

@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from grader import i18n
+from grader.course.changes import ChangeRefused
 from grader.course.clock import clock_for
 from grader.service import course_routes, instructor_pages, routes
 from grader.service import pages as web
@@ -70,6 +71,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if request.url.path.startswith("/api/"):
             return JSONResponse({"detail": text}, status_code=503, headers=headers)
         return PlainTextResponse(text, status_code=503, headers=headers)
+
+    @app.exception_handler(ChangeRefused)
+    async def change_refused(request: Request, exc: ChangeRefused) -> JSONResponse:
+        """A term change the one door refused (grader.course.changes): 422 with the sentence in
+        the caller's language, 404 when what was to be removed is not there; nothing written."""
+        return JSONResponse({"detail": exc.text.render(_language(request))}, status_code=404 if exc.missing else 422)
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException):

@@ -13,15 +13,15 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Literal
 
-from fastapi import APIRouter, HTTPException, Request, status
+from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
-from grader.course import rules
-from grader.course.clock import parse_time, show
+from grader.course import changes, rules
+from grader.course.clock import show
 from grader.course.store import AuditEntry, Extension
 from grader.course.term import describe, schedule_for, standings
 from grader.service.deps import BearerInstructor, CatalogueDep, InstructorUser, SettingsDep, StoreDep
-from grader.service.views import known_assignment
+from grader.service.views import known_assignment, term_of
 
 router = APIRouter(prefix="/api/v1", tags=["course"])
 
@@ -66,12 +66,12 @@ class ExtensionOut(BaseModel):
 
 
 class OverrideIn(BaseModel):
-    score: float = Field(ge=0)
-    reason: str = Field(min_length=1, description="required: why, for the student and the audit log")
+    score: float = Field(description="a finite number from 0 to the assignment's max_score")
+    reason: str = Field("", description="required: why, for the student and the audit log")
 
 
 class Reason(BaseModel):
-    reason: str = Field(min_length=1)
+    reason: str = Field("", description="required")
 
 
 class StandingOut(BaseModel):
@@ -105,15 +105,6 @@ def _utc(t: datetime | None) -> str | None:
     return None if t is None else t.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def _time(text: str | None, zone: str, field: str) -> datetime | None:
-    if not text:
-        return None
-    try:
-        return parse_time(text, zone)
-    except ValueError as exc:
-        raise HTTPException(422, f"{field}: {exc}") from None
-
-
 def _schedule_out(name: str, s: rules.Schedule | None, zone: str) -> ScheduleOut:
     if s is None:
         return ScheduleOut(assignment=name, scheduled=False)
@@ -131,14 +122,6 @@ def _extension_out(store, e: Extension, zone: str) -> ExtensionOut:
                         shown={"due": show(e.due, zone), "close": show(close, zone)})
 
 
-def rules_changed(request: Request, assignment: str) -> None:
-    """Queue the LMS scores the change moved (a link whose counting score is what it last
-    posted is left alone)."""
-    lti = getattr(request.app.state, "lti", None)
-    if lti is not None:
-        lti.poster.queue_assignment(assignment)
-
-
 def who(user) -> str:
     return f"api:{user.student_id}"
 
@@ -150,30 +133,38 @@ def get_schedule(assignment: str, user: InstructorUser, store: StoreDep, setting
     return _schedule_out(name, store.schedule(name), settings.timezone)
 
 
+def _schedule_change(request: Request, assignment: str, body: ScheduleIn, user, store, settings, catalogue,
+                     whole: bool) -> ScheduleOut:
+    name = known_assignment(catalogue, assignment)
+    named = body.model_fields_set - {"reason"}
+    values = {k: getattr(body, k) for k in (ScheduleIn.model_fields.keys() - {"reason"} if whole else named)}
+    schedule = changes.set_schedule(term_of(request, store, settings, catalogue), name, who(user), body.reason,
+                                    whole=whole, **values)
+    return _schedule_out(name, schedule, settings.timezone)
+
+
 @router.put("/assignments/{assignment}/schedule", response_model=ScheduleOut)
 def put_schedule(assignment: str, body: ScheduleIn, request: Request, user: BearerInstructor, store: StoreDep,
                  settings: SettingsDep, catalogue: CatalogueDep):
-    """Instructor: set the assignment's schedule (422 for a time that does not read or an order
-    that cannot be: opens after due, close before due)."""
-    name, zone = known_assignment(catalogue, assignment), settings.timezone
-    try:
-        schedule = rules.Schedule(due=_time(body.due, zone, "due"), opens=_time(body.opens, zone, "opens"),
-                                  close=_time(body.close, zone, "close"), late_penalty=body.late_penalty, per=body.per,
-                                  late_floor=body.late_floor, counts=body.counts)
-    except ValueError as exc:
-        raise HTTPException(422, str(exc)) from None
-    store.set_schedule(name, schedule, who(user), body.reason)
-    rules_changed(request, name)
-    return _schedule_out(name, schedule, zone)
+    """Instructor: set the whole schedule (what the body leaves out is the default). 422, with
+    the sentence, for a time that does not read, is not kept or does not exist in the course's
+    zone, an order that cannot be, or an extension the schedule would break."""
+    return _schedule_change(request, assignment, body, user, store, settings, catalogue, whole=True)
+
+
+@router.patch("/assignments/{assignment}/schedule", response_model=ScheduleOut)
+def patch_schedule(assignment: str, body: ScheduleIn, request: Request, user: BearerInstructor, store: StoreDep,
+                   settings: SettingsDep, catalogue: CatalogueDep):
+    """Instructor: change only what the body names (``null`` removes a time); the rest stays."""
+    return _schedule_change(request, assignment, body, user, store, settings, catalogue, whole=False)
 
 
 @router.delete("/assignments/{assignment}/schedule", response_model=ScheduleOut)
 def delete_schedule(assignment: str, request: Request, user: BearerInstructor, store: StoreDep, settings: SettingsDep,
-                    catalogue: CatalogueDep):
+                    catalogue: CatalogueDep, reason: str = ""):
     """Instructor: remove the schedule (always open, nothing late)."""
     name = known_assignment(catalogue, assignment)
-    store.set_schedule(name, None, who(user))
-    rules_changed(request, name)
+    changes.clear_schedule(term_of(request, store, settings, catalogue), name, who(user), reason)
     return _schedule_out(name, None, settings.timezone)
 
 
@@ -187,47 +178,39 @@ def list_extensions(assignment: str, user: InstructorUser, store: StoreDep, sett
 def put_extension(assignment: str, student_id: str, body: ExtensionIn, request: Request, user: BearerInstructor,
                   store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
     """Instructor: the student's own due (and close; without one, the later of the class's
-    close and their due)."""
-    name, zone = known_assignment(catalogue, assignment), settings.timezone
-    due, close = _time(body.due, zone, "due"), _time(body.close, zone, "close")
-    if due is None or (close is not None and close < due):
-        raise HTTPException(422, "an extension needs a due time, and its close is not before it")
-    store.grant_extension(student_id, name, due, close, who(user), body.reason)
-    rules_changed(request, name)
-    return _extension_out(store, store.extension(student_id, name), zone)  # type: ignore[arg-type]
+    close and their due). 422 for a student not in the course, a time as for the schedule, a
+    close before the due, or a due before the assignment opens."""
+    name = known_assignment(catalogue, assignment)
+    ext = changes.grant_extension(term_of(request, store, settings, catalogue), student_id, name, body.due,
+                                  body.close, who(user), body.reason)
+    return _extension_out(store, ext, settings.timezone)
 
 
 @router.delete("/assignments/{assignment}/extensions/{student_id}", status_code=204)
 def delete_extension(assignment: str, student_id: str, request: Request, user: BearerInstructor, store: StoreDep,
-                     catalogue: CatalogueDep, reason: str = ""):
+                     settings: SettingsDep, catalogue: CatalogueDep, reason: str = ""):
     """Instructor: revoke the student's extension (404 when they have none)."""
     name = known_assignment(catalogue, assignment)
-    if not store.revoke_extension(student_id, name, who(user), reason):
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{student_id} has no extension for {name}")
-    rules_changed(request, name)
+    changes.revoke_extension(term_of(request, store, settings, catalogue), student_id, name, who(user), reason)
 
 
 @router.put("/assignments/{assignment}/overrides/{student_id}", response_model=StandingOut)
 def put_override(assignment: str, student_id: str, body: OverrideIn, request: Request, user: BearerInstructor,
-                 store: StoreDep, catalogue: CatalogueDep):
-    """Instructor: the student's final score for the assignment, with a reason; it stands
-    through later uploads and regrades until cleared."""
+                 store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
+    """Instructor: the student's final score for the assignment (a finite number from 0 to
+    max_score), with a reason; it stands through later uploads and regrades until cleared."""
     name = known_assignment(catalogue, assignment)
-    if body.score > (top := catalogue.load(name).spec.assignment.max_score):
-        raise HTTPException(422, f"the score is at most max_score ({top:g})")
-    store.set_override(student_id, name, body.score, body.reason, who(user))
-    rules_changed(request, name)
+    changes.set_override(term_of(request, store, settings, catalogue), student_id, name, body.score, body.reason,
+                         who(user))
     return _standing_of(store, catalogue, name, student_id)
 
 
 @router.delete("/assignments/{assignment}/overrides/{student_id}", response_model=StandingOut)
 def delete_override(assignment: str, student_id: str, body: Reason, request: Request, user: BearerInstructor,
-                    store: StoreDep, catalogue: CatalogueDep):
+                    store: StoreDep, settings: SettingsDep, catalogue: CatalogueDep):
     """Instructor: clear the override (with a reason); 404 when there is none."""
     name = known_assignment(catalogue, assignment)
-    if not store.set_override(student_id, name, None, body.reason, who(user)):
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{student_id} has no override for {name}")
-    rules_changed(request, name)
+    changes.clear_override(term_of(request, store, settings, catalogue), student_id, name, body.reason, who(user))
     return _standing_of(store, catalogue, name, student_id)
 
 

@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 import anyio
 
+from grader.course import changes
 from grader.engine import assignment as assignment_mod
 from grader.engine import intake
 from grader.engine.assignment import Assignment
@@ -145,7 +146,7 @@ class GradingService:
         answered as fast as without it. The audit log records who asked and how many. (Lateness
         is kept: it is computed from each submission's own time, which a regrade never moves.)"""
         sids = self.store.requeue_assignment(assignment)
-        self.store.audit_regrade(assignment, who, len(sids))
+        changes.record_regrade(self.store, assignment, who, len(sids))
         for sid in sids:
             self._enqueue(sid, BACKGROUND)
         return len(sids)

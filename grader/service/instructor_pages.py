@@ -3,8 +3,9 @@
 extensions, overrides and regrades. The LMS box's own forms are in
 :mod:`grader.service.lti.routes`.
 
-The forms call the course store directly (the same methods as the CLI and the JSON API), each
-change audited with the instructor's account as ``web:<student id>``; which submission counts is
+The forms are thin adapters over the one door for term changes (:mod:`grader.course.changes`,
+as the CLI and the JSON API are), each change audited with the instructor's account as
+``web:<student id>`` and told to the LMS poster at once; which submission counts is
 :func:`grader.course.term.standings`, never decided here. Every form is a plain POST (no
 JavaScript) behind :func:`grader.service.pages.same_origin`, the pages' CSRF guard: a foreign page
 cannot change a grade with an instructor's cookie. A refused form shows its page again, with the
@@ -13,11 +14,13 @@ reason in the instructor's language and the status 422.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
+from grader.course import changes
 from grader.course.term import standing, standings
 from grader.engine.assignment import SpecError
 from grader.i18n import N_, Text
@@ -27,7 +30,7 @@ from grader.service.deps import CatalogueDep, InstructorUser, PageLang, ServiceD
 from grader.service.lti.scores import open_posts
 from grader.service.pages import _assignments, _local_path, same_origin, templates
 from grader.service.store import Store, User
-from grader.service.views import known_assignment, loadable_spec, owned
+from grader.service.views import known_assignment, loadable_spec, owned, term_of
 from grader.settings import Settings
 
 router = APIRouter(include_in_schema=False)
@@ -121,31 +124,31 @@ def _back(request: Request, user: User, store: Store, settings: Settings, catalo
     return _class_page(request, user, store, settings, catalogue, lang, assignment, error, 422)
 
 
-def _student(store: Store, student_id: str) -> User:
-    found = store.user(student_id.strip()) if student_id.strip() else None
-    if found is None:
-        raise iv.FormError(Text(N_("no student %(id)s"), {"id": student_id}))
-    return found
-
-
-def _reason(reason: str) -> str:
-    if not reason.strip():
-        raise iv.FormError(Text(N_("a reason is required")))
-    return reason.strip()
+def _change(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue, lang: str,
+            assignment: str, next_path: str, change: Callable[[changes.Term, str], object]):
+    """Make one change through the door (:mod:`grader.course.changes`) as ``web:<instructor>``,
+    then back to the page; a refused one shows the page again with the door's sentence (422)."""
+    try:
+        change(term_of(request, store, settings, catalogue), who(user))
+    except changes.ChangeRefused as exc:
+        return _back(request, user, store, settings, catalogue, lang, assignment, next_path, exc.text)
+    return _back(request, user, store, settings, catalogue, lang, assignment, next_path)
 
 
 @router.post("/instructor/schedule")
 async def set_schedule(request: Request, user: InstructorUser, store: StoreDep, settings: SettingsDep,
                        catalogue: CatalogueDep, lang: PageLang, _: None = Guard):
-    """Set the assignment's schedule from the form (``action=remove``: remove it); at once."""
+    """Change the assignment's schedule from the form, only what the form changed (a field sent
+    back as shown keeps its stored time exactly); ``action=remove``: remove it. At once."""
     form = {k: v for k, v in (await request.form()).items() if isinstance(v, str)}
-    assignment = known_assignment(catalogue, form.get("assignment", ""))
-    try:
-        schedule = None if form.get("action") == "remove" else iv.read_schedule(form, settings.timezone)
-    except iv.FormError as exc:
-        return _back(request, user, store, settings, catalogue, lang, assignment, "", exc.text)
-    store.set_schedule(assignment, schedule, who(user), form.get("reason", "").strip())
-    return _back(request, user, store, settings, catalogue, lang, assignment, "")
+    name = known_assignment(catalogue, form.get("assignment", ""))
+    reason = form.get("reason", "")
+    if form.get("action") == "remove":
+        return _change(request, user, store, settings, catalogue, lang, name, "",
+                       lambda term, by: changes.clear_schedule(term, name, by, reason))
+    values = iv.schedule_changes(form, store.schedule(name), settings.timezone)
+    return _change(request, user, store, settings, catalogue, lang, name, "",
+                   lambda term, by: changes.set_schedule(term, name, by, reason, **values))
 
 
 @router.post("/instructor/extensions")
@@ -154,17 +157,9 @@ def grant_extension(request: Request, user: InstructorUser, store: StoreDep, set
                     due: str = Form(""), close: str = Form(""), reason: str = Form(""), next: str = Form(""),
                     _: None = Guard):
     """Give one student their own due time (and close) for the assignment."""
-    known_assignment(catalogue, assignment)
-    try:
-        student = _student(store, student_id)
-        at = iv.read_time(due, settings.timezone, N_("due"), required=True)
-        until = iv.read_time(close, settings.timezone, N_("closes"))
-        if at and until and until < at:
-            raise iv.FormError(Text(N_("the assignment cannot close before it is due")))
-    except iv.FormError as exc:
-        return _back(request, user, store, settings, catalogue, lang, assignment, next, exc.text)
-    store.grant_extension(student.student_id, assignment, at, until, who(user), reason.strip())  # type: ignore[arg-type]
-    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+    name = known_assignment(catalogue, assignment)
+    return _change(request, user, store, settings, catalogue, lang, name, next,
+                   lambda term, by: changes.grant_extension(term, student_id, name, due, close, by, reason))
 
 
 @router.post("/instructor/extensions/revoke")
@@ -172,9 +167,9 @@ def revoke_extension(request: Request, user: InstructorUser, store: StoreDep, se
                      catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...), student_id: str = Form(...),
                      reason: str = Form(""), next: str = Form(""), _: None = Guard):
     """Take a student's extension away: the class's schedule applies to them again."""
-    known_assignment(catalogue, assignment)
-    store.revoke_extension(student_id, assignment, who(user), reason.strip())
-    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+    name = known_assignment(catalogue, assignment)
+    return _change(request, user, store, settings, catalogue, lang, name, next,
+                   lambda term, by: changes.revoke_extension(term, student_id, name, by, reason))
 
 
 @router.post("/instructor/overrides")
@@ -183,15 +178,9 @@ def set_override(request: Request, user: InstructorUser, store: StoreDep, settin
                  score: str = Form(""), reason: str = Form(""), next: str = Form(""), _: None = Guard):
     """Set a student's final score for the assignment, with a reason (required); it holds
     through later uploads and regrades until it is cleared."""
-    known_assignment(catalogue, assignment)
-    try:
-        student = _student(store, student_id)
-        points = iv.read_number(score, N_("score"), 0, max_score(catalogue, assignment))
-        why = _reason(reason)
-    except iv.FormError as exc:
-        return _back(request, user, store, settings, catalogue, lang, assignment, next, exc.text)
-    store.set_override(student.student_id, assignment, points, why, who(user))
-    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+    name = known_assignment(catalogue, assignment)
+    return _change(request, user, store, settings, catalogue, lang, name, next,
+                   lambda term, by: changes.set_override(term, student_id, name, score, reason, by))
 
 
 @router.post("/instructor/overrides/clear")
@@ -200,13 +189,9 @@ def clear_override(request: Request, user: InstructorUser, store: StoreDep, sett
                    reason: str = Form(""), next: str = Form(""), _: None = Guard):
     """Clear a student's override (a reason is required here too): the counting submission's
     final score is their grade again."""
-    known_assignment(catalogue, assignment)
-    try:
-        why = _reason(reason)
-    except iv.FormError as exc:
-        return _back(request, user, store, settings, catalogue, lang, assignment, next, exc.text)
-    store.set_override(student_id, assignment, None, why, who(user))
-    return _back(request, user, store, settings, catalogue, lang, assignment, next)
+    name = known_assignment(catalogue, assignment)
+    return _change(request, user, store, settings, catalogue, lang, name, next,
+                   lambda term, by: changes.clear_override(term, student_id, name, reason, by))
 
 
 @router.post("/instructor/submissions/{sid}/regrade")

@@ -1,7 +1,7 @@
 """What the instructor's pages show, as plain rows for their templates: the class table (one row
 per student from :func:`grader.course.term.standings`, the one rule for which submission counts),
 one student's every submission, the audit log in words, the LTI box's score posts, and the
-schedule form read back into a :class:`~grader.course.rules.Schedule`.
+schedule form read back as the changes it names (:func:`schedule_changes`).
 
 Every time is shown in the course's zone (:func:`grader.course.clock.show`) and every word in the
 page's language; nothing here decides a grade, it only shows what the course's rules decided.
@@ -10,30 +10,21 @@ page's language; nothing here decides a grade, it only shows what the course's r
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterable
 from datetime import datetime
 from zoneinfo import ZoneInfo
 
 from grader import i18n
 from grader.course import rules, wording
-from grader.course.clock import as_utc, from_epoch, parse_time, show
+from grader.course.clock import as_utc, from_epoch, show
 from grader.course.store import AuditEntry, schedule_from_json
 from grader.course.term import Standing
-from grader.i18n import N_, Text
+from grader.i18n import N_
 from grader.service.store import Submission, User
 
 # The words for values the forms and the audit log show (English shows the value itself).
 WORDS = {v: v for v in (N_("hour"), N_("day"), N_("latest"), N_("best"), N_("schedule"), N_("extension"),
                         N_("override"), N_("regrade"), N_("pending"), N_("failed"))}
-
-
-class FormError(ValueError):
-    """A form the page refuses, with the sentence (in the instructor's language) saying why."""
-
-    def __init__(self, text: Text):
-        super().__init__(text.render())
-        self.text = text
 
 
 def word(value: str, lang: str | None) -> str:
@@ -52,53 +43,41 @@ def late_text(seconds: int, lang: str | None) -> str:
 
 
 def local_input(at: datetime | None, zone: str) -> str:
-    """``at`` as an HTML ``datetime-local`` value in the course's zone (``2027-01-15T23:59``),
-    which :func:`grader.course.clock.parse_time` reads back as the same minute."""
-    return "" if at is None else f"{as_utc(at).astimezone(ZoneInfo(zone)):%Y-%m-%dT%H:%M}"
+    """``at`` as an HTML ``datetime-local`` value in the course's zone (``2027-01-15T23:59``, with
+    its seconds where it has any: ``23:59:59``); the form sends it back unchanged, and
+    :func:`schedule_changes` keeps the stored time for a field sent back as it was shown."""
+    if at is None:
+        return ""
+    local = as_utc(at).astimezone(ZoneInfo(zone))
+    return f"{local:%Y-%m-%dT%H:%M:%S}" if local.second else f"{local:%Y-%m-%dT%H:%M}"
 
 
-def read_time(text: str, zone: str, field: str, required: bool = False) -> datetime | None:
-    """A time typed in a form (``datetime-local`` or ISO; no offset: the course's zone), or None
-    when the field is empty and may be."""
-    if not text.strip():
-        if required:
-            raise FormError(Text(N_("%(field)s is required"), {"field": Text(field)}))
-        return None
+def _same_local(text: str, shown: str) -> bool:
+    """Whether a ``datetime-local`` value says the same wall time as ``shown`` (a browser may
+    drop ``:00`` seconds or add them)."""
     try:
-        return parse_time(text, zone)
+        return datetime.fromisoformat(text.strip()) == datetime.fromisoformat(shown)
     except ValueError:
-        raise FormError(Text(N_("%(field)s is not a time: %(text)s"), {"field": Text(field), "text": text})) from None
+        return False
 
 
-def read_number(text: str, field: str, low: float = 0.0, high: float = math.inf) -> float:
-    """A number from a form, from ``low`` to ``high``."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and low <= value <= high):
-        raise FormError(Text(N_("%(field)s must be a number from %(low)s to %(high)s"),
-                             {"field": Text(field), "low": f"{low:g}", "high": f"{high:g}"}))
-    return value
-
-
-def read_schedule(form: dict[str, str], zone: str) -> rules.Schedule:
-    """The schedule form as a Schedule; the page's own sentence for what does not fit (the
-    rules' ValueError is English, and English is never matched back to a message)."""
-    opens = read_time(form.get("opens", ""), zone, N_("opens"))
-    due = read_time(form.get("due", ""), zone, N_("due"))
-    close = read_time(form.get("close", ""), zone, N_("closes"))
-    if opens and due and opens > due:
-        raise FormError(Text(N_("the assignment cannot open after it is due")))
-    if due and close and close < due:
-        raise FormError(Text(N_("the assignment cannot close before it is due")))
-    penalty = read_number(form.get("late_penalty") or "0", N_("late penalty"), 0, 100)
-    floor = read_number(form.get("late_floor") or "0", N_("floor"), 0, 100)
-    per, counts = form.get("per", "day"), form.get("counts", "latest")
-    if per not in rules.INTERVAL_S or counts not in ("latest", "best"):
-        raise FormError(Text(N_("choose the interval and the rule from the lists")))
-    return rules.Schedule(due=due, opens=opens, close=close, late_penalty=penalty, per=per,  # type: ignore[arg-type]
-                          late_floor=floor, counts=counts)  # type: ignore[arg-type]
+def schedule_changes(form: dict[str, str], current: rules.Schedule | None, zone: str) -> dict[str, str | None]:
+    """What the schedule form changes, and only that: a field sent back as the page showed it
+    keeps the stored value exactly (a due of 23:59:59, the second 01:30 of a day the clocks go
+    back); an emptied time field removes the time. The door (:mod:`grader.course.changes`)
+    checks what is left."""
+    fields = schedule_fields(current, zone)
+    values: dict[str, str | None] = {}
+    for name in ("opens", "due", "close"):
+        text = form.get(name, "").strip()
+        if text == fields[name] or (text and fields[name] and _same_local(text, fields[name])):
+            continue
+        values[name] = text or None
+    for name, default in (("late_penalty", "0"), ("late_floor", "0"), ("per", "day"), ("counts", "latest")):
+        text = form.get(name, "").strip() or default
+        if current is None or text != fields[name]:
+            values[name] = text
+    return values
 
 
 def schedule_fields(schedule: rules.Schedule | None, zone: str) -> dict:

@@ -145,6 +145,11 @@ def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
     w.writerow(GRADES_COLUMNS)
     for st in standings(store, assignment, store.for_assignment(assignment), max_score):
         s = st.counting or st.latest
+        if s is None:  # an override without a submission (an oral exam): the grade, and nothing else
+            user = store.user(st.student_id)
+            w.writerow([st.student_id, user.name if user else "", assignment, "", f"{max_score:g}", "", "", "",
+                        _num(st.final_score), "", "", _num(st.final_score), 0, ""])
+            continue
         f = st.finals[s.id]
         counted = st.counting is not None
         w.writerow([s.student_id, s.name, s.assignment, "" if s.score is None else f"{s.score:g}", f"{max_score:g}",

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import logging
 
-from fastapi import HTTPException, status
+from fastapi import HTTPException, Request, status
 
 from grader import i18n
+from grader.course import changes
 from grader.course.term import closed_reason, raw_grade, standing_of
 from grader.engine.assignment import SpecError
 from grader.engine.result import Result
@@ -135,3 +136,17 @@ def owned(store: Store, sid: str, user: User) -> Submission:
     if sub is None or (sub.user_id != user.id and not user.is_instructor):
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such submission")  # the same answer for "not yours"
     return sub
+
+
+def term_of(request: Request, store: Store, settings: Settings, catalogue: Catalogue) -> changes.Term:
+    """The one door for term changes (:mod:`grader.course.changes`) as this app holds it: its
+    store, the course's zone, the installed assignments and, where it runs, the LMS poster,
+    told of each change at once."""
+    lti = getattr(request.app.state, "lti", None)
+
+    def max_score(name: str) -> float:
+        if name not in catalogue:
+            raise KeyError(name)
+        return catalogue.load(name).spec.assignment.max_score
+
+    return changes.Term(store, settings.timezone, max_score, lti.poster.queue_assignment if lti is not None else None)

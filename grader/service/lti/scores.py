@@ -61,7 +61,6 @@ ERROR_TEXT_MAX = 300  # of the platform's answer, in the instructor page's error
 LOOPBACK = {"127.0.0.1", "::1", "localhost"}  # where http is allowed (a platform on the same machine, the tests)
 DEFAULT_PORTS = {"http": 80, "https": 443}
 NOT_SENT = "its access token is not sent there"
-IDLE_S = 5.0  # the poster looks at the queue and the audit mark (a rule changed from the CLI) this often
 
 
 class Permanent(Exception):
@@ -317,7 +316,8 @@ class ScorePoster:
                 continue
             if due:
                 continue  # more may be due (a newer score that replaced one being sent)
-            wait = IDLE_S if nxt is None else min(max(nxt - time.time(), 0.05), IDLE_S)
+            idle = self.settings.course_poll_s
+            wait = idle if nxt is None else min(max(nxt - time.time(), 0.05), idle)
             self._wake.wait(wait)
             self._wake.clear()
 
