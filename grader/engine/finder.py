@@ -144,14 +144,19 @@ class Finder:
             self._facts = (samplers, inputs or set())
         return self._facts
 
-    def program_findings(self, src: intake.Source, program: moderngl.Program) -> list[findings_mod.Finding]:
-        """Inputs the reference reads and this program never does; uniforms it declares that
-        the course program never sets (and that have no initializer)."""
+    def program_findings(self, src: intake.Source, program: moderngl.Program,
+                         below_full: bool = True) -> list[findings_mod.Finding]:
+        """Uniforms the program declares that the course program never sets (and that have no
+        initializer), always: a sampler named as the slide names it reads unit 0 and may earn
+        full marks here by that chance alone, and the student should hear why. Below full marks
+        also the inputs the reference reads and this program never does."""
+        every = [c.name for c in self.spec.cases if c.visible]
+        hidden = len(self.spec.cases) - len(every)
+        if not below_full:
+            return self._unset_uniforms(program, every, hidden)
         t0 = time.perf_counter()
         ref_samplers, ref_inputs = self._reference_reads()
         samplers, inputs = self._reads(src.compile_text, program)
-        every = [c.name for c in self.spec.cases if c.visible]
-        hidden = len(self.spec.cases) - len(every)
         out = []
         for tex in self.spec.textures:
             if tex.sampler in ref_samplers and tex.sampler not in samplers:

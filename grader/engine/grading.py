@@ -212,8 +212,9 @@ class Grader:
             r = graded.result
             # graded as Mesa sees it, and told what a strict core profile (macOS) would refuse
             r.findings += findings.core_profile_findings(src.text, self.spec.render.fragment_output)
-            if r.score < r.max_score:  # what the linked program reads and declares
-                r.findings += self.finder.program_findings(src, programs[self.assignment.vertex_source()])
+            # what the linked program declares (always) and reads (below full marks)
+            r.findings += self.finder.program_findings(src, programs[self.assignment.vertex_source()],
+                                                       below_full=r.score < r.max_score)
             return graded
 
     def render_student(self, src: intake.Source, t: float, sha256: str = "") -> Graded:

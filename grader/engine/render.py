@@ -2,7 +2,8 @@
 
 Only worker processes import this module (the parent of a pool never touches GL). A
 :class:`Renderer` owns one context and creates only what the assignment and the linked program
-use: vertex buffers for active attributes, textures for active samplers, uniforms that exist.
+use: vertex buffers for active attributes, the textures the assignment names (each bound to its
+unit before every draw, whatever the program samples), uniforms that exist.
 Frames are drawn into an RGBA32F target so NaN and Inf survive to the read-back.
 """
 
@@ -274,10 +275,7 @@ class Renderer:
             elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
                 wanted = type(value)(round(wanted))
             _uniform(program, name).value = wanted
-        for tex in self.spec.textures:
-            if tex.sampler in members:
-                _uniform(program, tex.sampler).value = tex.unit
-                self._texture(tex.sampler, case).use(location=tex.unit)
+        self._bind_textures(program, members, case)
         vao = self._vertex_array(program, members)
         size = self.case_size(case)
         width, height = size
@@ -313,6 +311,28 @@ class Renderer:
             ctx.copy_framebuffer(self._resolve, self._fbo)
         _gl_flush()
         return _Pending(viewport, None if depth else coverage)
+
+    def _bind_textures(self, program: moderngl.Program, members: set[str], case: Case) -> None:
+        """Every texture the spec names on its unit, and nothing on any other unit this context
+        has bound, before every draw, as the course program does whatever the shader.
+
+        A sampler the course program never sets reads unit 0 (a ``layout(binding)`` reads its
+        own unit), so binding only the samplers a program uses left those units holding what an
+        earlier render, of the references or of another submission or assignment, put there: the
+        slide's ``dmap`` for ``color`` graded 100 right after the references were drawn and 19.8
+        on a warm cache. Now what any unit holds is a function of the spec and the case alone."""
+        for tex in self.spec.textures:
+            if tex.sampler in members:
+                _uniform(program, tex.sampler).value = tex.unit
+            self._texture(tex.sampler, case).use(location=tex.unit)
+        wanted = {(tex.unit, tex.is_cube) for tex in self.spec.textures}
+        touched = _touched_units(self.ctx)
+        touched.update(unit for unit, _ in wanted)
+        touched.add(self.ctx.default_texture_unit)  # moderngl binds a texture there while creating it
+        for unit in sorted(touched):
+            for cube in (False, True):
+                if (unit, cube) not in wanted:
+                    _unbind_texture(unit, cube)
 
     def _case_matrices(self, case: Case, jitter_rad: float) -> dict[str, bytes]:
         """The case's matrix uniforms as GL bytes, computed once per pose."""
@@ -392,6 +412,32 @@ def _gl_flush() -> None:
     if _FLUSH is None:
         _FLUSH = _gl_function(b"glFlush") or (lambda: None)  # without it, reads still synchronise
     _FLUSH()
+
+
+GL_TEXTURE0 = 0x84C0
+_ACTIVE_TEXTURE = None
+_BIND_TEXTURE = None
+
+
+def _touched_units(ctx: moderngl.Context) -> set[int]:
+    """The texture units any renderer on ``ctx`` has bound a texture to (renderers of several
+    assignments share a worker's context), kept on the context itself."""
+    if not isinstance(ctx.extra, dict):
+        ctx.extra = {}
+    return ctx.extra.setdefault("grader_texture_units", set())
+
+
+def _unbind_texture(unit: int, cube: bool) -> None:
+    """Texture object 0 (incomplete: it samples as black) on ``unit``'s 2-D or cube-map target."""
+    global _ACTIVE_TEXTURE, _BIND_TEXTURE
+    if _BIND_TEXTURE is None:
+        _ACTIVE_TEXTURE = _gl_function(b"glActiveTexture", ctypes.c_uint)
+        _BIND_TEXTURE = _gl_function(b"glBindTexture", ctypes.c_uint, ctypes.c_uint)
+        if _ACTIVE_TEXTURE is None or _BIND_TEXTURE is None:
+            raise RuntimeError("unbinding a texture unit needs glActiveTexture and glBindTexture, which this EGL does not provide")
+    assert _ACTIVE_TEXTURE is not None
+    _ACTIVE_TEXTURE(GL_TEXTURE0 + unit)
+    _BIND_TEXTURE(GL_TEXTURE_CUBE_MAP if cube else GL_TEXTURE_2D, 0)
 
 
 GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_MIRRORED_REPEAT = 0x0DE1, 0x2802, 0x2803, 0x8370
