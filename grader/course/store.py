@@ -235,3 +235,19 @@ class CourseStore(StoreBase):
 
 def _extension(r) -> Extension:
     return Extension(r["student_id"], r["assignment"], from_epoch(r["due"]), from_epoch(r["close"]) if r["close"] else None)
+
+
+def move_student(db, old_id: str, new_id: str, at: float) -> int:
+    """Inside a transaction of the caller's: the extensions and overrides of ``old_id`` become
+    ``new_id``'s (an account given another id keeps its term; whoever gets ``old_id`` next gets
+    none of it), each move in the audit log. How many moved."""
+    moved = 0
+    for table, what in (("course_extensions", "extension"), ("course_overrides", "override")):
+        rows = db.execute(f"SELECT assignment FROM {table} WHERE student_id = ?", (old_id,)).fetchall()
+        db.execute(f"UPDATE {table} SET student_id = ? WHERE student_id = ?", (new_id, old_id))
+        for r in rows:
+            db.execute("INSERT INTO course_audit (at, who, what, assignment, student_id, old, new, reason) "
+                       "VALUES (?, 'roster import', ?, ?, ?, NULL, NULL, ?)",
+                       (at, what, r["assignment"], new_id, f"moved with the account from {old_id}"))
+        moved += len(rows)
+    return moved

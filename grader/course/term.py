@@ -165,8 +165,17 @@ def describe(value: str | None, zone: str) -> str:
         return value
     if not isinstance(data, dict):
         return value
-    times = ", ".join(f"{k} {show(from_epoch(data[k]), zone)}" for k in ("opens", "due", "close") if data.get(k) is not None)
+    times = ", ".join(f"{k} {_when(data[k], zone)}" for k in ("opens", "due", "close") if data.get(k) is not None)
     if "counts" not in data:  # an extension
         return times or "-"
-    rules_text = f"late {data.get('late_penalty', 0):g}% per {data.get('per', 'day')}, floor {data.get('late_floor', 0):g}%"
+    rules_text = f"late {_number(data.get('late_penalty', 0))}% per {data.get('per', 'day')}, floor {_number(data.get('late_floor', 0))}%"
     return "; ".join(p for p in (times, rules_text, f"counts {data.get('counts', 'latest')}") if p)
+
+
+def _when(value, zone: str) -> str:
+    """A stored time as people read it; a value that is not one (an old or foreign entry) as it is."""
+    return show(from_epoch(value), zone) if isinstance(value, (int, float)) else str(value)
+
+
+def _number(value) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) else str(value)

@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
+from grader.course import store as course_store
 from grader.service.database import StoreBase
 
 SCHEMA = """
@@ -148,7 +149,9 @@ class AccountStore(StoreBase):
         # its own id, and not id@host@host for an id that already ends with the host
         skip = {student_id, f"{student_id}@{host}"} if student_id.endswith(f"@{host}") else {student_id}
         ids = [c for c in launch_ids(iss, row["sub"] or student_id, student_id) if c not in skip]
-        db.execute("UPDATE users SET student_id = ? WHERE id = ?", (free_id(db, ids), row["id"]))
+        new_id = free_id(db, ids)
+        db.execute("UPDATE users SET student_id = ? WHERE id = ?", (new_id, row["id"]))
+        course_store.move_student(db, student_id, new_id, self.clock.now().timestamp())  # its term goes with it
         return User.from_row(db.execute("SELECT * FROM users WHERE id = ?", (row["id"],)).fetchone())
 
     def user(self, student_id: str) -> User | None:

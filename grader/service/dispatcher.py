@@ -24,10 +24,12 @@ import sqlite3
 import threading
 import time
 from collections.abc import Callable
+from datetime import datetime
 
 import anyio
 
 from grader.course import changes
+from grader.course.term import closed_reason
 from grader.engine import assignment as assignment_mod
 from grader.engine import intake
 from grader.engine.assignment import Assignment
@@ -52,9 +54,12 @@ DISK_CHECK_S = 1.0  # how long a readiness look at the data directory is reused
 
 
 class GradingService:
-    def __init__(self, settings: Settings, store: Store):
+    def __init__(self, settings: Settings, store: Store, pool: GradingPool | None = None):
+        """``pool``: a warm pool to grade on (the caller owns and closes it: tests share one
+        session pool across in-process apps); None: :func:`open_pool` of ``settings`` at start."""
         self.settings = settings
         self.store = store
+        self._given_pool = pool
         self.pool: GradingPool | None = None  # a WorkerPool, or a CeleryPool when a broker is configured
         self.ready = threading.Event()
         self.error: str | None = None
@@ -83,7 +88,8 @@ class GradingService:
 
     def _boot(self) -> None:
         try:
-            self.pool = open_pool(self.settings)  # Celery workers when a broker is configured, else the local pool
+            # Celery workers when a broker is configured, else the local pool
+            self.pool = self._given_pool if self._given_pool is not None else open_pool(self.settings)
         except Exception as exc:  # the probe reports it; nothing was accepted yet that could be lost
             self.error = f"workers failed to start: {exc}"
             log.error(self.error)
@@ -109,21 +115,22 @@ class GradingService:
         for _ in self._threads:
             self._queue.put((STOP, next(self._order), None))
         for t in self._threads:
-            t.join(timeout=self.settings.timeout_s + 5)
-        if self.pool is not None:
+            t.join(timeout=self.settings.budget_bound_s + 5)
+        if self.pool is not None and self.pool is not self._given_pool:
             self.pool.close()
 
     # --- work ----------------------------------------------------------------------------------
 
-    def submit(self, user: User, assignment: str, data: bytes, filename: str = "") -> Submission:
+    def submit(self, user: User, assignment: str, data: bytes, filename: str = "", at: datetime | None = None) -> Submission:
         """Accept a submission, or raise store.RateLimited: the hourly caps are counted in the
         same transaction as the INSERT (students only; instructors have no cap). Raises
-        store.DiskFull (HTTP 507) when the data directory cannot take it."""
+        store.DiskFull (HTTP 507) when the data directory cannot take it. ``at``: its time (the
+        one the open check used; default now)."""
         s = self.settings
         caps = {} if user.is_instructor else {"limit": s.rate_limit, "total_limit": s.rate_limit_total,
                                                "window_s": s.rate_window_s, "zone": s.timezone}
         try:
-            sub = self.store.create_submission(user, assignment, data, filename, **caps)  # durable before we answer
+            sub = self.store.create_submission(user, assignment, data, filename, at=at, **caps)  # durable before we answer
         except Exception as exc:
             if is_disk_full(exc):
                 log.error("upload refused: the data directory is full (%s)", exc)
@@ -255,7 +262,7 @@ class GradingService:
             if not hints.is_vertex_shader(text) and not hints.plainly_wrong(r):
                 return r  # the ordinary case: nothing loaded, nothing graded
             current = assignment_mod.load(sub.assignment)
-            others = [a for a in (_loads(n) for n in assignment_mod.available() if n != sub.assignment) if a is not None]
+            others = self.hint_targets(sub)
 
             def grade_as(name: str) -> Result:
                 return pool.grade(data, assignment=name, task_id=f"{sub.id}-{attempt}-as-{name}").result
@@ -263,6 +270,15 @@ class GradingService:
         except Exception:
             log.exception("the wrong-assignment hint for %s failed; the verdict is stored without it", sub.id)
             return r
+
+    def hint_targets(self, sub: Submission) -> list[Assignment]:
+        """The other assignments the wrong-assignment hint may grade for, name and send the
+        student to: those that load and take an upload from this student now (an assignment
+        not yet open, or closed for them, is never suggested)."""
+        now = self.store.clock.now()
+        names = [n for n in assignment_mod.available() if n != sub.assignment
+                 and closed_reason(self.store, sub.student_id, n, now, self.settings.timezone) is None]
+        return [a for a in (_loads(n) for n in names) if a is not None]
 
     def _retry_later(self, sid: str, exc: Exception) -> None:
         """The submission goes back to the queue, with a note for the student, and is tried

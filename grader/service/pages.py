@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -180,6 +181,7 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
                       settings: SettingsDep, catalogue: CatalogueDep, _: None = Depends(same_origin)):
     if user is None:
         return RedirectResponse("/", status_code=303)
+    at = store.clock.now()  # the submission's time, as the API's: taken when the request begins
     try:
         data, filename = await upload_bytes(request, settings, page=True)
         form = await request.form()
@@ -187,14 +189,14 @@ async def submit_page(request: Request, user: OptionalUser, store: StoreDep, ser
         return _refused(request, user, store, settings, catalogue, None, message_of(exc), exc.status_code)
     assignment = str(form.get("assignment") or settings.default_assignment)
     try:
-        check_open(store, settings, user, gradable_assignment(catalogue, assignment))
+        check_open(store, settings, user, gradable_assignment(catalogue, assignment), at)
         check_rate(store, settings, user, assignment)
     except HTTPException as exc:
         known = assignment if exc.status_code != 404 else None
         return _refused(request, user, store, settings, catalogue, known, message_of(exc), exc.status_code,
                         (exc.headers or {}).get("Retry-After"))
     try:
-        sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
+        sub = await anyio.to_thread.run_sync(partial(service.submit, user, assignment, data, filename, at=at))
     except RateLimited as exc:  # the cap counted with the INSERT: concurrent uploads cannot pass it
         return _refused(request, user, store, settings, catalogue, assignment, exc.text, 429, str(exc.retry_after))
     except DiskFull as exc:  # nothing was accepted: the student is told so, and to try later

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import time
+from functools import partial
 from typing import Annotated
 
 import anyio
@@ -63,12 +64,13 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
                  settings: SettingsDep, lang: ApiLang, catalogue: CatalogueDep,
                  wait: Annotated[bool, Query(description="answer with the finished result")] = False):
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
+    at = store.clock.now()  # the submission's time: open or closed, late or not, is decided by it alone
     gradable_assignment(catalogue, assignment)
-    check_open(store, settings, user, assignment)  # before the rate check: a closed assignment counts nothing
+    check_open(store, settings, user, assignment, at)  # before the rate check: a closed assignment counts nothing
     info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
     try:
-        sub = await anyio.to_thread.run_sync(service.submit, user, assignment, data, filename)
+        sub = await anyio.to_thread.run_sync(partial(service.submit, user, assignment, data, filename, at=at))
     except RateLimited as exc:  # the count and the INSERT are one transaction: this is the cap that holds
         raise too_many(exc, lang) from None
     done = False

@@ -17,6 +17,7 @@ import sqlite3
 import threading
 import time
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 from grader.course.clock import from_epoch, show
@@ -217,7 +218,8 @@ class SubmissionStore(StoreBase):
     # --- accepting, with the hourly caps ------------------------------------------------------
 
     def create_submission(self, user: User, assignment: str, data: bytes, filename: str = "", *,
-                          limit: int = 0, total_limit: int = 0, window_s: float = 3600.0, zone: str = "UTC") -> Submission:
+                          limit: int = 0, total_limit: int = 0, window_s: float = 3600.0, zone: str = "UTC",
+                          at: datetime | None = None) -> Submission:
         """Durably accept a submission: source fsynced, row committed, state ``queued``.
 
         ``limit`` (per assignment) and ``total_limit`` (across assignments) cap the user's
@@ -226,7 +228,9 @@ class SubmissionStore(StoreBase):
         a count taken before any of them was stored: over a cap raises :class:`RateLimited`."""
         sid = secrets.token_urlsafe(16)
         with self._transaction() as db:
-            now = self.clock.now().timestamp()  # the course's clock: lateness is read from this time
+            # the course's clock (or the time the request began, which the open check used):
+            # lateness and "before close" are read from this time
+            now = (at or self.clock.now()).timestamp()
             self._check_limits(db, user, assignment, limit, total_limit, window_s, now, zone)
             sha = self.put_source(data)  # only once the caps allow it: a refused upload leaves no file
             db.execute("INSERT INTO submissions (id, user_id, assignment, sha256, filename, size, state, created_at) "

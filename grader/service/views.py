@@ -4,6 +4,7 @@ ownership (another student's submission is 404), known assignments, and the hour
 from __future__ import annotations
 
 import logging
+from datetime import datetime
 
 from fastapi import HTTPException, Request, status
 
@@ -121,12 +122,14 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
                          detail=i18n.say(sub.detail, lang) if sub.state != "done" and sub.detail else None, **term)
 
 
-def check_open(store: Store, settings: Settings, user: User, assignment: str) -> None:
+def check_open(store: Store, settings: Settings, user: User, assignment: str, at: datetime | None = None) -> None:
     """403, nothing stored and no submission counted, when the assignment takes no upload from
-    this student now (before it opens, after it closes); instructors may always submit."""
+    this student at ``at`` (default now: before it opens, after it closes); instructors may
+    always submit. An upload passes ``at``, the time its request began, and is stored with that
+    same time: the time that decides "open or closed" is the submission's own."""
     if user.is_instructor:
         return
-    why = closed_reason(store, user.student_id, assignment, store.clock.now(), settings.timezone)
+    why = closed_reason(store, user.student_id, assignment, at or store.clock.now(), settings.timezone)
     if why is not None:
         raise Refusal(status.HTTP_403_FORBIDDEN, why)
 

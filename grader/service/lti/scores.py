@@ -44,6 +44,7 @@ from urllib3.util import parse_url
 
 from grader.course import wording
 from grader.course.term import standing
+from grader.engine import assignment as assignment_mod
 from grader.engine.result import Result, status_words
 from grader.i18n import N_, Text
 from grader.service.lti.config import ToolConf
@@ -255,8 +256,10 @@ class ScorePoster:
             return False
         user = self.store.user_by_id(link.user_id)
         subs = self.store.for_user(user, link.assignment, limit=1_000_000) if user is not None else []
-        if user is None or not subs:
+        if user is None:
             return False
+        if not subs:
+            return self._queue_override(link, user.student_id)
         max_score = next((comment_for(s)[0] for s in subs if s.result_json), 100.0)
         st = standing(self.store, user.student_id, link.assignment, subs, max_score)
         sub, score = st.counting, st.final_score
@@ -275,6 +278,22 @@ class ScorePoster:
                 "comment": comment, "late": wording.late(final.late_seconds),
                 "points": f"{final.penalty_points:g}"}).render(lang)[:COMMENT_MAX]
         self.store.lti_queue_score(link.id, sub.id, score, maximum, comment, ags_timestamp(sub.created_at, last))
+        return True
+
+    def _queue_override(self, link: LtiLink, student_id: str) -> bool:
+        """A student with an override and no submission (an oral exam): the override is their
+        grade in the gradebook too, stamped with the time it is queued."""
+        o = self.store.override(student_id, link.assignment)
+        last = self.store.lti_last_score(link.id)
+        if o is None or (last is not None and last.submission_id == "" and last.score_given == o.score):
+            return False
+        try:
+            maximum = assignment_mod.load(link.assignment).spec.assignment.max_score
+        except Exception:  # its spec does not load: the gradebook waits for it
+            return False
+        comment = Text(N_("set by your instructor: %(reason)s"), {"reason": o.reason}).render(self.settings.language)
+        self.store.lti_queue_score(link.id, "", o.score, maximum, comment[:COMMENT_MAX],
+                                   ags_timestamp(self.store.clock.now().timestamp(), last))
         return True
 
     def queue_assignment(self, assignment: str | None = None) -> int:
