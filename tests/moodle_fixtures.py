@@ -72,6 +72,8 @@ class Student:
     canchange: str = "Yes"
     email: str = ""
     modified: str | None = None  # Last modified (submission) as userdate() wrote it (None: USERDATE)
+    extension: str | None = None  # an extension's due as userdate() wrote it (the Status cell names it)
+    late: str | None = None  # format_time(timesubmitted - due), when Moodle's own due is past
 
 
 def onlinetext_html(editor_html: str) -> bytes:
@@ -217,32 +219,78 @@ def php_fputcsv(fields: list[str], delimiter: str = ",", enclosure: str = '"', e
     return delimiter.join(out) + eol
 
 
+# The worksheet's strings in the two languages these tests download in, from the language packs
+# (projectestac/moodle-langpacks, AMOS's packs; the same text in every branch from
+# MOODLE_31_STABLE to 4.5 unless said) and moodle/moodle's lang/en: the header is gradingtable.php's
+# get_string() calls, downloading.
+PACK = {
+    "en": {"recordid": "Identifier", "fullname": "Full name", "email": "Email address", "status": "Status",
+           "submissionteam": "Group", "grade": "Grade", "maxgrade": "Maximum Grade", "scale": "Scale",
+           "gradecanbechanged": "Grade can be changed", "lastmodifiedsubmission": "Last modified (submission)",
+           "onlinetext": "Online text", "lastmodifiedgrade": "Last modified (grade)", "comments": "Feedback comments",
+           "hiddenuser": HIDDENUSER, "yes": "Yes", "no": "No", "submissionstatus_submitted": "Submitted for grading",
+           "submissionstatus_new": "No submission", "graded": "Graded", "submittedlateshort": "{$a} late",
+           "userextensiondate": "Extension granted until: {$a}", "defaultteam": DEFAULTTEAM},
+    # ja/assign.php, ja/moodle.php ('fullname', 'email', 'grade'/'gradenoun', 'yes', 'no': "Yes"/"No",
+    # untranslated in every branch), ja/assignsubmission_onlinetext.php ('onlinetext'),
+    # ja/assignfeedback_comments.php ('pluginname')
+    "ja": {"recordid": "ID", "fullname": "フルネーム", "email": "メールアドレス", "status": "ステータス",
+           "submissionteam": "グループ", "grade": "評点", "maxgrade": "最大評点", "scale": "評価尺度",
+           "gradecanbechanged": "評点変更可", "lastmodifiedsubmission": "最終更新日時 (提出)",
+           "onlinetext": "オンラインテキスト", "lastmodifiedgrade": "最終更新日時 (評定)", "comments": "フィードバックコメント",
+           "hiddenuser": "参加者", "yes": "Yes", "no": "No", "submissionstatus_submitted": "評定のために提出済み",
+           "submissionstatus_new": "提出なし", "graded": "評定済み", "submittedlateshort": "{$a} 遅く提出",
+           "userextensiondate": "次の日時まで延長が許可されました: {$a}", "defaultteam": "デフォルトグループ"},
+}
+
+
+def status_cell(st: Student, lang: str = "en") -> str:
+    """col_status, downloading: the containers' texts joined by " - " (str_replace('</div>',
+    ' - '), rtrim '- ', strip_tags): the submission's status, "{$a} late" (format_time) when
+    late, "Graded" when graded without a marking workflow, the extension when one was granted."""
+    t = PACK[lang]
+    submitted = bool(st.files) or st.onlinetext is not None
+    parts = [t["submissionstatus_submitted" if submitted else "submissionstatus_new"]]
+    if submitted and st.late:
+        parts.append(t["submittedlateshort"].replace("{$a}", st.late))
+    if st.grade:
+        parts.append(t["graded"])
+    if st.extension:
+        parts.append(t["userextensiondate"].replace("{$a}", st.extension))
+    return " - ".join(parts).rstrip("- ")
+
+
 def worksheet_rows(students: list[Student], *, blind: bool = False, team: bool = False, onlinetext: bool = False,
-                   maxgrade: str = "100.00", scale: list[str] | None = None) -> list[list[str]]:
-    header = ["Identifier"] + ([] if blind else ["Full name", "Email address"]) + ["Status"]
-    header += ["Group"] if team else []
-    header += ["Grade", "Maximum Grade" if scale is None else "Scale", "Grade can be changed", "Last modified (submission)"]
-    header += ["Online text"] if onlinetext else []
-    header += ["Last modified (grade)", "Feedback comments"]
+                   maxgrade: str = "100.00", scale: list[str] | None = None, lang: str = "en",
+                   graded_at: str = USERDATE) -> list[list[str]]:
+    t = PACK[lang]
+    header = [t["recordid"]] + ([] if blind else [t["fullname"], t["email"]]) + [t["status"]]
+    header += [t["submissionteam"]] if team else []
+    header += [t["grade"], t["maxgrade"] if scale is None else t["scale"], t["gradecanbechanged"],
+               t["lastmodifiedsubmission"]]
+    header += [t["onlinetext"]] if onlinetext else []
+    header += [t["lastmodifiedgrade"], t["comments"]]
     rows = [header]
     for st in students:
-        row = [HIDDENUSER + str(st.uid)] + ([] if blind else [st.fullname, st.email or f"s{st.uid}@example.org"])
-        row.append("Submitted for grading" + (" - Graded" if st.grade else ""))
+        row = [t["hiddenuser"] + str(st.uid)] + ([] if blind else [st.fullname, st.email or f"s{st.uid}@example.org"])
+        row.append(status_cell(st, lang))
         if team:
-            row.append(st.group or DEFAULTTEAM)
-        row += [st.grade, maxgrade if scale is None else "\n".join(scale), st.canchange,
-                USERDATE if st.modified is None else st.modified]
+            row.append(st.group or t["defaultteam"])
+        submitted = bool(st.files) or st.onlinetext is not None
+        canchange = {"Yes": t["yes"], "No": t["no"]}.get(st.canchange, st.canchange)
+        row += [st.grade, maxgrade if scale is None else "\n".join(scale), canchange,
+                (USERDATE if st.modified is None else st.modified) if submitted or st.modified else "-"]
         if onlinetext:
             src = _team_files(students, st) if team else st
             row.append(src.onlinetext or "")
-        row += [USERDATE if st.grade else "-", ""]
+        row += [graded_at if st.grade else "-", ""]
         rows.append(row)
     return rows
 
 
 def worksheet(students: list[Student], *, names: dict[str, str] | None = None, **kw) -> bytes:
-    """The CSV Moodle's "Download grading worksheet" sends: BOM, fputcsv lines. ``names``: the
-    header in another language (English name -> the language pack's, e.g. "最終更新日時 (提出)")."""
+    """The CSV Moodle's "Download grading worksheet" sends: BOM, fputcsv lines. ``lang``: the
+    downloading user's language (PACK); ``names``: header cells replaced (another language's)."""
     rows = worksheet_rows(students, **kw)
     rows[0] = [(names or {}).get(h, h) for h in rows[0]]
     return b"\xef\xbb\xbf" + "".join(php_fputcsv(r) for r in rows).encode("utf-8")
@@ -331,7 +379,8 @@ def unformat_float(text: str) -> float | None:
 
 def moodle_import(data: bytes, *, maxgrade: float, grades_now: dict[int, float] | None = None, encoding: str = "utf-8",
                   separator: str = ",", participants: set[int] | None = None, locked: set[int] = frozenset(),
-                  columns: tuple[str, str, str, str] = ("Identifier", "Grade", "Last modified (grade)", "Feedback comments")) -> Imported:
+                  columns: tuple[str, str, str, str] = ("Identifier", "Grade", "Last modified (grade)", "Feedback comments"),
+                  hiddenuser: str = HIDDENUSER) -> Imported:
     """What "Upload grading worksheet" stores (modification dates never stale here)."""
     content = data.decode(encoding)
     if content.startswith("\ufeff"):
@@ -350,7 +399,7 @@ def moodle_import(data: bytes, *, maxgrade: float, grades_now: dict[int, float] 
     got = Imported(dict(now), set(), {})
     for record in records[1:]:
         idstr = record[idindex]
-        uid_text = idstr.encode()[len(HIDDENUSER.encode()):].decode()  # substr(idstr, strlen(hiddenuser)): bytes
+        uid_text = idstr.encode()[len(hiddenuser.encode()):].decode()  # substr(idstr, strlen(hiddenuser)): bytes
         if not uid_text.isdigit():
             continue
         uid = int(uid_text)

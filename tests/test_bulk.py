@@ -200,11 +200,15 @@ def test_zip_bomb_members_are_capped(tmp_path):
 
 
 def test_japanese_worksheet_header(tmp_path):
-    header = ["ID", "フルネーム", "メールアドレス", "ステータス", "評点", "最大評点", "評点は変更可能です",
-              "最終更新日時 (提出)", "最終更新日時 (評点)", "フィードバックコメント"]
+    # Moodle's Japanese pack (projectestac/moodle-langpacks ja/assign.php, ja/moodle.php,
+    # ja/assignfeedback_comments.php; MOODLE_31_STABLE to 4.5), in gradingtable.php's order
+    header = ["ID", "フルネーム", "メールアドレス", "ステータス", "評点", "最大評点", "評点変更可",
+              "最終更新日時 (提出)", "最終更新日時 (評定)", "フィードバックコメント"]
     build_worksheet(tmp_path / "ws.csv", header)
     ws = moodle.read_worksheet(tmp_path / "ws.csv")
-    assert {"identifier", "grade", "maxgrade", "modified", "feedback"} <= set(ws.roles)
+    assert ws.roles == {"identifier": 0, "fullname": 1, "email": 2, "status": 3, "grade": 4, "maxgrade": 5,
+                        "canchange": 6, "submitted": 7, "modified": 8, "feedback": 9}
+    assert ws.recognised_by == "names"
     assert [ws.participant(i) for i in range(len(ws.rows))] == ["101", "102", "104", "109", "199"]
     ws.set(0, "grade", "87.50")
     ws.set(0, "feedback", "よくできました")

@@ -51,7 +51,7 @@ def test_late_work_is_penalised_from_the_worksheets_times(tmp_path, lang, names)
     assert {k: (r["score"], r["late_seconds"], r["penalty_points"], r["final_score"]) for k, r in got.items()} == {
         "201": ("100", "0", "0", "100"), "202": ("100", "0", "0", "100"), "203": ("100", "60", "10", "90"),
         "204": ("100", "86460", "20", "80"), "205": ("100", "777600", "50", "50")}
-    assert got["204"]["submitted_at"] == "2027-01-16T15:00:00Z"
+    assert got["204"]["submitted_at"] == "2027-01-17T00:00:00+09:00"  # the course's zone, with its offset
     imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=10.0, participants={s.uid for s in students})
     assert {uid: imported.grades[uid] for uid in range(201, 206)} == {201: 10.0, 202: 10.0, 203: 9.0, 204: 8.0, 205: 5.0}
     comment = imported.feedback[204]

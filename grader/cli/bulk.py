@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated
 
@@ -132,7 +133,8 @@ def bulk(source: Annotated[Path, typer.Argument(
     opts = bulk_mod.Options(jobs=jobs, worksheet=worksheet, encoding=encoding, delimiter=delimiter, overwrite=overwrite,
                             missing_as_zero=missing_as_zero, feedback_zip=feedback_zip, resume=resume,
                             gradescope=gradescope, assets=s.assets, timeout_s=timeout, broker=broker, lang=c.language,
-                            allow_mixed=allow_mixed, schedule=schedule, zone=s.timezone)
+                            allow_mixed=allow_mixed, schedule=schedule, zone=s.timezone,
+                            extensions=course_extensions(s.data_dir, assignment) if schedule else {})
     try:
         summary = _run_with_progress(source, assignment, out, opts, progress_every)
     except (NoRowMatches, MixedTextures) as exc:
@@ -148,6 +150,24 @@ def bulk(source: Annotated[Path, typer.Argument(
     if summary.interrupted:
         err.print("[yellow]interrupted: the output holds what was graded; run again with --resume[/yellow]")
         raise typer.Exit(130)
+
+
+def course_extensions(data_dir: Path, assignment: str) -> dict[str, datetime]:
+    """The extensions of ``assignment`` kept in the data directory (``grader extension grant``),
+    by student id and by the roster's e-mail address (case folded), for ``bulk --due``; none when
+    the directory has no database (nothing is created)."""
+    if not (data_dir / "grader.db").exists():
+        return {}
+    from grader.service.store import Store
+
+    store = Store(data_dir)
+    emails = {u.student_id: u.email for u in store.users()}
+    got: dict[str, datetime] = {}
+    for ext in store.extensions(assignment):
+        got[ext.student_id.casefold()] = ext.due
+        if emails.get(ext.student_id):
+            got[emails[ext.student_id].strip().casefold()] = ext.due
+    return got
 
 
 def late_policy(due: str | None, penalty: float | None, per: str | None, floor: float | None,

@@ -24,7 +24,7 @@ import json
 import time
 from collections import defaultdict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -62,12 +62,15 @@ class Options:
     gradescope: bool = False
     feedback_zip: bool = True  # Moodle's feedback-files ZIP, for a Moodle download
     assets: str | None = None
-    timeout_s: float = DEFAULT_TIMEOUT_S
+    timeout_s: float | None = DEFAULT_TIMEOUT_S
     broker: str | None = None
     lang: str | None = None  # the outputs' language (the CLI passes the course's); None: English
     allow_mixed: bool = False  # export results graded with different texture sets all the same
     schedule: Schedule | None = None  # --due and the late policy (grader/course/rules.py); needs the worksheet
     zone: str = DEFAULT_ZONE  # the course's: how the worksheet's submission times are read
+    # the course's extensions of this assignment (--data): student id or e-mail address (case
+    # folded) -> their due; a worksheet row takes the one its e-mail address names (Moodle's wins)
+    extensions: dict[str, datetime] = field(default_factory=dict)
 
 
 @dataclass
@@ -129,8 +132,9 @@ def _apply_schedule(rows: list[Row], schedule: Schedule | None, max_score: float
         if r is None or row.entry.data is None:
             continue
         raw = raw_grade("done", r.status.value, r.score)
-        at = row.entry.submitted_at or schedule.due or datetime.min.replace(tzinfo=UTC)  # no time: on time
-        row.entry.late = rules.standing(schedule, rules.Graded(row.key, at, raw), max_score)
+        mine = schedule.extended(row.entry.extension_due) if row.entry.extension_due else schedule
+        at = row.entry.submitted_at or mine.due or datetime.min.replace(tzinfo=UTC)  # no time: on time
+        row.entry.late = rules.standing(mine, rules.Graded(row.key, at, raw), max_score)
 
 
 def _check_reused(rows: list[Row], a: assignment_mod.Assignment, opts: Options) -> None:
@@ -153,7 +157,8 @@ def _inputs(opts: Options) -> dict[str, Any]:
     """The options the plugins read (and add to: :meth:`grader.instructor.lms.base.Collector.prepare`)."""
     return {"worksheet": opts.worksheet, "encoding": opts.encoding, "delimiter": opts.delimiter,
             "overwrite": opts.overwrite, "missing_as_zero": opts.missing_as_zero, "gradescope": opts.gradescope,
-            "feedback_zip": opts.feedback_zip, "lang": opts.lang, "schedule": opts.schedule, "zone": opts.zone}
+            "feedback_zip": opts.feedback_zip, "lang": opts.lang, "schedule": opts.schedule, "zone": opts.zone,
+            "extensions": opts.extensions}
 
 
 def _rows(entries: list[Entry]) -> list[Row]:

@@ -74,8 +74,7 @@ def render_html(summary: Summary, a: Assignment, lang: str | None = None) -> str
         "report.html", lang, assignment=a.name, summary=summary, max_score=f"{a.spec.assignment.max_score:g}",
         median="" if median is None else f"{median:g}", graded=len(graded), errors=len(summary.errors()),
         textures=[{"label": _(texture_label(kind)), "set": ts, "n": n} for (kind, ts), n in sets.items()],
-        when=show(SystemClock().now(), summary.zone), bars=histogram([r.result.score for r in graded],  # type: ignore[union-attr]
-                                                            a.spec.assignment.max_score),
+        when=show(SystemClock().now(), summary.zone), bars=histogram(summary.final_scores(), a.spec.assignment.max_score),
         mistakes=mistakes(graded, lang), rows=[_row(row, lang) for row in rows],
         compile_errors=listing({"compile_error", "link_error"}), timeouts=listing({"timeout", "crashed"}),
         rejected=listing({"rejected"}), same_source=[[_row(r, lang) for r in g] for g in same_source],

@@ -21,6 +21,7 @@ from grader.i18n import Text
 from grader.instructor.lms.archive import Member
 from grader.instructor.lms.pick import Pick, pick
 
+NO_GRADE = (Status.rejected, Status.crashed)  # no verdict on the shader: no grade (feedback.unusable)
 KEY_CHARS = 100
 # a key is a file name with ".json" and atomic_write's ".<8 hex>.tmp" after it: 255 bytes in all
 KEY_BYTES = 255 - len(".json") - len(".00000000.tmp")
@@ -88,6 +89,7 @@ class Entry:
     form: str = ""  # "4.1" (<name>_<id>_assignsubmission_file/), "pre-4.1" (…_file_/), "flat" (…_file_<file>)
     group: str = ""  # the Moodle group it belongs to, once the worksheet has told
     submitted_at: datetime | None = None  # when it was submitted (the worksheet's Last modified (submission)), for --due
+    extension_due: datetime | None = None  # the student's own due (Moodle's Status cell, or the course's extensions)
     late: Final | None = None  # its lateness, penalty and final score under the run's schedule (bulk --due)
 
     def final_score(self, result: Result) -> float:
@@ -158,6 +160,15 @@ class Summary:
     def errors(self) -> list[Row]:
         return [r for r in self.rows if r.result and r.result.status != Status.graded]
 
+    def final_scores(self) -> list[float]:
+        """The grade that counts of every entry that earns one, as the worksheet and grades.csv
+        give it: after the late penalty (:meth:`Entry.final_score`), a compile or link error (or
+        an endless loop) a 0 that counts. Entries with nothing gradable, a file that is no
+        shader, or a grader failure earn none (their grade stays blank) and are left out."""
+        return [r.entry.final_score(r.result) for r in self.rows
+                if r.result is not None and r.entry.data is not None and r.result.status not in NO_GRADE]
+
     def median(self) -> float | None:
-        scores = [r.result.score for r in self.graded()]  # type: ignore[union-attr]
+        """The median of :meth:`final_scores` (None without any)."""
+        scores = self.final_scores()
         return statistics.median(scores) if scores else None

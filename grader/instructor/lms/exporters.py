@@ -3,6 +3,9 @@ all exporters run in is :data:`.registry.EXPORTERS`)."""
 
 from __future__ import annotations
 
+from datetime import datetime
+from zoneinfo import ZoneInfo
+
 from grader.fileio import atomic_open, atomic_write
 from grader.i18n import N_, translator
 from grader.instructor import csvsafe, report
@@ -38,15 +41,23 @@ class GradesCsvExporter(Exporter):
                         " ".join(r.flags), " ".join(f.tag for f in r.findings),
                         *[f"{by_name[c].score:.4f}" if c in by_name else "" for c in cases],
                         *[f"{by_name[c].ssim:.5f}" if c in by_name and by_name[c].ssim is not None else "" for c in cases],
-                        feedback(r, row.entry, lang), row.entry.chosen or "", r.source_sha256] + (term_cells(row) if term else []))
+                        feedback(r, row.entry, lang), row.entry.chosen or "", r.source_sha256]
+                       + (term_cells(row, ctx.summary.zone) if term else []))
         with atomic_open(ctx.wrote(ctx.out / "grades.csv"), "w", newline="", encoding="utf-8-sig") as fh:
             csvsafe.writer(fh).writerows(buf)
 
 
-def term_cells(row) -> list[str]:
-    """submitted_at (UTC, ISO), late_seconds, penalty_points and final_score of an entry."""
+def local_iso(at: datetime, zone: str) -> str:
+    """``at`` in the course's ``zone`` with its offset, as every page shows times:
+    ``2027-01-16T00:00:34+09:00``."""
+    return at.astimezone(ZoneInfo(zone)).isoformat(timespec="seconds")
+
+
+def term_cells(row, zone: str) -> list[str]:
+    """submitted_at (ISO, in the course's zone with its offset), late_seconds, penalty_points
+    and final_score of an entry."""
     late, at = row.entry.late, row.entry.submitted_at
-    return [at.strftime("%Y-%m-%dT%H:%M:%SZ") if at else "", str(late.late_seconds) if late else "",
+    return [local_iso(at, zone) if at else "", str(late.late_seconds) if late else "",
             f"{late.penalty_points:g}" if late else "", f"{late.final_score:g}" if late and late.final_score is not None else ""]
 
 

@@ -35,6 +35,7 @@ import re
 import zipfile
 from collections import defaultdict
 from dataclasses import dataclass, field
+from datetime import datetime
 from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -137,6 +138,8 @@ class MoodleCollector(Collector):
             matches = check_worksheet_matches(options[WORKSHEET], entries)
             if options.get("schedule") is not None:
                 read_submission_times(options[WORKSHEET], matches, options.get("zone") or "Asia/Tokyo")
+                read_extensions(options[WORKSHEET], matches, options.get("zone") or "Asia/Tokyo",
+                                options.get("extensions") or {})
 
     @staticmethod
     def _entry(entries: dict[tuple[str, str], Entry], p: NameParts) -> Entry:
@@ -316,6 +319,29 @@ def read_submission_times(ws: Worksheet, matches: Matches, zone: str) -> None:
                                  f"({exc}); nothing was graded") from None
         if at is not None and (entry.submitted_at is None or at > entry.submitted_at):
             entry.submitted_at = at
+
+
+def read_extensions(ws: Worksheet, matches: Matches, zone: str, stored: dict[str, datetime]) -> None:
+    """Each matched entry's own due: the extension Moodle granted, from its row's Status cell
+    (:func:`.worksheet.extension_in_status`, read like the submission times), else the course's
+    extension for the student whose id or e-mail address is the row's e-mail address
+    (``stored``, case folded). A group's entry takes its members' latest. A time in the cell that
+    does not read refuses the run, naming the row."""
+    for i, entry in sorted(matches.rows.items()):
+        text = ws_mod.extension_in_status(ws.cell(i, "status") or "")
+        at = None
+        if text is not None:
+            try:
+                at = parse_moodle_time(text, zone)
+            except MoodleTimeError as exc:
+                who = ws.cell(i, "identifier") or ""
+                raise WorksheetError(f"worksheet row {i + 2} ({who}): the extension {text!r} in its Status cannot be "
+                                     f"read ({exc}); nothing was graded") from None
+        if at is None:
+            email = (ws.cell(i, "email") or "").strip().casefold()
+            at = stored.get(email) or (stored.get(email.partition("@")[0]) if email else None)
+        if at is not None and (entry.extension_due is None or at > entry.extension_due):
+            entry.extension_due = at
 
 
 # --- feedback files --------------------------------------------------------------------------------

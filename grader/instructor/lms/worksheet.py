@@ -25,33 +25,16 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-# Column names, English first (mod/assign/lang/en/assign.php and lang/en/moodle.php), then the
-# names in other languages' worksheets that this grader has met. Matching ignores case and spaces
-# at the ends.
-COLUMNS: dict[str, set[str]] = {
-    "identifier": {"identifier", "id", "identifiant", "kennung", "identificador", "identificativo", "identificatie",
-                   "идентификатор", "标识符", "식별자"},
-    "fullname": {"full name", "フルネーム", "nom complet", "vollständiger name", "nombre completo", "nome completo",
-                 "volledige naam", "полное имя", "全名", "전체 이름"},
-    "status": {"status", "ステータス"},
-    "group": {"group", "グループ", "groupe", "gruppe", "grupo", "gruppo", "groep", "группа", "小组", "그룹"},
-    "grade": {"grade", "評点", "note", "bewertung", "calificación", "valutazione", "cijfer", "nota", "оценка", "成绩", "점수"},
-    "maxgrade": {"maximum grade", "最大評点", "note maximale", "maximale bewertung", "calificación máxima",
-                 "valutazione massima", "maximaal cijfer", "nota máxima", "максимальная оценка", "最高分", "최대 점수"},
-    "scale": {"scale", "尺度", "barème", "skala", "escala", "scala", "schaal", "шкала", "等级", "척도"},
-    "canchange": {"grade can be changed", "評点は変更可能です"},
-    # lastmodifiedsubmission: when the submission was last changed, as userdate() writes it
-    # (grader/instructor/lms/moodletime.py reads it, for --due)
-    "submitted": {"last modified (submission)", "最終更新日時 (提出)"},
-    "modified": {"last modified (grade)", "最終更新日時 (評点)", "dernière modification (note)",
-                 "zuletzt geändert (bewertung)", "última modificación (calificación)", "ultima modifica (valutazione)",
-                 "laatst gewijzigd (cijfer)", "последнее изменение (оценка)", "最后修改（教师）", "최종 수정 (성적)"},
-    "feedback": {"feedback comments", "フィードバックコメント", "commentaires de feedback", "feedback als kommentar",
-                 "comentarios de retroalimentación", "commenti di feedback", "feedback opmerkingen", "反馈评语", "피드백 코멘트"},
-    "onlinetext": {"online text", "オンラインテキスト", "texte en ligne", "online-texteingabe", "texto en línea"},
-}
+from grader.instructor.lms import moodlestrings
+
+# Column names by role, every language's (:mod:`.moodlestrings`: copied from Moodle's language
+# packs, each string cited there). Matching ignores case and runs of spaces.
+_ROLES = ("identifier", "fullname", "email", "status", "group", "grade", "maxgrade", "scale", "workflow", "canchange",
+          "submitted", "onlinetext", "modified", "feedback")
+COLUMNS: dict[str, set[str]] = {role: {" ".join(v.split()).lower() for v in moodlestrings.all_of(role)} for role in _ROLES}
 REQUIRED = {"identifier": "Identifier", "grade": "Grade", "modified": "Last modified (grade)"}
-NO_ANSWERS = {"no", "いいえ", "non", "nein", "nee", "нет", "否", "아니오"}  # "Grade can be changed": No
+# "Grade can be changed": get_string('no') of every pack (Japanese Moodle writes "No" too)
+NO_ANSWERS = {v.strip().lower() for v in moodlestrings.all_of("no")}
 DELIMITERS = {"comma": ",", "semicolon": ";", "colon": ":", "tab": "\t"}  # csv_import_reader::get_delimiter
 ENCLOSURE, ESCAPE = '"', "\\"
 _PARTICIPANT = re.compile(r"(\d+)\s*$")
@@ -212,6 +195,7 @@ class Worksheet:
     rows: list[Record]  # data rows, blank lines left out
     roles: dict[str, int]
     edits: dict[tuple[int, int], str] = field(default_factory=dict)  # (row index, column) -> new value
+    recognised_by: str = "names"  # "shape": a header in a language the grader does not know (:func:`roles_by_shape`)
 
     def cell(self, row: int, role: str) -> str | None:
         col = self.roles.get(role)
@@ -275,20 +259,30 @@ def read(path: Path, *, encoding: str = "auto", delimiter: str | None = None) ->
     records = tokenize(text, delim)
     header = records[0].values()
     roles = column_roles(header)
+    rows = [r for r in records[1:] if not r.blank]
+    by = "names"
     missing = [name for role, name in REQUIRED.items() if role not in roles]
-    if missing:
+    if missing and len(missing) < len(REQUIRED) - 1:  # a header in a language we know, with a column taken out
         raise WorksheetError(f"{path.name} has no {', '.join(missing)} column: Moodle's importer needs Identifier, Grade "
-                             "and Last modified (grade); download it again (Grading action: Download grading worksheet)")
+                             "and Last modified (grade) as Moodle wrote them, so it would refuse this file; download "
+                             "the worksheet again (Grading action: Download grading worksheet) and leave its columns")
+    if missing:  # a header in a language the grader has no pack for: Moodle's order and contents
+        shape = roles_by_shape([r.values() for r in rows if len(r.cells) == len(header)], len(header))
+        if shape is None:
+            raise WorksheetError(f"{path.name} is not a Moodle grading worksheet: its header names none of Moodle's "
+                                 "Identifier, Grade and Last modified (grade) columns in a language the grader knows, "
+                                 "and its columns are not in Moodle's order (the participant first, the grade and its "
+                                 "maximum, then the times). Choose the file Moodle's \"Download grading worksheet\" saved")
+        roles, by = {**shape, **{k: v for k, v in roles.items() if k not in shape}}, "shape"
     if "scale" in roles and "maxgrade" not in roles:
         raise WorksheetError(f"{path.name} is the worksheet of an assignment graded with a scale (it has a "
                              f"{header[roles['scale']]!r} column): grader bulk writes points. In Moodle, set the "
                              "assignment's grade type to Point (any maximum), download the worksheet again and rerun")
-    rows = [r for r in records[1:] if not r.blank]
     for number, row in enumerate(rows, start=2):
         if len(row.cells) != len(header):
             raise WorksheetError(f"{path.name}: row {number} has {len(row.cells)} cells, the header {len(header)}; "
                                  "Moodle refuses such a file (\"csvweirdcolumns\"): download the worksheet again")
-    return Worksheet(path, raw, text, codec, bom, delim, header, rows, roles)
+    return Worksheet(path, raw, text, codec, bom, delim, header, rows, roles, recognised_by=by)
 
 
 def _delimiter(text: str, delimiter: str | None, name: str) -> str:
@@ -296,12 +290,15 @@ def _delimiter(text: str, delimiter: str | None, name: str) -> str:
     colon) whose header line has the Identifier and Grade columns."""
     if delimiter:
         return DELIMITERS.get(delimiter, delimiter)
+    widest = (1, ",")
     for cand in (",", ";", "\t", ":"):
         head = tokenize(text, cand, limit=1)
         roles = column_roles(head[0].values()) if head else {}
         if "identifier" in roles and "grade" in roles:
             return cand
-    return ","
+        if head and len(head[0].cells) > widest[0]:
+            widest = (len(head[0].cells), cand)
+    return widest[1]  # a header in another language: the separator that splits it into the most columns
 
 
 def unformat_float(text: str) -> float | None:
@@ -313,3 +310,56 @@ def unformat_float(text: str) -> float | None:
         return float(t.replace(",", "."))
     except ValueError:
         return None
+
+
+_ID_CELL = re.compile(r"^(\D*?)\s*\d+$")
+_TIME_CELL = re.compile(r"^-$|(?=.*\d{4})(?=.*\d{1,2}:\d{2})")  # col_timemarked/timesubmitted: '-' or userdate()
+
+
+def roles_by_shape(rows: list[list[str]], width: int) -> dict[str, int] | None:
+    """Moodle's columns found by their order and contents, for a header in a language the grader
+    does not know (gradingtable.php, downloading: ``recordid`` first, each cell
+    ``hiddenuser`` + a number; ``grade`` then ``grademax``, one number in every row; after them
+    "Grade can be changed", then ``timesubmitted`` and ``timemarked``, each ``userdate()`` or
+    ``-``, with submission plugins' fields between; the feedback comments right after
+    ``timemarked``). None when the rows do not have that shape (or there are none)."""
+    if not rows or width < 4:
+        return None
+    prefixes = {m.group(1) if (m := _ID_CELL.match(r[0].strip())) else None for r in rows}
+    if None in prefixes or len(prefixes) != 1:
+        return None
+    for j in range(2, width):  # the maximum grade: the same number in every row, after the grade
+        maxima = {r[j].strip() for r in rows}
+        if len(maxima) == 1 and unformat_float(next(iter(maxima))) is not None and \
+                all(unformat_float(r[j - 1]) is not None or r[j - 1].strip() in ("", "-") for r in rows):
+            break
+    else:
+        return None
+    times = [k for k in range(j + 1, width) if all(_TIME_CELL.search(r[k].strip()) for r in rows)]
+    if not times:
+        return None
+    roles = {"identifier": 0, "grade": j - 1, "maxgrade": j, "modified": times[-1]}
+    if len(times) > 1:
+        roles["submitted"] = times[0]
+    if times[0] > j + 1:
+        roles["canchange"] = times[0] - 1
+    if times[-1] + 1 < width:
+        roles["feedback"] = times[-1] + 1
+    return roles
+
+
+def extension_in_status(status: str) -> str | None:
+    """The time of an extension in a Status cell, as ``userdate()`` wrote it, or None.
+
+    ``col_status`` (gradingtable.php) ends the cell with ``get_string('userextensiondate',
+    'assign', userdate($row->extensionduedate))`` when the student has one; downloading, it joins
+    the cell's parts with " - " and strips the tags (``str_replace('</div>', ' - ')``,
+    ``strip_tags``). The string is each pack's (:mod:`.moodlestrings`, e.g. ja
+    "次の日時まで延長が許可されました: {$a}")."""
+    for part in status.split(" - "):
+        part = part.strip()
+        for template in sorted(moodlestrings.all_of("extension"), key=len, reverse=True):  # "…até:" before "…até"
+            before, _, after = (t.strip() for t in template.partition("{$a}"))
+            if len(part) > len(before) + len(after) and part.startswith(before) and part.endswith(after):
+                return part[len(before):len(part) - len(after)].strip()
+    return None
