@@ -56,6 +56,11 @@ class Settings(BaseSettings):
     workers: int = 0  # GRADER_WORKERS: local grading workers; 0: one per core, plus one
     budget_refs: float = Field(DEFAULT_BUDGET_REFS, validation_alias="GRADER_BUDGET")  # budget per submission, in references
     timeout_s: float | None = Field(DEFAULT_TIMEOUT_S, validation_alias="GRADER_TIMEOUT")  # or in plain seconds
+
+    @property
+    def budget_bound_s(self) -> float:
+        """The largest budget of one try (as :attr:`grader.sandbox.PoolConfig.budget_bound_s`)."""
+        return self.timeout_s if self.timeout_s is not None else self.budget_refs * REFERENCE_COST_CAP_S
     max_bytes: int = DEFAULT_MAX_BYTES  # GRADER_MAX_BYTES: upload limit (413 above it)
     rate_limit: int = 30  # GRADER_RATE_LIMIT: per student, assignment and hour (0: no cap)
     # GRADER_RATE_LIMIT_TOTAL: per student across all assignments and hour (0: no such cap); 8 x 30 would be 240

@@ -71,11 +71,23 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
-@pytest.fixture(scope="module")
-def browser():
+@pytest.fixture(scope="session")
+def _chromium():
+    """One Chromium for the whole run, as Playwright intends: each test or module opens its own
+    context (``browser.new_page()`` or ``new_context()``), which shares nothing with another."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
         yield b
         b.close()
+
+
+@pytest.fixture(scope="module")
+def browser(_chromium):
+    """The session's Chromium; the contexts a module opened are closed when it ends (what a
+    browser per module did), so no module sees another's cookies or pages."""
+    before = set(_chromium.contexts)
+    yield _chromium
+    for context in set(_chromium.contexts) - before:
+        context.close()

@@ -35,8 +35,10 @@ def new_token(*args: str, data: Path) -> str:
 
 
 class Server:
-    def __init__(self, data: Path, **env: str):
+    def __init__(self, data: Path, cpus: set[int] | None = None, **env: str):
+        """``cpus``: the cores the server and its workers may run on (all: None)."""
         self.data = data
+        self.cpus = cpus
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {**os.environ, "GRADER_WORKERS": "2", "GRADER_TIMEOUT": "3", **env}
@@ -52,8 +54,13 @@ class Server:
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen([sys.executable, "-m", "grader.cli", "serve", "--port", str(self.port),
                                           "--data", str(self.data)], cwd=ROOT, env=self.env,
-                                         stdout=subprocess.DEVNULL, stderr=log, start_new_session=True)
+                                         stdout=subprocess.DEVNULL, stderr=log, start_new_session=True,
+                                         preexec_fn=self._pin if self.cpus else None)
         return self
+
+    def _pin(self) -> None:
+        assert self.cpus is not None
+        os.sched_setaffinity(0, self.cpus)  # inherited by every worker the server spawns
 
     def start(self, ready_timeout: float = 90.0) -> Server:
         self.spawn()

@@ -21,15 +21,35 @@ import pytest
 from grader.engine.result import Status
 from grader.lab.samples import BUSY_PROCESSES, saturated
 from grader.sandbox import PoolConfig, WorkerPool
+from grader.sandbox.pool import cpu_seconds
 
 from .conftest import ENDLESS, ROOT, variant
 
 pytestmark = pytest.mark.egl
 
-# About 2 CPU seconds of shading on llvmpipe, and correct: 1e-6 * x never shows in 8 bits.
-SLOW_CORRECT = variant("  fc = texture(color, tc)",
-                       "  float x = tc.x;\n  for (int i = 0; i < 2500; ++i) x = fract(x * 1.0001 + 0.1);\n"
-                       "  fc = (1.0 + 1e-6 * x) * texture(color, tc)")
+def slow_correct(iterations: int) -> bytes:
+    """A correct shader with a loop of ``iterations`` per fragment: 1e-6 * x never shows in 8 bits."""
+    return variant("  fc = texture(color, tc)",
+                   f"  float x = tc.x;\n  for (int i = 0; i < {iterations}; ++i) x = fract(x * 1.0001 + 0.1);\n"
+                   "  fc = (1.0 + 1e-6 * x) * texture(color, tc)")
+
+
+# About 2 CPU seconds of shading on llvmpipe, and correct.
+SLOW_CORRECT = slow_correct(2500)
+
+
+def half_budget_shader(budget_refs: float) -> bytes:
+    """A correct shader that needs about half of a ``budget_refs`` budget on this machine: the
+    slow loop, its length scaled from one measured grading on a one-worker pool (the worker's own
+    reference cost, and the loop's cost above it)."""
+    with WorkerPool(PoolConfig(workers=1, budget_refs=budget_refs)) as pool:
+        (worker,) = pool._workers
+        cpu0 = cpu_seconds(worker.proc.pid)
+        assert pool.grade(SLOW_CORRECT).result.score == 100
+        used = (cpu_seconds(worker.proc.pid) or 0.0) - (cpu0 or 0.0)
+        reference = worker.reference["cpu"]
+        budget = pool.config.budget_s(reference)
+    return slow_correct(max(round(2500 * (0.5 * budget - reference) / max(used - reference, 0.01)), 1))
 
 
 def _grade_cli(path: Path, timeout: float) -> dict:

@@ -1,6 +1,13 @@
 """The service in an exam rush: 16 students upload at once while other work saturates the
 machine. Every accepted submission is graded exactly once, with the verdict it gets alone.
-A real `grader serve` on loopback, real workers and GL, real SQLite, real CPU-bound neighbours."""
+A real `grader serve` on loopback, real workers and GL, real SQLite, real CPU-bound neighbours.
+
+The budget is the product's kind, a multiple of the reference's cost, and the slow correct
+shader needs half of it on this machine with nothing else running; in the rush the server's
+workers share one core with CPU-bound neighbours (the machine, for them, several times slower):
+the shader keeps its verdict, and the endless loop still gets ``timeout``. With a budget of
+plain CPU seconds a shader graded alone at half its budget came back ``timeout`` on a slower CI
+machine (issue 37)."""
 
 from __future__ import annotations
 
@@ -16,7 +23,7 @@ from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import shader, variant
 from .service_helpers import Server, cli
-from .test_load import ENDLESS, SLOW_CORRECT
+from .test_load import ENDLESS, half_budget_shader
 
 pytestmark = pytest.mark.server
 
@@ -28,34 +35,30 @@ PAYLOADS = {
     "flipped_y": shader("calibration/bad/b05_flipped_y.frag"),
     "no_remap": shader("calibration/bad/b02_no_remap.frag"),
     "helper": shader("calibration/good/g03_helper.frag"),
-    "slow_correct": SLOW_CORRECT,
+    "slow_correct": b"",  # half the budget on this machine, made by _alone
     "endless": ENDLESS,
     "syntax": variant("vec3 nl = normalize(l);", "vec3 nl = normalize(l)"),
 }
-TIMEOUT = "4"  # CPU seconds: the slow correct shader needs about 2
+BUDGET_REFS = 20.0  # the service's budget here, in references (the default's quarter: the endless loop costs less)
 
 
 def _alone() -> dict[str, tuple[str, float]]:
-    """Each payload's verdict graded alone (no rush, no busy neighbours), on a fresh pool with the
-    service's budget: a CPU-time budget, so the server starting meanwhile changes no verdict."""
-    with WorkerPool(PoolConfig(workers=2, timeout_s=float(TIMEOUT))) as pool:
+    """The half-budget shader for this machine, then each payload's verdict graded alone (no
+    rush, no busy neighbours) on a fresh pool with the service's budget."""
+    PAYLOADS["slow_correct"] = half_budget_shader(BUDGET_REFS)
+    with WorkerPool(PoolConfig(workers=2, budget_refs=BUDGET_REFS)) as pool:
         return {name: (o.result.status.value, o.result.score) for name, o in pool.grade_many(PAYLOADS.items())}
 
 
 def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_path):
-    with ThreadPoolExecutor(1) as ex:  # the alone verdicts while the roster is imported and the server starts
-        alone_job = ex.submit(_alone)
-        data = tmp_path / "data"
-        data.mkdir()
-        roster = tmp_path / "roster.csv"
-        roster.write_text("student_id,name,email\n" + "".join(f"r{i},Rush {i},r{i}@example.org\n" for i in range(CLIENTS)))
-        tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
-        server = Server(data, GRADER_TIMEOUT=TIMEOUT).start()
-        try:
-            alone = alone_job.result()  # done before the rush starts
-        except BaseException:
-            server.stop()
-            raise
+    alone = _alone()  # first, with the machine otherwise quiet: "half the budget" is measured there
+    data = tmp_path / "data"
+    data.mkdir()
+    roster = tmp_path / "roster.csv"
+    roster.write_text("student_id,name,email\n" + "".join(f"r{i},Rush {i},r{i}@example.org\n" for i in range(CLIENTS)))
+    tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
+    # the server and its workers on one core; the budget in references, as the product's
+    server = Server(data, cpus={0}, GRADER_TIMEOUT="", GRADER_BUDGET=str(BUDGET_REFS)).start()
     names = list(PAYLOADS)
     plan = {f"r{i}": [names[(i + k) % len(names)] for k in range(3)] for i in range(CLIENTS)}
     accepted: dict[str, str] = {}  # submission id -> payload name

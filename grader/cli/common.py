@@ -49,7 +49,8 @@ AssetsOpt = Annotated[str | None, typer.Option("--assets", help="texture folder 
                                                                  "else the course's, else built-in)")]
 LangOpt = Annotated[str | None, typer.Option("--lang", help="language of what is written: ja or en (default: "
                                                             "$GRADER_LANGUAGE, else the course's, else en)")]
-TimeoutOpt = Annotated[float, typer.Option("--timeout", help="budget per submission in CPU seconds of its worker (wall seconds on a GPU)")]
+TimeoutOpt = Annotated[float | None, typer.Option("--timeout", help="budget per submission in plain CPU seconds of its worker (wall seconds "
+                                                                  "on a GPU); default: $GRADER_BUDGET times the reference's cost")]
 DataOpt = Annotated[Path | None, typer.Option("--data", help="data directory (default: $GRADER_DATA_DIR, else submissions/)")]
 ASSIGNMENT = setting("default_assignment")
 TIMEOUT = setting("timeout_s")
@@ -123,7 +124,7 @@ def course(data: Path | None = None, *, assets: str | None = None, lang: str | N
     return course_settings.applied(s, c), c
 
 
-def local_pool(assignment: str, assets: str | None, workers: int = 1, timeout: float = TIMEOUT) -> WorkerPool:
+def local_pool(assignment: str, assets: str | None, workers: int = 1, timeout: float | None = TIMEOUT) -> WorkerPool:
     """A local pool for one command (never Celery: ``GRADER_BROKER_URL`` is the service's), with
     the engine's upload limit; the assignment and assets are checked first (exit 2)."""
     load(assignment, assets)

@@ -33,7 +33,7 @@ from celery import Celery, signals
 from grader.engine.result import Result, Status
 from grader.sandbox.pool import WorkerPool
 from grader.sandbox.protocol import Outcome, PoolConfig, stream
-from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_BROKER_URL, DEFAULT_TIMEOUT_S, Settings
+from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_BROKER_URL, DEFAULT_BUDGET_REFS, DEFAULT_TIMEOUT_S, Settings
 
 _app = Celery("grader")  # tasks register on it here; its settings come from configure()
 _settings: Settings | None = None  # what this process grades with (configure)
@@ -49,12 +49,12 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def task_time_limit(timeout_s: float) -> float:
-    """Backstop per task: the sandbox answers `timeout` (CPU budget) or gives the task back (its
+def task_time_limit(timeout_s: float | None, budget_refs: float = DEFAULT_BUDGET_REFS) -> float:
+    """Backstop per task: the sandbox answers `timeout` (its budget) or gives the task back (its
     own wall-clock limit, PoolConfig.giveup_s, once per try: a worker that dies is replaced and the
-    submission graded once more) before this."""
-    cfg = PoolConfig(timeout_s=timeout_s)
-    return cfg.giveup_s * (1 + cfg.crash_retries) + 30
+    submission graded once more, and a timeout beside other work is confirmed once) before this."""
+    cfg = PoolConfig(timeout_s=timeout_s, budget_refs=budget_refs)
+    return cfg.giveup_s * (1 + cfg.crash_retries) * 2 + 30
 
 
 def configure(settings: Settings) -> Celery:
@@ -63,7 +63,7 @@ def configure(settings: Settings) -> Celery:
     global _settings
     _settings = settings
     broker = settings.broker_url or DEFAULT_BROKER_URL
-    time_limit = task_time_limit(settings.timeout_s)
+    time_limit = task_time_limit(settings.timeout_s, settings.budget_refs)
     # A task a dead worker had taken is handed out again once it has been unacknowledged this
     # long: more than a reserved task's wait behind a running one plus its own run (two time
     # limits), so a live worker's task is never delivered twice.
@@ -117,7 +117,8 @@ def _start_pool(**_) -> None:
     # billiard's own key type cannot be pickled by the stdlib's spawn: give it a stdlib one
     me._config["authkey"] = multiprocessing.process.AuthenticationString(os.urandom(32))  # type: ignore[attr-defined]
     s = _current()
-    _pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=1, timeout_s=s.timeout_s))
+    _pool = WorkerPool(PoolConfig(assignment=s.default_assignment, assets=s.assets, workers=1, timeout_s=s.timeout_s,
+                                  budget_refs=s.budget_refs))
 
 
 @signals.worker_process_shutdown.connect
@@ -144,7 +145,8 @@ class CeleryPool:
     """The :class:`~grader.sandbox.WorkerPool` interface over Celery: same results, same JSON."""
 
     def __init__(self, broker_url: str, *, assignment: str = DEFAULT_ASSIGNMENT, concurrency: int = 16,
-                 timeout_s: float = DEFAULT_TIMEOUT_S, wait_s: float | None = None, result_url: str | None = None,
+                 timeout_s: float | None = DEFAULT_TIMEOUT_S, budget_refs: float = DEFAULT_BUDGET_REFS,
+                 wait_s: float | None = None, result_url: str | None = None,
                  settings: Settings | None = None):
         """``settings``: the rest of the Celery configuration (limits; the result backend when
         ``result_url`` is None); None: the environment's. ``result_url``: Celery's result
@@ -156,7 +158,7 @@ class CeleryPool:
         self.assignment = assignment
         self.size = concurrency  # how many tasks this client keeps in flight
         self.timeout_s = timeout_s
-        self.wait_s = wait_s if wait_s is not None else task_time_limit(timeout_s) + 600
+        self.wait_s = wait_s if wait_s is not None else task_time_limit(timeout_s, budget_refs) + 600
 
     def grade(self, data: bytes, *, assignment: str | None = None, task_id: str | None = None, **options) -> Outcome:
         start = time.perf_counter()

@@ -24,8 +24,10 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from dataclasses import replace
 
 from grader.engine import intake
 from grader.engine.result import Result, Status
@@ -75,6 +77,50 @@ class _Starter:
         self._jobs.put(None)
 
 
+class _Gate:
+    """Ordinary grading holds the gate shared; a timeout's confirmation holds it alone: it waits
+    for the tries in flight to end and holds new ones back until it is done."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._active = 0
+        self._entered = 0  # tries begun so far: whether another began during one
+        self._alone = False
+        self._waiting = 0
+
+    @contextmanager
+    def shared(self) -> Iterator[Callable[[], bool]]:
+        """Hold the gate with others; yields a function telling whether any other try ran at
+        some moment while this one held it."""
+        with self._cond:
+            while self._alone or self._waiting:
+                self._cond.wait()
+            self._active += 1
+            self._entered += 1
+            others_at_start, entered = self._active > 1, self._entered
+        try:
+            yield lambda: others_at_start or self._entered > entered
+        finally:
+            with self._cond:
+                self._active -= 1
+                self._cond.notify_all()
+
+    @contextmanager
+    def exclusive(self) -> Iterator[None]:
+        with self._cond:
+            self._waiting += 1
+            while self._alone or self._active:
+                self._cond.wait()
+            self._waiting -= 1
+            self._alone = True
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._alone = False
+                self._cond.notify_all()
+
+
 _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 DEMOTED_NICE = 10  # yields to every normal-priority process; raised back to 0 well before the backstop
 
@@ -97,6 +143,18 @@ def cpu_seconds(pid: int) -> float | None:
     fields 14 and 15), or None where there is no ``/proc``."""
     fields = proc_stat(f"/proc/{pid}/stat")
     return None if fields is None else (int(fields[11]) + int(fields[12])) / _CLK_TCK
+
+
+def machine_busy_seconds() -> float | None:
+    """CPU seconds every core of the machine has spent busy since boot (``/proc/stat``'s first
+    line: all but idle and iowait), or None where there is no ``/proc``."""
+    try:
+        with open("/proc/stat", "rb") as fh:
+            fields = fh.readline().split()[1:]
+    except OSError:
+        return None
+    ticks = [int(f) for f in fields[:8]]
+    return (sum(ticks) - ticks[3] - ticks[4]) / _CLK_TCK
 
 
 def _may_raise_priority() -> bool:
@@ -136,6 +194,7 @@ class _Worker:
         self.demoted = False
         self._nice: dict[int, int] = {}
         self.cpu_clock = False
+        self.reference: dict[str, float] = {}  # the reference cost the worker measured for the task it last began
         if not self.conn.poll(config.startup_timeout_s):
             self.kill()
             raise RuntimeError("grading worker did not start in time")
@@ -190,68 +249,109 @@ class _Worker:
             return (now - cpu0) if now is not None else time.monotonic() - t0
         return time.monotonic() - t0
 
-    def run(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
-        """("ok", result, extra) or ("timeout"|"starved"|"crashed"|"error", message, None).
+    def run(self, task: Task, floor_s: float = 0.0) -> tuple[str, object, object]:
+        """("ok", result, extra) or ("timeout"|"starved"|"crashed"|"error", message, extra).
 
-        ``timeout_s`` is a budget of CPU seconds (wall seconds on a GPU, see :func:`_uses_cpu_clock`).
-        The pipe is first watched for up to 0.2 s with no other work, so a sound submission costs
-        one ``/proc`` read; after that the budget is checked every 50 ms. A submission that has
-        used ``demote_after_s`` of it yields the CPU (nice :data:`DEMOTED_NICE`) so the rest of the
-        class goes on grading, and gets normal priority back at a quarter of the backstop, so it
-        has its fair share of the machine for the rest: demotion slows a verdict, it never
-        changes it.
+        The worker first says it begins (``("begin", reference cost)``, after building what the
+        task's assignment needs); the budget counts from then, and is the config's
+        (:meth:`PoolConfig.budget_s` of the measured cost, at least ``floor_s``), in CPU seconds
+        (wall seconds on a GPU, see :func:`_uses_cpu_clock`). The pipe is first watched for up
+        to 0.2 s with no other work, so a sound submission costs one ``/proc`` read; after that
+        the budget is checked every 50 ms. A submission that has used ``demote_after_s`` of it
+        yields the CPU (nice :data:`DEMOTED_NICE`) so the rest of the class goes on grading, and
+        gets normal priority back at a quarter of the backstop, so it has its fair share of the
+        machine for the rest: demotion slows a verdict, it never changes it.
 
         A worker is given up ("starved", no verdict) only when the machine, not the shader, is
         why it has no verdict yet: past the backstop (``backstop_factor`` times the budget) when
         it got less than ``min_share`` of one core over the last quarter of the backstop (it is
         not being scheduled: stopped, or a machine overloaded past use), and in any case at
         ``giveup_factor`` times the budget. A worker that is merely slowed by its neighbours
-        keeps going: on a saturated two-core CI machine a fixed 8x wall limit gave up on
-        submissions a few CPU seconds short of their budget, and graded them twice."""
+        keeps going. A timeout's ``extra`` says whether other work used the machine meanwhile
+        (``{"shared": bool}``), which is when the pool confirms it."""
         self.tasks += 1
-        cfg = self.config
-        backstop, giveup = timeout_s * cfg.backstop_factor, timeout_s * max(cfg.giveup_factor, cfg.backstop_factor)
-        window = backstop / 4  # the last quarter before the backstop: after any demotion was undone
-        can_demote = cfg.demote_after_s > 0 and _may_raise_priority()
         try:
             self.conn.send(task)
-            t0 = time.monotonic()
-            cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
-            step = min(0.2, timeout_s, cfg.demote_after_s if can_demote else 0.2)
-            trail: deque[tuple[float, float]] = deque()  # (wall, used), reaching back one window
-            while not self.conn.poll(step):
-                used, wall = self._used(cpu0, t0), time.monotonic() - t0
-                if used >= timeout_s:
-                    self.kill()
-                    key = (N_("grading used more than %(limit)s CPU seconds (an endless or very long loop?)")
-                           if self.cpu_clock else
-                           N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
-                    return "timeout", Text(key, {"limit": f"{timeout_s:g}"}), None
-                trail.append((wall, used))
-                while len(trail) > 1 and trail[1][0] <= wall - window:
-                    trail.popleft()
-                stalled = wall >= backstop and used - trail[0][1] < cfg.min_share * (wall - trail[0][0])
-                if stalled or wall >= giveup:
-                    self.kill()
-                    return "starved", (f"the grading machine was too busy to grade this submission in {wall:.0f} s "
-                                       f"(it had used {used:.1f} of its {timeout_s:g} s); it will be graded again"), None
-                if can_demote and not self.demoted and used >= cfg.demote_after_s and wall < backstop / 4:
-                    self.demoted = self._demote()
-                elif self.demoted and wall >= backstop / 4 and self._restore():
-                    self.demoted = False
-                step = min(0.05, max(giveup - wall, 0.001))
+            begun = self._begin()
+            if begun is None:
+                return self._crashed()
+            self.reference = begun
+            budget = max(self.config.budget_s(begun["cpu" if self.cpu_clock else "wall"]), floor_s)
+            outcome = self._watch(budget)
+            if outcome is not None:
+                return outcome
             msg = self.conn.recv()
             if self.demoted and self._restore():  # back to normal priority (permitted: see _may_raise_priority)
                 self.demoted = False               # otherwise alive() retires it
         except (EOFError, OSError, BrokenPipeError):
-            self.proc.join(2)
-            code = self.proc.exitcode
-            why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-            self.kill()
-            return "crashed", Text(N_("the shader compiler or driver crashed (%(why)s)"), {"why": why}), None
+            return self._crashed()
         if msg[0] == "retired":  # should not happen: we count tasks, but stay safe
             return "crashed", "worker retired unexpectedly", None
         return msg  # type: ignore[return-value]
+
+    def _begin(self) -> dict | None:
+        """The worker's ``begin`` message (its reference cost); None when it died first. Setting
+        up is the grader's own work (trusted), bounded by the start-up limit."""
+        if not self.conn.poll(self.config.startup_timeout_s):
+            self.kill()
+            return None
+        msg = self.conn.recv()
+        if msg[0] != "begin":  # a worker that answers before beginning: a bug, kept visible
+            raise EOFError(f"worker answered {msg[0]!r} before beginning")
+        return msg[1]
+
+    def _crashed(self) -> tuple[str, object, object]:
+        self.proc.join(2)
+        code = self.proc.exitcode
+        why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+        self.kill()
+        return "crashed", Text(N_("the shader compiler or driver crashed (%(why)s)"), {"why": why}), None
+
+    def _watch(self, budget: float) -> tuple[str, object, object] | None:
+        """Watch the running task until its answer is there (None), its budget is spent
+        ("timeout") or the machine starved it ("starved")."""
+        cfg = self.config
+        backstop, giveup = budget * cfg.backstop_factor, budget * max(cfg.giveup_factor, cfg.backstop_factor)
+        window = backstop / 4  # the last quarter before the backstop: after any demotion was undone
+        can_demote = cfg.demote_after_s > 0 and _may_raise_priority()
+        t0 = time.monotonic()
+        cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
+        busy0 = machine_busy_seconds()
+        step = min(0.2, budget, cfg.demote_after_s if can_demote else 0.2)
+        trail: deque[tuple[float, float]] = deque()  # (wall, used), reaching back one window
+        while not self.conn.poll(step):
+            used, wall = self._used(cpu0, t0), time.monotonic() - t0
+            if used >= budget:
+                busy = machine_busy_seconds()
+                self.kill()
+                # others used at least a quarter of a core meanwhile (other grading, other programs)
+                shared = busy is None or busy0 is None or (busy - busy0) - used > 0.25 * wall
+                return "timeout", self._timeout_text(budget), {"shared": shared}
+            trail.append((wall, used))
+            while len(trail) > 1 and trail[1][0] <= wall - window:
+                trail.popleft()
+            stalled = wall >= backstop and used - trail[0][1] < cfg.min_share * (wall - trail[0][0])
+            if stalled or wall >= giveup:
+                self.kill()
+                return "starved", (f"the grading machine was too busy to grade this submission in {wall:.0f} s "
+                                   f"(it had used {used:.1f} of its {budget:.3g} s); it will be graded again"), None
+            if can_demote and not self.demoted and used >= cfg.demote_after_s and wall < backstop / 4:
+                self.demoted = self._demote()
+            elif self.demoted and wall >= backstop / 4 and self._restore():
+                self.demoted = False
+            step = min(0.05, max(giveup - wall, 0.001))
+        return None
+
+    def _timeout_text(self, budget: float) -> Text:
+        if self.config.timeout_s is not None:  # a budget in plain seconds
+            key = (N_("grading used more than %(limit)s CPU seconds (an endless or very long loop?)")
+                   if self.cpu_clock else N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
+            return Text(key, {"limit": f"{budget:g}"})
+        key = (N_("grading used more than %(n)s times the CPU time the reference shader takes (%(limit)s CPU seconds "
+                  "here): an endless or very long loop?") if self.cpu_clock else
+               N_("grading used more than %(n)s times the time the reference shader takes (%(limit)s seconds here): "
+                  "an endless or very long loop?"))
+        return Text(key, {"n": f"{self.config.budget_refs:g}", "limit": f"{budget:.2g}"})
 
 
 class WorkerPool:
@@ -266,6 +366,7 @@ class WorkerPool:
         self._specs: dict = {}
         self._texture_sets: dict[str, str] = {}
         self._starter = _Starter()
+        self._gate = _Gate()
         n = self.config.worker_count()
         try:
             with ThreadPoolExecutor(n) as ex:
@@ -301,7 +402,8 @@ class WorkerPool:
 
         name = assignment or self.config.assignment
         src = intake.decode(b"// references\n")
-        kind, info, data, _ = self._attempt(Task("references", src, "", name), max(self.config.timeout_s, 120))
+        with self._gate.shared():
+            kind, info, data, _ = self._attempt(Task("references", src, "", name), floor_s=120)
         if kind != "ok":
             raise RuntimeError(f"rendering the references failed: {info}")
         with np.load(io.BytesIO(data)) as z:  # type: ignore[arg-type]
@@ -390,7 +492,7 @@ class WorkerPool:
 
         return resolve(self.config.assets).kind
 
-    def _dispatch(self, task: Task, timeout_s: float) -> tuple[str, object, object]:
+    def _dispatch(self, task: Task, floor_s: float = 0.0) -> tuple[str, object, object]:
         """Run ``task`` on an idle worker; a worker that died, timed out, was demoted for good or
         is due for recycling leaves its slot empty, and the next task starts its replacement."""
         worker = self._idle.get()
@@ -403,7 +505,7 @@ class WorkerPool:
                 if self._closed:  # ... unless the pool is shutting down
                     return "crashed", "the grading pool is shut down", None
                 worker = self._new_worker()
-            return worker.run(task, timeout_s)
+            return worker.run(task, floor_s)
         finally:
             if worker is not None and not worker.alive():
                 self._retire(worker)
@@ -415,22 +517,43 @@ class WorkerPool:
         with self._lock:
             self._workers.discard(worker)
 
-    def _attempt(self, task: Task, timeout_s: float) -> tuple[str, object, object, int]:
+    def _attempt(self, task: Task, floor_s: float = 0.0) -> tuple[str, object, object, int]:
         """:meth:`_dispatch`, again on another worker when the worker died under the task (up to
         ``crash_retries`` times): a death may be passing (the kernel's OOM killer, a rare driver
         race), while a shader that crashes the driver crashes it every time. Returns the last
         answer and how many retries it took."""
-        kind, payload, extra = self._dispatch(task, timeout_s)
+        kind, payload, extra = self._dispatch(task, floor_s)
         retries = 0
         while kind == "crashed" and not self._closed and retries < self.config.crash_retries:
             retries += 1
             log.warning("a grading worker died under task %s %s (%s); running it again", task.kind,
                         task.sha256[:12] or task.assignment, payload)
-            kind, payload, extra = self._dispatch(task, timeout_s)
+            kind, payload, extra = self._dispatch(task, floor_s)
         return kind, payload, extra, retries
 
+    def _graded_once_or_twice(self, task: Task) -> tuple[str, object, object, int, bool]:
+        """:meth:`_attempt`, and a timeout confirmed before it becomes a verdict.
+
+        A budget is a multiple of the reference's cost, but grading that shares the machine
+        (this pool's other workers, other programs) slows a long shader more than the short
+        reference the budget was measured with: memory-bound neighbours doubled the reference's
+        CPU time here and raised a loop's by a sixth, and on a slower CI machine a correct shader
+        graded alone at half its budget came back ``timeout`` in a rush. So a timeout while
+        others used the machine is tried once more with this pool otherwise quiet (other grading
+        waits, :class:`_Gate`) on a worker that measures the reference again first; only a second
+        timeout is the verdict. A hostile shader costs at most two budgets."""
+        with self._gate.shared() as shared_pool:
+            kind, payload, extra, retries = self._attempt(task)
+        shared = shared_pool() or (isinstance(extra, dict) and extra.get("shared", False))
+        if kind != "timeout" or not shared or not self.config.confirm_timeouts or self._closed:
+            return kind, payload, extra, retries, False
+        log.info("grading %s timed out beside other work; confirming it with the pool quiet", task.sha256[:12])
+        with self._gate.exclusive():
+            kind, payload, extra, more = self._attempt(replace(task, remeasure=True))
+        return kind, payload, extra, retries + more, True
+
     def _run(self, task: Task, start: float) -> Outcome:
-        kind, payload, extra, retries = self._attempt(task, self.config.timeout_s)
+        kind, payload, extra, retries, confirmed = self._graded_once_or_twice(task)
         if kind == "crashed" and self._closed:  # close() killed its worker: not the shader's doing
             return Outcome(self._verdict(Status.crashed, "the grading pool was shut down while this submission was grading",
                                          task.sha256, start, task.assignment), abandoned=True)
@@ -450,4 +573,7 @@ class WorkerPool:
         if kind == "error":  # a bug in the grader, not the student's fault: say so plainly
             return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start, task.assignment))
         status = Status.timeout if kind == "timeout" else Status.crashed
-        return Outcome(self._verdict(status, payload, task.sha256, start, task.assignment))
+        result = self._verdict(status, payload, task.sha256, start, task.assignment)
+        if confirmed and kind == "timeout":
+            result.flags = ["timeout_confirmed"]
+        return Outcome(result)

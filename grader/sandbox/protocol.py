@@ -12,7 +12,7 @@ from typing import Protocol
 
 from grader.engine import intake
 from grader.engine.result import Result
-from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_TIMEOUT_S
+from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_BUDGET_REFS, REFERENCE_COST_CAP_S
 
 
 @dataclass(frozen=True)
@@ -20,10 +20,17 @@ class PoolConfig:
     assignment: str = DEFAULT_ASSIGNMENT
     assets: str | None = None  # assets folder; None: $GRADER_ASSETS or built-in
     workers: int = 0  # 0: one per core, plus one (see worker_count)
-    timeout_s: float = DEFAULT_TIMEOUT_S  # CPU seconds per submission (all the worker's threads), from when it receives it
-    backstop_factor: float = 8.0  # past this many times timeout_s (wall), a worker the machine no longer schedules is given up
+    # The budget per submission, from when its worker begins it: budget_refs times what grading
+    # the assignment's own reference costs that worker (measured by the worker, see
+    # grader.sandbox.worker.reference_cost), in CPU seconds of all its threads (wall seconds on a
+    # GPU); timeout_s, when given, is a budget in plain seconds instead (lab runs and tests).
+    budget_refs: float = DEFAULT_BUDGET_REFS
+    timeout_s: float | None = None
+    reference_cap_s: float = REFERENCE_COST_CAP_S  # a measured reference cost counts at most this much
+    backstop_factor: float = 8.0  # past this many times the budget (wall), a worker the machine no longer schedules is given up
     min_share: float = 0.02  # "no longer scheduled": under this share of one core over the last quarter of the backstop
-    giveup_factor: float = 16.0  # a worker still short of its budget at this many times timeout_s (wall) is given up
+    giveup_factor: float = 16.0  # a worker still short of its budget at this many times the budget (wall) is given up
+    confirm_timeouts: bool = True  # a timeout while other work shared the machine is tried once more, the pool quiet
     clock: str = "auto"  # "cpu", "wall", or "auto": CPU time for software rasterizers, wall clock for GPUs
     demote_after_s: float = 1.0  # CPU seconds after which a submission yields the CPU (nice DEMOTED_NICE) for a while
     startup_timeout_s: float = 120.0
@@ -37,15 +44,27 @@ class PoolConfig:
     lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: 1 when several workers share the cores
     overrides: str = ""  # JSON merged into the spec (sweeps and stress runs); "" for none
 
+    def budget_s(self, reference_s: float) -> float:
+        """The budget of one try, given the worker's measured reference cost."""
+        if self.timeout_s is not None:
+            return self.timeout_s
+        return self.budget_refs * min(reference_s, self.reference_cap_s)
+
+    @property
+    def budget_bound_s(self) -> float:
+        """The largest budget a try can have, whatever a worker measures."""
+        return self.timeout_s if self.timeout_s is not None else self.budget_refs * self.reference_cap_s
+
     @property
     def backstop_s(self) -> float:
-        """From here on a worker that the machine does not schedule is given up (no verdict)."""
-        return self.timeout_s * self.backstop_factor
+        """From here on a worker that the machine does not schedule is given up (no verdict), at
+        the largest budget (a try's own backstop is this factor times its own budget)."""
+        return self.budget_bound_s * self.backstop_factor
 
     @property
     def giveup_s(self) -> float:
-        """The longest a submission can hold a worker, however the machine schedules it."""
-        return self.timeout_s * max(self.giveup_factor, self.backstop_factor)
+        """The longest one try can hold a worker, however the machine schedules it."""
+        return self.budget_bound_s * max(self.giveup_factor, self.backstop_factor)
 
     def worker_count(self) -> int:
         """``workers``, or one per core plus one: a worker whose submission runs past
@@ -66,6 +85,7 @@ class Task:
     flip: bool = False
     range_check: bool = False
     t: float = 0.0  # for "render"
+    remeasure: bool = False  # the worker measures its reference cost again first (a timeout's confirmation)
 
 
 @dataclass

@@ -10,6 +10,7 @@ import ctypes
 import json
 import os
 import signal
+import time
 import traceback
 
 from grader.sandbox.protocol import PoolConfig, Task
@@ -50,7 +51,9 @@ def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
     threads = _configure(config)
     try:
         graders = _Graders(config, threads)
-        conn.send(("ready", graders.get(config.assignment).renderer.renderer_string))
+        renderer = graders.get(config.assignment).renderer.renderer_string
+        graders.costs[config.assignment] = reference_cost(graders.get(config.assignment))  # before any submission waits on it
+        conn.send(("ready", renderer))
     except Exception as exc:  # report start-up failure to the parent instead of dying silently
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
@@ -74,8 +77,33 @@ def _configure(config: PoolConfig) -> int | None:
     return threads
 
 
+REMEASURE_EVERY = 50  # a worker measures an assignment's reference cost again after this many of its submissions
+PROBE_RUNS = 2  # the reference is graded this often for one measurement; the least cost counts
+
+
+def reference_cost(grader, runs: int = PROBE_RUNS) -> dict[str, float]:
+    """CPU and wall seconds this worker spends grading the assignment's own reference now: the
+    unit of a relative budget (:attr:`PoolConfig.budget_refs`). Each run grades a source of its
+    own (a unique comment), so Mesa's shader cache cannot skip the compile that a new submission
+    pays; the least of ``runs`` counts, since a first run may pay one-time costs. The same work
+    costs more on a slower or busier machine, and so does every submission: the ratio is what
+    is a fact about the shader."""
+    from grader.engine import grading, intake
+
+    text = grader.assignment.read(grader.spec.shaders.reference)
+    cpu = wall = float("inf")
+    for k in range(runs):
+        src = intake.decode(f"{text.rstrip()}\n// budget probe {os.getpid()} {time.time_ns()} {k}\n".encode())
+        c0, w0 = time.process_time(), time.perf_counter()
+        grader.grade(src, grading.Options(), "")
+        cpu, wall = min(cpu, time.process_time() - c0), min(wall, time.perf_counter() - w0)
+    return {"cpu": cpu, "wall": wall}
+
+
 class _Graders:
-    """One EGL context for the worker, and one warm grader per assignment, built on first use."""
+    """One EGL context for the worker, and one warm grader per assignment, built on first use,
+    each with its reference cost (measured when built, every :data:`REMEASURE_EVERY`
+    submissions, and when a task asks: a timeout's confirmation)."""
 
     def __init__(self, config: PoolConfig, threads: int | None):
         from grader.engine import assets
@@ -88,6 +116,8 @@ class _Graders:
         self.asset_set = assets.resolve(config.assets)
         self.ctx = None
         self.graders: dict = {}
+        self.costs: dict[str, dict[str, float]] = {}
+        self.served: dict[str, int] = {}
 
     def get(self, name: str):
         from grader.engine import assignment, grading
@@ -99,6 +129,15 @@ class _Graders:
             self.ctx = g.renderer.ctx
             self.graders[name] = g
         return self.graders[name]
+
+    def cost(self, name: str, fresh: bool = False) -> dict[str, float]:
+        """The reference cost of ``name`` on this worker (measured now when ``fresh`` or due)."""
+        grader = self.get(name)
+        served = self.served.get(name, 0)
+        if fresh or name not in self.costs or (served and served % REMEASURE_EVERY == 0):
+            self.costs[name] = reference_cost(grader)
+        self.served[name] = served + 1
+        return self.costs[name]
 
     def close(self) -> None:
         for g in self.graders.values():
@@ -116,6 +155,9 @@ def _serve(conn, config: PoolConfig, graders: _Graders) -> None:
         if task is None:
             break
         try:
+            # Untrusted work starts here: the pool counts the budget from this message on, so
+            # building another assignment's grader (its references) is never charged to a student.
+            conn.send(("begin", graders.cost(task.assignment, fresh=task.remeasure)))
             conn.send(_handle(task, graders.get(task.assignment)))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))

@@ -12,6 +12,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from grader import i18n
 from grader.course.changes import ChangeRefused
 from grader.course.clock import clock_for
+from grader.sandbox import GradingPool
 from grader.service import course_routes, instructor_pages, routes
 from grader.service import pages as web
 from grader.service.apidocs import add_docs
@@ -26,14 +27,16 @@ from grader.service.store import DiskFull, Store, StoreBusy
 from grader.settings import Settings
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, pool: GradingPool | None = None) -> FastAPI:
+    """The app on ``settings``; ``pool``: a warm pool its dispatcher grades on (the caller closes
+    it; in-process tests share one), None: the settings' own, opened at start."""
     settings = settings or Settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         store = Store(settings.data_dir, busy_s=settings.db_busy_s)
         store.clock = clock_for(settings.clock_file)  # the course's one clock
-        service = GradingService(settings, store)
+        service = GradingService(settings, store, pool)
         lti = LtiTool(settings, store)  # LTI 1.3: launches from an LMS, scores back to its gradebook
         service.finished_hooks.append(lti.poster.submission_finished)
         app.state.settings, app.state.store, app.state.service, app.state.lti = settings, store, service, lti
