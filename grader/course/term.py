@@ -50,11 +50,15 @@ def raw_grade(state: str, status: str | None, score: float | None) -> float | No
 
 
 def standing_of(store: CourseStore, sub_id: str, student_id: str, assignment: str, created_at: float,
-                raw: float | None, max_score: float) -> rules.Final:
+                raw: float | None, max_score: float, term: Rules | None = None) -> rules.Final:
     """One submission's lateness (from its own submission time, never a regrade's), penalty and
-    final score under the student's schedule and override."""
-    schedule = schedule_for(store, student_id, assignment) or rules.Schedule()
-    override = store.override(student_id, assignment)
+    final score under the student's schedule and override (``term``: the assignment's rules
+    already read, for a list of submissions; else read here)."""
+    if term is not None:
+        schedule, override = term.schedule_for(student_id) or rules.Schedule(), term.overrides.get(student_id)
+    else:
+        schedule = schedule_for(store, student_id, assignment) or rules.Schedule()
+        override = store.override(student_id, assignment)
     return rules.standing(schedule, rules.Graded(sub_id, from_epoch(created_at), raw), max_score,
                           override.score if override else None)
 

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import io
-import time
 from functools import partial
 from typing import Annotated
+from zoneinfo import ZoneInfo
 
 import anyio
 from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.responses import FileResponse, JSONResponse
 
+from grader.course import settings as course_settings
+from grader.course.clock import DEFAULT_ZONE, from_epoch
 from grader.course.term import standings
 from grader.engine.result import Result
 from grader.i18n import N_, Text
@@ -108,7 +110,8 @@ def get_image(sid: str, case: str, kind: str, user: CurrentUser, store: StoreDep
 @router.get("/submissions", response_model=SubmissionList)
 def my_submissions(user: CurrentUser, store: StoreDep, lang: ApiLang, assignment: str | None = None):
     """The caller's own submissions, newest first."""
-    return SubmissionList(submissions=[view(s, user, lang, store) for s in store.for_user(user, assignment)])
+    terms: dict = {}  # each assignment's rules read once for the whole list
+    return SubmissionList(submissions=[view(s, user, lang, store, terms) for s in store.for_user(user, assignment)])
 
 
 @router.get("/assignments")
@@ -128,15 +131,18 @@ def my_rate(assignment: str, user: CurrentUser, store: StoreDep, settings: Setti
 def class_submissions(assignment: str, user: InstructorUser, store: StoreDep, lang: ApiLang, catalogue: CatalogueDep):
     """Instructor: every submission of an assignment."""
     subs = store.for_assignment(known_assignment(catalogue, assignment))
-    return SubmissionList(submissions=[view(s, user, lang, store) for s in subs])
+    terms: dict = {}  # the assignment's rules read once for the whole list
+    return SubmissionList(submissions=[view(s, user, lang, store, terms) for s in subs])
 
 
 GRADES_COLUMNS = ["student_id", "name", "assignment", "score", "max_score", "status", "submitted_at", "submission_id",
                   "final_score", "late_seconds", "penalty_points", "override", "submissions", "best"]
 
 
-def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
-    """One row per student: the submission that counts under the assignment's rule (the latest
+def grades_csv_text(store: Store, assignment: str, max_score: float, zone: str = DEFAULT_ZONE,
+                    lang: str | None = None) -> str:
+    """One row per student, every roster student included (one with no submission has an empty
+    score and its status in words, in ``lang``): the submission that counts under the assignment's rule (the latest
     before close by default; docs/COURSE.md), its raw score, lateness, penalty and final score
     (the instructor's override, where there is one), how many they submitted and their best
     final score. With a BOM so that Excel reads UTF-8 (Japanese names), and every cell
@@ -145,7 +151,9 @@ def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
     buf.write(csvsafe.BOM)
     w = csvsafe.writer(buf)
     w.writerow(GRADES_COLUMNS)
+    listed = set()
     for st in standings(store, assignment, store.for_assignment(assignment), max_score):
+        listed.add(st.student_id)
         s = st.counting or st.latest
         if s is None:  # an override without a submission (an oral exam): the grade, and nothing else
             user = store.user(st.student_id)
@@ -155,10 +163,20 @@ def grades_csv_text(store: Store, assignment: str, max_score: float) -> str:
         f = st.finals[s.id]
         counted = st.counting is not None
         w.writerow([s.student_id, s.name, s.assignment, "" if s.score is None else f"{s.score:g}", f"{max_score:g}",
-                    s.status or s.state, time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(s.created_at)), s.id,
+                    s.status or s.state, from_epoch(s.created_at).astimezone(ZoneInfo(zone)).isoformat(timespec="seconds"),
+                    s.id,
                     _num(st.final_score), f.late_seconds if counted else "", _num(f.penalty_points if counted else None),
                     _num(st.override.score if st.override else None), len(st.submissions), _num(st.best)])
+    for user in store.users("student"):  # the roster's students who submitted nothing
+        if user.student_id not in listed:
+            w.writerow([user.student_id, user.name, assignment, "", f"{max_score:g}",
+                        Text(N_("no submission")).render(lang), "", "", "", "", "", "", 0, ""])
     return buf.getvalue()
+
+
+def course_language(settings) -> str | None:
+    """The language of instructor outputs: GRADER_LANGUAGE, else the course's (None: English)."""
+    return settings.language or course_settings.load(settings.data_dir).language
 
 
 def _num(value: float | None) -> str:
@@ -180,7 +198,7 @@ def texture_sets(store: Store, assignment: str) -> dict[tuple[str, str], int]:
 
 
 @router.get("/assignments/{assignment}/grades.csv")
-def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep,
+def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue: CatalogueDep, settings: SettingsDep,
                allow_mixed: Annotated[bool, Query(description="export grades graded with different texture sets")] = False):
     """Instructor: one row per student, the submission that counts, as CSV; 409, saying how many
     of each it found, when the grades come from different texture sets (the course's textures
@@ -192,7 +210,8 @@ def grades_csv(assignment: str, user: InstructorUser, store: StoreDep, catalogue
         raise Refusal(status.HTTP_409_CONFLICT, Text(N_(
             "the grades of %(assignment)s were graded with different texture sets (%(sets)s): grade the class again, "
             "or ask for ?allow_mixed=true"), {"assignment": name, "sets": found}))
-    text = grades_csv_text(store, name, catalogue.load(name).spec.assignment.max_score)
+    text = grades_csv_text(store, name, catalogue.load(name).spec.assignment.max_score, settings.timezone,
+                           course_language(settings))
     return Response(text, media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="{assignment}-grades.csv"'})
 

@@ -10,7 +10,7 @@ from fastapi import HTTPException, Request, status
 
 from grader import i18n
 from grader.course import changes
-from grader.course.term import closed_reason, raw_grade, standing_of
+from grader.course.term import Rules, closed_reason, raw_grade, standing_of
 from grader.engine.assignment import SpecError
 from grader.engine.result import Result
 from grader.i18n import N_, Text
@@ -98,9 +98,11 @@ def loadable_spec(catalogue: Catalogue, name: str) -> str:
     return name
 
 
-def view(sub: Submission, user: User, lang: str | None = None, store: Store | None = None) -> SubmissionOut:
+def view(sub: Submission, user: User, lang: str | None = None, store: Store | None = None,
+         terms: dict[str, Rules] | None = None) -> SubmissionOut:
     """``sub`` as ``user`` may see it, its student-facing texts in ``lang`` (none: English); with
-    the ``store``, its lateness, penalty and final score under the course's rules."""
+    the ``store``, its lateness, penalty and final score under the course's rules (``terms``: a
+    list's cache, each assignment's rules read once for all its submissions)."""
     result = full = None
     images: dict[str, dict[str, str]] = {}
     if sub.result_json:
@@ -113,8 +115,13 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
     term = {}
     if store is not None:
         raw = raw_grade(sub.state, sub.status, sub.score) if full is not None else None
+        rules_now = None
+        if terms is not None:
+            if sub.assignment not in terms:
+                terms[sub.assignment] = Rules.read(store, sub.assignment)
+            rules_now = terms[sub.assignment]
         final = standing_of(store, sub.id, sub.student_id, sub.assignment, sub.created_at, raw,
-                            full.max_score if full is not None else 0.0)
+                            full.max_score if full is not None else 0.0, rules_now)
         term = {"late_seconds": final.late_seconds, "penalty_points": final.penalty_points, "final_score": final.final_score}
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
                          filename=sub.filename, size=sub.size, created_at=sub.created_at, finished_at=sub.finished_at,
