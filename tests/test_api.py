@@ -7,11 +7,14 @@ real-server tests."""
 
 from __future__ import annotations
 
+import csv
+import io
 from datetime import UTC, datetime
 
 import pytest
 from fastapi.testclient import TestClient
 
+from grader.course import settings as course_settings
 from grader.course.clock import FixedClock
 from grader.service.app import create_app
 from grader.service.deps import get_service, get_settings, get_store
@@ -329,3 +332,19 @@ def test_grades_csv_refuses_to_mix_texture_sets_and_says_how_many(api):
     assert "テクスチャ" in ja.json()["detail"] and "1 course 70db5538a749026f" in ja.json()["detail"]
     allowed = api.get(url + "?allow_mixed=true", "teacher")
     assert allowed.status_code == 200 and "30.34" in allowed.text and "25.67" in allowed.text
+
+
+def test_grades_csv_has_every_roster_student_and_times_in_the_course_zone(api):
+    """Issue 33: submitted_at in the course's zone with its offset, as every page shows times;
+    a roster student with no submission has a row (empty score, status in words)."""
+    api.store.clock = FixedClock(datetime(2027, 1, 15, 15, 0, 34, tzinfo=UTC))  # 2027-01-16 00:00:34 in Tokyo
+    api.submit("s1")
+    got = {r["student_id"]: r for r in csv.DictReader(io.StringIO(
+        api.get("/api/v1/assignments/ggsample09/grades.csv", "teacher").text.lstrip("\ufeff")))}
+    assert set(got) == {"s1", "s2"}
+    assert got["s1"]["submitted_at"] == "2027-01-16T00:00:34+09:00"
+    assert (got["s2"]["name"], got["s2"]["score"], got["s2"]["status"], got["s2"]["submitted_at"],
+            got["s2"]["submissions"]) == ("Name s2", "", "no submission", "", "0")
+    course_settings.save(api.settings.data_dir, language="ja")  # grader course set --language ja
+    ja = api.get("/api/v1/assignments/ggsample09/grades.csv", "teacher").text
+    assert "s2,Name s2,ggsample09,,100,提出なし," in ja

@@ -332,7 +332,8 @@ def test_a_similar_name_is_suggested_and_cascades_get_no_explanation():
                 "0:6(12): error: no matching function for call to `normalize(error)'; candidates are:",
                 "0:6(12): error:    float normalize(float)")
     d = intake.parse_log(log, 0, SHADER.replace("normalize(l)", "normalize(nm)") + "  vec3 nnn = l;\n}\n")
-    assert [(x.line, explain.kind_of(x.explanation)) for x in d] == [(6, "undeclared"), (6, None), (6, None)]
+    assert [(x.line, explain.kind_of(x.explanation)) for x in d] == [(6, "undeclared"), (6, None)]
+    assert d[1].candidates == ["float normalize(float)"]  # folded into its error
     assert d[0].explanation is not None and d[0].explanation.params == {"name": "nm", "similar": "nn"}
     assert d[0].message == "'nm' undeclared"  # the driver's words stay as they were
 
@@ -365,3 +366,57 @@ def test_core_profile_uses_skip_comments_and_name_the_first_line():
                                                ("gl_FragColor", "out vec4", 7)]
     assert explain.core_profile_uses(text.replace("varying", "in").replace("texture2D", "texture")
                                      .replace("gl_FragColor", "fc")) == []
+
+
+def test_a_candidate_list_folds_into_its_error_and_a_repeat_goes_with_its_list():
+    """Mesa lists every overload after "candidates are:", each a message on the same line (some 60
+    for texture()): one error, its list in ``candidates``; a repeated error is dropped with its list."""
+    texture = [f"0:4(7): error:    vec4 texture(sampler{n}D, vec{n})" for n in (2, 3)]
+    log = _mesa("0:4(7): error: no matching function for call to `texture(vec3, vec2)'; candidates are:", *texture,
+                "0:4(7): error: no matching function for call to `texture(vec3, vec2)'; candidates are:", *texture,
+                "0:5(7): error:    vec4 texture(sampler2D, vec2)",  # another line: its own message
+                "0:6(2): error: `nm' undeclared")
+    d = intake.parse_log(log)
+    assert [(x.line, x.message, x.candidates) for x in d] == [
+        (4, "no matching function for call to 'texture(vec3, vec2)'; candidates are:",
+         ["vec4 texture(sampler2D, vec2)", "vec4 texture(sampler3D, vec3)"]),
+        (5, "vec4 texture(sampler2D, vec2)", []), (6, "'nm' undeclared", [])]
+    assert explain.kind_of(d[0].explanation) == "wrong_arguments"
+    assert d[0].explanation is not None and d[0].explanation.params == {"name": "texture", "have": "vec3"}
+
+
+def test_names_of_the_vertex_shader_and_the_slides_are_explained_even_where_the_compiler_stopped():
+    """Every assignment's own vertex names (from its vertex shader and spec), on lines Mesa named
+    and on lines it never reached (a syntax error stops it)."""
+    for name in assignment.available():
+        a = assignment.load(name)
+        stages = explain.Stages.of(a.vertex_source(), a.spec)
+        outputs = tuple(intake.stage_io(a.vertex_source(), "out"))
+        assert stages.vertex_outputs == outputs and "gl_Position" in stages.vertex_only
+        assert set(a.spec.uniforms) | set(a.spec.mesh.attributes) <= set(stages.vertex_only) - set(outputs)
+        mvp = next(u for u, what in a.spec.uniforms.items() if what == "modelview_projection")
+        pos = next(n for n, what in a.spec.mesh.attributes.items() if what == "position")
+        text = f"#version 410 core\nout vec4 fc;\nvoid main(void)\n{{\n  fc = vec4(1.0)\n  gl_Position = {mvp} * {pos};\n}}\n"
+        log = _mesa("0:6(3): error: syntax error, unexpected IDENTIFIER, expecting ',' or ';'")
+        d = intake.parse_log(log, 0, text, stages)
+        assert [(x.line, explain.kind_of(x.explanation)) for x in d] == [(5, "missing_semicolon"), (6, "vertex_stage")]
+        assert d[1].explanation is not None and d[1].explanation.params == {
+            "names": f"gl_Position, {mvp}, {pos}", "outputs": ", ".join(outputs)}
+        said = intake.parse_log(_mesa(f"0:6(3): error: `{mvp}' undeclared", f"0:6(3): error: `{pos}' undeclared"),
+                                0, text, stages)
+        assert [(x.line, x.explanation) for x in said] == [(6, d[1].explanation), (6, None)]  # once a line
+    a = assignment.load("ggsample09")
+    stages = explain.Stages.of(a.vertex_source(), a.spec)
+    text = "#version 410 core\nuniform sampler2D normal;\nin vec2 tc;\nout vec4 fc;\nvoid main(void)\n{\n  fc = texture(nmap, tc);\n}\n"
+    (d,) = intake.parse_log(_mesa("0:7(16): error: `nmap' undeclared"), 0, text, stages)
+    assert d.explanation is not None and d.explanation.params == {"name": "nmap", "sampler": "normal", "type": "sampler2D"}
+    (d,) = intake.parse_log(_mesa("0:1(1): error: something else"), 0, text, stages)[1:]  # a line Mesa never named
+    assert d.line == 7 and explain.kind_of(d.explanation) == "undeclared" and d.explanation.params["sampler"] == "normal"
+
+
+def test_aliases_are_glsl_names_not_samplers():
+    data = {"sampler": "normal", "unit": 1, "kind": "normal_from_height", "builtin": "terrain_height"}
+    spec = assignment.load("ggsample09").spec.model_dump()
+    for bad in (["color"], ["nmap", "nmap"], ["n map"]):
+        with pytest.raises(ValueError, match="alias"):
+            assignment.Spec.model_validate({**spec, "textures": [{**data, "aliases": bad}, {**data, "sampler": "color", "unit": 0}]})

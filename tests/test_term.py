@@ -65,7 +65,7 @@ def test_on_time_late_and_closed(tmp_path):
         r = api.submit("s2")
         assert (r.status_code, r.json()["detail"]) == (403, "ggsample09 opens at 2027-01-08 23:59 JST; your file was not accepted")
         rows = _csv(api)
-        assert rows["s1"][3:] == ["90", "100", "graded", "2027-01-16T14:59:01Z", late, "70", "86401", "20", "", "2", "90"]
+        assert rows["s1"][3:] == ["90", "100", "graded", "2027-01-16T23:59:01+09:00", late, "70", "86401", "20", "", "2", "90"]
         api.store.set_schedule("ggsample09", rules.Schedule(due=DUE, late_penalty=10, late_floor=50, counts="best"), "teacher")
         api.store.set_override("s2", "ggsample09", 55.0, "make-up exam", "teacher")
         rows = _csv(api)  # the best after penalties is the on-time 90; s2 has no submission: the override is her grade

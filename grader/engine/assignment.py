@@ -94,6 +94,9 @@ class Texture(_Model):
     filter: Literal["linear", "nearest"] = "linear"
     wrap: Literal["repeat", "clamp_to_edge", "mirrored_repeat"] = "repeat"
     rows: Literal["file_order", "flipped"] = "file_order"  # the course's loader uploads rows in file order
+    # Other names the course's materials give this sampler (the lecture slide's ``nmap`` for the
+    # program's ``normal``): a student who writes one hears which name the program binds.
+    aliases: list[str] = Field([], description="other names of this sampler in the course's materials (the slides)")
 
     @property
     def is_cube(self) -> bool:
@@ -238,6 +241,16 @@ class Spec(_Model):
         if not cases:
             raise ValueError("an assignment needs at least one case")
         return cases
+
+    @field_validator("textures")
+    @classmethod
+    def _aliases(cls, textures: list[Texture]) -> list[Texture]:
+        samplers = [t.sampler for t in textures]
+        aliases = [a for t in textures for a in t.aliases]
+        for alias in aliases:
+            if not alias.isidentifier() or alias in samplers or aliases.count(alias) > 1:
+                raise ValueError(f"texture alias {alias!r}: an alias is a GLSL name, given once, and not a sampler's name")
+        return textures
 
 
 class Assignment:

@@ -25,9 +25,13 @@ import difflib
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from grader.engine.precheck import strip_comments
 from grader.i18n import N_, Text
+
+if TYPE_CHECKING:
+    from grader.engine.assignment import Spec
 
 # --- the explanations, by id ------------------------------------------------------------------
 
@@ -98,6 +102,18 @@ TEXTS: dict[str, str] = {
                          "closes where it should."),
     "unexpected_end": N_("The file ended in the middle of a function or a statement: a '}' or a ')' is missing "
                          "somewhere above."),
+    "vertex_stage": N_("This line belongs to the vertex shader: only the vertex shader has %(names)s. It already "
+                       "computes %(outputs)s, and this shader receives them as its inputs (in), so this line can be "
+                       "deleted here."),
+    "slide_name": N_("'%(name)s' is the lecture slide's name for the texture that the course's program calls "
+                     "'%(sampler)s': the program gives its texture to the sampler named %(sampler)s. Write %(sampler)s "
+                     "instead of %(name)s (declared as uniform %(type)s %(sampler)s;)."),
+    "texture_not_sampler": N_("%(name)s() needs a sampler and coordinates, as in %(name)s(sampler, coordinate); the "
+                              "first argument here is not a sampler but a %(have)s. Pass one of the shader's uniform "
+                              "samplers first."),
+    "texture_undeclared_sampler": N_("%(name)s() needs a sampler and coordinates, as in %(name)s(sampler, "
+                                     "coordinate); the first argument here is not a sampler: it is a name that is not "
+                                     "declared (see the other message on this line)."),
     "extra_brace": N_("This '}' closes a function too early, so the code after it is outside any function (the "
                       "compiler noticed on line %(end)s). Remove the extra '}', or add the '{' it was meant to "
                       "close."),
@@ -118,6 +134,8 @@ KINDS: dict[str, str] = {
     "redeclared": "redeclared", "redefined_function": "redeclared",
     "missing_semicolon": "missing_semicolon", "expected_semicolon": "missing_semicolon",
     "unclosed_brace": "unbalanced_braces", "unexpected_end": "unbalanced_braces", "extra_brace": "unbalanced_braces",
+    "vertex_stage": "vertex_stage", "slide_name": "undeclared",
+    "texture_not_sampler": "wrong_arguments", "texture_undeclared_sampler": "wrong_arguments",
 }
 
 
@@ -256,9 +274,17 @@ def _unknown_function(m, src, _line):
 # (the candidates follow, a message each, and get no explanation of their own)
 @_rule(r"^no matching function for call to '(?P<name>\w+)\((?P<args>[^)]*)\)'; candidates are:$")
 def _wrong_arguments(m, _text, _line):
-    if "error" in m.group("args").split(", "):  # an argument that failed already has its explanation
+    name, args = m.group("name"), m.group("args").split(", ")
+    if _SAMPLING.match(name) and not re.match(r"^[iu]?sampler", args[0]):  # GLSL: a lookup's first argument is a sampler
+        if args[0] == "error":
+            return Found(text("texture_undeclared_sampler", name=name))
+        return Found(text("texture_not_sampler", name=name, have=args[0]))
+    if "error" in args:  # an argument that failed already has its explanation
         return None
-    return Found(text("wrong_arguments", name=m.group("name"), args=m.group("args")))
+    return Found(text("wrong_arguments", name=name, args=m.group("args")))
+
+
+_SAMPLING = re.compile(r"^(?:texture\w*|texelFetch\w*)$")  # the built-ins that take a sampler first
 
 
 # ast_function.cpp, process_vec_mat_constructor() / ast_function_expression::hir():
@@ -363,16 +389,99 @@ def _interface_type(m, src, _line):
                  _line_of(src or "", where.end()) if where else None)
 
 
-def explain(message: str, line: int | None, src: str | None = None) -> Found | None:
+def explain(message: str, line: int | None, src: str | None = None, stages: Stages | None = None) -> Found | None:
     """The explanation of one of the driver's messages (as :func:`grader.engine.intake.parse_log`
     tidies it), with the line it is about when that is not ``line``; None for a message the table
     does not know or one that only follows from an earlier error. ``src`` is the student's text,
-    for the rules that look at it (a similar name, the unclosed brace); without it they say less."""
+    for the rules that look at it (a similar name, the unclosed brace); without it they say less.
+    ``stages``: the assignment's names (:class:`Stages`), for an undeclared one of them."""
+    m = _UNDECLARED.match(message)
+    if m and stages is not None:
+        found = stages.explain_name(m.group("name"), _source_line(src, line))
+        if found is not None:
+            return found
     for pattern, fn in RULES:
         m = pattern.match(message)
         if m:
             return fn(m, src, line)
     return None
+
+
+# --- names of the assignment's other stage and of the course's slides ------------------------
+
+_UNDECLARED = re.compile(r"^'(?P<name>\w+)' undeclared$")
+# GLSL's built-ins that only a vertex shader has (the fragment shader's own start gl_Frag)
+_VERTEX_BUILTINS = ("gl_Position", "gl_PointSize", "gl_ClipDistance", "gl_VertexID", "gl_InstanceID")
+_STAGE_DECL = re.compile(r"^\s*(?:layout\s*\([^)]*\)\s*)?(?:(?:flat|smooth|noperspective|centroid|highp|mediump|lowp|invariant)\s+)*"
+                         r"(in|out|uniform)\s+\w+\s+(\w+)", re.M)
+_WORD = re.compile(r"\b[A-Za-z_]\w*\b")
+
+
+def _source_line(src: str | None, line: int | None) -> str:
+    """Line ``line`` (1-based) of ``src`` without its comments, or nothing."""
+    lines = strip_comments(src).split("\n") if src and line else []
+    return lines[line - 1] if line and 0 < line <= len(lines) else ""
+
+
+@dataclass(frozen=True)
+class Stages:
+    """What an assignment's data names beside the student's shader: the vertex shader's inputs
+    and uniforms (and GLSL's vertex-only built-ins), which a fragment shader does not have; its
+    outputs, which the fragment shader receives; and the course's other names for the samplers."""
+
+    vertex_only: tuple[str, ...]
+    vertex_outputs: tuple[str, ...]
+    aliases: dict[str, tuple[str, str]]  # the slide's name -> (the sampler's name, its GLSL type)
+
+    @classmethod
+    def of(cls, vertex_text: str, spec: Spec) -> Stages:
+        """From the vertex shader's ``in``/``uniform``/``out`` declarations and the spec
+        (:class:`grader.engine.assignment.Spec`: its attributes, uniforms and textures)."""
+        decls = _STAGE_DECL.findall(strip_comments(vertex_text))
+        outputs = tuple(n for q, n in decls if q == "out")
+        only = [n for q, n in decls if q != "out"] + list(spec.mesh.attributes) + list(spec.uniforms)
+        only += list(_VERTEX_BUILTINS)
+        aliases = {a: (t.sampler, "samplerCube" if t.is_cube else "sampler2D") for t in spec.textures for a in t.aliases}
+        return cls(tuple(n for n in dict.fromkeys(only) if n not in outputs), outputs, aliases)
+
+    def _vertex_text(self, names) -> Text:
+        return text("vertex_stage", names=", ".join(names), outputs=", ".join(self.vertex_outputs))
+
+    def _alias_text(self, name: str) -> Text:
+        sampler, typ = self.aliases[name]
+        return text("slide_name", name=name, sampler=sampler, type=typ)
+
+    def explain_name(self, name: str, line_text: str) -> Found | None:
+        """The explanation of ``'name' undeclared`` on a line reading ``line_text``, when the
+        name is the vertex shader's (naming every one of its names on the line) or a slide's."""
+        if name in self.aliases:
+            return Found(self._alias_text(name))
+        if name in self.vertex_only:
+            on_line = [w for w in dict.fromkeys(_WORD.findall(line_text)) if w in self.vertex_only]
+            return Found(self._vertex_text(on_line if name in on_line else [name]))
+        return None
+
+    def unreached(self, src: str) -> list[tuple[int, Text, Text]]:
+        """``(line, message, explanation)`` for each line of ``src`` that uses a name of the
+        vertex shader or of the slides which ``src`` does not declare, found in the text itself:
+        the compiler may stop (or be cut off) before it reaches them."""
+        code = strip_comments(src)
+        declared = set(_DECLARED.findall(code))
+        found = []
+        for k, line in enumerate(code.split("\n"), 1):
+            if line.lstrip().startswith("#"):
+                continue
+            words = [w for w in dict.fromkeys(_WORD.findall(line)) if w not in declared]
+            vertex = [w for w in words if w in self.vertex_only]
+            alias = next((w for w in words if w in self.aliases), None)
+            if alias is not None:
+                found.append((k, Text(N_("this line uses '%(name)s', the lecture slide's name for the sampler "
+                                         "'%(sampler)s'"), {"name": alias, "sampler": self.aliases[alias][0]}),
+                              self._alias_text(alias)))
+            if vertex:
+                found.append((k, Text(N_("this line uses %(names)s, which only the vertex shader has"),
+                                      {"names": ", ".join(vertex)}), self._vertex_text(vertex)))
+        return found
 
 
 # --- constructs a strict core profile refuses ------------------------------------------------

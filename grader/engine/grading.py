@@ -19,7 +19,7 @@ import moderngl
 import numpy as np
 
 from grader.engine import assets as assets_mod
-from grader.engine import findings, intake, pictures, scene, similarity
+from grader.engine import explain, findings, intake, pictures, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
 from grader.engine.config import cache_dir
@@ -76,6 +76,7 @@ class Grader:
         self.asset_set = asset_set
         self.renderer = Renderer(assignment, asset_set, size=size, samples=samples, ctx=ctx)
         self.vertex = {c.name: assignment.vertex_source(c) for c in self.spec.cases}
+        self.stages = explain.Stages.of(assignment.vertex_source(), self.spec)  # names a student may paste
         self.finder = Finder(assignment, self.renderer, self.vertex)
         self.references = self._references(use_cache)
         self.textures = assets_mod.texture_set(asset_set, assignment)  # what every result records
@@ -192,7 +193,7 @@ class Grader:
         except BuildError as err:  # the programs built before it are released with the stack
             student_stage = err.stage in (None, "fragment")
             diags = intake.parse_log(err.log, src.line_offset if student_stage else 0,
-                                     src.text if student_stage else None)
+                                     src.text if student_stage else None, self.stages)
             status = Status.link_error if err.kind == "link" else Status.compile_error
             return None, finish(status=status, diagnostics=[_diag(d) for d in diags],
                                 message=diags[0].as_text() if diags else Text(N_("the shader did not build")))
@@ -352,5 +353,6 @@ def _r(v: float | None) -> float | None:
 
 
 def _diag(d: intake.Diagnostic) -> Diagnostic:
-    return Diagnostic(line=d.line, severity=d.severity, message=d.message, explanation=d.explanation)
+    return Diagnostic(line=d.line, severity=d.severity, message=d.message, explanation=d.explanation,
+                      candidates=d.candidates)
 

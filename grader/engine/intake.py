@@ -57,6 +57,7 @@ class Diagnostic:
     severity: str  # "error" or "warning"
     message: str | Text  # the driver's own words (str), or ours
     explanation: Text | None = None  # ours beside it: what it means and what to do (grader/engine/explain.py)
+    candidates: list[str] = field(default_factory=list)  # the overloads the driver listed after "candidates are:"
 
     def __str__(self) -> str:
         return f"{line_prefix(self.line)}{self.message}"
@@ -235,33 +236,59 @@ def _clip(msg: str) -> str:
     return msg if len(msg) <= MAX_MESSAGE else msg[:MAX_MESSAGE] + "…"
 
 
-def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[Diagnostic]:
+def _log_line(raw: str, line_offset: int) -> Diagnostic | None:
+    """One line of a driver's log as a diagnostic (the driver's words), or None for noise."""
+    if not raw.strip() or _NOISE.match(raw):
+        return None
+    for fmt in _LOG_FORMATS:
+        m = fmt.match(raw)
+        if m:
+            return Diagnostic(int(m.group("line")) + line_offset, m.group("sev").lower(), _clip(_tidy(m.group("msg"))))
+    m = _LINELESS.match(raw)
+    return Diagnostic(None, m.group("sev").lower(), _clip(_tidy(m.group("msg")))) if m else None
+
+
+# Mesa (ast_function.cpp, no_matching_function_error()) follows its "no matching function for call
+# to `f(...)'; candidates are:" with one message per overload, "   vec4 f(sampler2D, vec2)", on the
+# same line: they belong to that one error.
+_CANDIDATES = re.compile(r"^no matching function for call to '(\w+)\(.*; candidates are:$")
+
+
+def _candidate_of(diag: Diagnostic, header: Diagnostic) -> bool:
+    """Whether ``diag`` is one of the overloads listed after the error ``header``."""
+    if not isinstance(diag.message, str) or not _PROTOTYPE.match(diag.message):
+        return False
+    name = _CANDIDATES.match(str(header.message))
+    return bool(name and diag.line == header.line and diag.message.split("(")[0].split()[-1] == name.group(1))
+
+
+_PROTOTYPE = re.compile(r"^\w+ \w+\([\w, ]*\)$")  # "vec4 texture(sampler2D, vec2)"
+
+
+def parse_log(log: str, line_offset: int = 0, text: str | None = None,
+              stages: explain.Stages | None = None) -> list[Diagnostic]:
     """Diagnostics from a Mesa, NVIDIA or AMD info log, on the student's line numbers.
 
     With the student's ``text``, a syntax error that a missing ``;`` causes is moved from the
-    next token (where compilers report it) to the line that lacks the semicolon.
+    next token (where compilers report it) to the line that lacks the semicolon. A candidate list
+    goes into its error's ``candidates``. With the assignment's ``stages`` too, a name of the
+    vertex shader or of the slides is explained, and every line that uses one gets a diagnostic
+    even where the driver stopped before it (:meth:`grader.engine.explain.Stages.unreached`).
     """
     out: list[Diagnostic] = []
     seen = set()
+    header: Diagnostic | None = None  # the last error, whose candidates may follow
     for raw in log.splitlines():
-        if not raw.strip() or _NOISE.match(raw):
+        diag = _log_line(raw, line_offset)
+        if diag is None:
             continue
-        diag = None
-        for fmt in _LOG_FORMATS:
-            m = fmt.match(raw)
-            if m:
-                diag = Diagnostic(int(m.group("line")) + line_offset, m.group("sev").lower(),
-                                  _clip(_tidy(m.group("msg"))))
-                break
-        if diag is None:
-            m = _LINELESS.match(raw)
-            if m:
-                diag = Diagnostic(None, m.group("sev").lower(), _clip(_tidy(m.group("msg"))))
-        if diag is None:
+        if header is not None and _candidate_of(diag, header):
+            if header is out[-1]:  # a repeated error (not kept) goes with its list
+                header.candidates.append(str(diag.message))
             continue
         if text is not None:
             diag = _missing_semicolon(diag, text)
-        diag = _explained(diag, text)
+        diag = header = _explained(diag, text, stages)
         key = (diag.line, diag.message)
         if key not in seen:
             seen.add(key)
@@ -272,6 +299,29 @@ def parse_log(log: str, line_offset: int = 0, text: str | None = None) -> list[D
         lines = [ln for ln in log.splitlines() if ln.strip() and not _NOISE.match(ln)]
         joined = _clip(_tidy(" ".join(lines)[:500]))
         out.append(Diagnostic(None, "error", joined or Text(N_("the driver rejected the shader"))))
+    if text is not None and stages is not None:
+        out = _with_unreached(out, text, stages)
+    return _once_a_line(out)
+
+
+def _with_unreached(out: list[Diagnostic], text: str, stages: explain.Stages) -> list[Diagnostic]:
+    """``out`` and, after them, a diagnostic for each line using a vertex shader's or a slide's
+    name that none of ``out`` explains so (the driver never reached it, or was cut off)."""
+    said = {(d.line, d.explanation.key) for d in out if d.explanation is not None}
+    extra = [Diagnostic(line, "error", message, why) for line, message, why in stages.unreached(text)
+             if (line, why.key) not in said]
+    return (out + extra)[:MAX_DIAGNOSTICS]
+
+
+def _once_a_line(out: list[Diagnostic]) -> list[Diagnostic]:
+    """The same explanation on one line once: at its first diagnostic (Mesa says "'mw' undeclared"
+    and "'pv' undeclared" of one pasted line, and one explanation names both)."""
+    given: set[tuple[int | None, Text]] = set()
+    for d in out:
+        if d.explanation is not None and (d.line, d.explanation) in given:
+            d.explanation = None
+        elif d.explanation is not None:
+            given.add((d.line, d.explanation))
     return out
 
 
@@ -290,12 +340,12 @@ def _missing_semicolon(diag: Diagnostic, text: str) -> Diagnostic:
                                                  {"compiler": diag.message}), explain.text("missing_semicolon"))
 
 
-def _explained(diag: Diagnostic, text: str | None) -> Diagnostic:
+def _explained(diag: Diagnostic, text: str | None, stages: explain.Stages | None = None) -> Diagnostic:
     """``diag`` with our explanation of the driver's words beside them (:mod:`grader.engine.explain`),
     on the line the explanation is about where the driver named another one (or none)."""
     if diag.explanation is not None or not isinstance(diag.message, str):
         return diag
-    found = explain.explain(diag.message, diag.line, text)
+    found = explain.explain(diag.message, diag.line, text, stages)
     if found is None:
         return diag
     return Diagnostic(found.line if found.line is not None else diag.line, diag.severity, diag.message, found.text)

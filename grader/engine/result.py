@@ -103,6 +103,8 @@ class Diagnostic(BaseModel):
                                     "what to do; None where the grader has none (grader/engine/explain.py)")
     explanation_text: dict | None = Field(None, description="the explanation as its msgid and values, for rendering in "
                                           "the reader's language")
+    candidates: list[str] = Field([], description="the driver's list after 'no matching function ...; candidates are:' "
+                                  "(each overload that exists, in the driver's words), folded into this one error")
 
     @model_validator(mode="before")
     @classmethod
