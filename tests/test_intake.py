@@ -394,6 +394,8 @@ def test_names_of_the_vertex_shader_and_the_slides_are_explained_even_where_the_
         outputs = tuple(intake.stage_io(a.vertex_source(), "out"))
         assert stages.vertex_outputs == outputs and "gl_Position" in stages.vertex_only
         assert set(a.spec.uniforms) | set(a.spec.mesh.attributes) <= set(stages.vertex_only) - set(outputs)
+        for own in (a.spec.shaders.reference, a.spec.shaders.starter):  # the course's own shaders use none
+            assert stages.unreached(a.read(own)) == [], (name, own)
         mvp = next(u for u, what in a.spec.uniforms.items() if what == "modelview_projection")
         pos = next(n for n, what in a.spec.mesh.attributes.items() if what == "position")
         text = f"#version 410 core\nout vec4 fc;\nvoid main(void)\n{{\n  fc = vec4(1.0)\n  gl_Position = {mvp} * {pos};\n}}\n"
