@@ -407,6 +407,11 @@ def test_names_of_the_vertex_shader_and_the_slides_are_explained_even_where_the_
         said = intake.parse_log(_mesa(f"0:6(3): error: `{mvp}' undeclared", f"0:6(3): error: `{pos}' undeclared"),
                                 0, text, stages)
         assert [(x.line, x.explanation) for x in said] == [(6, d[1].explanation), (6, None)]  # once a line
+    a = assignment.load("parallax")  # its reference has a local nv: assigning one is not a pasted vertex line
+    stages = explain.Stages.of(a.vertex_source(), a.spec)
+    text = "#version 410 core\nin vec3 v;\nout vec4 fc;\nvoid main(void)\n{\n  nv = normalize(v);\n  fc = vec4(nv, 1.0);\n}\n"
+    d = intake.parse_log(_mesa("0:6(3): error: `nv' undeclared", "0:7(13): error: `nv' undeclared"), 0, text, stages)
+    assert [(x.line, explain.kind_of(x.explanation)) for x in d] == [(6, "undeclared"), (7, "undeclared")]
     a = assignment.load("ggsample09")
     stages = explain.Stages.of(a.vertex_source(), a.spec)
     text = "#version 410 core\nuniform sampler2D normal;\nin vec2 tc;\nout vec4 fc;\nvoid main(void)\n{\n  fc = texture(nmap, tc);\n}\n"

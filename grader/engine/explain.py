@@ -5,7 +5,8 @@ vec3``; a student in week three needs to hear what that means and what to do abo
 module holds a table of the messages Mesa (22.3.6, the grader's driver) gives for the mistakes
 students make, each with an explanation kept as a :class:`~grader.i18n.Text` (rendered late, in
 the reader's language). The driver's own words are never replaced: an explanation goes beside
-them. Nothing here is about one assignment, only about GLSL and Mesa, so the table is code; the
+them. Nothing here is about one assignment, only about GLSL and Mesa, so the table is code (the names
+of an assignment's vertex shader and of its slides come from its data: :class:`Stages`); the
 formats are cited from Mesa's source (``src/compiler/glsl/``) and each was confirmed by compiling
 a broken shader (``tests/test_compile_explanations.py`` does so for every assignment).
 
@@ -397,7 +398,7 @@ def explain(message: str, line: int | None, src: str | None = None, stages: Stag
     ``stages``: the assignment's names (:class:`Stages`), for an undeclared one of them."""
     m = _UNDECLARED.match(message)
     if m and stages is not None:
-        found = stages.explain_name(m.group("name"), _source_line(src, line))
+        found = stages.explain_name(m.group("name"), src or "", line)
         if found is not None:
             return found
     for pattern, fn in RULES:
@@ -410,8 +411,9 @@ def explain(message: str, line: int | None, src: str | None = None, stages: Stag
 # --- names of the assignment's other stage and of the course's slides ------------------------
 
 _UNDECLARED = re.compile(r"^'(?P<name>\w+)' undeclared$")
-# GLSL's built-ins that only a vertex shader has (the fragment shader's own start gl_Frag)
+# GLSL's built-ins that only a vertex shader has
 _VERTEX_BUILTINS = ("gl_Position", "gl_PointSize", "gl_ClipDistance", "gl_VertexID", "gl_InstanceID")
+_ASSIGNED = re.compile(r"^\s*(\w+)\s*(?:\.\w+)?\s*[-+*/]?=(?!=)", re.M)  # the name a statement assigns to
 _STAGE_DECL = re.compile(r"^\s*(?:layout\s*\([^)]*\)\s*)?(?:(?:flat|smooth|noperspective|centroid|highp|mediump|lowp|invariant)\s+)*"
                          r"(in|out|uniform)\s+\w+\s+(\w+)", re.M)
 _WORD = re.compile(r"\b[A-Za-z_]\w*\b")
@@ -421,6 +423,13 @@ def _source_line(src: str | None, line: int | None) -> str:
     """Line ``line`` (1-based) of ``src`` without its comments, or nothing."""
     lines = strip_comments(src).split("\n") if src and line else []
     return lines[line - 1] if line and 0 < line <= len(lines) else ""
+
+
+def _own(code: str) -> set[str]:
+    """The names a shader's text (without comments) makes its own: those it declares, and those it
+    assigns to but GLSL's vertex built-ins (a vertex shader's inputs and uniforms are read-only
+    there too: parallax's ``nv = normalize(v)`` is a local of the student's, not a pasted line)."""
+    return set(_DECLARED.findall(code)) | (set(_ASSIGNED.findall(code)) - set(_VERTEX_BUILTINS))
 
 
 @dataclass(frozen=True)
@@ -451,13 +460,18 @@ class Stages:
         sampler, typ = self.aliases[name]
         return text("slide_name", name=name, sampler=sampler, type=typ)
 
-    def explain_name(self, name: str, line_text: str) -> Found | None:
-        """The explanation of ``'name' undeclared`` on a line reading ``line_text``, when the
-        name is the vertex shader's (naming every one of its names on the line) or a slide's."""
+    def _vertex_names(self, line_text: str, own: set[str]) -> list[str]:
+        """The vertex shader's names on a line that the shader does not make its own (:func:`_own`)."""
+        return [w for w in dict.fromkeys(_WORD.findall(line_text)) if w in self.vertex_only and w not in own]
+
+    def explain_name(self, name: str, src: str, line: int | None) -> Found | None:
+        """The explanation of ``'name' undeclared`` on line ``line`` of ``src``, when the name is
+        the vertex shader's (naming every one of its names on the line) or a slide's."""
         if name in self.aliases:
             return Found(self._alias_text(name))
-        if name in self.vertex_only:
-            on_line = [w for w in dict.fromkeys(_WORD.findall(line_text)) if w in self.vertex_only]
+        own = _own(strip_comments(src))
+        if name in self.vertex_only and name not in own:
+            on_line = self._vertex_names(_source_line(src, line), own)
             return Found(self._vertex_text(on_line if name in on_line else [name]))
         return None
 
@@ -466,14 +480,13 @@ class Stages:
         vertex shader or of the slides which ``src`` does not declare, found in the text itself:
         the compiler may stop (or be cut off) before it reaches them."""
         code = strip_comments(src)
-        declared = set(_DECLARED.findall(code))
+        own = _own(code)
         found = []
         for k, line in enumerate(code.split("\n"), 1):
             if line.lstrip().startswith("#"):
                 continue
-            words = [w for w in dict.fromkeys(_WORD.findall(line)) if w not in declared]
-            vertex = [w for w in words if w in self.vertex_only]
-            alias = next((w for w in words if w in self.aliases), None)
+            vertex = self._vertex_names(line, own)
+            alias = next((w for w in _WORD.findall(line) if w in self.aliases and w not in own), None)
             if alias is not None:
                 found.append((k, Text(N_("this line uses '%(name)s', the lecture slide's name for the sampler "
                                          "'%(sampler)s'"), {"name": alias, "sampler": self.aliases[alias][0]}),
