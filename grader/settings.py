@@ -1,19 +1,24 @@
 """The grader's settings: one typed object for the service, the Celery worker and the CLI.
 
-A leaf: it imports nothing of ``grader`` but one constant of the engine, so every layer (engine,
-sandbox, service, instructor, cli) may import it without bending the one-way flow. The README's
-settings table lists every variable.
+Below every room that configures: it imports nothing of ``grader`` but one constant of the
+engine, the language names of :mod:`grader.i18n` and :class:`~grader.errors.GraderError`, so
+sandbox, db, course, service, instructor and cli import it without bending the one-way flow.
+The README's settings table lists every variable; ``course.json`` in the data directory is a
+source too (:class:`CourseFileSource`), below the environment.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
 from pydantic import Field, field_validator
-from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, PydanticBaseSettingsSource, SettingsConfigDict
 
+from grader import i18n
 from grader.engine.intake import DEFAULT_MAX_BYTES
+from grader.errors import GraderError
 
 # A submission may use this many times what grading the assignment's own reference costs its
 # worker (CPU seconds of all its threads; wall seconds on a GPU): a budget that means the same on
@@ -23,6 +28,73 @@ REFERENCE_COST_CAP_S = 0.5  # a measured reference cost counts at most this much
 DEFAULT_TIMEOUT_S: float | None = None  # a budget in plain seconds instead (GRADER_TIMEOUT, --timeout): lab runs and tests
 DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"  # where a Celery worker looks when GRADER_BROKER_URL is unset
 DEFAULT_ASSIGNMENT = "ggsample09"  # the one place it is written: every default assignment reads it
+COURSE_FILE = "course.json"  # the course's settings in the data directory (grader.course.settings writes it)
+COURSE_KEYS = ("assets", "language", "timezone")  # what course.json may set
+
+
+class CourseFileError(GraderError, ValueError):
+    """A ``course.json`` that cannot be used (unreadable, an unknown time zone or language, a
+    texture folder that is not there): every ``Settings()`` of that data directory refuses to start."""
+
+
+def course_file(data_dir: Path) -> Path:
+    return Path(data_dir) / COURSE_FILE
+
+
+def read_course_file(data_dir: Path) -> dict[str, str]:
+    """What ``course.json`` sets, as stored (values that are empty left out; {} without a file);
+    a file that is not a JSON object of strings is a :class:`CourseFileError`."""
+    where = course_file(data_dir)
+    try:
+        raw = json.loads(where.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError) as exc:
+        raise CourseFileError(f"cannot read {where}: {exc}") from None
+    if not isinstance(raw, dict) or any(not isinstance(raw.get(k) or "", str) for k in COURSE_KEYS):
+        raise CourseFileError(f"{where} is not a course settings file")
+    return {k: raw[k] for k in COURSE_KEYS if raw.get(k)}
+
+
+def course_assets(data_dir: Path, stored: str) -> str:
+    """The stored texture folder as every process reads it: absolute, or relative to the data directory."""
+    folder = Path(stored)
+    return str(folder if folder.is_absolute() else (Path(data_dir) / folder).resolve())
+
+
+def zone_known(zone: str) -> bool:
+    from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+    try:
+        ZoneInfo(zone)
+    except (ZoneInfoNotFoundError, ValueError):
+        return False
+    return True
+
+
+class CourseFileSource(PydanticBaseSettingsSource):
+    """``course.json`` of the data directory as a settings source, below keyword arguments and the
+    environment (``GRADER_ASSETS``, ``GRADER_LANGUAGE``, ``GRADER_TIMEZONE`` override it) and
+    above the defaults: a bare ``celery -A grader.sandbox.celery worker`` grades with the course's
+    textures too. The data directory is the one the higher sources name (else the default). A
+    value that cannot be used stops the process now, with the file named (never a 500 later)."""
+
+    def get_field_value(self, field: Any, field_name: str) -> tuple[Any, str, bool]:
+        return None, field_name, False  # unused: __call__ reads the file whole
+
+    def __call__(self) -> dict[str, Any]:
+        data_dir = Path(self.current_state.get("data_dir") or self.settings_cls.model_fields["data_dir"].default)
+        stored = read_course_file(data_dir)
+        where = course_file(data_dir)
+        if "timezone" in stored and not zone_known(stored["timezone"]):
+            raise CourseFileError(f"{where}: unknown time zone {stored['timezone']!r} (use an IANA name such as Asia/Tokyo)")
+        if "language" in stored and i18n.normalize(stored["language"]) is None:
+            raise CourseFileError(f"{where}: unknown language {stored['language']!r}: use one of {', '.join(i18n.LANGUAGES)}")
+        if "assets" in stored:
+            stored["assets"] = course_assets(data_dir, stored["assets"])
+            if not Path(stored["assets"]).is_dir():
+                raise CourseFileError(f"{where}: the course's texture folder {stored['assets']} does not exist")
+        return {k: v for k, v in stored.items() if k not in self.current_state}
 
 
 class Settings(BaseSettings):
@@ -104,6 +176,13 @@ class Settings(BaseSettings):
     # GRADER_VISIBILITY_TIMEOUT: seconds before a dead worker's unacknowledged task is handed out
     # again; None: two task time limits plus 30 s (grader.sandbox.celery)
     visibility_timeout: int | None = None
+
+    @classmethod
+    def settings_customise_sources(cls, settings_cls: type[BaseSettings], init_settings: PydanticBaseSettingsSource,
+                                   env_settings: PydanticBaseSettingsSource, dotenv_settings: PydanticBaseSettingsSource,
+                                   file_secret_settings: PydanticBaseSettingsSource) -> tuple[PydanticBaseSettingsSource, ...]:
+        """Keyword arguments, then the environment, then the data directory's ``course.json``."""
+        return init_settings, env_settings, CourseFileSource(settings_cls), dotenv_settings, file_secret_settings
 
     @field_validator("store_retry_s", "lti_retry_s", mode="before")
     @classmethod

@@ -21,6 +21,7 @@ A group's module is imported only when one of its commands runs (or help lists t
 from __future__ import annotations
 
 import importlib
+import sys
 from collections.abc import Iterator, MutableMapping
 from typing import Any
 
@@ -81,4 +82,12 @@ def _root() -> None:
 
 
 def main() -> None:
-    app()
+    """``grader``: a ``course.json`` that cannot be used, met by any command's ``Settings()``, is
+    a usage error (exit 2 and the sentence), never a traceback."""
+    from grader.settings import CourseFileError
+
+    try:
+        app()
+    except CourseFileError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

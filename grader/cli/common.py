@@ -25,7 +25,7 @@ from grader.engine import assignment as assignment_mod
 from grader.engine.assets import AssetError, resolve
 from grader.engine.intake import DEFAULT_MAX_BYTES
 from grader.sandbox import WorkerPool, open_pool
-from grader.settings import Settings
+from grader.settings import CourseFileError, Settings
 
 # in logs and pipes (CI), use a width that keeps tables whole
 console = Console() if sys.stdout.isatty() else Console(width=160)
@@ -103,6 +103,8 @@ def settings(**flags: Any) -> Settings:
         return Settings.with_overrides(**flags)
     except ValidationError as exc:
         raise invalid_settings(exc) from None
+    except CourseFileError as exc:  # the data directory's course.json cannot be used
+        raise usage_error(escape(str(exc))) from None
 
 
 def course(data: Path | None = None, *, assets: str | None = None, lang: str | None = None,

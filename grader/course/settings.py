@@ -25,14 +25,14 @@ from pathlib import Path
 from grader import i18n
 from grader.engine.assets import AssetError, resolve
 from grader.fileio import atomic_write
-from grader.settings import Settings
+from grader.settings import COURSE_FILE, CourseFileError, Settings, course_assets, course_file, read_course_file, zone_known
 
-COURSE_FILE = "course.json"
+__all__ = ["COURSE_FILE", "Course", "CourseError", "Stored", "applied", "course", "load", "path", "save"]
 DEFAULT_TIMEZONE = Settings.model_fields["timezone"].default  # the one default: Settings' (Asia/Tokyo)
 DEFAULT_LANGUAGE = i18n.SOURCE_LANGUAGE  # a data directory with no course set speaks as it always did
 
 
-class CourseError(ValueError):
+class CourseError(CourseFileError):
     """A course setting that cannot be used (a folder without the textures, an unknown language)."""
 
 
@@ -65,20 +65,13 @@ class Course:
 
 
 def path(data_dir: Path) -> Path:
-    return Path(data_dir) / COURSE_FILE
+    return course_file(data_dir)
 
 
 def load(data_dir: Path) -> Stored:
-    """The stored settings (all None where no course was set); a file that is not ours is an error."""
-    try:
-        raw = json.loads(path(data_dir).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        return Stored()
-    except (OSError, ValueError) as exc:
-        raise CourseError(f"cannot read {path(data_dir)}: {exc}") from None
-    if not isinstance(raw, dict):
-        raise CourseError(f"{path(data_dir)} is not a course settings file")
-    return Stored(**{k: raw.get(k) or None for k in ("assets", "language", "timezone")})
+    """The stored settings (all None where no course was set); a file that is not ours is an error
+    (:func:`grader.settings.read_course_file`, which every ``Settings()`` reads too)."""
+    return Stored(**read_course_file(data_dir))
 
 
 def save(data_dir: Path, *, assets: str | None = None, language: str | None = None,
@@ -118,20 +111,22 @@ def _checked_language(lang: str) -> str:
 
 
 def _checked_zone(zone: str) -> str:
-    from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
-
-    try:
-        ZoneInfo(zone)
-    except (ZoneInfoNotFoundError, ValueError):
-        raise CourseError(f"unknown time zone {zone!r} (use an IANA name such as Asia/Tokyo)") from None
+    if not zone_known(zone):
+        raise CourseError(f"unknown time zone {zone!r} (use an IANA name such as Asia/Tokyo)")
     return zone
 
 
 def _stored_assets(data_dir: Path, stored: Stored) -> str | None:
-    if stored.assets is None:
+    return None if stored.assets is None else course_assets(data_dir, stored.assets)
+
+
+def _given(settings: Settings, name: str, stored: str | None) -> str | None:
+    """The value of ``name`` the environment or a keyword gave ``settings`` (None: none did).
+    ``course.json`` is a settings source too, so a value equal to the course's counts as the course's."""
+    value = getattr(settings, name)
+    if name not in settings.model_fields_set or value is None:
         return None
-    folder = Path(stored.assets)
-    return str(folder if folder.is_absolute() else (Path(data_dir) / folder).resolve())
+    return None if stored is not None and str(value) == str(stored) else value
 
 
 def course(settings: Settings, *, assets: str | None = None, lang: str | None = None) -> Course:
@@ -139,14 +134,15 @@ def course(settings: Settings, *, assets: str | None = None, lang: str | None = 
     command's flags; ``settings.assets``, ``.language`` and ``.timezone`` are the environment's
     (``GRADER_ASSETS``, ``GRADER_LANGUAGE``, ``GRADER_TIMEZONE``, or a service's own flags)."""
     stored = load(settings.data_dir)
-    given = settings.model_fields_set
+    stored_assets = _stored_assets(settings.data_dir, stored)
+    env_language = _given(settings, "language", stored.language)
     picks = {
-        "assets": _pick("assets", assets, settings.assets if "assets" in given else None,
-                        _stored_assets(settings.data_dir, stored), None, "GRADER_ASSETS", "--assets"),
+        "assets": _pick("assets", assets, _given(settings, "assets", stored_assets),
+                        stored_assets, None, "GRADER_ASSETS", "--assets"),
         "language": _pick("language", _checked_language(lang) if lang else None,
-                          _checked_language(settings.language) if settings.language else None,
+                          _checked_language(env_language) if env_language else None,
                           stored.language, DEFAULT_LANGUAGE, "GRADER_LANGUAGE", "--lang"),
-        "timezone": _pick("timezone", None, settings.timezone if "timezone" in given else None,
+        "timezone": _pick("timezone", None, _given(settings, "timezone", stored.timezone),
                           stored.timezone, DEFAULT_TIMEZONE, "GRADER_TIMEZONE", ""),
     }
     warnings = [w for _, _, w in picks.values() if w]
