@@ -153,6 +153,44 @@ def test_41_feedback_zip_is_what_moodles_importer_reads(moodle41):
 
 
 @pytest.mark.egl
+@pytest.mark.browser
+@pytest.mark.parametrize("width", [390, 1280])
+def test_41_feedback_pages_read_on_a_phone(moodle41, browser, tmp_path, width):
+    """The feedback files' pages as a student opens them on a phone and on a laptop: a viewport,
+    nothing wider than the window, the pictures at the result page's size (their natural size on a
+    laptop, the window's width on a phone), and a compile error's line marked in the source with
+    its message and explanation beside it, each message once (Hank's BROKEN: line 31)."""
+    _, out, _ = moodle41
+    with zipfile.ZipFile(out / "ggsample09-moodle-feedback.zip") as zf:
+        pages = {n.split("_")[1]: zf.read(n).decode() for n in zf.namelist()}
+    result = Result.model_validate_json((out / "json" / "109.json").read_text())
+    assert result.status.value == "compile_error" and [d.line for d in result.diagnostics] == [31, 31, 35]
+    context = browser.new_context(viewport={"width": width, "height": 844})
+    page = context.new_page()
+    for uid in ("101", "109"):
+        assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in pages[uid]
+        (tmp_path / f"{uid}.html").write_text(pages[uid], encoding="utf-8")
+        page.goto((tmp_path / f"{uid}.html").as_uri())
+        assert page.evaluate("document.documentElement.scrollWidth") <= page.evaluate("window.innerWidth") == width
+        if uid == "101":
+            shown = page.eval_on_selector_all(".triple img", "els => els.map(e => [e.getBoundingClientRect().width, e.naturalWidth])")
+            assert len(shown) == 9
+            if width == 1280:
+                assert all(natural <= w <= natural + 2 for w, natural in shown), shown  # natural size (and its border), as the result page
+            else:
+                assert all(width - 40 <= w <= width for w, _ in shown), shown  # the phone's width, as the result page
+    assert page.eval_on_selector_all("tr.marked", "els => els.map(e => e.id)") == ["L31", "L35"]
+    said = page.eval_on_selector_all("tr.said", "els => els.map(e => [e.dataset.line, e.querySelector('td.src').innerText])")
+    assert [(line, text.split(": ", 1)[0]) for line, text in said] == [("31", "↑ error"), ("31", "↑ error"), ("35", "↑ warning")]
+    body = page.locator("body").inner_text()
+    for d, (_, text) in zip(result.diagnostics, said):
+        assert d.message in text and body.count(d.message) == 1, d.message  # beside its line, and nowhere else
+    assert result.diagnostics[0].explanation in said[0][1] and body.count(result.diagnostics[0].explanation) == 1
+    assert page.locator("ul.messages").count() == 0  # every message has a line to sit on
+    context.close()
+
+
+@pytest.mark.egl
 def test_41_overwrite_and_missing_as_zero(moodle41):
     tmp, out, _ = moodle41
     proc = bulk(tmp / "download.zip", "--out", out, "--worksheet", tmp / "worksheet.csv", "--overwrite", "--missing-as-zero",

@@ -18,6 +18,7 @@ from grader.engine.result import status_words as result_status_words
 from grader.i18n import N_, Text, translator
 from grader.instructor import templating
 from grader.instructor.run import Entry, Row
+from grader.instructor.source_view import source_lines
 
 WEAK = 0.9  # where a result has no per-case points (ramp = "mean"): a case matched below this "differs from the reference"
 
@@ -158,9 +159,12 @@ def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zer
 
 def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None = None,
                   pictures: dict[str, dict[str, bytes]] | None = None, lang: str | None = None) -> str:
-    """A student's feedback page, one self-contained HTML file (inline CSS and pictures), in
-    ``lang``: the grade, the summary, each visible case with the student's render, the reference
-    and the difference, and the compiler's messages (templates/feedback.html)."""
+    """A student's feedback page, one self-contained HTML file (inline CSS and pictures) that
+    reads on a phone, in ``lang``: the grade, the summary, each visible case with the student's
+    render, the reference and the difference at the result page's size, the student's source with
+    each diagnostic's line marked and its message and explanation beside it, as the service's
+    result page shows it (:mod:`grader.instructor.source_view`), and each message once: those
+    with no line of the source to sit on in a list of their own (templates/feedback.html)."""
     _ = translator(lang)
     why = unusable(result, entry, lang)
     shown = result.localized(lang)
@@ -171,12 +175,19 @@ def feedback_page(result: Result, entry: Entry, *, title: str, grade: str | None
                 if c.points is not None else ""
             cases.append({"name": c.name, "match": f"{c.score * 100:.0f}%", "points": pts,
                           "ssim": f"{c.ssim:.4f}" if c.ssim is not None else "", "pictures": (pictures or {}).get(c.name, {})})
-    summary = [] if why is not None else feedback_lines(result, entry, lang=lang)[1:]
-    names = {c.name + ":" for c in result.cases}
+    if why is not None:
+        summary = []
+    elif result.status == Status.graded:  # the cases have their own sections; the score line leads the page
+        names = {c.name + ":" for c in result.cases}
+        summary = [line for line in feedback_lines(result, entry, lang=lang)[1:] if not any(line.startswith(n) for n in names)]
+    else:  # the compiler's messages are the source's and the list's, not the summary's
+        summary = [x for x in (lateness(entry, lang),) if x]
+    lines = source_lines(entry.data, shown.diagnostics) if entry.data and why is None else []
+    placed = {id(d) for ln in lines for d in ln.diagnostics}
     return templating.render("feedback.html", lang, title=title, why=why, grade=grade, result=shown,
                              score=f"{entry.final_score(result):g} / {result.max_score:g}", status=status_words(result, lang),
-                             summary=[line for line in summary if not any(line.startswith(n) for n in names)],
-                             cases=cases, diagnostics=[line for d in shown.diagnostics for line in diagnostic_lines(d, lang)],
+                             summary=summary, cases=cases, lines=lines,
+                             messages=[d for d in shown.diagnostics if id(d) not in placed],
                              notes=_(N_("; ")).join(n.render(lang) for n in entry.notes))
 
 

@@ -1,9 +1,11 @@
-"""The student's own source on the result page: split into numbered lines, each a list of
-(class, text) pieces from Pygments' GLSL lexer, with every diagnostic put beside its line.
+"""The student's own source on the service's result page and in the feedback files' pages:
+split into numbered lines, each a list of (class, text) pieces from Pygments' GLSL lexer, with
+every diagnostic put beside its line. It lives here, below the service, so that both may import it.
 
-Highlighting happens here, on the server, so that the page needs no JavaScript; the markup is
-the template's (``submission.html``): this module returns data only, the CSS classes a handful
-of short names that ``base.html`` colours. A compile error names a line of the student's file;
+Highlighting happens here, on the server, so that the pages need no JavaScript; the markup is
+one template's (``grader/instructor/templates/_source.html``, which the service's
+``submission.html`` and the feedback page's ``feedback.html`` both import): this module returns
+data only, the CSS classes a handful of short names that ``_source.css`` beside it colours. A compile error names a line of the student's file;
 the page shows that line marked, its message beside it, so the student sees what it means."""
 
 from __future__ import annotations

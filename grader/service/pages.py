@@ -17,7 +17,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from grader import i18n
 from grader.course.clock import from_epoch, show
 from grader.engine import intake
-from grader.engine.result import FLAGS, Result, flag_text
+from grader.engine.result import FLAGS, STATUS_WORDS, Result, flag_text, status_words
+from grader.instructor import templating
+from grader.instructor.source_view import source_lines
 from grader.service import student_page
 from grader.service.catalogue import Catalogue
 from grader.service.deps import (
@@ -32,7 +34,6 @@ from grader.service.deps import (
     page_language,
 )
 from grader.service.refusal import message_of
-from grader.service.source_view import source_lines
 from grader.service.store import DiskFull, RateLimited, Store, StoreBusy, User
 from grader.service.uploads import upload_bytes
 from grader.service.views import check_open, check_rate, gradable_assignment, owned, rate_info, view
@@ -48,7 +49,10 @@ def _language(request: Request) -> dict:
     return {"lang": page_language(request), "here": here}
 
 
-templates = Jinja2Templates(directory=str(Path(__file__).parent / "templates"), context_processors=[_language])
+# the instructor's templates second: the pieces the feedback files' pages share with the result page
+# (the source view, the pictures' CSS: grader/instructor/templates/_source.html, _pictures.css)
+templates = Jinja2Templates(directory=[str(Path(__file__).parent / "templates"), str(templating.TEMPLATES)],
+                            context_processors=[_language])
 templates.env.add_extension("jinja2.ext.i18n")
 templates.env.policies["ext.i18n.trimmed"] = True  # {% trans %} blocks' white space collapsed, as Babel extracts them
 templates.env.install_gettext_translations(i18n.JinjaTranslations(), newstyle=True)
@@ -65,9 +69,11 @@ templates.env.filters["msg"] = _message
 
 # Words the pages show for values of the data (statuses, states, severities, texture sets): people's
 # words in every language, never the internal names ("compile_error").
+# a verdict's words are the one table of the engine's (engine.result.STATUS_WORDS: the gradebook,
+# the LTI comment and the report say them too); the page adds a submission's states, severities
+# and texture sets
 LABELS = {
-    "graded": i18n.N_("graded"), "compile_error": i18n.N_("compile error"), "link_error": i18n.N_("link error"),
-    "rejected": i18n.N_("not accepted"), "timeout": i18n.N_("took too long"), "crashed": i18n.N_("crashed the renderer"),
+    **STATUS_WORDS,
     "queued": i18n.N_("waiting to be graded"), "running": i18n.N_("being graded"), "done": i18n.N_("done"),
     "error": i18n.N_("error"), "warning": i18n.N_("warning"), "builtin": i18n.N_("built-in"), "course": i18n.N_("course")}
 
@@ -233,7 +239,7 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
         "source_open": bool(result and (result.status.value in ("compile_error", "link_error") or any(ln.diagnostics for ln in lines))),
         "term": student_page.term_info(store, settings, user, sub, max_score) if done else None,
         "how": student_page.grading_info(student_page.spec_of(catalogue, sub.assignment), result),
-        "status_text": i18n.translator(lang)(LABELS.get(result.status.value, result.status.value)) if result else ""})
+        "status_text": status_words(result.status.value, lang) if result else ""})
 
 
 def _local_path(target: str | None) -> str:
