@@ -23,8 +23,13 @@ $(BIN)/grader: pyproject.toml setup.py
 run: runtime-deps $(BIN)/grader
 	$(BIN)/grader serve --demo
 
+# Bytecode is written even where the environment says not to (PYTHONDONTWRITEBYTECODE): without
+# it, pytest rewrites every test module's asserts and every CLI call and spawned worker compiles
+# the grader again on every run (collection alone: 7.7 s the first time, 2.2 s after, here).
+NOBC := env -u PYTHONDONTWRITEBYTECODE
+
 test: system-deps $(BIN)/grader lint
-	GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
+	$(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q --durations=15
 
 # The gates before any test: ruff over the package and the tests, mypy over the engine
 # ([tool.ruff] and [tool.mypy] in pyproject.toml).
@@ -35,7 +40,7 @@ lint: $(BIN)/grader
 # The tests that need no GL, server, browser, Redis, wheel install or Docker (about 20 s on 2 cores).
 FAST := not egl and not server and not browser and not redis and not install and not docker
 test-fast: $(BIN)/grader lint
-	$(BIN)/python -m pytest -q -m "$(FAST)"
+	$(NOBC) $(BIN)/python -m pytest -q -m "$(FAST)"
 
 bench: $(BIN)/grader
 	$(BIN)/grader bench

@@ -75,6 +75,8 @@ def test_a_correct_slow_shader_keeps_its_grade_on_a_saturated_machine(tmp_path):
 
 
 def test_an_endless_loop_still_times_out_within_the_backstop_on_a_saturated_machine():
+    """Beside busy neighbours a timeout is confirmed once with the pool quiet (README, "Limits
+    for untrusted shaders"): two tries, each within its backstop."""
     config = PoolConfig(workers=1, timeout_s=2.0)
     with WorkerPool(config) as pool, saturated(BUSY_PROCESSES):
         t = time.perf_counter()
@@ -82,7 +84,8 @@ def test_an_endless_loop_still_times_out_within_the_backstop_on_a_saturated_mach
         wall = time.perf_counter() - t
     assert r.status == Status.timeout, r.message
     assert r.message == "grading used more than 2 CPU seconds (an endless or very long loop?)"
-    assert wall < config.backstop_s
+    assert r.flags == ["timeout_confirmed"]
+    assert wall < 2 * config.backstop_s
 
 
 def test_a_worker_the_machine_never_schedules_gives_no_verdict():

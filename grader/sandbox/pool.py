@@ -272,15 +272,17 @@ class _Worker:
         self.tasks += 1
         try:
             self.conn.send(task)
-            begun = self._begin()
-            if begun is None:
-                return self._crashed()
-            self.reference = begun
-            budget = max(self.config.budget_s(begun["cpu" if self.cpu_clock else "wall"]), floor_s)
-            outcome = self._watch(budget)
+            outcome = self._watch(None)  # setting up (the grader's own work): only the machine can stop it
             if outcome is not None:
                 return outcome
             msg = self.conn.recv()
+            if msg[0] == "begin":
+                self.reference = msg[1]
+                budget = max(self.config.budget_s(msg[1]["cpu" if self.cpu_clock else "wall"]), floor_s)
+                outcome = self._watch(budget)
+                if outcome is not None:
+                    return outcome
+                msg = self.conn.recv()
             if self.demoted and self._restore():  # back to normal priority (permitted: see _may_raise_priority)
                 self.demoted = False               # otherwise alive() retires it
         except (EOFError, OSError, BrokenPipeError):
@@ -289,17 +291,6 @@ class _Worker:
             return "crashed", "worker retired unexpectedly", None
         return msg  # type: ignore[return-value]
 
-    def _begin(self) -> dict | None:
-        """The worker's ``begin`` message (its reference cost); None when it died first. Setting
-        up is the grader's own work (trusted), bounded by the start-up limit."""
-        if not self.conn.poll(self.config.startup_timeout_s):
-            self.kill()
-            return None
-        msg = self.conn.recv()
-        if msg[0] != "begin":  # a worker that answers before beginning: a bug, kept visible
-            raise EOFError(f"worker answered {msg[0]!r} before beginning")
-        return msg[1]
-
     def _crashed(self) -> tuple[str, object, object]:
         self.proc.join(2)
         code = self.proc.exitcode
@@ -307,21 +298,24 @@ class _Worker:
         self.kill()
         return "crashed", Text(N_("the shader compiler or driver crashed (%(why)s)"), {"why": why}), None
 
-    def _watch(self, budget: float) -> tuple[str, object, object] | None:
-        """Watch the running task until its answer is there (None), its budget is spent
-        ("timeout") or the machine starved it ("starved")."""
+    def _watch(self, budget: float | None) -> tuple[str, object, object] | None:
+        """Watch the running task until its next message is there (None), its budget is spent
+        ("timeout") or the machine starved it ("starved"). ``budget`` None: the worker is still
+        setting up (no budget of the submission's is spent, nothing is demoted), and the
+        machine's bounds are those of the largest budget."""
         cfg = self.config
-        backstop, giveup = budget * cfg.backstop_factor, budget * max(cfg.giveup_factor, cfg.backstop_factor)
+        limit = budget if budget is not None else cfg.budget_bound_s
+        backstop, giveup = limit * cfg.backstop_factor, limit * max(cfg.giveup_factor, cfg.backstop_factor)
         window = backstop / 4  # the last quarter before the backstop: after any demotion was undone
-        can_demote = cfg.demote_after_s > 0 and _may_raise_priority()
+        can_demote = budget is not None and cfg.demote_after_s > 0 and _may_raise_priority()
         t0 = time.monotonic()
         cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
         busy0 = machine_busy_seconds()
-        step = min(0.2, budget, cfg.demote_after_s if can_demote else 0.2)
+        step = min(0.2, limit, cfg.demote_after_s if can_demote else 0.2)
         trail: deque[tuple[float, float]] = deque()  # (wall, used), reaching back one window
         while not self.conn.poll(step):
             used, wall = self._used(cpu0, t0), time.monotonic() - t0
-            if used >= budget:
+            if budget is not None and used >= budget:
                 busy = machine_busy_seconds()
                 self.kill()
                 # others used at least a quarter of a core meanwhile (other grading, other programs)
@@ -334,7 +328,7 @@ class _Worker:
             if stalled or wall >= giveup:
                 self.kill()
                 return "starved", (f"the grading machine was too busy to grade this submission in {wall:.0f} s "
-                                   f"(it had used {used:.1f} of its {budget:.3g} s); it will be graded again"), None
+                                   f"(it had used {used:.1f} of its {limit:.3g} s); it will be graded again"), None
             if can_demote and not self.demoted and used >= cfg.demote_after_s and wall < backstop / 4:
                 self.demoted = self._demote()
             elif self.demoted and wall >= backstop / 4 and self._restore():
