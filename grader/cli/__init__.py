@@ -12,6 +12,7 @@ module                 commands
 :mod:`.accounts`       ``roster import``, ``token create``
 :mod:`.lti`            ``lti add-platform|show|allow-instructor|score-policy``
 :mod:`.course`         ``course set|show``, ``schedule set|show``, ``extension grant|list|revoke``, ``override set|clear``, ``audit``
+:mod:`.export`         ``export moodle``
 =====================  ==================================================
 
 A group's module is imported only when one of its commands runs (or help lists them), so
@@ -35,6 +36,7 @@ COMMANDS = {
     "stress": "lab", "bench": "lab", "worker": "service", "serve": "service", "refs": "assignments",
     "gradescope": "bulk", "roster": "accounts", "token": "accounts", "lti": "lti", "assignment": "assignments",
     "course": "course", "schedule": "course", "extension": "course", "override": "course", "audit": "course",
+    "export": "export",
 }
 
 

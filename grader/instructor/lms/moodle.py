@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import Any, TypeVar
 
 from grader.fileio import atomic_open, atomic_write
 from grader.instructor.feedback import feedback_html, feedback_page, unusable
@@ -56,6 +56,8 @@ WORKSHEET = "moodle_worksheet"  # the run's option that holds the worksheet read
 
 PARTICIPANT = "Participant"  # get_string('participant', 'assign')
 _PARAM_FILE = re.compile(r"[\x00-\x1f\x7f]|[&<>\"`|':\\/]")  # clean_param_value_file, lib/classes/param.php
+
+T = TypeVar("T")
 
 
 def clean_filename(name: str) -> str:
@@ -257,7 +259,7 @@ class MoodleWorksheetExporter(Exporter):
                 if any(v.strip() for v in ws.rows[i].values()):
                     report.unmatched_rows.append(ws.cell(i, "identifier") or f"row {i + 2}")
                 continue
-            shown = self._fill(ws, i, entry, result_of.get(id(entry)), ctx.options, report)
+            shown = fill_row(ws, i, entry, result_of.get(id(entry)), ctx.options, report)
             if shown:
                 grades[id(entry)] = shown
         report.unmatched_entries = [f"{e.moodle_name} ({e.moodle_id or 'no id'})" for e in matches.unmatched]
@@ -269,34 +271,34 @@ class MoodleWorksheetExporter(Exporter):
         ctx.shared["worksheet"] = report
         ctx.shared["grades"] = grades
 
-    @staticmethod
-    def _fill(ws: Worksheet, i: int, entry: Entry, result, options: dict, report: WorksheetReport) -> str | None:
-        """Fill row ``i`` from ``entry``'s result, by the rules above; returns the grade as shown
-        against the worksheet's maximum ("8.50 / 10.00") when one was written."""
-        if result is None:  # the run was interrupted before this entry
+
+def fill_row(ws: Worksheet, i: int, entry: Entry, result, options: dict, report: WorksheetReport) -> str | None:
+    """Fill row ``i`` from ``entry``'s result, by the rules above; returns the grade as shown
+    against the worksheet's maximum ("8.50 / 10.00") when one was written."""
+    if result is None:  # the run was interrupted before this entry
+        return None
+    if (ws.cell(i, "canchange") or "").strip().lower() in ws_mod.NO_ANSWERS:
+        report.locked += 1  # Moodle would skip it (grading_disabled)
+        return None
+    why = unusable(result, entry)
+    zero = bool(why) and options.get("missing_as_zero", False)
+    text, shown_max = points(0.0 if why else entry.final_score(result), result.max_score, ws.cell(i, "maxgrade"))
+    if why and not zero:
+        text = ""
+    existing = (ws.cell(i, "grade") or "").strip()
+    if existing not in ("", "-"):
+        if not options.get("overwrite") or not text:
+            report.kept += 1  # a grade entered in Moodle stays, and the row with it
             return None
-        if (ws.cell(i, "canchange") or "").strip().lower() in ws_mod.NO_ANSWERS:
-            report.locked += 1  # Moodle would skip it (grading_disabled)
-            return None
-        why = unusable(result, entry)
-        zero = bool(why) and options.get("missing_as_zero", False)
-        text, shown_max = points(0.0 if why else entry.final_score(result), result.max_score, ws.cell(i, "maxgrade"))
-        if why and not zero:
-            text = ""
-        existing = (ws.cell(i, "grade") or "").strip()
-        if existing not in ("", "-"):
-            if not options.get("overwrite") or not text:
-                report.kept += 1  # a grade entered in Moodle stays, and the row with it
-                return None
-            report.overwritten += unformat_float(existing) != unformat_float(text)
-        shown = f"{text} / {shown_max}" if shown_max is not None and text else None
-        ws.set(i, "grade", text)
-        ws.set(i, "feedback", feedback_html(result, entry, grade=shown, zero=zero, lang=options.get("lang")))
-        if text:
-            report.filled += 1
-        else:
-            report.blank += 1
-        return shown
+        report.overwritten += unformat_float(existing) != unformat_float(text)
+    shown = f"{text} / {shown_max}" if shown_max is not None and text else None
+    ws.set(i, "grade", text)
+    ws.set(i, "feedback", feedback_html(result, entry, grade=shown, zero=zero, lang=options.get("lang")))
+    if text:
+        report.filled += 1
+    else:
+        report.blank += 1
+    return shown
 
 
 def read_submission_times(ws: Worksheet, matches: Matches, zone: str) -> None:
@@ -321,6 +323,14 @@ def read_submission_times(ws: Worksheet, matches: Matches, zone: str) -> None:
             entry.submitted_at = at
 
 
+def by_email(ws: Worksheet, i: int, known: dict[str, T]) -> T | None:
+    """What ``known`` (keyed by case-folded student id and e-mail address) holds for the student
+    of row ``i``: the row's e-mail address, else its local part as a student id. How a row names
+    a student of the course's data directory (its extensions, the service's grades)."""
+    email = (ws.cell(i, "email") or "").strip().casefold()
+    return known.get(email) or (known.get(email.partition("@")[0]) if email else None)
+
+
 def read_extensions(ws: Worksheet, matches: Matches, zone: str, stored: dict[str, datetime]) -> None:
     """Each matched entry's own due: the extension Moodle granted, from its row's Status cell
     (:func:`.worksheet.extension_in_status`, read like the submission times), else the course's
@@ -338,8 +348,7 @@ def read_extensions(ws: Worksheet, matches: Matches, zone: str, stored: dict[str
                 raise WorksheetError(f"worksheet row {i + 2} ({who}): the extension {text!r} in its Status cannot be "
                                      f"read ({exc}); nothing was graded") from None
         if at is None:
-            email = (ws.cell(i, "email") or "").strip().casefold()
-            at = stored.get(email) or (stored.get(email.partition("@")[0]) if email else None)
+            at = by_email(ws, i, stored)
         if at is not None and (entry.extension_due is None or at > entry.extension_due):
             entry.extension_due = at
 
