@@ -133,3 +133,63 @@ def test_no_module_over_600_lines():
             long.append(f"{rel} ({n} lines)")
     assert not long, "modules over 600 lines: " + "; ".join(long)
 
+
+
+# The floors, lowest first: a module imports only from its own room or a lower floor. instructor
+# and lab stand side by side on one floor (neither imports the other); the package's own
+# ``grader`` (grade, grade_many) is a face over the sandbox, in its room.
+FLOORS: list[tuple[str, ...]] = [
+    ("grader.errors", "grader.version", "grader.fileio", "grader.i18n"),
+    ("grader.engine",),
+    ("grader.settings",),
+    ("grader.sandbox",),
+    ("grader.db",),
+    ("grader.course",),
+    ("grader.instructor", "grader.lab"),
+    ("grader.service",),
+    ("grader.cli",),
+]
+
+FACES = {"grader": "grader.sandbox"}
+
+
+def room_of(module: str) -> tuple[int, str]:
+    """(floor, room) of a module of grader's: the longest room name it is or lies in."""
+    module = FACES.get(module, module)
+    best: tuple[int, str] | None = None
+    for floor, rooms in enumerate(FLOORS):
+        for room in rooms:
+            if (module == room or module.startswith(room + ".")) and (best is None or len(room) > len(best[1])):
+                best = (floor, room)
+    assert best is not None, f"{module} is on no floor of the layer rule"
+    return best
+
+
+def layer_violations(graph: dict[str, dict[str, int]], modules: dict[str, Path]) -> list[str]:
+    """Every import up a floor or sideways into another room, as ``path:line a imports b (why)``."""
+    found = []
+    for name in sorted(graph):
+        floor, room = room_of(name)
+        for target, line in sorted(graph[name].items()):
+            t_floor, t_room = room_of(target)
+            if t_room != room and t_floor >= floor:
+                rel = modules[name].relative_to(ROOT).as_posix()
+                way = "up a floor" if t_floor > floor else "sideways"
+                found.append(f"{rel}:{line} {name} imports {target} ({way}: {room} -> {t_room})")
+    return found
+
+
+def test_the_layer_rule_names_the_offending_import():
+    modules = {"grader.course.x": ROOT / "grader/course/x.py", "grader.lab.y": ROOT / "grader/lab/y.py"}
+    graph = {"grader.course.x": {"grader.service.store": 12, "grader.db": 3}, "grader.lab.y": {"grader.instructor.run": 4},
+             "grader.service.store": {}, "grader.db": {}, "grader.instructor.run": {}}
+    assert layer_violations(graph, modules) == [
+        "grader/course/x.py:12 grader.course.x imports grader.service.store (up a floor: grader.course -> grader.service)",
+        "grader/lab/y.py:4 grader.lab.y imports grader.instructor.run (sideways: grader.lab -> grader.instructor)"]
+
+
+def test_imports_only_go_down_the_floors():
+    """errors/version/fileio/i18n < engine < settings < sandbox < db < course < instructor, lab <
+    service < cli (docs: /work/shared/ARCHITECTURE.md's contracts)."""
+    found = layer_violations(import_graph(), _modules())
+    assert not found, "imports against the layer rule:\n" + "\n".join(found)

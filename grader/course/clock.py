@@ -11,10 +11,13 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Protocol
 from zoneinfo import ZoneInfo
 
+from grader.db import Clock, SystemClock  # the store's clock is the course's "now"
 from grader.i18n import N_, Text
+
+__all__ = ["Clock", "FileClock", "FixedClock", "SystemClock", "TimeRefused", "as_utc", "clock_for", "from_epoch",
+           "kept", "local_time", "parse_time", "show"]
 
 DEFAULT_ZONE = "Asia/Tokyo"  # the course is taught in Japan
 
@@ -31,17 +34,6 @@ class TimeRefused(ValueError):
     def __init__(self, text: Text):
         super().__init__(text.render())
         self.text = text
-
-
-class Clock(Protocol):
-    def now(self) -> datetime:
-        """The current time, aware, in UTC."""
-        ...
-
-
-class SystemClock:
-    def now(self) -> datetime:
-        return datetime.now(UTC)
 
 
 class FixedClock:

@@ -12,7 +12,7 @@ from datetime import datetime
 
 from grader.course.clock import as_utc, from_epoch
 from grader.course.rules import Schedule
-from grader.service.database import StoreBase
+from grader.db import StoreBase
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS course_schedules (

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from urllib.parse import urlsplit
 
 from grader.course import store as course_store
-from grader.service.database import StoreBase
+from grader.db import StoreBase
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS users (

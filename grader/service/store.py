@@ -12,8 +12,8 @@ Layout of ``DATA_DIR`` (default ``submissions/``, env ``GRADER_DATA_DIR``: :clas
                               pictures/ (the reference's pictures, and a perfect render, are
                               stored once however many submissions show them)
 
-Each owner keeps its tables and methods: ``database`` (connections, the one transaction helper),
-``accounts``, ``submissions`` and ``lti/store``. This module puts them together, so that the app,
+Each owner keeps its tables and methods: :mod:`grader.db` (connections, the one transaction helper),
+``accounts``, ``submissions``, ``lti/store`` and :mod:`grader.course.store`. This module puts them together, so that the app,
 the CLI and the tests hold one object, and names what they import.
 """
 
@@ -21,15 +21,15 @@ from __future__ import annotations
 
 from grader.course import store as course_store
 from grader.course.store import CourseStore
-from grader.service import accounts, submissions
-from grader.service.accounts import AccountStore, LaunchedAccount, User, hash_token
-from grader.service.database import (
+from grader.db import (
     DISK_FULL,
     STORE_BUSY,
     DiskFull,
     StoreBusy,
     is_disk_full,
 )
+from grader.service import accounts, submissions
+from grader.service.accounts import AccountStore, LaunchedAccount, User, hash_token
 from grader.service.lti import store as lti_store
 from grader.service.lti.store import LtiLink, LtiStore, ScorePost
 from grader.service.submissions import (

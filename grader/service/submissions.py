@@ -21,10 +21,10 @@ from datetime import datetime
 from pathlib import Path
 
 from grader.course.clock import from_epoch, show
+from grader.db import StoreBase, is_disk_full
 from grader.fileio import atomic_write
 from grader.i18n import N_, Text
 from grader.service.accounts import User
-from grader.service.database import StoreBase, is_disk_full
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS submissions (

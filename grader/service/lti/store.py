@@ -10,8 +10,8 @@ import sqlite3
 import time
 from dataclasses import dataclass
 
+from grader.course.store import CourseStore
 from grader.service.accounts import User, free_id, launch_ids
-from grader.service.database import StoreBase
 
 # CREATE ... IF NOT EXISTS: a data directory from before gets them at its next start.
 SCHEMA = """
@@ -131,8 +131,10 @@ class ScorePost:
         return cls(**{k: r[k] for k in r.keys()})
 
 
-class LtiStore(StoreBase):
-    """LMS users and instructors, resource links, score policies and posts, short-lived values."""
+class LtiStore(CourseStore):
+    """LMS users and instructors, resource links, score policies and posts, short-lived values.
+    Built on the course's store: which score goes to the LMS is the course's counting rule
+    (:meth:`lti_policy` reads it, the old policy table migrates into it)."""
 
     # --- LMS users ----------------------------------------------------------------------------
 
@@ -209,21 +211,21 @@ class LtiStore(StoreBase):
         """Which of a student's scores goes to the LMS: the course's rule for which submission
         counts (``grader schedule set --counts``; :mod:`grader.course.term`), the one rule the
         page, grades.csv and the instructor table use too."""
-        return self.counts(assignment)  # type: ignore[attr-defined]
+        return self.counts(assignment)
 
     def set_lti_policy(self, assignment: str, policy: str, who: str = "lti score-policy") -> None:
         """``grader lti score-policy``, kept as an alias of ``grader schedule set --counts``."""
         if policy not in ("latest", "best"):
             raise ValueError(f"score policy must be latest or best, not {policy!r}")
-        self.set_counts(assignment, policy, who)  # type: ignore[attr-defined]
+        self.set_counts(assignment, policy, who)
 
     def _adopt_lti_policies(self) -> None:
         """A data directory from before the course term kept the LMS's score policy in its own
         table: each such policy becomes the assignment's counting rule, once (the row is
         removed in the same transaction as the schedule is written)."""
         for row in self._query("SELECT assignment, policy FROM lti_policies"):
-            if self.schedule(row["assignment"]) is None and row["policy"] != "latest":  # type: ignore[attr-defined]
-                self.set_counts(row["assignment"], row["policy"], "migration: lti score policy")  # type: ignore[attr-defined]
+            if self.schedule(row["assignment"]) is None and row["policy"] != "latest":
+                self.set_counts(row["assignment"], row["policy"], "migration: lti score policy")
             self._tx("DELETE FROM lti_policies WHERE assignment = ?", (row["assignment"],))
 
     # --- the score-post queue -----------------------------------------------------------------

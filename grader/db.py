@@ -1,10 +1,12 @@
-"""grader.db's connections: one writer under a lock, a WAL reader per thread, and the one
-transaction helper every part of the store writes through (:class:`StoreBase`). Also the two
+"""The database, below the course and the service: one writer under a lock, a WAL reader per
+thread, and the one transaction helper every part of the store writes through (:class:`StoreBase`). Also the two
 ways a write is refused without harm: :class:`StoreBusy` (another process holds the lock) and
 :class:`DiskFull` (:func:`is_disk_full` tells one from any other error).
 
-The tables belong to the parts that use them (grader/service/accounts.py, submissions.py,
-lti/store.py); :class:`grader.service.store.Store` puts the parts together.
+The tables belong to the parts that use them (grader/course/store.py, grader/service/accounts.py,
+submissions.py, lti/store.py); :class:`grader.service.store.Store` puts the parts together. Also
+the store's :class:`Clock` ("now" for every time a rule reads), which :mod:`grader.course.clock`
+names for the course: a floor below it, the database imports nothing of the course.
 """
 
 from __future__ import annotations
@@ -15,15 +17,27 @@ import os
 import sqlite3
 import threading
 from collections.abc import Iterator
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Protocol
 
-from grader.course.clock import Clock, SystemClock
 from grader.errors import GraderError
 from grader.i18n import N_
 from grader.settings import Settings
 
 DISK_FULL = N_("the grader's disk is full; your file was not accepted, try again later")
 STORE_BUSY = N_("the grader's database is busy; nothing was changed, try again in a few seconds")
+
+
+class Clock(Protocol):
+    def now(self) -> datetime:
+        """The current time, aware, in UTC."""
+        ...
+
+
+class SystemClock:
+    def now(self) -> datetime:
+        return datetime.now(UTC)
 
 
 class StoreBusy(GraderError, sqlite3.OperationalError):
