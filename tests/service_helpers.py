@@ -14,6 +14,9 @@ from pathlib import Path
 
 import httpx
 
+from grader.service.store import Store
+from grader.settings import Settings
+
 from .conftest import ROOT
 
 
@@ -41,7 +44,7 @@ class Server:
         self.cpus = cpus
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        self.env = {**os.environ, "GRADER_WORKERS": "2", "GRADER_TIMEOUT": "3", **env}
+        self.env = {**os.environ, **SERVER_ENV, **env}
         self.env.pop("GRADER_ASSETS", None)
         self.proc: subprocess.Popen | None = None
         self.log = data.parent / f"server-{self.port}.log"  # its stderr: a pipe nobody reads could fill and stall it
@@ -89,6 +92,106 @@ class Server:
                 self.proc.wait(20)
             except subprocess.TimeoutExpired:
                 self.kill9()
+
+    def client(self, token: str | None = None) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=60)
+
+
+SERVER_ENV = {"GRADER_WORKERS": "2", "GRADER_TIMEOUT": "3"}  # what every test server runs with unless told otherwise
+_ENV_LOCK = threading.Lock()
+
+
+def settings_for(data: Path, **env: str) -> Settings:
+    """The Settings a ``grader serve --data DATA`` would build with ``env`` (and the tests'
+    defaults) in its environment: the same variables, read by the same Settings class."""
+    import pytest
+
+    with _ENV_LOCK, pytest.MonkeyPatch.context() as mp:
+        mp.delenv("GRADER_ASSETS", raising=False)
+        for key, value in {**SERVER_ENV, **env}.items():
+            mp.setenv(key, value)
+        return Settings(data_dir=data)
+
+
+def roster(data: Path, n: int | list[tuple[str, str, str]], prefix: str = "s", name: str = "Student") -> dict[str, str]:
+    """Students with their tokens, made by the library calls ``grader roster import`` makes
+    (Store.roster_user, Store.issue_token): ``n`` rows of (student id, name, email), or ``n``
+    students ``<prefix>0..``. The CLI's own contract is tested through the CLI in test_accounts."""
+    rows = n if isinstance(n, list) else [(f"{prefix}{i}", f"{name} {i}", f"{prefix}{i}@example.org") for i in range(n)]
+    store = Store(data)
+    try:
+        return {sid: store.issue_token(store.roster_user(sid, who, email)[0]) for sid, who, email in rows}
+    finally:
+        store.close()
+
+
+def student_token(data: Path, student_id: str, name: str = "") -> str:
+    """One student's token, as ``grader token create --student ID --name NAME`` makes it."""
+    return roster(data, [(student_id, name, "")])[student_id]
+
+
+def instructor_token(data: Path, student_id: str = "teacher") -> str:
+    """An instructor's token, as ``grader token create --instructor`` makes it."""
+    store = Store(data)
+    try:
+        return store.issue_token(store.roster_user(student_id, "Instructor", role="instructor")[0])
+    finally:
+        store.close()
+
+
+def _same_folder(a: str | None, b: str | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and Path(a).resolve() == Path(b).resolve())
+
+
+class LiveApp:
+    """The service's app on a loopback port, served by uvicorn with ``grader serve``'s options
+    from a thread of this process, its dispatcher grading on a warm pool the test session
+    already has: a real HTTP server and the real app, lifespan, store and LMS poster, without a
+    process start or a pool of its own. ``Server`` stays for tests whose subject is the process
+    (kill -9, start-up, a full disk, header timeouts, a locked database, its own workers)."""
+
+    def __init__(self, data: Path, pool=None, **env: str):
+        self.data = data
+        self.settings = settings_for(data, **env)
+        # a pool grades with its own textures: a course whose textures it does not have gets its own pool
+        self.pool = pool if pool is not None and _same_folder(pool.config.assets, self.settings.assets) else None
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self._server = None
+        self._thread: threading.Thread | None = None
+
+    def start(self, ready_timeout: float = 90.0) -> LiveApp:
+        import uvicorn
+
+        from grader.service.app import create_app
+        from grader.service.server import uvicorn_options
+
+        config = uvicorn.Config(create_app(self.settings, pool=self.pool), host="127.0.0.1", port=self.port,
+                                log_level="warning", **uvicorn_options(self.settings))
+        self._server = uvicorn.Server(config)
+        self._thread = threading.Thread(target=self._server.run, name=f"live-app-{self.port}", daemon=True)
+        self._thread.start()
+        deadline = time.time() + ready_timeout
+        while time.time() < deadline:
+            try:
+                if httpx.get(self.url + "/readyz", timeout=1).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            if not self._thread.is_alive():
+                raise RuntimeError("the app's server stopped while starting")
+            time.sleep(0.05)
+        raise RuntimeError("the app did not become ready")
+
+    def stop(self) -> None:
+        if self._server is not None:
+            self._server.should_exit = True
+        if self._thread is not None:
+            self._thread.join(30)
+
+    def log_tail(self, n: int = 4000) -> str:
+        return "(in process: its log is the test's)"
 
     def client(self, token: str | None = None) -> httpx.Client:
         headers = {"Authorization": f"Bearer {token}"} if token else {}

@@ -17,7 +17,7 @@ import pytest
 from grader.instructor import csvsafe
 
 from .conftest import ROOT, shader, variant
-from .service_helpers import Server, cli, new_token
+from .service_helpers import LiveApp, instructor_token, roster
 
 QUICK = variant("normalize(h)", "normalize(nm)")  # a compile error: graded in milliseconds
 BOM = b"\xef\xbb\xbf"
@@ -32,17 +32,11 @@ NAMES = {  # roster names a spreadsheet would run as formulas, and ones it must 
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory):
+def site(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("odd")
-    roster = data.parent / "odd-roster.csv"
-    with roster.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["student_id", "name", "email"])
-        w.writerows([[sid, name, ""] for sid, name in NAMES.items()])
-        w.writerow(["page", "Page Student", ""])
-    tokens = dict(line.split("\t") for line in cli("roster", "import", str(roster), data=data).strip().splitlines())
-    teacher = new_token("--instructor", data=data)
-    server = Server(data).start()
+    tokens = roster(data, [*((sid, name, "") for sid, name in NAMES.items()), ("page", "Page Student", "")])
+    teacher = instructor_token(data)
+    server = LiveApp(data, pool).start()
     yield server, tokens, teacher
     server.stop()
 

@@ -24,7 +24,7 @@ import httpx
 import pytest
 
 from .conftest import ROOT, SHADERS, course_assets, requires_course
-from .service_helpers import Server, new_token
+from .service_helpers import LiveApp, student_token
 
 pytestmark = [pytest.mark.egl, pytest.mark.server, requires_course]
 
@@ -41,18 +41,18 @@ def grader(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def course(tmp_path_factory):
+def course(tmp_path_factory, course_pool):
     """A data directory whose course has the course's textures and Japanese, a student and a
     running service over it."""
     data = tmp_path_factory.mktemp("course") / "data"
     grader("course", "set", "--assets", str(course_assets()), "--language", "ja", "--data", str(data))
-    student = new_token("--student", "s1", "--name", "Student One", data=data)
-    server = Server(data).start()
+    student = student_token(data, "s1", "Student One")
+    server = LiveApp(data, course_pool).start()
     yield data, server, student
     server.stop()
 
 
-def by_page(server: Server, token: str, name: str, source: bytes) -> dict:
+def by_page(server: LiveApp, token: str, name: str, source: bytes) -> dict:
     """Log in on the page with the token, upload with the page's form, read the result page."""
     with httpx.Client(base_url=server.url, headers={"Accept-Language": "ja"}, timeout=60) as c:
         assert c.post("/login", data={"token": token}).status_code == 303
@@ -69,7 +69,7 @@ def by_page(server: Server, token: str, name: str, source: bytes) -> dict:
     return {"score": float(score.group(1)), "findings": findings, "textures": "授業のテクスチャ" in page}
 
 
-def by_api(server: Server, token: str, name: str, source: bytes) -> dict:
+def by_api(server: LiveApp, token: str, name: str, source: bytes) -> dict:
     with server.client(token) as c:
         r = c.post("/api/v1/assignments/ggsample09/submissions?wait=true", files={"file": (f"{name}.frag", source)})
         assert r.status_code == 200, r.text
@@ -141,7 +141,7 @@ def test_five_channels_give_one_score_and_one_set_of_findings(course, tmp_path):
         assert "点中" in row["gradescope"]["output"]  # the package carries the course's language
     assert f"graded 2 with course textures {table['flipped-y']['api']['textures']}" in bulk.stdout
     csv = (tmp_path / "out" / "grades.csv").read_text(encoding="utf-8-sig")
-    assert "正解と異なるケース" in csv  # grades.csv's feedback in the course's language
+    assert "参照画像と異なるケース" in csv  # grades.csv's feedback in the course's language
 
 
 def test_an_override_is_loud_and_no_course_is_the_builtin_grade(course, tmp_path):

@@ -17,7 +17,7 @@ import pytest
 from grader.service.store import RateLimited, Store
 
 from .conftest import variant
-from .service_helpers import Server, new_token
+from .service_helpers import LiveApp, instructor_token, student_token
 
 SUBMIT = "/api/v1/assignments/{}/submissions"
 # a compile error: accepted and stored like any shader, and graded in milliseconds
@@ -25,16 +25,16 @@ QUICK = variant("normalize(h)", "normalize(nm)")
 
 
 @pytest.fixture(scope="module")
-def env(tmp_path_factory):
+def env(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("rate")
-    tokens = {s: new_token("--student", s, data=data) for s in ("r1", "r2", "r3")}
-    teacher = new_token("--instructor", data=data)
-    server = Server(data, GRADER_RATE_LIMIT="10", GRADER_RATE_LIMIT_TOTAL="12").start()
+    tokens = {s: student_token(data, s) for s in ("r1", "r2", "r3")}
+    teacher = instructor_token(data)
+    server = LiveApp(data, pool, GRADER_RATE_LIMIT="10", GRADER_RATE_LIMIT_TOTAL="12").start()
     yield server, tokens, teacher
     server.stop()
 
 
-def rows_of(server: Server, student_id: str) -> dict[str, int]:
+def rows_of(server: LiveApp, student_id: str) -> dict[str, int]:
     with sqlite3.connect(server.data / "grader.db") as db:
         return dict(db.execute("SELECT s.assignment, COUNT(*) FROM submissions s JOIN users u ON u.id = s.user_id "
                                "WHERE u.student_id = ? GROUP BY s.assignment", (student_id,)).fetchall())

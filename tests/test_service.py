@@ -11,20 +11,17 @@ from PIL import Image
 from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import ENDLESS, shader, variant
-from .service_helpers import Server, cli, new_token, wait_done
+from .service_helpers import LiveApp, Server, instructor_token, new_token, roster, wait_done
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
 
 @pytest.fixture(scope="module")
-def env(tmp_path_factory):
+def env(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("data")
-    roster = data.parent / "roster.csv"
-    roster.write_text("student_id,name,email\n" + "".join(f"s{i},Student {i},s{i}@example.org\n" for i in range(6)))
-    lines = cli("roster", "import", str(roster), data=data).strip().splitlines()
-    tokens = dict(line.split("\t") for line in lines)
-    teacher = new_token("--instructor", data=data)
-    server = Server(data, GRADER_RATE_LIMIT="4").start()
+    tokens = roster(data, 6)
+    teacher = instructor_token(data)
+    server = LiveApp(data, pool, GRADER_RATE_LIMIT="4").start()
     yield server, tokens, teacher
     server.stop()
 

@@ -5,18 +5,18 @@ from __future__ import annotations
 import pytest
 
 from .conftest import SHADERS
-from .service_helpers import Server, new_token
+from .service_helpers import LiveApp, instructor_token, student_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory):
+def site(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("web")
-    student = new_token("--student", "w1", "--name", "Web Student", data=data)
-    teacher = new_token("--instructor", data=data)
-    server = Server(data).start()
+    student = student_token(data, "w1", "Web Student")
+    teacher = instructor_token(data)
+    server = LiveApp(data, pool).start()
     yield server, student, teacher
     server.stop()
 
@@ -100,10 +100,10 @@ def test_instructor_sees_class_table_and_csv(site, browser):
     page.close()
 
 
-def test_the_page_says_when_the_hourly_limit_is_reached(tmp_path, browser):
+def test_the_page_says_when_the_hourly_limit_is_reached(tmp_path, browser, pool):
     data = tmp_path / "limited"
-    token = new_token("--student", "w2", "--name", "Busy Student", data=data)
-    server = Server(data, GRADER_RATE_LIMIT="1").start()
+    token = student_token(data, "w2", "Busy Student")
+    server = LiveApp(data, pool, GRADER_RATE_LIMIT="1").start()
     try:
         page = login(browser, server, token)
         assert "1 of 1 submissions left" in page.inner_text("#remaining")

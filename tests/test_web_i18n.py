@@ -10,7 +10,7 @@ import httpx
 import pytest
 
 from .conftest import ROOT, SHADERS
-from .service_helpers import Server, new_token
+from .service_helpers import LiveApp, student_token
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
@@ -21,10 +21,10 @@ FLIPPED_Y = ROOT / "reference_shaders" / "ggsample09" / "calibration" / "bad" / 
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory):
+def site(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("web-i18n")
-    student = new_token("--student", "j1", "--name", "山田 花子", data=data)
-    server = Server(data).start()
+    student = student_token(data, "j1", "山田 花子")
+    server = LiveApp(data, pool).start()
     yield server, student
     server.stop()
 
