@@ -289,3 +289,24 @@ def test_an_explanation_travels_with_the_result_and_the_drivers_words_stay():
     assert ja.explanation == ("'normalise' という関数はありません。normalize() のつもりではありませんか? "
                               "(GLSL の名前はアメリカ式の綴りで、大文字と小文字を区別します。)")
     assert stored.localized("en") is stored and first.explain("ja") == ja.explanation
+
+
+def test_one_table_of_verdict_words_for_the_page_and_every_output():
+    """The page's words for a verdict are the gradebook's, the LTI comment's and the report's
+    (engine.result.STATUS_WORDS), in both languages; the page adds only states and severities."""
+    from grader.engine.result import status_words
+    from grader.service import pages
+
+    shown = {(s.value, lang): pages._label({"lang": lang}, s) for s in Status for lang in ("en", "ja")}
+    assert shown == {(s.value, lang): status_words(s.value, lang) for s in Status for lang in ("en", "ja")}
+    assert [shown[(s, "ja")] for s in ("graded", "compile_error", "rejected", "timeout", "crashed")] == [
+        "採点済み", "コンパイルエラー", "受付不可", "時間切れ", "異常終了"]
+    assert (shown[("timeout", "en")], pages._label({"lang": "ja"}, "queued")) == ("timeout", "採点待ち")
+
+
+def test_the_dispatchers_retry_notes_are_translated():
+    from grader.service.dispatcher import BUSY_RETRY, GRADE_RETRY, STORE_RETRY
+
+    assert [i18n.say(note, "ja") for note in (STORE_RETRY, BUSY_RETRY, GRADE_RETRY)][2] == "今回は採点できませんでした。もう一度採点します"
+    assert all(i18n.say(note, "ja") != note for note in (STORE_RETRY, BUSY_RETRY, GRADE_RETRY))
+    assert i18n.say(GRADE_RETRY, "en") == "the grader could not grade it this time; it will be retried"

@@ -107,7 +107,7 @@ def test_an_extension_an_override_and_the_audit_log(tmp_path):
         assert api.get(f"/api/v1/submissions/{sid}", "s2").json()["final_score"] == 80.0
         log = [(e.what, e.student_id, e.old, e.new, e.reason) for e in api.store.audit("ggsample09")]
         assert [row[0] for row in log] == ["schedule", "extension", "override", "override"]
-        assert log[2][2:] == (None, "95", "oral exam") and log[3][2:] == ("95", None, "mistake")
+        assert log[2][2:] == (None, '{"score": 95.0}', "oral exam") and log[3][2:] == ('{"score": 95.0}', None, "mistake")
         assert api.store.audit("ggsample09")[1].at == DUE - timedelta(days=1)  # the clock's time, not the machine's
     finally:
         api.store.close()
@@ -189,7 +189,8 @@ def test_the_api_sets_schedules_extensions_and_overrides_and_audits_them(tmp_pat
             ("schedule", "teacher", ""), ("schedule", "api:teacher", "snow day"), ("extension", "api:teacher", "flu"),
             ("override", "api:teacher", "oral exam"), ("override", "api:teacher", "mistake"),
             ("extension", "api:teacher", ""), ("regrade", "api:teacher", "")]
-        assert log[3]["new"] == "77" and log[-1]["new"] == "1 requeued"
+        assert (log[3]["new"], log[3]["new_shown"]) == ('{"score": 77.0}', "77")  # typed JSON per kind, shown in words
+        assert (log[-1]["new"], log[-1]["new_shown"]) == ('{"requeued": 1}', "1 requeued")
         assert log[1]["new_shown"] == ("due 2027-01-16 23:59 JST, close 2027-01-20 23:59 JST; late 5% per day, floor 0%; "
                                        "counts latest")
         assert (log[2]["old_shown"], log[2]["new_shown"]) == ("-", "due 2027-01-17 12:00 JST")

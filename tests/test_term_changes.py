@@ -379,3 +379,41 @@ def test_the_page_schedule_form_round_trips_exactly(tmp_path):
         assert last["late_penalty"] == 5.0
     finally:
         api.store.close()
+
+
+def test_audit_values_are_typed_json_per_kind_and_an_older_versions_still_read(tmp_path):
+    """An override's and a regrade's audit values are JSON objects (not ``"12 requeued"`` parsed
+    back); the strings an older version wrote read into the same shape, in the CLI, the API and
+    the page alike."""
+    from grader.course.store import audit_data
+    from grader.course.term import describe
+    from grader.service.instructor_views import audit_rows
+
+    store = Store(tmp_path / "data")
+    try:
+        store.clock = FixedClock(DUE)
+        store.upsert_user("s1", "S One")
+        store.set_override("s1", "ggsample09", 85, "oral exam", "t")
+        store.set_override("s1", "ggsample09", 90.5, "regraded", "t")
+        store.audit_regrade("ggsample09", "t", 12)
+        with store._transaction() as db:  # what an older version wrote
+            for what, old, new in (("override", "85", "90.5"), ("regrade", None, "12 requeued")):
+                db.execute("INSERT INTO course_audit (at, who, what, assignment, student_id, old, new, reason) "
+                           "VALUES (0, 'old', ?, 'ggsample09', 's1', ?, ?, '')", (what, old, new))
+        log = store.audit()
+        assert [(e.what, e.old, e.new) for e in log] == [
+            ("override", None, '{"score": 85.0}'), ("override", '{"score": 85.0}', '{"score": 90.5}'),
+            ("regrade", None, '{"requeued": 12}'), ("override", "85", "90.5"), ("regrade", None, "12 requeued")]
+        assert [(audit_data(e.what, e.old), audit_data(e.what, e.new)) for e in log] == [
+            (None, {"score": 85.0}), ({"score": 85.0}, {"score": 90.5}), (None, {"requeued": 12}),
+            ({"score": 85.0}, {"score": 90.5}), (None, {"requeued": 12})]
+        assert [(describe(e.old, "Asia/Tokyo", e.what), describe(e.new, "Asia/Tokyo", e.what)) for e in log] == [
+            ("-", "85"), ("85", "90.5"), ("-", "12 requeued"), ("85", "90.5"), ("-", "12 requeued")]
+        rows = audit_rows(log, "Asia/Tokyo", "ja")  # the page, newest first, in Japanese
+        assert [(r["old"], r["new"]) for r in rows] == [
+            ("—", "12 件を再採点"), ("85", "90.5"), ("—", "12 件を再採点"), ("85", "90.5"), ("—", "85")]
+    finally:
+        store.close()
+    r = _grader("audit", data=tmp_path / "data")
+    assert r.returncode == 0 and [line.split("\t")[5] for line in r.stdout.splitlines()] == [
+        "- -> 85", "85 -> 90.5", "- -> 12 requeued", "85 -> 90.5", "- -> 12 requeued"]

@@ -235,6 +235,6 @@ def audit(assignment: Annotated[str | None, typer.Option()] = None, data: DataOp
     """Every schedule, extension, override and class regrade change, oldest first."""
     store, zone = _open(data)
     for e in store.audit(assignment):
-        fields = (show(e.at, zone), e.who, e.what, e.assignment, e.student_id, f"{describe(e.old, zone)} -> "
-                  f"{describe(e.new, zone)}", e.reason)
+        fields = (show(e.at, zone), e.who, e.what, e.assignment, e.student_id, f"{describe(e.old, zone, e.what)} -> "
+                  f"{describe(e.new, zone, e.what)}", e.reason)
         print("\t".join(_one_line(f) for f in fields))

@@ -6,9 +6,11 @@ rules that read them are :mod:`grader.course.rules`."""
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime
+from typing import Any
 
 from grader.course.clock import as_utc, from_epoch
 from grader.course.rules import Schedule
@@ -213,8 +215,8 @@ class CourseStore(StoreBase):
                 db.execute("INSERT INTO course_overrides (student_id, assignment, score, reason) VALUES (?, ?, ?, ?) "
                            "ON CONFLICT(student_id, assignment) DO UPDATE SET score = excluded.score, reason = excluded.reason",
                            (student_id, assignment, score, reason))
-            self._audit(db, who, "override", assignment, student_id, None if old is None else f"{old['score']:g}",
-                        None if score is None else f"{score:g}", reason)
+            self._audit(db, who, "override", assignment, student_id, None if old is None else _score_json(old["score"]),
+                        None if score is None else _score_json(score), reason)
         return True
 
     def audit(self, assignment: str | None = None) -> list[AuditEntry]:
@@ -230,7 +232,30 @@ class CourseStore(StoreBase):
 
     def audit_regrade(self, assignment: str, who: str, requeued: int) -> None:
         with self._transaction() as db:
-            self._audit(db, who, "regrade", assignment, None, None, f"{requeued} requeued")
+            self._audit(db, who, "regrade", assignment, None, None, json.dumps({"requeued": requeued}))
+
+
+def _score_json(score: float) -> str:
+    return json.dumps({"score": float(score)})
+
+
+def audit_data(what: str, text: str | None) -> Any:
+    """An audit entry's old or new value as typed data, one shape per kind: an override's
+    ``{"score": 85.0}``, a regrade's ``{"requeued": 12}``, a schedule's or an extension's fields
+    (:func:`schedule_json`). What an older version wrote (``"85"``, ``"12 requeued"``) reads into
+    the same shape; None for none; a text nothing reads is that text."""
+    if text is None:
+        return None
+    try:
+        data: Any = json.loads(text)
+    except ValueError:
+        data = text
+    if what == "override" and isinstance(data, (int, float)) and not isinstance(data, bool):
+        return {"score": float(data)}
+    if what == "regrade" and isinstance(data, str):
+        found = re.fullmatch(r"(\d+) requeued", data.strip())
+        return {"requeued": int(found.group(1))} if found else data
+    return data
 
 
 def _extension(r) -> Extension:

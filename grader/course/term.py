@@ -4,7 +4,6 @@ score (an override is the final score). Reads the course's tables through the st
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
@@ -12,7 +11,7 @@ from typing import Protocol
 
 from grader.course import rules
 from grader.course.clock import from_epoch, show
-from grader.course.store import CourseStore, Extension, Override
+from grader.course.store import CourseStore, Extension, Override, audit_data
 from grader.i18n import N_, Text
 
 
@@ -157,18 +156,20 @@ def standings(store: CourseStore, assignment: str, subs: Iterable[Graded], max_s
     return [standing(store, sid, assignment, by_student[sid], max_score, term) for sid in sorted(by_student)]
 
 
-def describe(value: str | None, zone: str) -> str:
-    """An audit entry's old or new value as a person reads it: a schedule's or an extension's
-    times in the course's zone (``due 2027-01-15 23:59 JST, close ...; late 10% per day, floor
-    50%; counts latest``), other values as stored; ``-`` for none."""
+def describe(value: str | None, zone: str, what: str = "") -> str:
+    """An audit entry's old or new value (of the kind ``what``) as a person reads it: a
+    schedule's or an extension's times in the course's zone (``due 2027-01-15 23:59 JST, close
+    ...; late 10% per day, floor 50%; counts latest``), an override's score (``85``), a regrade's
+    count (``12 requeued``), other values as stored; ``-`` for none."""
+    data = audit_data(what, value)
     if value is None:
         return "-"
-    try:
-        data = json.loads(value)
-    except ValueError:
-        return value
     if not isinstance(data, dict):
         return value
+    if what == "override" and isinstance(data.get("score"), (int, float)):
+        return f"{data['score']:g}"
+    if what == "regrade" and isinstance(data.get("requeued"), int):
+        return f"{data['requeued']} requeued"
     times = ", ".join(f"{k} {_when(data[k], zone)}" for k in ("opens", "due", "close") if data.get(k) is not None)
     if "counts" not in data:  # an extension
         return times or "-"

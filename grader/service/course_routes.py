@@ -247,8 +247,8 @@ def get_standings(assignment: str, user: InstructorUser, store: StoreDep, catalo
 
 def _audit_out(e: AuditEntry, zone: str) -> AuditOut:
     return AuditOut(at=_utc(e.at) or "", shown=show(e.at, zone) or "", who=e.who, what=e.what, assignment=e.assignment,
-                    student_id=e.student_id, old=e.old, new=e.new, old_shown=describe(e.old, zone),
-                    new_shown=describe(e.new, zone), reason=e.reason)
+                    student_id=e.student_id, old=e.old, new=e.new, old_shown=describe(e.old, zone, e.what),
+                    new_shown=describe(e.new, zone, e.what), reason=e.reason)
 
 
 @router.get("/audit", response_model=list[AuditOut])

@@ -44,11 +44,13 @@ log = logging.getLogger("grader.service")
 
 STORE_RETRY = N_("the grader could not store the result; it will be retried")
 BUSY_RETRY = N_("the grading machine was too busy to grade it; it will be graded again shortly")
+GRADE_RETRY = N_("the grader could not grade it this time; it will be retried")
 
 
 class Starved(Exception):
     """The pool gave no verdict: its worker was not scheduled enough to use its CPU budget."""
-GRADE_RETRY = "the grader could not grade it this time; it will be retried"
+
+
 STOP, URGENT, BACKGROUND = -1, 0, 1  # queue priorities: a stop, an upload or single regrade, a class regrade
 DISK_CHECK_S = 1.0  # how long a readiness look at the data directory is reused
 

@@ -9,7 +9,6 @@ page's language; nothing here decides a grade, it only shows what the course's r
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 from datetime import datetime
 from zoneinfo import ZoneInfo
@@ -17,7 +16,7 @@ from zoneinfo import ZoneInfo
 from grader import i18n
 from grader.course import rules, wording
 from grader.course.clock import as_utc, from_epoch, show
-from grader.course.store import AuditEntry, schedule_from_json
+from grader.course.store import AuditEntry, audit_data, schedule_from_json
 from grader.course.term import Standing
 from grader.i18n import N_
 from grader.service.store import Submission, User
@@ -109,21 +108,23 @@ def describe_extension(due: datetime, close: datetime | None, zone: str, lang: s
 
 
 def _audit_value(what: str, value: str | None, zone: str, lang: str | None) -> str:
-    """An audit entry's old or new value in words (the log keeps JSON for schedules and
-    extensions, a number for overrides); a value it cannot read is shown as it is."""
+    """An audit entry's old or new value in words (the log keeps typed JSON per kind,
+    :func:`grader.course.store.audit_data`, which reads an older version's values too); a value
+    it cannot read is shown as it is."""
     if value is None:
         return "—"
+    data = audit_data(what, value)
     try:
         if what == "schedule":
             return describe_schedule(schedule_from_json(value), zone, lang)
         if what == "extension":
-            data = json.loads(value)
             return describe_extension(from_epoch(data["due"]), from_epoch(data["close"]) if data.get("close") else None,
                                       zone, lang)
         if what == "regrade":
-            count = int(value.split()[0])
-            return i18n.translator(lang)(N_("%(n)s submissions graded again")) % {"n": count}
-    except (ValueError, KeyError, TypeError, IndexError):
+            return i18n.translator(lang)(N_("%(n)s submissions graded again")) % {"n": int(data["requeued"])}
+        if what == "override":
+            return f"{float(data['score']):g}"
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError, OverflowError):
         pass
     return value
 
