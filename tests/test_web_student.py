@@ -171,7 +171,7 @@ def test_the_term_deadline_lateness_penalty_override_and_what_counts(site, brows
         page.goto(f"{server.url}/s/{first}")
         assert page.inner_text("#override") == "Your grade for this assignment is 55, set by your instructor: make-up exam"
         page.goto(server.url + "/")
-        phong = page.locator("#history tr", has=page.locator("td:text-is('phong')"))
+        phong = page.locator("#history tr", has=page.locator("td:text-matches('^phong ')"))
         counting = phong.and_(page.locator("tr.counting"))  # one submission of phong counts: this one
         assert counting.count() == 1 and counting.locator("a").get_attribute("href") == f"/s/{first}"
         assert "counts for your grade" in counting.inner_text()
@@ -200,7 +200,7 @@ def test_the_right_answer_to_the_wrong_assignment_is_told_so(site, browser, misp
     assert {"en": "This looks like the answer to ggsample09, not phong", "ja": "これは phong ではなく ggsample09 の解答のようです"}[lang] in hint
     page.goto(f"{server.url}/s/{vert}")
     assert page.get_attribute("#hint", "data-kind") == "vertex_shader"
-    assert {"en": "This is a vertex shader (it sets gl_Position)", "ja": "これは頂点シェーダです"}[lang] in page.inner_text("#hint")
+    assert {"en": "This is a vertex shader (it sets gl_Position)", "ja": "これはバーテックスシェーダです"}[lang] in page.inner_text("#hint")
     assert "ggsample09.frag" in page.inner_text("#hint")
     page.context.close()
 

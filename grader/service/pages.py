@@ -88,18 +88,22 @@ def _label(context, value):
 templates.env.filters["label"] = _label
 
 
-def _assignments(catalogue: Catalogue) -> list[dict]:
-    return [{"name": a.loaded_as, "title": a.spec.assignment.title} for a in catalogue.loaded()]
+def _assignments(catalogue: Catalogue, lang: str | None = None) -> list[dict]:
+    return [{"name": a.loaded_as, "title": student_page.title_of(catalogue, a.loaded_as, lang)} for a in catalogue.loaded()]
 
 
 def _home(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue,
           assignment: str | None = None, error: str | None = None, status_code: int = 200) -> HTMLResponse:
     current = assignment or settings.default_assignment
     rate, _ = rate_info(store, settings, user, current)
+    lang = page_language(request)
+    spec = student_page.spec_of(catalogue, current)
+    max_score = spec.spec.assignment.max_score if spec else 100.0
     return templates.TemplateResponse(request, "home.html", {
-        "user": user, "assignments": _assignments(catalogue), "current": current, "rate": rate, "error": error,
+        "user": user, "assignments": _assignments(catalogue, lang), "current": current, "rate": rate, "error": error,
         "limit": intake.limit_text(settings.max_bytes), "deadline": student_page.deadline(store, settings, user, current),
-        "submissions": student_page.history(store, settings, catalogue, user)}, status_code=status_code)
+        "outlook": student_page.outlook(store, settings, user, current, max_score),
+        "submissions": student_page.history(store, settings, catalogue, user, lang)}, status_code=status_code)
 
 
 @router.get("/", response_class=HTMLResponse)
@@ -230,14 +234,17 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
     lines = source_lines(store.read_source(sub.sha256), result.diagnostics) if done and result else []
     # an instructor reading a student's submission is told whose it is (not "yours")
     owner = {"student_id": sub.student_id, "name": sub.name} if sub.user_id != user.id else None
+    # the headline is the grade that counts here (after the penalty; the override where there is one)
+    term = student_page.term_info(store, settings, user, sub, max_score) if done else None
+    headline = term["headline"] if term else None
     return templates.TemplateResponse(request, "submission.html", {
         "user": user, "sub": sub, "owner": owner, "r": result, "done": done, "images": out.images,
         "created": show(from_epoch(sub.created_at), settings.timezone),
-        "score_text": f"{sub.score:g} / {max_score:g}" if done else "",
-        "score_class": student_page.score_class(sub.score, max_score, graded),
+        "score_text": term["headline_text"] if term else "",
+        "score_class": student_page.score_class(headline, max_score, graded or (term or {}).get("override") is not None),
         "flag_text": {name: flag_text(name, lang) for name in FLAGS}, "lines": lines,
         "source_open": bool(result and (result.status.value in ("compile_error", "link_error") or any(ln.diagnostics for ln in lines))),
-        "term": student_page.term_info(store, settings, user, sub, max_score) if done else None,
+        "term": term, "title": student_page.title_of(catalogue, sub.assignment, lang),
         "how": student_page.grading_info(student_page.spec_of(catalogue, sub.assignment), result),
         "status_text": status_words(result.status.value, lang) if result else ""})
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from grader.course import term, wording
+from grader.course import rules, term, wording
 from grader.course.clock import from_epoch, show
 from grader.engine.assignment import Assignment
 from grader.engine.result import Result
@@ -61,15 +61,21 @@ def rule_of(standing: term.Standing, zone: str) -> Rule | None:
 
 def term_info(store: Store, settings: Settings, user: User, sub: Submission, max_score: float) -> dict:
     """This submission under the course's rules: the student's schedule, its own final, whether
-    it counts (else which one does), and the override."""
+    it counts (else which one does), the override, and the headline: the grade that counts for
+    this page (the override, the assignment's grade, where there is one; else this submission's
+    final score after its penalty), the same number the class table and grades.csv show."""
     standing = term.standing(store, sub.student_id, sub.assignment, _mine(store, user, sub), max_score)
     final = standing.finals.get(sub.id)
     counting = standing.counting
+    own = final.final_score if final and final.final_score is not None else None
+    headline = standing.override.score if standing.override is not None else own
     return {"rule": rule_of(standing, settings.timezone), "final": final,
             "late": wording.late(final.late_seconds) if final and final.late_seconds else None,
             "counts": standing.counting_id == sub.id, "counting": counting,
             "counting_when": show(from_epoch(counting.created_at), settings.timezone) if counting else "",
-            "override": standing.override, "grade": standing.final_score, "zone": settings.timezone}
+            "override": standing.override, "grade": standing.final_score, "zone": settings.timezone,
+            "headline": headline, "own": own,
+            "headline_text": "" if headline is None else f"{headline:g} / {max_score:g}"}
 
 
 def grading_info(spec: Assignment | None, result: Result | None) -> dict:
@@ -91,26 +97,41 @@ def spec_of(catalogue: Catalogue, name: str) -> Assignment | None:
         return None
 
 
-def history(store: Store, settings: Settings, catalogue: Catalogue, user: User) -> list[dict]:
-    """The student's submissions, newest first, each with its time in the course's zone, the
-    colour of its score, and whether it is the one that counts for its assignment."""
+def history(store: Store, settings: Settings, catalogue: Catalogue, user: User, lang: str | None = None) -> list[dict]:
+    """The student's submissions, newest first, each with its time in the course's zone, its
+    final score (after its penalty) coloured by that score, and whether it is the one that counts
+    for its assignment (with the instructor's grade where one replaces it)."""
     subs = store.for_user(user)
-    counting: set[str] = set()
+    standings: dict[str, term.Standing] = {}
+    maxima: dict[str, float] = {}
     for name in sorted({s.assignment for s in subs}):
         spec = spec_of(catalogue, name)
-        max_score = spec.spec.assignment.max_score if spec else 100.0
-        standing = term.standing(store, user.student_id, name, [s for s in subs if s.assignment == name], max_score)
-        if standing.counting_id:
-            counting.add(standing.counting_id)
+        maxima[name] = spec.spec.assignment.max_score if spec else 100.0
+        standings[name] = term.standing(store, user.student_id, name, [s for s in subs if s.assignment == name],
+                                        maxima[name])
     rows = []
     for s in subs:
-        spec = spec_of(catalogue, s.assignment)
-        max_score = spec.spec.assignment.max_score if spec else 100.0
-        rows.append({"id": s.id, "assignment": s.assignment, "filename": s.filename, "status": s.status, "state": s.state,
-                     "created": show(from_epoch(s.created_at), settings.timezone), "counts": s.id in counting,
-                     "score_text": "" if s.score is None else f"{s.score:g}",
-                     "cls": score_class(s.score, max_score, s.status == "graded") if s.state == "done" else ""})
+        standing, max_score = standings[s.assignment], maxima[s.assignment]
+        final = standing.finals.get(s.id)
+        score = final.final_score if final and final.final_score is not None and s.state == "done" else None
+        counts = standing.counting_id == s.id
+        override = standing.override if counts and standing.override is not None else None
+        rows.append({"id": s.id, "assignment": s.assignment, "title": title_of(catalogue, s.assignment, lang),
+                     "filename": s.filename, "status": s.status, "state": s.state,
+                     "created": show(from_epoch(s.created_at), settings.timezone), "counts": counts,
+                     "score_text": "" if score is None else f"{score:g}", "late": bool(final and final.late_seconds),
+                     "override_text": "" if override is None else f"{override.score:g}",
+                     "cls": score_class(score, max_score, s.status == "graded") if s.state == "done" else ""})
     return rows
+
+
+def title_of(catalogue: Catalogue, name: str, lang: str | None) -> str:
+    """An assignment's title in the page's language (the spec's ``title_ja`` in Japanese)."""
+    spec = spec_of(catalogue, name)
+    if spec is None:
+        return name
+    a = spec.spec.assignment
+    return (getattr(a, "title_ja", None) or a.title) if lang == "ja" else a.title
 
 
 def deadline(store: Store, settings: Settings, user: User, assignment: str) -> Rule | None:
@@ -121,3 +142,40 @@ def deadline(store: Store, settings: Settings, user: User, assignment: str) -> R
     return Rule(show(schedule.due, settings.timezone), show(schedule.opens, settings.timezone),
                 show(schedule.close, settings.timezone), schedule.late_penalty, schedule.per, schedule.late_floor,
                 schedule.counts, store.extension(user.student_id, assignment) is not None)
+
+
+@dataclass
+class Outlook:
+    """What an upload now would meet, for the form: the time left before the student's own due,
+    or how late it would be, what the penalty would take from a full score and the most it could
+    then earn; and, under "latest counts", the submission it would replace (its final score)."""
+
+    left: object = None  # a Text: the time left before due
+    late: object = None  # a Text: how late an upload now is
+    penalty: str = ""
+    at_most: str = ""
+    replaces_when: str = ""
+    replaces_score: str = ""
+    replaces_id: str = ""
+
+
+def outlook(store: Store, settings: Settings, user: User, assignment: str, max_score: float) -> Outlook:
+    """An upload's prospects at the store's clock's now, from the same rules the grade uses
+    (:func:`grader.course.rules.penalty_points` on a full score); nothing here refuses anything."""
+    now = store.clock.now()
+    standing = term.standing(store, user.student_id, assignment, store.for_user(user, assignment, limit=10_000), max_score)
+    schedule = standing.schedule or rules.Schedule()
+    out = Outlook()
+    if schedule.due is not None and rules.state(schedule, now) == "open":
+        late_s = rules.late_seconds(schedule, now)
+        if late_s:
+            points = rules.penalty_points(schedule, max_score, max_score, late_s)
+            out.late, out.penalty, out.at_most = wording.late(late_s), f"{points:g}", f"{max_score - points:g}"
+        else:
+            out.left = wording.duration(int((schedule.due - now).total_seconds()))
+    counting = standing.counting
+    final = standing.finals.get(counting.id) if counting else None
+    if schedule.counts == "latest" and counting and final and final.final_score and standing.override is None:
+        out.replaces_when = show(from_epoch(counting.created_at), settings.timezone)
+        out.replaces_score, out.replaces_id = f"{final.final_score:g}", counting.id
+    return out

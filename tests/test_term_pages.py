@@ -1,0 +1,177 @@
+"""Issue 34: the term as students and instructors see it, in a real Chromium against the real app
+served in this process (uvicorn in a thread on the session's warm pool; the term walked with
+GRADER_CLOCK_FILE, no sleeping). Three students: one 34 seconds late, one with an extension, one
+with an override. The headline of each result page is the grade that counts there, the same
+number as the standings, grades.csv and the history; the upload form says what an upload now
+would meet. Both languages; axe-core on every page touched."""
+
+from __future__ import annotations
+
+import csv
+import io
+import threading
+import time
+from datetime import UTC, datetime, timedelta
+
+import httpx
+import pytest
+import uvicorn
+
+from grader.course import changes
+from grader.service.app import create_app
+from grader.service.store import Store
+from grader.settings import Settings
+
+from .conftest import SHADERS
+from .service_helpers import free_port
+from .test_accessibility import blocking
+
+pytestmark = [pytest.mark.browser]
+
+DUE = datetime(2027, 1, 15, 14, 59, tzinfo=UTC)  # 23:59 JST
+REFERENCE = (SHADERS / "reference.frag").read_bytes()
+LANGS = {"en": "en-US,en;q=0.9", "ja": "ja"}
+
+
+class Site:
+    """The app on a data directory, served by uvicorn in a thread of this process."""
+
+    def __init__(self, data, pool):
+        self.clock = data / "clock.txt"
+        self.settings = Settings(data_dir=data, clock_file=self.clock, wait_s=60)
+        self.store = Store(data)
+        self.tokens = {sid: self.store.issue_token(self.store.upsert_user(sid, name, role=role))
+                       for sid, name, role in (("late", "Lee Late", "student"), ("ext", "Eri Ext", "student"),
+                                               ("over", "Oto Over", "student"), ("teacher", "T", "instructor"))}
+        self.term = changes.Term(self.store, "Asia/Tokyo", lambda a: 100.0)
+        port = free_port()
+        self.url = f"http://127.0.0.1:{port}"
+        self.server = uvicorn.Server(uvicorn.Config(create_app(self.settings, pool=pool), host="127.0.0.1",
+                                                    port=port, log_level="warning"))
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+        self.thread.start()
+        for _ in range(200):
+            if self.server.started:
+                break
+            time.sleep(0.05)
+
+    def at(self, when: datetime) -> None:
+        self.clock.write_text(when.isoformat())
+
+    def submit(self, who: str, source: bytes = REFERENCE) -> str:
+        r = httpx.post(f"{self.url}/api/v1/assignments/ggsample09/submissions?wait=true", content=source,
+                       headers={"Authorization": f"Bearer {self.tokens[who]}"}, timeout=120)
+        assert r.status_code == 200 and r.json()["score"] == 100, r.text
+        return r.json()["id"]
+
+    def api(self, path: str) -> httpx.Response:
+        return httpx.get(self.url + path, headers={"Authorization": f"Bearer {self.tokens['teacher']}"}, timeout=30)
+
+    def page(self, browser, who: str, lang: str, width: int = 1280):
+        context = browser.new_context(viewport={"width": width, "height": 900},
+                                      extra_http_headers={"Accept-Language": LANGS[lang]})
+        page = context.new_page()
+        page.goto(self.url + "/")
+        page.fill("input[name=token]", self.tokens[who])
+        page.click("button[type=submit]")
+        return page
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(10)
+        self.store.close()
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory, pool):
+    """A schedule (due 2027-01-15 23:59 JST, close three days later, 10 % a day, floor 50 %), a
+    34-second-late upload, an extension's on-time upload, and an override over an on-time 100."""
+    s = Site(tmp_path_factory.mktemp("term-pages"), pool)
+    changes.set_schedule(s.term, "ggsample09", "test", "syllabus", due=DUE, close=DUE + timedelta(days=3),
+                         late_penalty=10, per="day", late_floor=50)
+    changes.grant_extension(s.term, "ext", "ggsample09", DUE + timedelta(days=2), None, "test", "sick note")
+    s.at(DUE - timedelta(hours=1))
+    ids = {"over": s.submit("over")}
+    changes.set_override(s.term, "over", "ggsample09", 95, "oral exam", "test")
+    s.at(DUE + timedelta(seconds=34))
+    ids["late"] = s.submit("late")
+    s.at(DUE + timedelta(days=1))
+    ids["ext"] = s.submit("ext")
+    yield s, ids
+    s.stop()
+
+
+HEADLINES = {"late": ("90 / 100", {"en": ("score 100", "34 s late", "penalty 10 points", "final score 90"),
+                                   "ja": ("得点 100", "34 秒の遅れ", "減点 10 点", "最終得点 90")}),
+             "ext": ("100 / 100", {"en": (), "ja": ()}),
+             "over": ("95 / 100", {"en": ("score 100", "this submission's own score 100"),
+                                   "ja": ("得点 100",)})}
+
+
+@pytest.mark.parametrize("lang", ["en", "ja"])
+@pytest.mark.parametrize("who", ["late", "ext", "over"])
+def test_the_headline_is_the_grade_that_counts(site, browser, who, lang):
+    s, ids = site
+    headline, words = HEADLINES[who]
+    page = s.page(browser, who, lang)
+    page.goto(f"{s.url}/s/{ids[who]}")
+    assert page.inner_text("#score") == headline
+    reached = page.inner_text("#final") if words[lang] else ""
+    assert all(w in reached for w in words[lang]), reached
+    counts = page.inner_text("#counts")
+    if who == "over":
+        assert page.inner_text("#headline-label") == {"en": "Grade for this assignment, set by the instructor",
+                                                      "ja": "この課題の成績（担当教員が設定）"}[lang]
+        assert page.inner_text("#override").endswith(": oral exam")
+        assert {"en": "The grade your instructor set counts", "ja": "教員が設定した成績"}[lang] in counts
+        assert {"en": "This submission counts", "ja": "この提出が成績になります"}[lang] not in counts
+    else:
+        assert {"en": "This submission counts for your grade.", "ja": "この提出が成績になります"}[lang] in counts
+    assert blocking(page) == [], f"{who} result page"
+    page.goto(s.url + "/")
+    row = page.locator("#history tr.counting")
+    assert row.count() == 1 and row.locator("a").get_attribute("href") == f"/s/{ids[who]}"
+    # the history: this submission's final score (after its penalty); the instructor's grade beside it
+    assert row.locator(".final").inner_text() == {"late": "90", "ext": "100", "over": "100"}[who]
+    if who == "over":
+        assert row.locator(".counts-mark").inner_text() == {"en": "counts for your grade: 95, set by your instructor",
+                                                           "ja": "成績になる提出：成績は 95 点（担当教員が設定）"}[lang]
+    page.context.close()
+
+
+def test_the_same_numbers_in_the_standings_and_grades_csv(site):
+    s, ids = site
+    standings = {r["student_id"]: r for r in s.api("/api/v1/assignments/ggsample09/standings").json()}
+    assert {sid: standings[sid]["final_score"] for sid in ("late", "ext", "over")} == {"late": 90, "ext": 100,
+                                                                                      "over": 95}
+    table = list(csv.reader(io.StringIO(s.api("/api/v1/assignments/ggsample09/grades.csv").text.lstrip("\ufeff"))))
+    rows = {row[0]: dict(zip(table[0], row)) for row in table[1:]}
+    assert {sid: float(rows[sid]["final_score"]) for sid in ("late", "ext", "over")} == {"late": 90, "ext": 100,
+                                                                                        "over": 95}
+
+
+@pytest.mark.parametrize("lang", ["en", "ja"])
+def test_the_form_says_the_deadline_time_left_and_what_a_late_upload_costs(site, browser, lang):
+    s, ids = site
+    try:
+        s.at(DUE + timedelta(days=1, hours=19, minutes=50))  # 4 h 10 min before the extension's due
+        page = s.page(browser, "ext", lang)
+        deadline = page.inner_text("#deadline")
+        assert {"en": "Due 2027-01-17 23:59 JST (your extension)", "ja": "2027-01-17 23:59 JST"}[lang] in deadline
+        assert page.inner_text("#time-left") == {"en": "4 h 10 min left", "ja": "残り 4 時間 10 分"}[lang]
+        assert page.locator("#late-warning").count() == 0
+        replaces = page.inner_text("#replaces")
+        assert "2027-01-16 23:59 JST" in replaces and "100" in replaces
+        assert blocking(page) == [], "the upload form"
+        page.context.close()
+        s.at(DUE + timedelta(seconds=34))  # the class's due passed 34 s ago: the late student's form
+        page = s.page(browser, "late", lang)
+        warning = page.inner_text("#late-warning")  # (the wording of 34 s is grader.course.wording's)
+        assert warning.startswith({"en": "This upload will be ", "ja": "この提出は "}[lang]), warning
+        assert warning.endswith({"en": "34 s late: −10 points (final at most 90).",
+                                 "ja": "34 秒の遅れになります：−10 点（最終得点は最大 90 点）。"}[lang]), warning
+        assert page.locator("#time-left").count() == 0
+        assert page.locator("button[type=submit]").is_enabled()  # nothing blocks the upload
+        page.context.close()
+    finally:
+        s.at(DUE + timedelta(days=1))
