@@ -55,7 +55,7 @@ def test_late_work_is_penalised_from_the_worksheets_times(tmp_path, lang, names)
     imported = mf.moodle_import((out / "worksheet.csv").read_bytes(), maxgrade=10.0, participants={s.uid for s in students})
     assert {uid: imported.grades[uid] for uid in range(201, 206)} == {201: 10.0, 202: 10.0, 203: 9.0, 204: 8.0, 205: 5.0}
     comment = imported.feedback[204]
-    late = "1 日 0 時間の遅れ" if lang == "ja" else "1 d 0 h late"
+    late = "1 日の遅れ" if lang == "ja" else "1 d late"  # 1 d 0 h 1 min: no empty unit
     assert late in comment, comment
     assert ("20 点減点" if lang == "ja" else "20 points off") in comment, comment
     assert "遅れ" not in imported.feedback[201] and "late" not in imported.feedback[201]

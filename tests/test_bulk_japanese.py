@@ -90,6 +90,6 @@ def test_a_japanese_class_gets_its_final_grades_and_japanese_comments(tmp_path, 
     assert imported.updated == {401, 402, 405, 406, 407}
     assert "0 overwritten, 1 locked in Moodle" in proc.stdout, proc.stdout
     assert imported.feedback[404] == "" and imported.feedback[403] == ""
-    assert "20 点減点" in imported.feedback[406] and "1 日 0 時間の遅れ" in imported.feedback[406], imported.feedback[406]
+    assert "20 点減点" in imported.feedback[406] and "1 日の遅れ" in imported.feedback[406], imported.feedback[406]
     for uid in (401, 402, 405):
         assert "遅れ" not in imported.feedback[uid] and "減点" not in imported.feedback[uid], imported.feedback[uid]

@@ -248,17 +248,22 @@ def test_instructor_outputs_are_japanese_through_and_through():
     assert len(used) > 15  # the English outputs say these; the Japanese ones must not
     left = sorted(p for p in used if p in japanese)
     assert not left, left
-    for text in ("非公開のテストケース", "正解と異なるケース", "クラスのレポート", "コンパイラのメッセージ", "評点なし"):
+    for text in ("非公開のテストケース", "参照画像と異なるケース", "クラスのレポート", "コンパイラのメッセージ", "評点なし"):
         assert text in japanese
 
 
 def test_a_worksheet_comment_says_each_finding_once():
     """The gradebook's summary lists every finding on a line of its own, and never again in its
-    first line (issue 27: each comment repeated the finding sentence twice)."""
+    first line (issue 27: each comment repeated the finding sentence twice); it does not repeat
+    the grade it sits beside either (issue 33: neither "Grade: 5.93 / 10.00" nor "59.27/100")."""
     for lang in ("en", "ja"):
-        comment = next(t for t in _instructor_outputs(lang) if t.startswith("<p>") and "5.93" in t)
+        comment = _instructor_outputs(lang)[1]  # the graded result's worksheet comment
         sentence = i18n.Text("Your shader never reads the colour map (`%(name)s`).", {"name": "colorMap"}).render(lang)
-        assert comment.count(sentence) == 1, comment
+        assert comment.startswith("<p>") and comment.count(sentence) == 1, comment
+        assert "5.93" not in comment and "59.27" not in comment and "10.00" not in comment, comment
+        first = {"en": "<p>differs from the reference in: side, 1 hidden case; ",
+                 "ja": "<p>参照画像と異なるケース: side, 非公開のテストケース 1 件"}[lang]
+        assert comment.startswith(first), comment
 
 @pytest.mark.parametrize("which", sorted(explain.TEXTS))
 def test_every_compile_explanation_renders_in_both_languages(which):
@@ -310,3 +315,46 @@ def test_the_dispatchers_retry_notes_are_translated():
     assert [i18n.say(note, "ja") for note in (STORE_RETRY, BUSY_RETRY, GRADE_RETRY)][2] == "今回は採点できませんでした。もう一度採点します"
     assert all(i18n.say(note, "ja") != note for note in (STORE_RETRY, BUSY_RETRY, GRADE_RETRY))
     assert i18n.say(GRADE_RETRY, "en") == "the grader could not grade it this time; it will be retried"
+
+
+def _glossary() -> list[tuple[str, list[str]]]:
+    """docs/GLOSSARY.md's table: (the Japanese term, the variants it replaces)."""
+    rows = []
+    for line in (ROOT / "docs" / "GLOSSARY.md").read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0] not in ("Japanese", "---") and not set(cells[0]) <= {"-"}:
+            rows.append((cells[0], [v.split(" (")[0].strip() for v in cells[2].split(",") if v.strip()]))
+    return rows
+
+
+def test_the_catalogue_follows_the_glossary():
+    """Issue 33: one Japanese term per concept (docs/GLOSSARY.md): no msgstr says a variant the
+    glossary lists (the term itself may contain one: 担当教員 holds 教員)."""
+    table = _glossary()
+    assert ("締め切り", ["締切"]) in table and ("バーテックスシェーダ", ["頂点シェーダ"]) in table
+    assert ("参照画像", ["正解"]) in table and ("描画結果", ["レンダリング結果", "レンダリング"]) in table
+    with PO.open("rb") as fh:
+        catalogue = [m for m in read_po(fh, locale="ja") if m.id and m.string]
+    texts = [t for m in catalogue for t in (m.string if isinstance(m.string, tuple) else (m.string,))]
+    # and the assignments' own Japanese (hints, findings: the *_ja strings of reference_shaders/)
+    texts += [line for path in sorted((ROOT / "reference_shaders").rglob("*.toml"))
+              for line in path.read_text(encoding="utf-8").splitlines() if re.match(r"\s*\w+_ja\s*=", line)]
+    assert len(texts) > 500
+    found = []
+    for text in texts:
+        for term, variants in table:
+            rest = text.replace(term, "")
+            found += [(variant, text) for variant in variants if variant in rest]
+    assert not found, found
+
+
+@pytest.mark.parametrize("seconds, en, ja", [
+    (34, "34 s", "34 秒"), (60, "1 min", "1 分"), (31 * 60, "31 min", "31 分"), (4 * 60 + 2, "4 min 2 s", "4 分 2 秒"),
+    (4 * 3600, "4 h", "4 時間"), (2 * 3600 + 600, "2 h 10 min", "2 時間 10 分"), (86400, "1 d", "1 日"),
+    (86400 + 60, "1 d", "1 日"), (86400 + 6 * 3600 + 34, "1 d 6 h", "1 日 6 時間"), (0, "0 s", "0 秒")])
+def test_durations_say_no_empty_unit(seconds, en, ja):
+    """Issue 33: ``34 秒``, not ``0 分 34 秒``; ``1 日``, not ``1 日 0 時間``; a Moodle time, to
+    the minute, is ``31 分``, not ``31 分 0 秒`` (grader/course/wording.py)."""
+    from grader.course import wording
+
+    assert (wording.duration(seconds).render("en"), wording.duration(seconds).render("ja")) == (en, ja)

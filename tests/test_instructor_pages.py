@@ -28,10 +28,10 @@ WORDS = {
            "late": "12 h 1 min", "extension": "due 2027-01-17 23:59 JST", "what": ("schedule", "extension", "override"),
            "regraded": "submissions graded again", "owner": "Submission of {name} ({sid})", "render": "the student's",
            "revoke": "revoke", "clear": "clear", "none": "no schedule: always open, nothing is late", "counts": "counts", "regrade": "regrade"},
-    "ja": {"schedule": "締切 2027-01-15 23:59 JST · 遅れ 1 日 ごとに 10% 減点（下限 50%） · 受付終了前の最新の提出を採用",
-           "late": "12 時間 1 分", "extension": "締切 2027-01-17 23:59 JST", "what": ("日程", "延長", "成績の上書き"),
+    "ja": {"schedule": "締め切り 2027-01-15 23:59 JST · 遅れ 1 日 ごとに 10% 減点（下限 50%） · 受付終了前の最新の提出を採用",
+           "late": "12 時間 1 分", "extension": "締め切り 2027-01-17 23:59 JST", "what": ("日程", "延長", "成績の上書き"),
            "regraded": "件を再採点", "owner": "{name}（{sid}）の提出", "render": "学生の結果",
-           "revoke": "取り消す", "clear": "解除する", "none": "日程なし: いつでも提出でき、遅延もありません", "counts": "採用", "regrade": "再採点"},
+           "revoke": "取り消す", "clear": "解除する", "none": "日程なし: いつでも提出でき、遅れもありません", "counts": "採用", "regrade": "再採点"},
 }
 
 

@@ -111,7 +111,7 @@ def test_41_feedback_comments_say_what_was_wrong(moodle41):
     assert "you submitted a ZIP (work.zip) without ggsample09.frag" in fb[105] and "No grade" in fb[105]
     assert "several shader files" in fb[106]
     assert "line 31: 'nm' undeclared" in fb[109] and fb[109].count("'nm' undeclared") == 1  # once, not per case
-    assert "Grade: 10.00 / 10.00" in fb[101] and "sea-highlight:" in fb[101] and "hidden cases:" in fb[101]
+    assert "Grade:" not in fb[101] and "100/100" not in fb[101] and "sea-highlight:" in fb[101] and "hidden cases:" in fb[101]
     assert not any(h in fb[uid] for uid in fb for h in HIDDEN)  # hidden cases are never named
     assert "from inside work.zip" in fb[104] and "online text" in fb[103]
     assert fb[107] == ""  # a row whose grade was kept is left as it was

@@ -101,7 +101,7 @@ def test_a_term_from_opening_to_final_grades(term, browser):
     assert _upload(page, server, REFERENCE) == 303
     late = _posted(lms, 2)
     assert late["scoreGiven"] == 80 and datetime.fromisoformat(late["timestamp"]) == late_at
-    assert late["comment"].endswith("(1 d 0 h late: 20 points off)"), late["comment"]
+    assert late["comment"].endswith("(1 d late: 20 points off)"), late["comment"]
     subs = _alice(data)
     assert [s[2] for s in subs] == [100, 100]
     mine = httpx.get(f"{server.url}/api/v1/submissions/{subs[1][0]}", headers={"Authorization": f"Bearer {token}"}).json()

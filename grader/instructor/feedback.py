@@ -27,10 +27,11 @@ def status_words(result: Result, lang: str | None = None) -> str:
     return result_status_words(result.status.value, lang)
 
 
-def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: bool = True) -> str:
+def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: bool = True, score: bool = True) -> str:
     """One line a student can act on, in ``lang`` (English without one): grades.csv's
     ``feedback`` and the report's. ``finding``: end with the most telling finding (the
-    gradebook's summary lists every finding on lines of their own, so it leaves it out)."""
+    gradebook's summary lists every finding on lines of their own, so it leaves it out).
+    ``score``: lead with the score (a worksheet comment sits beside the grade: it does not)."""
     _ = translator(lang)
     result = result.localized(lang)
     tail = f" ({_(N_('; ')).join(n.render(lang) for n in entry.notes)})" if entry.notes else ""
@@ -39,7 +40,7 @@ def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: 
         weak_hidden = sum(1 for c in result.cases if c.short(WEAK) and not c.visible)
         if weak_hidden:  # hidden cases are counted, never named
             weak.append(_(N_("1 hidden case")) if weak_hidden == 1 else _(N_("%(n)s hidden cases")) % {"n": weak_hidden})
-        parts = [f"{entry.final_score(result):g}/{result.max_score:g}"]
+        parts = [f"{entry.final_score(result):g}/{result.max_score:g}"] if score else []
         if lateness(entry, lang):
             parts.append(lateness(entry, lang))
         if weak:
@@ -47,7 +48,7 @@ def feedback(result: Result, entry: Entry, lang: str | None = None, *, finding: 
         parts += feedback_clauses(result.flags, lang)
         if finding and result.findings:  # the most telling finding (a known mistake comes first)
             parts.append(result.findings[0].message)
-        return _(N_("; ")).join(parts) + tail
+        return (_(N_("; ")).join(parts) + tail).strip()
     if entry.data is None and entry.problem:
         return _(N_("not graded: %(why)s")) % {"why": entry.problem.render(lang)} + tail
     late = f" ({lateness(entry, lang)})" if lateness(entry, lang) else ""
@@ -112,7 +113,7 @@ def case_lines(result: Result, lang: str | None = None) -> list[str]:
 
 
 def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, zero: bool = False,
-                   lang: str | None = None) -> list[str]:
+                   lang: str | None = None, score: bool = True) -> list[str]:
     """The summary a student reads in the gradebook, in ``lang``: the score line, each visible
     case, hidden cases counted, hints for the render's flags, every finding once, the compiler's
     messages with line numbers. ``zero``: an unusable submission was given 0
@@ -125,8 +126,8 @@ def feedback_lines(result: Result, entry: Entry, *, max_diagnostics: int = 10, z
     if result.status != Status.graded and result.diagnostics:  # the status, then every message once
         lines = [status_words(result, lang) + (f" ({_(N_('; ')).join(n.render(lang) for n in entry.notes)})" if entry.notes else "")]
         lines += [x for x in (lateness(entry, lang),) if x]
-    else:
-        lines = [feedback(result, entry, lang, finding=False)]
+    else:  # without the score, a line only where there is something to say (lateness, cases, notes)
+        lines = [x for x in (feedback(result, entry, lang, finding=False, score=score),) if x or score]
     if result.status == Status.graded:
         lines += case_lines(result, lang)
         lines += [flag_text(f, lang) for f in result.flags if flag_text(f) != f"flag: {f}"]
@@ -148,11 +149,10 @@ def diagnostic_lines(d, lang: str | None = None) -> list[str]:
 def feedback_html(result: Result, entry: Entry, *, grade: str | None = None, zero: bool = False,
                   lang: str | None = None) -> str:
     """:func:`feedback_lines` as the HTML that Moodle's comments editor stores (FORMAT_HTML):
-    text escaped, one paragraph per line. ``grade`` ("8.50 / 10.00") leads when the gradebook's
-    scale is not the grader's."""
-    lines = feedback_lines(result, entry, zero=zero, lang=lang)
-    if grade and unusable(result, entry) is None:
-        lines.insert(0, translator(lang)(N_("Grade: %(grade)s")) % {"grade": grade})
+    text escaped, one paragraph per line. The comment sits beside the worksheet's Grade, so it
+    does not say the grade again (docs/GLOSSARY.md): neither the score nor ``grade`` (the
+    gradebook's "8.50 / 10.00", kept in the signature for the feedback page's callers)."""
+    lines = feedback_lines(result, entry, zero=zero, lang=lang, score=False)
     # quotes stay as they are (Moodle's editor stores them so): only <, > and & are escaped
     return "".join(f"<p>{html.escape(line, quote=False)}</p>" for line in lines)
 
