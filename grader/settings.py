@@ -29,7 +29,8 @@ DEFAULT_TIMEOUT_S: float | None = None  # a budget in plain seconds instead (GRA
 DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"  # where a Celery worker looks when GRADER_BROKER_URL is unset
 DEFAULT_ASSIGNMENT = "ggsample09"  # the one place it is written: every default assignment reads it
 COURSE_FILE = "course.json"  # the course's settings in the data directory (grader.course.settings writes it)
-COURSE_KEYS = ("assets", "language", "timezone")  # what course.json may set
+COURSE_KEYS = ("assets", "language", "timezone", "assignments")  # what course.json may set
+COURSE_FIELDS = {"assignments": "course_assignments"}  # a course.json key that is another Settings field's name
 
 
 class CourseFileError(GraderError, ValueError):
@@ -94,7 +95,8 @@ class CourseFileSource(PydanticBaseSettingsSource):
             stored["assets"] = course_assets(data_dir, stored["assets"])
             if not Path(stored["assets"]).is_dir():
                 raise CourseFileError(f"{where}: the course's texture folder {stored['assets']} does not exist")
-        return {k: v for k, v in stored.items() if k not in self.current_state}
+        fields = {COURSE_FIELDS.get(k, k): v for k, v in stored.items()}
+        return {k: v for k, v in fields.items() if k not in self.current_state}
 
 
 class Settings(BaseSettings):
@@ -153,6 +155,9 @@ class Settings(BaseSettings):
     # the language of instructor outputs (worksheet comments, feedback pages, report.html, grades.csv,
     # Gradescope's output); None: the course's (grader course set --language), else English
     language: str | None = None  # GRADER_LANGUAGE
+    # the assignments the course uses (grader course set --assignments a,b; course.json): the only ones
+    # students see and upload to; empty: every installed assignment
+    course_assignments: Annotated[tuple[str, ...], NoDecode] = Field((), validation_alias="GRADER_COURSE_ASSIGNMENTS")
     # tests only: a file holding the ISO time that is "now" for the course's rules (grader/course/clock.py)
     clock_file: Path | None = None  # GRADER_CLOCK_FILE
     # a connection must send a whole request head within this many seconds (slow or stuck clients)
@@ -190,6 +195,14 @@ class Settings(BaseSettings):
         """``"1,5,30,60"``: a comma-separated list; one with no number in it is ``(60,)``."""
         if isinstance(value, str):
             return tuple(float(x) for x in value.split(",") if x.strip()) or (60.0,)
+        return value
+
+    @field_validator("course_assignments", mode="before")
+    @classmethod
+    def _names(cls, value: Any) -> Any:
+        """``"ggsample09,phong"``: a comma-separated list of assignment names."""
+        if isinstance(value, str):
+            return tuple(x.strip() for x in value.split(",") if x.strip())
         return value
 
     @classmethod

@@ -175,3 +175,16 @@ def test_the_form_says_the_deadline_time_left_and_what_a_late_upload_costs(site,
         page.context.close()
     finally:
         s.at(DUE + timedelta(days=1))
+
+
+@pytest.mark.parametrize("lang", ["en", "ja"])
+def test_the_cases_are_titled_from_the_spec_never_by_their_internal_names(site, browser, lang):
+    s, ids = site
+    page = s.page(browser, "late", lang)
+    page.goto(f"{s.url}/s/{ids['late']}")
+    headings = [h.split(" — ")[0] for h in page.locator(".case h3").all_inner_texts()]
+    assert headings[:3] == {"en": ["Front, lit from the right", "Highlight on the sea", "Highlight on the far sea"],
+                            "ja": ["正面（右からの光）", "海のハイライト", "奥の海のハイライト"]}[lang]
+    text = page.inner_text("main")
+    assert not any(name in text for name in ("front-right", "sea-highlight", "hidden-")), text
+    page.context.close()

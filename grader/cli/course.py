@@ -46,12 +46,14 @@ def course_set(assets: Annotated[str | None, typer.Option(help="folder with the 
                language: Annotated[str | None, typer.Option(help="language of everything students and instructors "
                                                                      "receive: ja or en")] = None,
                timezone: Annotated[str | None, typer.Option(help="IANA time zone of the course's times (Asia/Tokyo)")] = None,
+               assignments: Annotated[str | None, typer.Option(help="the assignments the course uses, comma-separated "
+                                                                        "(students see only these); '' for all")] = None,
                data: DataOpt = None) -> None:
     """Set the course's textures, language or time zone (what is not given is kept); restart
     the service and its workers afterwards, which read it when they start."""
     s = settings(data_dir=data)
     try:
-        course_settings.save(s.data_dir, assets=assets, language=language, timezone=timezone)
+        course_settings.save(s.data_dir, assets=assets, language=language, timezone=timezone, assignments=assignments)
     except course_settings.CourseError as exc:
         raise usage_error(str(exc)) from None
     _show(data)
@@ -73,6 +75,7 @@ def _show(data) -> None:
     print(f"textures\t{c.texture_label}" + (f" ({c.assets})" if c.assets else "")
           + f"\tset {texture_set(resolve(c.assets), a)} ({a.name})\t[{c.source['assets']}]")
     print(f"language\t{c.language}\t[{c.source['language']}]")
+    print(f"assignments\t{', '.join(s.course_assignments) or 'every installed assignment'}")
     print(f"time zone\t{c.timezone}\t[{c.source['timezone']}]")
 
 

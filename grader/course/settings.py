@@ -44,6 +44,7 @@ class Stored:
     assets: str | None = None
     language: str | None = None
     timezone: str | None = None
+    assignments: str | None = None  # the assignments the course uses, comma-separated; None: every installed one
 
 
 @dataclass(frozen=True)
@@ -75,14 +76,15 @@ def load(data_dir: Path) -> Stored:
 
 
 def save(data_dir: Path, *, assets: str | None = None, language: str | None = None,
-         timezone: str | None = None) -> Stored:
+         timezone: str | None = None, assignments: str | None = None) -> Stored:
     """Set the given settings (None: keep the stored one), checked before anything is written:
     the folder must serve the default assignment's textures, the language be one we have, the
     zone be one the system knows. The folder is stored absolute."""
     old = load(data_dir)
     new = Stored(assets=_checked_assets(assets) if assets is not None else old.assets,
                  language=_checked_language(language) if language is not None else old.language,
-                 timezone=_checked_zone(timezone) if timezone is not None else old.timezone)
+                 timezone=_checked_zone(timezone) if timezone is not None else old.timezone,
+                 assignments=_checked_assignments(assignments) if assignments is not None else old.assignments)
     Path(data_dir).mkdir(parents=True, exist_ok=True)
     body = {k: v for k, v in asdict(new).items() if v is not None}
     atomic_write(path(data_dir), (json.dumps(body, indent=2, ensure_ascii=False) + "\n").encode())
@@ -108,6 +110,17 @@ def _checked_language(lang: str) -> str:
     if code is None:
         raise CourseError(f"unknown language {lang!r}: use one of {', '.join(i18n.LANGUAGES)}")
     return code
+
+
+def _checked_assignments(names: str) -> str | None:
+    """``"ggsample09,phong"`` as stored: each one installed, each once; ``""``: every installed one."""
+    from grader.engine.assignment import available
+
+    chosen = list(dict.fromkeys(n.strip() for n in names.split(",") if n.strip()))
+    unknown = [n for n in chosen if n not in available()]
+    if unknown:
+        raise CourseError(f"no assignment {', '.join(map(repr, unknown))}: installed are {', '.join(available())}")
+    return ",".join(chosen) or None
 
 
 def _checked_zone(zone: str) -> str:

@@ -28,6 +28,7 @@ class _Model(BaseModel):
 class Info(_Model):
     name: str
     title: str = ""
+    title_ja: str = Field("", description="the title in Japanese: what a student reads on a Japanese page")
     student_file: str
     max_score: float = Field(100.0, gt=0, allow_inf_nan=False, description="the grade's scale; whole hundredths, as grades are shown")
 
@@ -121,6 +122,9 @@ class TextureOverride(_Model):
 
 class Case(_Model):
     name: str
+    # what a student reads above the case's pictures (never the internal name), in English and Japanese
+    title: str = Field("", description="the case's title for students (English)")
+    title_ja: str = Field("", description="the case's title for students (Japanese)")
     t: float
     visible: bool = True
     vertex: str | None = None

@@ -88,19 +88,31 @@ def _label(context, value):
 templates.env.filters["label"] = _label
 
 
-def _assignments(catalogue: Catalogue, lang: str | None = None) -> list[dict]:
-    return [{"name": a.loaded_as, "title": student_page.title_of(catalogue, a.loaded_as, lang)} for a in catalogue.loaded()]
+def _assignments(catalogue: Catalogue, lang: str | None = None, only: tuple[str, ...] = ()) -> list[dict]:
+    """The installed assignments (``only``: those the course uses, in its order), titled in ``lang``."""
+    names = [a.loaded_as for a in catalogue.loaded()]
+    if only:
+        names = [n for n in only if n in names]
+    return [{"name": n, "title": student_page.title_of(catalogue, n, lang)} for n in names]
+
+
+def _student_assignments(settings: Settings, catalogue: Catalogue, user: User, lang: str | None) -> list[dict]:
+    """What the upload form offers: the course's own assignments to a student (every one to an instructor)."""
+    return _assignments(catalogue, lang, () if user.is_instructor else settings.course_assignments)
 
 
 def _home(request: Request, user: User, store: Store, settings: Settings, catalogue: Catalogue,
           assignment: str | None = None, error: str | None = None, status_code: int = 200) -> HTMLResponse:
-    current = assignment or settings.default_assignment
-    rate, _ = rate_info(store, settings, user, current)
     lang = page_language(request)
+    offered = _student_assignments(settings, catalogue, user, lang)
+    names = [a["name"] for a in offered]
+    current = assignment if assignment in names else settings.default_assignment
+    current = current if current in names or not names else names[0]
+    rate, _ = rate_info(store, settings, user, current)
     spec = student_page.spec_of(catalogue, current)
     max_score = spec.spec.assignment.max_score if spec else 100.0
     return templates.TemplateResponse(request, "home.html", {
-        "user": user, "assignments": _assignments(catalogue, lang), "current": current, "rate": rate, "error": error,
+        "user": user, "assignments": offered, "current": current, "rate": rate, "error": error,
         "limit": intake.limit_text(settings.max_bytes), "deadline": student_page.deadline(store, settings, user, current),
         "outlook": student_page.outlook(store, settings, user, current, max_score),
         "submissions": student_page.history(store, settings, catalogue, user, lang)}, status_code=status_code)
@@ -234,6 +246,7 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
     lines = source_lines(store.read_source(sub.sha256), result.diagnostics) if done and result else []
     # an instructor reading a student's submission is told whose it is (not "yours")
     owner = {"student_id": sub.student_id, "name": sub.name} if sub.user_id != user.id else None
+    spec = student_page.spec_of(catalogue, sub.assignment)
     # the headline is the grade that counts here (after the penalty; the override where there is one)
     term = student_page.term_info(store, settings, user, sub, max_score) if done else None
     headline = term["headline"] if term else None
@@ -245,7 +258,7 @@ def submission_page(sid: str, request: Request, user: OptionalUser, store: Store
         "flag_text": {name: flag_text(name, lang) for name in FLAGS}, "lines": lines,
         "source_open": bool(result and (result.status.value in ("compile_error", "link_error") or any(ln.diagnostics for ln in lines))),
         "term": term, "title": student_page.title_of(catalogue, sub.assignment, lang),
-        "how": student_page.grading_info(student_page.spec_of(catalogue, sub.assignment), result),
+        "how": student_page.grading_info(spec, result), "case_titles": student_page.case_titles(spec, lang),
         "status_text": status_words(result.status.value, lang) if result else ""})
 
 

@@ -90,6 +90,14 @@ def grading_info(spec: Assignment | None, result: Result | None) -> dict:
             "max_score": f"{result.max_score if result else spec.spec.assignment.max_score:g}"}
 
 
+def case_titles(spec: Assignment | None, lang: str | None) -> dict[str, str]:
+    """Each case's title for students in the page's language (the spec's ``title_ja`` in
+    Japanese, else its ``title``), by the case's internal name; a case without one keeps its name."""
+    if spec is None:
+        return {}
+    return {c.name: ((c.title_ja if lang == "ja" else "") or c.title or c.name) for c in spec.spec.cases}
+
+
 def spec_of(catalogue: Catalogue, name: str) -> Assignment | None:
     try:
         return catalogue.load(name)
@@ -131,7 +139,7 @@ def title_of(catalogue: Catalogue, name: str, lang: str | None) -> str:
     if spec is None:
         return name
     a = spec.spec.assignment
-    return (getattr(a, "title_ja", None) or a.title) if lang == "ja" else a.title
+    return (a.title_ja or a.title) if lang == "ja" else a.title
 
 
 def deadline(store: Store, settings: Settings, user: User, assignment: str) -> Rule | None:

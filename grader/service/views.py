@@ -130,12 +130,15 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
 
 
 def check_open(store: Store, settings: Settings, user: User, assignment: str, at: datetime | None = None) -> None:
-    """403, nothing stored and no submission counted, when the assignment takes no upload from
+    """404 for a student's upload to an assignment the course does not use (``grader course set
+    --assignments``); 403, nothing stored and no submission counted, when the assignment takes no upload from
     this student at ``at`` (default now: before it opens, after it closes); instructors may
     always submit. An upload passes ``at``, the time its request began, and is stored with that
     same time: the time that decides "open or closed" is the submission's own."""
     if user.is_instructor:
         return
+    if settings.course_assignments and assignment not in settings.course_assignments:  # not one the course uses
+        raise Refusal(status.HTTP_404_NOT_FOUND, Text(N_("no assignment %(name)s"), {"name": repr(assignment)}))
     why = closed_reason(store, user.student_id, assignment, at or store.clock.now(), settings.timezone)
     if why is not None:
         raise Refusal(status.HTTP_403_FORBIDDEN, why)
