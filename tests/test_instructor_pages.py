@@ -173,6 +173,7 @@ def test_whose_submission_it_is_and_the_regrade_buttons(site, browser, lang):
     assert page.inner_text("#student").startswith(sid)
     page.goto(server.url + "/instructor?assignment=ggsample09")
     page.click("#regrade-all")
+    page.click("#regrade-confirm")  # the class-wide regrade's second step
     what, student, old, new, reason = _audit(page)
     assert (what, student, old) == (w["regrade"], "", "—") and new.endswith(w["regraded"]) and int(new.split()[0]) >= 0
     page.context.close()

@@ -30,6 +30,7 @@ pytestmark = [pytest.mark.browser]
 
 DUE = datetime(2027, 1, 15, 14, 59, tzinfo=UTC)  # 23:59 JST
 REFERENCE = (SHADERS / "reference.frag").read_bytes()
+FLIPPED_Y = SHADERS / "calibration" / "bad" / "b05_flipped_y.frag"  # on time, under 90, with findings
 LANGS = {"en": "en-US,en;q=0.9", "ja": "ja"}
 
 
@@ -42,7 +43,8 @@ class Site:
         self.store = Store(data)
         self.tokens = {sid: self.store.issue_token(self.store.upsert_user(sid, name, role=role))
                        for sid, name, role in (("late", "Lee Late", "student"), ("ext", "Eri Ext", "student"),
-                                               ("over", "Oto Over", "student"), ("teacher", "T", "instructor"))}
+                                               ("over", "Oto Over", "student"), ("flip", "Fumi Flip", "student"),
+                                               ("teacher", "T", "instructor"))}
         self.term = changes.Term(self.store, "Asia/Tokyo", lambda a: 100.0)
         port = free_port()
         self.url = f"http://127.0.0.1:{port}"
@@ -58,10 +60,10 @@ class Site:
     def at(self, when: datetime) -> None:
         self.clock.write_text(when.isoformat())
 
-    def submit(self, who: str, source: bytes = REFERENCE) -> str:
+    def submit(self, who: str, source: bytes = REFERENCE, score: float = 100) -> str:
         r = httpx.post(f"{self.url}/api/v1/assignments/ggsample09/submissions?wait=true", content=source,
                        headers={"Authorization": f"Bearer {self.tokens[who]}"}, timeout=120)
-        assert r.status_code == 200 and r.json()["score"] == 100, r.text
+        assert r.status_code == 200 and (r.json()["score"] == score or score < 0), r.text
         return r.json()["id"]
 
     def api(self, path: str) -> httpx.Response:
@@ -85,13 +87,14 @@ class Site:
 @pytest.fixture(scope="module")
 def site(tmp_path_factory, pool):
     """A schedule (due 2027-01-15 23:59 JST, close three days later, 10 % a day, floor 50 %), a
-    34-second-late upload, an extension's on-time upload, and an override over an on-time 100."""
+    34-second-late upload, an extension's on-time upload, an override over an on-time 100, and an
+    on-time upload with findings (a flipped y)."""
     s = Site(tmp_path_factory.mktemp("term-pages"), pool)
     changes.set_schedule(s.term, "ggsample09", "test", "syllabus", due=DUE, close=DUE + timedelta(days=3),
                          late_penalty=10, per="day", late_floor=50)
     changes.grant_extension(s.term, "ext", "ggsample09", DUE + timedelta(days=2), None, "test", "sick note")
     s.at(DUE - timedelta(hours=1))
-    ids = {"over": s.submit("over")}
+    ids = {"over": s.submit("over"), "flip": s.submit("flip", FLIPPED_Y.read_bytes(), score=-1)}
     changes.set_override(s.term, "over", "ggsample09", 95, "oral exam", "test")
     s.at(DUE + timedelta(seconds=34))
     ids["late"] = s.submit("late")
@@ -187,4 +190,36 @@ def test_the_cases_are_titled_from_the_spec_never_by_their_internal_names(site, 
                             "ja": ["正面（右からの光）", "海のハイライト", "奥の海のハイライト"]}[lang]
     text = page.inner_text("main")
     assert not any(name in text for name in ("front-right", "sea-highlight", "hidden-")), text
+    page.context.close()
+
+
+@pytest.mark.parametrize("lang", ["en", "ja"])
+def test_the_instructors_pages_say_the_students_source_the_reason_and_the_class_statistics(site, browser, lang):
+    s, ids = site
+    page = s.page(browser, "teacher", lang)
+    page.goto(f"{s.url}/s/{ids['late']}")
+    assert page.inner_text("#source summary").startswith({"en": "The student's source (", "ja": "学生のソース（"}[lang])
+    page.goto(f"{s.url}/instructor?assignment=ggsample09")
+    ext = page.locator("#class tr[data-student=ext] td.extension")
+    assert ext.locator(".reason").inner_text() == "(sick note)"
+    # finals 30.34 (or whatever under 90 the flipped y earns), 90, 95 and 100: the median is 92.5
+    assert page.inner_text("#median") == {"en": "Median of the final grades: 92.5 of 100 (4 students with a grade).",
+                                          "ja": "最終成績の中央値：92.5 / 100（成績のある学生 4 人）。"}[lang]
+    assert page.locator("#histogram rect").count() == 10
+    common = page.locator("#common-findings tbody tr")
+    assert common.count() >= 1
+    assert all(n.strip() == "1" for n in page.locator("#common-findings tbody td.num").all_inner_texts())
+    assert blocking(page) == [], "the class page"
+    audit = page.locator("#audit tbody tr").count()
+    page.click("#regrade-all")  # the first step asks, and says how much it will grade again
+    assert page.inner_text("#confirm p") .startswith({"en": "4 finished submissions will be graded again",
+                                                      "ja": "終了した 4 件の提出"}[lang])
+    assert blocking(page) == [], "the regrade's confirmation"
+    page.click("#regrade-cancel")
+    assert page.locator("#audit tbody tr").count() == audit  # nothing was regraded
+    page.goto(f"{s.url}/s/{ids['flip']}")
+    shown = set(page.locator("#findings li").all_inner_texts())
+    page.goto(f"{s.url}/instructor?assignment=ggsample09")
+    meanings = page.locator("#common-findings tbody td:nth-child(3)").all_inner_texts()
+    assert all(any(m in f for f in shown) for m in meanings), (meanings, shown)
     page.context.close()

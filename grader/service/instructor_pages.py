@@ -26,6 +26,7 @@ from grader.engine.assignment import SpecError
 from grader.i18n import N_, Text
 from grader.service import instructor_views as iv
 from grader.service.catalogue import Catalogue
+from grader.service.class_stats import class_stats, extension_reasons
 from grader.service.deps import CatalogueDep, InstructorUser, PageLang, ServiceDep, SettingsDep, StoreDep
 from grader.service.lti.scores import open_posts
 from grader.service.pages import _assignments, _local_path, same_origin, templates
@@ -61,12 +62,16 @@ def _class_page(request: Request, user: User, store: Store, settings: Settings, 
     subs = store.for_assignment(current)
     schedule = store.schedule(current)
     students = store.users("student")
+    top = max_score(catalogue, current)
+    class_standings = standings(store, current, subs, top)
+    audit = store.audit(current)
     return templates.TemplateResponse(request, "instructor.html", {
         "user": user, "assignments": _assignments(catalogue), "current": current, "zone": zone, "error": error,
-        "rows": iv.class_rows(standings(store, current, subs, max_score(catalogue, current)), students, zone, lang),
-        "total": len(subs), "students": students, "max_score": max_score(catalogue, current),
+        "rows": iv.class_rows(class_standings, students, zone, lang, extension_reasons(audit)),
+        "stats": class_stats(class_standings, top, lang),
+        "total": len(subs), "students": students, "max_score": top,
         "schedule_text": iv.describe_schedule(schedule, zone, lang), "schedule": iv.schedule_fields(schedule, zone),
-        "has_schedule": schedule is not None, "audit": iv.audit_rows(store.audit(current), zone, lang),
+        "has_schedule": schedule is not None, "audit": iv.audit_rows(audit, zone, lang),
         "lti_policy": store.lti_policy(current), "lti_posts": iv.lti_rows(open_posts(store, current), lang),
         "lti_links": len(store.lti_links(assignment=current)), "here_path": f"/instructor?{urlencode({'assignment': current})}"},
         status_code=status_code)
@@ -212,10 +217,14 @@ def regrade(sid: str, request: Request, user: InstructorUser, store: StoreDep, s
 @router.post("/instructor/regrade")
 def regrade_assignment(request: Request, user: InstructorUser, store: StoreDep, service: ServiceDep,
                        settings: SettingsDep, catalogue: CatalogueDep, lang: PageLang, assignment: str = Form(...),
-                       _: None = Guard):
+                       confirm: str = Form(""), _: None = Guard):
     """Grade every finished submission of the assignment again (the API's class regrade; the
-    service notes it, and who asked, in the audit log)."""
+    service notes it, and who asked, in the audit log), in two steps: the first asks, saying how
+    many submissions it will grade again; only the second (``confirm=yes``) does it."""
     name = known_assignment(catalogue, assignment)
+    if confirm != "yes":
+        count = sum(s.state == "done" for s in store.for_assignment(name))
+        return templates.TemplateResponse(request, "instructor_confirm.html", {"user": user, "current": name, "count": count})
     try:
         loadable_spec(catalogue, name)
     except HTTPException:

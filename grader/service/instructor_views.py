@@ -143,7 +143,7 @@ def _sub_cell(sub: Submission | None, zone: str) -> dict | None:
             "filename": sub.filename, "score": number(sub.score)}
 
 
-def class_row(st: Standing | None, user: User | None, zone: str, lang: str | None) -> dict:
+def class_row(st: Standing | None, user: User | None, zone: str, lang: str | None, reason: str = "") -> dict:
     """One student's row of the class table: how many submissions, the latest and the counting
     one, the counting one's lateness, penalty and final score, their best, override and extension."""
     latest = st.latest if st else None
@@ -158,15 +158,18 @@ def class_row(st: Standing | None, user: User | None, zone: str, lang: str | Non
             "penalty": number(final.penalty_points) if final and final.penalty_points else "",
             "final": number(st.final_score) if st else "", "best": number(st.best) if st else "",
             "override": {"score": number(override.score), "reason": override.reason} if override else None,
-            "extension": describe_extension(ext.due, ext.close, zone, lang) if ext else ""}
+            "extension": describe_extension(ext.due, ext.close, zone, lang) if ext else "",
+            "extension_reason": reason if ext else ""}
 
 
-def class_rows(standings: list[Standing], students: list[User], zone: str, lang: str | None) -> list[dict]:
-    """Every student of the roster and everyone who submitted, by student id."""
+def class_rows(standings: list[Standing], students: list[User], zone: str, lang: str | None,
+               reasons: dict[str, str] | None = None) -> list[dict]:
+    """Every student of the roster and everyone who submitted, by student id (``reasons``: each
+    extension's reason, by student)."""
     accounts = {u.student_id: u for u in students}
     by_id: dict[str, Standing | None] = {sid: None for sid in accounts}
     by_id.update({st.student_id: st for st in standings})
-    return [class_row(by_id[sid], accounts.get(sid), zone, lang) for sid in sorted(by_id)]
+    return [class_row(by_id[sid], accounts.get(sid), zone, lang, (reasons or {}).get(sid, "")) for sid in sorted(by_id)]
 
 
 def submission_rows(st: Standing, zone: str, lang: str | None) -> list[dict]:
