@@ -17,7 +17,7 @@ import pytest
 from grader.service.store import Store
 
 from .conftest import ROOT
-from .service_helpers import Server, cli, new_token
+from .service_helpers import LiveApp, cli, new_token, roster
 
 COOKIE = "grader_session"
 
@@ -108,20 +108,19 @@ def test_token_create_keeps_name_and_email_and_rotates_only_when_asked(tmp_path)
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory):
+def site(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("accounts")
-    roster = write_roster(data.parent / "accounts-roster.csv", [(f"p{i}", f"Page Student {i}", "") for i in range(4)])
-    tokens = tokens_of(cli("roster", "import", str(roster), data=data))
-    server = Server(data).start()
+    tokens = roster(data, [(f"p{i}", f"Page Student {i}", "") for i in range(4)])
+    server = LiveApp(data, pool).start()
     yield server, tokens
     server.stop()
 
 
-def browser_like(server: Server, **kw) -> httpx.Client:
+def browser_like(server: LiveApp, **kw) -> httpx.Client:
     return httpx.Client(base_url=server.url, follow_redirects=False, timeout=60, **kw)
 
 
-def login(server: Server, token: str, **headers: str) -> httpx.Response:
+def login(server: LiveApp, token: str, **headers: str) -> httpx.Response:
     with browser_like(server) as c:
         return c.post("/login", data={"token": token}, headers=headers)
 
@@ -132,7 +131,7 @@ def session_cookie(r: httpx.Response):
     return cookie[COOKIE]
 
 
-def sessions_of(server: Server, student_id: str) -> list[tuple[float, float]]:
+def sessions_of(server: LiveApp, student_id: str) -> list[tuple[float, float]]:
     with sqlite3.connect(server.data / "grader.db") as db:
         return db.execute("SELECT x.created_at, x.expires_at FROM sessions x JOIN users u ON u.id = x.user_id "
                           "WHERE u.student_id = ?", (student_id,)).fetchall()

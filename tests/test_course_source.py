@@ -64,6 +64,7 @@ def test_a_course_json_that_cannot_be_used_refuses_every_settings(tmp_path, valu
     assert str(caught.value) == str(data / message.format(data=data))
 
 
+@pytest.mark.server  # starts grader serve (which refuses to start) and six more CLI processes
 def test_grader_serve_and_every_command_exit_2_naming_the_file(tmp_path):
     data = _course(tmp_path, timezone="Mars/Olympus")
     said = f"error: {data / 'course.json'}: unknown time zone 'Mars/Olympus'"

@@ -26,7 +26,7 @@ from grader.service.dispatcher import STORE_RETRY
 from grader.service.store import DISK_FULL, Store
 
 from .conftest import ENDLESS, shader
-from .service_helpers import Server, cli, new_token, wait_done
+from .service_helpers import LiveApp, Server, cli, instructor_token, new_token, wait_done
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 
@@ -101,11 +101,11 @@ def test_regrade_replaces_pictures_and_drops_cases_it_no_longer_has(tmp_path):
 # --- each queued submission is graded once ----------------------------------------------------
 
 @pytest.fixture(scope="module")
-def pair(tmp_path_factory):
-    """A two-worker server and an instructor token (regrades are the instructor's)."""
+def pair(tmp_path_factory, pool):
+    """A server on the session's two-worker pool and an instructor token (regrades are the instructor's)."""
     data = tmp_path_factory.mktemp("once")
-    teacher = new_token("--instructor", data=data)
-    server = Server(data).start()
+    teacher = instructor_token(data)
+    server = LiveApp(data, pool).start()
     yield server, teacher
     server.stop()
 

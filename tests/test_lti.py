@@ -24,16 +24,16 @@ from grader.service.store import Store
 
 from .conftest import SHADERS
 from .lti_platform import LMS, USERS
-from .service_helpers import Listener, Server, cli
+from .service_helpers import Listener, LiveApp, cli
 
 pytestmark = [pytest.mark.browser, pytest.mark.server]
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory):
+def site(tmp_path_factory, pool):
     data = tmp_path_factory.mktemp("lti")
     # a failed post waits 10 minutes for its next try: only the restart below sends it sooner
-    server = Server(data, GRADER_LTI_RETRY="600")
+    server = LiveApp(data, pool, GRADER_LTI_RETRY="600")
     lms = LMS(server.url).start()
     cli("lti", "add-platform", *lms.tool_args(), data=data)
     # an LTI Instructor is an instructor here only when allowed (docs/LTI.md)
