@@ -187,6 +187,10 @@ def test_41_feedback_pages_read_on_a_phone(moodle41, browser, tmp_path, width):
         assert d.message in text and body.count(d.message) == 1, d.message  # beside its line, and nowhere else
     assert result.diagnostics[0].explanation in said[0][1] and body.count(result.diagnostics[0].explanation) == 1
     assert page.locator("ul.messages").count() == 0  # every message has a line to sit on
+    report = (out / "report.html").read_text(encoding="utf-8")  # the instructor's report reads on a phone too
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in report
+    page.goto((out / "report.html").as_uri())
+    assert page.evaluate("document.documentElement.scrollWidth") <= page.evaluate("window.innerWidth") == width
     context.close()
 
 
