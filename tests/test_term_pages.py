@@ -223,3 +223,24 @@ def test_the_instructors_pages_say_the_students_source_the_reason_and_the_class_
     meanings = page.locator("#common-findings tbody td:nth-child(3)").all_inner_texts()
     assert all(any(m in f for f in shown) for m in meanings), (meanings, shown)
     page.context.close()
+
+
+@pytest.mark.parametrize("lang", ["en", "ja"])
+def test_every_number_links_to_what_it_means_and_a_negative_low_says_so(site, browser, lang):
+    s, ids = site
+    page = s.page(browser, "flip", lang)
+    page.goto(f"{s.url}/s/{ids['flip']}")
+    first = page.locator(".case .num").first
+    low = {"en": "low", "ja": "下位"}[lang]
+    negative = {"en": "(below 0: there the render is the opposite of the reference)",
+                "ja": "(0 未満：その部分の描画結果は参照画像と逆です)"}[lang]
+    relief = {"en": "relief", "ja": "凹凸"}[lang]
+    assert first.inner_text() == f"SSIM 0.5726 · {low} −0.1937 {negative} · {relief} 0.52"
+    assert [a.get_attribute("href") for a in first.locator("a").all()] == ["#how-ssim", "#how-low", "#how-low-negative",
+                                                                           "#how-relief"]
+    for target in ("#how-score", "#how-case", "#how-ssim", "#how-low", "#how-low-negative"):
+        assert page.locator(target).count() == 1, target  # each link has its explanation
+    assert page.locator("#score a").get_attribute("href") == "#how-score"
+    assert page.locator(".case-points").first.get_attribute("href") == "#how-score"
+    assert blocking(page) == [], "a result with negative lows"
+    page.context.close()
