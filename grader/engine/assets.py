@@ -132,6 +132,10 @@ def normalization_cube(face_size: int) -> np.ndarray:
 def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride | None = None) -> np.ndarray:
     """The RGBA8 pixels the grader uploads for ``tex``, with a case's override applied
     (``nz``: a normal map's strength; ``alpha``: a constant alpha channel)."""
+    if override and override.probe:
+        probed = probe_pixels(tex.kind, override.probe)
+        if probed is not None:
+            return probed
     image = builtin(override.builtin) if override and override.builtin else load_image(asset_set, tex)
     nz = override.nz if override and override.nz is not None else tex.nz
     if tex.kind == "normal_from_height":
@@ -152,6 +156,54 @@ def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride 
     if tex.rows == "flipped":
         pixels = np.ascontiguousarray(pixels[::-1])
     return pixels
+
+
+PROBE_TEXELS = 8  # the measurement's images are PROBE_TEXELS x PROBE_TEXELS texels (docs/FEEDBACK.md)
+PROBE_SLOPE = 0.8  # the decode image's slopes (gradients) lie in [-PROBE_SLOPE, PROBE_SLOPE]
+
+
+def probe_gradients() -> np.ndarray:
+    """The decode image's slopes per texel, (N, N, 2) as (x, y) over z, from a fixed seed: every
+    texel a different tilt, so that a swapped or negated channel, or a mirrored lookup, shows."""
+    rng = np.random.RandomState(35)
+    return rng.uniform(-PROBE_SLOPE, PROBE_SLOPE, (PROBE_TEXELS, PROBE_TEXELS, 2))
+
+
+def probe_pixels(kind: str, probe: str) -> np.ndarray | None:
+    """The RGBA8 texels of the measurement's image ``probe`` for a texture of ``kind`` (row j
+    at t = (j + 0.5) / N, column i at s = (i + 0.5) / N), None where it has none:
+
+    * ``decode``: a normal map's normals normalize(g, 1) as n * 0.5 + 0.5 (a gradient map's g * 0.5
+      + 0.5 in RG) from :func:`probe_gradients`, alpha 1 (land); a colour map whose R and G say
+      which texel was read ((i + 0.5) / N, (j + 0.5) / N) under B = 1;
+    * ``region``: a flat normal (slope 0) with alpha 0 (sea) in the left half, 1 on the right; a
+      white colour map with alpha 0 in the lower half, 1 above; a height map 0 left, 1 right."""
+    n = PROBE_TEXELS
+    out = np.full((n, n, 4), 255, np.uint8)
+    left = np.arange(n)[None, :] < n // 2
+    lower = np.arange(n)[:, None] < n // 2
+    if kind in ("normal_from_height", "gradient_from_height"):
+        g = probe_gradients() if probe == "decode" else np.zeros((n, n, 2))
+        if kind == "normal_from_height":
+            v = np.concatenate([g, np.ones((n, n, 1))], axis=-1)
+            enc = v / np.linalg.norm(v, axis=-1, keepdims=True) * 0.5 + 0.5
+        else:
+            enc = np.concatenate([g * 0.5 + 0.5, np.zeros((n, n, 1))], axis=-1)
+        out[..., :3] = np.rint(np.clip(enc, 0.0, 1.0) * 255.0)
+        if probe == "region":
+            out[..., 3] = np.where(left, 0, 255)
+    elif kind == "color":
+        if probe == "decode":
+            idx = (np.arange(n) + 0.5) / n
+            out[..., 0] = np.rint(np.broadcast_to(idx[None, :], (n, n)) * 255.0)
+            out[..., 1] = np.rint(np.broadcast_to(idx[:, None], (n, n)) * 255.0)
+        else:
+            out[..., 3] = np.where(lower, 0, 255)
+    elif kind == "height":
+        out[...] = np.where(left, 0, 255)[..., None] if probe == "region" else 255
+    else:
+        return None
+    return out
 
 
 def fingerprint(asset_set: AssetSet, assignment: Assignment) -> str:

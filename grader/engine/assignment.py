@@ -118,6 +118,9 @@ class TextureOverride(_Model):
     builtin: str | None = Field(None, description="use this built-in image instead (stress: step edges, noise)")
     noise_lsb: int = Field(0, ge=0, le=16, description="add uniform integer noise of +-this many LSB to the uploaded RGB texels")
     seed: int = 0
+    # the measurement's own images (grader/engine/measure.py, docs/FEEDBACK.md): set by the
+    # measurement's cases, never in a spec's
+    probe: Literal["decode", "region"] | None = Field(None, description="the measurement's probe image of this kind instead")
 
 
 class Case(_Model):
@@ -222,6 +225,19 @@ class Calibration(_Model):
     shaders: list[Band] = []
 
 
+class Probe(_Model):
+    """The measurement's scene (docs/FEEDBACK.md, "Measured findings"): the graded program draws
+    a square facing the eye, every vertex at one eye-space point (so the view vector is the
+    same everywhere), with the light uniform of the vertex shader set to the probe's lights, and
+    the maps named here replaced with the measurement's images."""
+
+    light: str = Field(description="the vertex shader's light uniform (vec3, eye space)")
+    light_kind: Literal["direction", "position"] = Field("direction", description="a direction, or a point light's position")
+    normal: str = Field(description="sampler of the normal map (normal_from_height) or gradient map (gradient_from_height)")
+    color: str | None = Field(None, description="sampler of the colour map")
+    region: str | None = Field(None, description="sampler whose alpha holds the height: the highlight's mask (sea where 0)")
+
+
 class Spec(_Model):
     assignment: Info
     shaders: Shaders
@@ -235,6 +251,30 @@ class Spec(_Model):
     scoring: Scoring = Scoring()
     grading: Grading = Grading()
     iteration: Iteration | None = None
+    probe: Probe | None = None
+
+    @model_validator(mode="after")
+    def _probe_maps(self) -> Spec:
+        p = self.probe
+        if p is None:
+            return self
+        kinds = {t.sampler: t.kind for t in self.textures}
+        wanted: list[tuple[str, tuple[str, ...]]] = [(p.normal, ("normal_from_height", "gradient_from_height"))]
+        if p.color:
+            wanted.append((p.color, ("color",)))
+        if p.region:
+            wanted.append((p.region, ("normal_from_height", "gradient_from_height", "height")))
+        for sampler, allowed in wanted:
+            if kinds.get(sampler) not in allowed:
+                raise ValueError(f"probe: sampler {sampler!r} must be a texture of kind {' or '.join(allowed)}")
+        if p.light in self.uniforms:
+            raise ValueError(f"probe: light {p.light!r} is a matrix uniform, not the light's")
+        semantics = set(self.uniforms.values())
+        if not {"modelview", "modelview_projection"} <= semantics or \
+                not {"position", "normal", "texcoord"} <= set(self.mesh.attributes.values()):
+            raise ValueError("probe: needs the modelview and modelview_projection uniforms and the position, normal and "
+                             "texcoord attributes (it draws its square through them)")
+        return self
 
     @field_validator("cases")
     @classmethod

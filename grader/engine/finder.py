@@ -16,8 +16,9 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
+from grader.engine import assets as assets_mod
 from grader.engine import findings as findings_mod
-from grader.engine import intake
+from grader.engine import intake, measure
 from grader.engine.assignment import Assignment, Case
 from grader.engine.render import BuildError, Renderer
 from grader.engine.result import CaseResult
@@ -49,7 +50,12 @@ class Finder:
         self._facts: tuple[set[str], set[str]] | None = None  # what the reference reads (samplers, inputs)
         # seconds the last grade spent on findings (``grader bench``): matching the known
         # mistakes, reading the linked program, the unlit probe's extra draws
-        self.timings = {"match": 0.0, "program": 0.0, "probe": 0.0}
+        self.timings = {"match": 0.0, "program": 0.0, "probe": 0.0, "measure": 0.0}
+        # the measurement (grader/engine/measure.py): the reference's fit and each known mistake's
+        # tags, set by :meth:`watch_measure`; None where the spec has no [probe]
+        self.measured_reference: measure.Measured | None = None
+        self.mistake_tags: dict[str, frozenset[str]] = {}
+        self._maps: measure.Textures | None = None
 
     # --- the reference side --------------------------------------------------------------------
 
@@ -92,6 +98,7 @@ class Finder:
                 for b in self.assignment.calibration.shaders
                 if (m := findings_mod.mistake_id(Path(b.file).stem)) in self.mistakes and b.file.startswith("bad/")]
         jobs.append(("probe", self.assignment.read(self.spec.shaders.reference), True))
+        out.update(self._measure_extras(jobs))
         for key, text, probe in jobs:
             try:
                 with ExitStack() as stack:
@@ -109,6 +116,73 @@ class Finder:
             except BuildError:  # a calibration shader that no longer builds is no known mistake
                 continue
         return out
+
+    # --- the measurement (grader/engine/measure.py) ------------------------------------------------
+
+    @property
+    def measures(self) -> bool:
+        """Whether this assignment and renderer measure: a ``[probe]`` and no multisampling."""
+        return self.spec.probe is not None and self.renderer.samples == 0
+
+    def _measure_extras(self, jobs: list[tuple[str, str, bool]]) -> dict[str, np.ndarray]:
+        """The reference's measurement draws (``measure/reference``) and each known mistake's
+        measured tags (``measure/mistake/<id>``), for the reference cache."""
+        if not self.measures:
+            return {}
+        reference = self.assignment.read(self.spec.shaders.reference)
+        with self.renderer.program(reference, self.assignment.vertex_source()) as program:
+            samples = self.samples(program, depth=True)
+        out = {"measure/reference": np.stack(samples)}
+        self.watch_measure(out)
+        for key, text, probe in jobs:
+            if probe:
+                continue
+            try:
+                with self.renderer.program(text, self.assignment.vertex_source()) as program:
+                    tags = sorted(f.tag for f in self.measured(program, depth=True))
+            except BuildError:
+                continue
+            out[f"measure/{key}"] = np.array(tags or [""], dtype=str)
+        return out
+
+    def samples(self, program: moderngl.Program, depth: bool) -> list[np.ndarray]:
+        """``program``'s measurement draws, each at its texel centres."""
+        return [measure.texel_samples(self.renderer.draw_square(program, d.case, d.matrices, measure.SIDE, depth).raw)
+                for d in measure.probe_draws(self.spec)]
+
+    def _fit(self, samples: list[np.ndarray]) -> measure.Measured:
+        assert self.spec.probe is not None
+        tex = self.assignment.texture(self.spec.probe.normal)
+        return measure.fit(samples, measure.encoded_map(tex), tex.kind == "gradient_from_height")
+
+    def watch_measure(self, arrays: dict[str, np.ndarray]) -> None:
+        """Keep the reference's fit and the known mistakes' tags from the reference arrays."""
+        p = self.spec.probe
+        if not self.measures or p is None or "measure/reference" not in arrays:
+            return
+        self.measured_reference = self._fit(list(arrays["measure/reference"]))
+        mask = self.assignment.texture(p.region or p.normal)
+        color = self.assignment.texture(p.color) if p.color else None
+        alpha = (lambda t: assets_mod.texture_pixels(self.renderer.asset_set, t)[..., 3])  # noqa: E731
+        self._maps = measure.Textures(alpha(mask), alpha(color) if color else None, mask, color)
+        self.mistake_tags = {key.split("/", 2)[2]: frozenset(str(t) for t in arrays[key] if t)
+                             for key in arrays if key.startswith("measure/mistake/")}
+
+    def measured(self, program: moderngl.Program, depth: bool) -> list[findings_mod.Finding]:
+        """What ``program`` computes that the reference does not (measured findings); ``depth``:
+        the graded draws used the depth buffer (the measurement draws in their state)."""
+        if self.measured_reference is None or self._maps is None:
+            return []
+        t0 = time.perf_counter()
+        try:
+            student = self._fit(self.samples(program, depth))
+        except moderngl.Error:
+            return []
+        finally:
+            self.timings["measure"] = time.perf_counter() - t0
+        assert self.spec.probe is not None
+        return measure.differences(student, self.measured_reference, self._maps,
+                                   self.assignment.texture(self.spec.probe.normal))
 
     def watch(self, cases: list[tuple[Case, Region, dict[str, np.ndarray]]]) -> None:
         """Keep each case's reference side, in case order, from its region and its reference

@@ -19,7 +19,7 @@ import moderngl
 import numpy as np
 
 from grader.engine import assets as assets_mod
-from grader.engine import explain, findings, intake, pictures, scene, similarity
+from grader.engine import explain, findings, intake, measure, pictures, scene, similarity
 from grader.engine import metrics as score
 from grader.engine.assignment import Assignment, Case
 from grader.engine.config import cache_dir
@@ -31,7 +31,7 @@ from grader.i18n import N_, Text
 from grader.version import __version__
 
 # the engine's files whose code shapes the cached reference arrays: a change to one renders them afresh
-_ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py", "findings.py", "finder.py")
+_ENGINE_FILES = ("render.py", "scene.py", "assets.py", "grading.py", "findings.py", "finder.py", "measure.py")
 _COVER_ALL = "#version 410 core\nout vec4 {out};\nvoid main() {{ {out} = vec4(1.0); }}\n"  # {out}: the fragment output
 
 
@@ -44,6 +44,7 @@ class Options:
     thumbnail: int = 0  # >0: a JPEG of the first visible case, this many pixels wide (bulk reports)
     range_check: bool = False  # count finite values outside [0, 1] (stress runs)
     flip: bool = False  # FLIP mean for visible cases (costly on a CPU: off unless asked for)
+    measure: bool = True  # measured findings below full marks (docs/FEEDBACK.md); off only to time their cost
 
 
 @dataclass
@@ -138,6 +139,7 @@ class Grader:
             refs.append(Reference(case, region, prep, np.ascontiguousarray(a["geometry"][region])))
             watched.append((case, region, a))
         self.finder.watch(watched)
+        self.finder.watch_measure(arrays)
         return refs
 
     def _region(self, geometry: np.ndarray, scale: float = 1.0) -> tuple[slice, slice]:
@@ -214,8 +216,11 @@ class Grader:
             # graded as Mesa sees it, and told what a strict core profile (macOS) would refuse
             r.findings += findings.core_profile_findings(src.text, self.spec.render.fragment_output)
             # what the linked program declares (always) and reads (below full marks)
-            r.findings += self.finder.program_findings(src, programs[self.assignment.vertex_source()],
-                                                       below_full=r.score < r.max_score)
+            program = programs[self.assignment.vertex_source()]
+            r.findings += self.finder.program_findings(src, program, below_full=r.score < r.max_score)
+            if r.score < r.max_score and (options or Options()).measure:  # what the program computes (docs/FEEDBACK.md)
+                measured = self.finder.measured(program, depth=not known_coverage)
+                r.findings = measure.merge(r.findings, measured, self.finder.mistake_tags)
             return graded
 
     def render_student(self, src: intake.Source, t: float, sha256: str = "") -> Graded:

@@ -125,9 +125,12 @@ class Renderer:
         # texture-space cases draw at their own size, into the corner of one framebuffer
         self._atlas_sizes = {c.name: self._atlas_size(c) for c in self.spec.cases if c.is_atlas}
         self._fb_size = _pair([max([self.size[i], *(s[i] for s in self._atlas_sizes.values())]) for i in (0, 1)])
-        self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms})
+        probe = self.spec.probe  # the measurement's cases set the light as a case uniform
+        self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms} | ({probe.light} if probe else set()))
         self._initial_uniforms: dict[int, dict] = {}
         self._vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> its vertex array
+        self._square_vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> the measurement's square (draw_square)
+        self._square: dict[str, moderngl.Buffer] = {}
         self._matrices: dict[tuple, dict[str, bytes]] = {}
         self._fbo, self._resolve = self._framebuffers()
         self._color_only: moderngl.Framebuffer | None = None  # framebuffer without depth, for draws whose coverage is known
@@ -261,21 +264,7 @@ class Renderer:
         coverage is the geometry's. Only multisampled renderers ignore it."""
         ctx = self.ctx
         members = set(program)
-        for name, data in self._case_matrices(case, jitter_rad).items():
-            if name in members:
-                _uniform(program, name).write(data)
-        # Uniform values persist in a program across draws: a case that does not set one gets the
-        # value the program linked with (its initializer), not the previous case's.
-        initial = self._initial_uniforms.setdefault(program.glo, {
-            name: _uniform(program, name).value for name in self._case_uniform_names if name in members})
-        for name, value in initial.items():
-            wanted = case.uniforms.get(name, value)
-            if isinstance(wanted, list):
-                wanted = tuple(type(v)(w) for v, w in zip(value, wanted)) if isinstance(value, tuple) else tuple(wanted)
-            elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
-                wanted = type(value)(round(wanted))
-            _uniform(program, name).value = wanted
-        self._bind_textures(program, members, case)
+        self._set_inputs(program, members, case, self._case_matrices(case, jitter_rad))
         vao = self._vertex_array(program, members)
         size = self.case_size(case)
         width, height = size
@@ -311,6 +300,73 @@ class Renderer:
             ctx.copy_framebuffer(self._resolve, self._fbo)
         _gl_flush()
         return _Pending(viewport, None if depth else coverage)
+
+    def _set_inputs(self, program: moderngl.Program, members: set[str], case: Case, matrices: dict[str, bytes]) -> None:
+        """The matrix uniforms, the case's uniforms and every texture, before a draw."""
+        for name, data in matrices.items():
+            if name in members:
+                _uniform(program, name).write(data)
+        # Uniform values persist in a program across draws: a case that does not set one gets the
+        # value the program linked with (its initializer), not the previous case's.
+        initial = self._initial_uniforms.setdefault(program.glo, {
+            name: _uniform(program, name).value for name in self._case_uniform_names if name in members})
+        for name, value in initial.items():
+            wanted = case.uniforms.get(name, value)
+            if isinstance(wanted, list):
+                wanted = tuple(type(v)(w) for v, w in zip(value, wanted)) if isinstance(value, tuple) else tuple(wanted)
+            elif isinstance(value, (int, bool)):  # spec values arrive as floats; int/bool uniforms want ints
+                wanted = type(value)(round(wanted))
+            _uniform(program, name).value = wanted
+        self._bind_textures(program, members, case)
+
+    def draw_square(self, program: moderngl.Program, case: Case, matrices: dict[str, np.ndarray], side: int,
+                    depth: bool) -> Frame:
+        """One of the measurement's draws (:mod:`grader.engine.measure`): a square of the mesh's
+        attributes filling a ``side`` x ``side`` frame (texture coordinates 0..1, normal +z), with
+        ``matrices`` (semantic -> 4x4) for the matrix uniforms and the case's uniforms and textures
+        bound as for every draw, in the state of the graded draws (``depth``: with the depth
+        buffer and test, as those were), so the driver reuses the program's compiled variant."""
+        members = set(program)
+        self._set_inputs(program, members, case, {name: scene.gl_bytes(matrices[sem]) for name, sem in
+                                                  self.spec.uniforms.items() if sem in matrices})
+        vao = self._square_array(program, members)
+        ctx, rs = self.ctx, self.spec.render
+        (self._fbo if depth else self._colour_framebuffer()).use()
+        ctx.viewport = ctx.scissor = (0, 0, side, side)
+        if depth:
+            ctx.clear(*rs.clear_color, depth=1.0)
+        else:
+            ctx.clear(*rs.clear_color)
+        flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
+        ctx.depth_func = "<"
+        if rs.cull_face != "none":
+            flags |= moderngl.CULL_FACE
+            ctx.cull_face = rs.cull_face
+        if rs.blend == "alpha":
+            flags |= moderngl.BLEND
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.front_face = "ccw"
+        ctx.enable_only(flags)
+        vao.render(moderngl.TRIANGLES)
+        ctx.scissor = None
+        fb = self._fbo if depth else self._colour_framebuffer()
+        raw = np.frombuffer(fb.read((0, 0, side, side), components=4, dtype="f4"), dtype=np.float32)
+        return Frame(raw.reshape(side, side, 4), np.ones((side, side), bool))
+
+    def _square_array(self, program: moderngl.Program, members: set[str]) -> moderngl.VertexArray:
+        """The measurement's square for ``program``: one vertex array per program, beside its mesh's."""
+        vao = self._square_vaos.get(program.glo)
+        if vao is None:
+            if not self._square:
+                data = {"position": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], "normal": [[0, 0, 1]] * 4,
+                        "texcoord": [[0, 0], [1, 0], [1, 1], [0, 1]]}
+                self._square = {sem: self.ctx.buffer(np.array(v, np.float32).tobytes()) for sem, v in data.items()}
+                self._square["index"] = self.ctx.buffer(np.array([0, 1, 2, 0, 2, 3], np.uint32).tobytes())
+            content = [(self._square[sem], "3f" if sem != "texcoord" else "2f", name)
+                       for name, sem in self.spec.mesh.attributes.items() if name in members]
+            vao = self._square_vaos[program.glo] = self.ctx.vertex_array(program, content, self._square["index"],
+                                                                         index_element_size=4)
+        return vao
 
     def _bind_textures(self, program: moderngl.Program, members: set[str], case: Case) -> None:
         """Every texture the spec names on its unit, and nothing on any other unit this context
@@ -355,9 +411,10 @@ class Renderer:
     def forget(self, program: moderngl.Program) -> None:
         """Release what the renderer made for a program about to be released."""
         self._initial_uniforms.pop(program.glo, None)
-        vao = self._vaos.pop(program.glo, None)
-        if vao is not None:
-            vao.release()
+        for vaos in (self._vaos, self._square_vaos):
+            vao = vaos.pop(program.glo, None)
+            if vao is not None:
+                vao.release()
 
     def collect(self, pending: _Pending) -> Frame:
         x, y, w, h = pending.viewport
@@ -371,9 +428,12 @@ class Renderer:
         return Frame(rgba, np.ascontiguousarray(depth[::-1] < 1.0))
 
     def release(self) -> None:
-        for obj in (*self._vaos.values(), *self._buffers.values(), *self._textures.values(), self._index):
+        for obj in (*self._vaos.values(), *self._square_vaos.values(), *self._buffers.values(), *self._square.values(),
+                    *self._textures.values(), self._index):
             obj.release()
         self._vaos.clear()
+        self._square_vaos.clear()
+        self._square.clear()
         if self._color_only is not None:
             self._color_only.release()
         self._fbo.release()

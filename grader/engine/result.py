@@ -160,7 +160,7 @@ class Finding(BaseModel):
     """One thing the grader noticed about a submission, in the student's words (see
     docs/FEEDBACK.md). ``cases`` names visible cases only; hidden evidence is counted."""
 
-    kind: Literal["known_mistake", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit", "core_profile",
+    kind: Literal["known_mistake", "measured", "unread_input", "unset_uniform", "nonfinite", "out_of_range", "unlit", "core_profile",
                   "vertex_shader", "wrong_assignment"]
     mistake: str | None = Field(None, description="the known mistake's id (known_mistake only)")
     message: str = Field(description="English text")
@@ -188,6 +188,8 @@ class Finding(BaseModel):
         """A short id for tables and CSVs: the mistake's id, else the kind (``unread_input:normal``)."""
         if self.kind == "known_mistake":
             return self.mistake or self.kind
+        if self.kind == "measured":  # what the measurement found, by its tag (docs/FEEDBACK.md)
+            return str(self.params.get("tag", self.kind))
         name = self.params.get("name")
         return f"{self.kind}:{name}" if name else self.kind
 
