@@ -101,15 +101,15 @@ def test_scaffold_edit_data_only_and_grade(tmp_path):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_hostile_samples_get_their_verdicts_on_every_assignment(name):
+def test_hostile_samples_get_their_verdicts_on_every_assignment(any_pool, name):
     """The hostile kinds are built from any assignment's reference (code at the end of main that
-    feeds the spec's fragment output), not from one line of ggsample09's."""
+    feeds the spec's fragment output), not from one line of ggsample09's. On the module's pool,
+    with a budget of 2 s for these calls."""
     from grader.lab import samples
 
     a = assignment.load(name)
     hostile = [h for h in samples.hostile_samples(a) if h.name != "1e8-iterations"]  # one timeout is enough
-    with WorkerPool(PoolConfig(assignment=name, workers=1, timeout_s=2.0)) as pool:
-        got = {h.name: pool.grade(h.data).result for h in hostile}
+    got = {h.name: o.result for h, o in any_pool.grade_many(((h, h.data) for h in hostile), assignment=name, timeout_s=2.0)}
     wrong = {n: (r.status.value, r.message) for n, r in got.items() if r.status != next(h.expect for h in hostile if h.name == n)}
     assert not wrong, wrong
     assert "nonfinite" in got["nan-factory"].flags  # the added code runs: it reaches the output

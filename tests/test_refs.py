@@ -108,5 +108,5 @@ def test_tolerance_applies_across_renderers_only(noise, renderer, ok):
     a, arrays = _golden_arrays(noise)
     golden_renderer = refs.load_manifest(a)["sets"]["builtin"]["renderer"]
     info = {"renderer": golden_renderer if renderer == "same" else "NVIDIA H100/PCIe/SSE2 | 4.6.0 NVIDIA 550"}
-    checks = refs.check(a, arrays, info, "builtin")
+    checks = refs.check(a, arrays, info, "builtin", flip=False)  # FLIP is reported, never part of a verdict
     assert all(c.ok for c in checks) == ok, [(c.case, c.role, c.reason) for c in checks if not c.ok]

@@ -30,7 +30,8 @@ ORIGIN = {"Origin": "http://testserver"}
 
 def _api(tmp_path, zone: str = "Asia/Tokyo") -> Api:
     api = Api(tmp_path)
-    api.settings = Settings(data_dir=tmp_path / "data", rate_limit=3, rate_limit_total=5, timezone=zone)
+    # nothing grades here: the page answers with the queued state at once instead of waiting GRADER_WAIT for a verdict
+    api.settings = Settings(data_dir=tmp_path / "data", rate_limit=3, rate_limit_total=5, timezone=zone, wait_s=0.1)
     api.store.clock = FixedClock(DUE - timedelta(days=1))
     return api
 

@@ -129,8 +129,11 @@ def _heat(a8: np.ndarray, b8: np.ndarray) -> np.ndarray:
     return np.stack([v, v // 3, 255 - v], axis=-1).astype(np.uint8)
 
 
-def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | None = None) -> list[Check]:
-    """Compare fresh renders with the goldens (built-in: pixels; other sets: numbers)."""
+def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | None = None,
+          flip: bool = True) -> list[Check]:
+    """Compare fresh renders with the goldens (built-in: pixels; other sets: numbers). ``flip``:
+    also report FLIP for a changed frame (about half a second a frame on a CPU; never part of
+    the verdict, which the tolerances decide)."""
     manifest = load_manifest(a)
     tol = {**DEFAULT_TOLERANCE, **manifest.get("tolerance", {})}
     known = manifest["sets"].get(asset_kind)
@@ -150,7 +153,7 @@ def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | 
             png = a.folder / "goldens" / "builtin" / f"{case.name}-{role}.png"
             if asset_kind == "builtin" and png.is_file():
                 golden = np.asarray(Image.open(png).convert("RGB"))
-                _compare_pixels(c, rgb8, cov, golden, tol, ppd=score.case_flip_ppd(case))
+                _compare_pixels(c, rgb8, cov, golden, tol, ppd=score.case_flip_ppd(case) if flip else None)
                 if same_renderer and c.ok and not c.hash_equal:
                     c.ok, c.reason = False, f"changed on the goldens' own renderer, which is bit-stable (max {c.max_abs} LSB)"
                 if not c.ok and out is not None:
@@ -170,9 +173,9 @@ def check(a: Assignment, arrays: dict, info: dict, asset_kind: str, out: Path | 
 
 
 def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarray, tol: dict,
-                    ppd: float = score.FLIP_PPD) -> None:
+                    ppd: float | None = score.FLIP_PPD) -> None:
     """``c``'s pixel statistics of ``new`` against its golden; FLIP at ``ppd`` pixels per degree
-    (the case's, as grading uses: half FLIP's default for a half-size case)."""
+    (the case's, as grading uses: half FLIP's default for a half-size case; None: no FLIP)."""
     if golden.shape != new.shape:
         c.ok, c.reason = False, f"size changed: golden {golden.shape[1]}x{golden.shape[0]}, now {new.shape[1]}x{new.shape[0]}"
         return
@@ -182,7 +185,8 @@ def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarr
     c.share_over_1 = float((diff[foot] > 1).mean()) if foot.any() else 0.0
     box = score.bbox(foot, 6, foot.shape) or (slice(0, new.shape[0]), slice(0, new.shape[1]))
     c.ssim = float(score.ssim_map(score.luma8(new[box]), score.luma8(golden[box]))[foot[box]].mean()) if foot.any() else 1.0
-    c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box], new[box], ppd)[foot[box]].mean())
+    if ppd is not None:
+        c.flip = 0.0 if c.max_abs == 0 else float(score.flip_map(golden[box], new[box], ppd)[foot[box]].mean())
     problems = []
     if c.max_abs > tol["max_abs"]:
         problems.append(f"max difference {c.max_abs} LSB > {tol['max_abs']}")

@@ -272,14 +272,15 @@ class _Worker:
         self.tasks += 1
         try:
             self.conn.send(task)
-            outcome = self._watch(None)  # setting up (the grader's own work): only the machine can stop it
+            outcome = self._watch(None, absolute=True)  # setting up (the grader's own work): only the machine can stop it
             if outcome is not None:
                 return outcome
             msg = self.conn.recv()
             if msg[0] == "begin":
                 self.reference = msg[1]
-                budget = max(self.config.budget_s(msg[1]["cpu" if self.cpu_clock else "wall"]), floor_s)
-                outcome = self._watch(budget)
+                budget = (task.timeout_s if task.timeout_s is not None else
+                          max(self.config.budget_s(msg[1]["cpu" if self.cpu_clock else "wall"]), floor_s))
+                outcome = self._watch(budget, absolute=task.timeout_s is not None or self.config.timeout_s is not None)
                 if outcome is not None:
                     return outcome
                 msg = self.conn.recv()
@@ -298,11 +299,12 @@ class _Worker:
         self.kill()
         return "crashed", Text(N_("the shader compiler or driver crashed (%(why)s)"), {"why": why}), None
 
-    def _watch(self, budget: float | None) -> tuple[str, object, object] | None:
+    def _watch(self, budget: float | None, absolute: bool) -> tuple[str, object, object] | None:
         """Watch the running task until its next message is there (None), its budget is spent
         ("timeout") or the machine starved it ("starved"). ``budget`` None: the worker is still
         setting up (no budget of the submission's is spent, nothing is demoted), and the
-        machine's bounds are those of the largest budget."""
+        machine's bounds are those of the largest budget. ``absolute``: the budget is in plain
+        seconds (its timeout says so), not in references."""
         cfg = self.config
         limit = budget if budget is not None else cfg.budget_bound_s
         backstop, giveup = limit * cfg.backstop_factor, limit * max(cfg.giveup_factor, cfg.backstop_factor)
@@ -320,7 +322,7 @@ class _Worker:
                 self.kill()
                 # others used at least a quarter of a core meanwhile (other grading, other programs)
                 shared = busy is None or busy0 is None or (busy - busy0) - used > 0.25 * wall
-                return "timeout", self._timeout_text(budget), {"shared": shared}
+                return "timeout", self._timeout_text(budget, absolute), {"shared": shared}
             trail.append((wall, used))
             while len(trail) > 1 and trail[1][0] <= wall - window:
                 trail.popleft()
@@ -336,8 +338,8 @@ class _Worker:
             step = min(0.05, max(giveup - wall, 0.001))
         return None
 
-    def _timeout_text(self, budget: float) -> Text:
-        if self.config.timeout_s is not None:  # a budget in plain seconds
+    def _timeout_text(self, budget: float, absolute: bool) -> Text:
+        if absolute:  # a budget in plain seconds
             key = (N_("grading used more than %(limit)s CPU seconds (an endless or very long loop?)")
                    if self.cpu_clock else N_("grading used more than %(limit)s seconds (an endless or very long loop?)"))
             return Text(key, {"limit": f"{budget:g}"})
@@ -376,12 +378,13 @@ class WorkerPool:
 
     def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
               thumbnail: int = 0, flip: bool = False, range_check: bool = False,
-              task_id: str | None = None) -> Outcome:
+              task_id: str | None = None, timeout_s: float | None = None) -> Outcome:
         """Grade one submission's bytes. Always returns a verdict; never raises for bad input.
         ``task_id`` names the grading for pools that deliver tasks more than once (Celery); a
-        local pool runs each call exactly once and needs none."""
+        local pool runs each call exactly once and needs none. ``timeout_s``: a budget in plain
+        seconds for this call only (lab runs and tests; None: the pool's)."""
         return self._submit("grade", data, assignment, images=images, image_format=image_format,
-                            thumbnail=thumbnail, flip=flip, range_check=range_check)
+                            thumbnail=thumbnail, flip=flip, range_check=range_check, timeout_s=timeout_s)
 
     def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""

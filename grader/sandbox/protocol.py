@@ -86,6 +86,7 @@ class Task:
     range_check: bool = False
     t: float = 0.0  # for "render"
     remeasure: bool = False  # the worker measures its reference cost again first (a timeout's confirmation)
+    timeout_s: float | None = None  # a budget in plain seconds for this task only (None: the pool's)
 
 
 @dataclass
@@ -118,8 +119,9 @@ class GradingPool(Protocol):
 
     def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
               thumbnail: int = 0, flip: bool = False, range_check: bool = False,
-              task_id: str | None = None) -> Outcome:
-        """Grade one submission's bytes; always a verdict (or an ``abandoned`` outcome), never an exception."""
+              task_id: str | None = None, timeout_s: float | None = None) -> Outcome:
+        """Grade one submission's bytes; always a verdict (or an ``abandoned`` outcome), never an
+        exception. ``timeout_s``: a budget in plain seconds for this call (None: the pool's)."""
 
     def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
                    **options) -> Iterator[tuple[object, Outcome]]:
