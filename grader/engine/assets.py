@@ -176,6 +176,7 @@ def probe_pixels(kind: str, probe: str) -> np.ndarray | None:
     * ``decode``: a normal map's normals normalize(g, 1) as n * 0.5 + 0.5 (a gradient map's g * 0.5
       + 0.5 in RG) from :func:`probe_gradients`, alpha 1 (land); a colour map whose R and G say
       which texel was read ((i + 0.5) / N, (j + 0.5) / N) under B = 1;
+    * ``gloss``: ``decode`` with the normal (or gradient) map's alpha 0 (sea: the highlight open);
     * ``region``: a flat normal (slope 0) with alpha 0 (sea) in the left half, 1 on the right; a
       white colour map with alpha 0 in the lower half, 1 above; a height map 0 left, 1 right."""
     n = PROBE_TEXELS
@@ -183,7 +184,7 @@ def probe_pixels(kind: str, probe: str) -> np.ndarray | None:
     left = np.arange(n)[None, :] < n // 2
     lower = np.arange(n)[:, None] < n // 2
     if kind in ("normal_from_height", "gradient_from_height"):
-        g = probe_gradients() if probe == "decode" else np.zeros((n, n, 2))
+        g = np.zeros((n, n, 2)) if probe == "region" else probe_gradients()
         if kind == "normal_from_height":
             v = np.concatenate([g, np.ones((n, n, 1))], axis=-1)
             enc = v / np.linalg.norm(v, axis=-1, keepdims=True) * 0.5 + 0.5
@@ -192,15 +193,17 @@ def probe_pixels(kind: str, probe: str) -> np.ndarray | None:
         out[..., :3] = np.rint(np.clip(enc, 0.0, 1.0) * 255.0)
         if probe == "region":
             out[..., 3] = np.where(left, 0, 255)
+        elif probe == "gloss":
+            out[..., 3] = 0
     elif kind == "color":
-        if probe == "decode":
+        if probe in ("decode", "gloss"):
             idx = (np.arange(n) + 0.5) / n
             out[..., 0] = np.rint(np.broadcast_to(idx[None, :], (n, n)) * 255.0)
             out[..., 1] = np.rint(np.broadcast_to(idx[:, None], (n, n)) * 255.0)
         else:
             out[..., 3] = np.where(lower, 0, 255)
     elif kind == "height":
-        out[...] = np.where(left, 0, 255)[..., None] if probe == "region" else 255
+        out[...] = np.where(left, 0, 255)[..., None] if probe == "region" else (0 if probe == "gloss" else 255)
     else:
         return None
     return out

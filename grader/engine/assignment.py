@@ -120,7 +120,7 @@ class TextureOverride(_Model):
     seed: int = 0
     # the measurement's own images (grader/engine/measure.py, docs/FEEDBACK.md): set by the
     # measurement's cases, never in a spec's
-    probe: Literal["decode", "region"] | None = Field(None, description="the measurement's probe image of this kind instead")
+    probe: Literal["decode", "gloss", "region"] | None = Field(None, description="the measurement's probe image of this kind instead")
 
 
 class Case(_Model):

@@ -66,6 +66,8 @@ DECODE = [("+x", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), ("-x", (-1.0, 0.0, 0.0), (0.
 # The highlight and its dark twin: the same light at 45 degrees, the half vector straight up (on
 # the flat normal: the whole highlight), then sideways (none).
 HIGHLIGHT = [("highlight", (_R, 0.0, _R), (-_R, 0.0, _R)), ("dark", (_R, 0.0, _R), (0.0, _R, -_R))]
+# The highlight's exponent: the same light and half vector on the decode's tilts, on the sea
+GLOSS = ("gloss", (_R, 0.0, _R), (-_R, 0.0, _R))
 
 
 @dataclass(frozen=True)
@@ -76,7 +78,8 @@ class Draw:
 
 def probe_draws(spec: Spec) -> list[Draw]:
     """The measurement's draws, in the order :func:`fit` reads them: the six axis lights on the
-    decode images, then the highlight and its dark twin on the region images. Each puts every
+    decode images, then the highlight and its dark twin on the region images, then the
+    highlight on the decode's tilts (the gloss images: the sea). Each puts every
     vertex at the eye-space point -v * DISTANCE (a modelview with no linear part), so the view
     vector is v everywhere, with the normal matrix the identity (the square's tangent frame is
     eye space, for a vertex shader that builds it from the normal as the course's do)."""
@@ -84,7 +87,8 @@ def probe_draws(spec: Spec) -> list[Draw]:
     assert p is not None
     maps = [s for s in (p.normal, p.color, p.region) if s]
     out = []
-    for name, light, view, image in [(*d, "decode") for d in DECODE] + [(*d, "region") for d in HIGHLIGHT]:
+    for name, light, view, image in [(*d, "decode") for d in DECODE] + [(*d, "region") for d in HIGHLIGHT] + \
+            [(*GLOSS, "gloss")]:
         point = -np.array(view) * DISTANCE
         modelview = np.eye(4)
         modelview[:3, :3] = 0.0
@@ -126,6 +130,7 @@ class Measured:
     ambient: float
     color_lookup: str | None
     highlight: dict[tuple[bool, bool], bool] | None  # (mask map alpha 0, colour alpha 0) -> the highlight shows
+    exponent: float | None = None  # the highlight's: spec = k_s (n . h)^e fitted on the tilts
 
 
 def _angles(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -201,7 +206,22 @@ def fit(samples: list[np.ndarray], encoded: np.ndarray, gradient: bool) -> Measu
         highlight = {(sea, clear): bool(np.median(lit[rows, cols]) > LIT)
                      for sea, cols in ((True, slice(0, half)), (False, slice(half, N)))
                      for clear, rows in ((True, slice(0, half)), (False, slice(half, N)))}
-    return Measured(decode, response, ambient, _color_lookup(samples[4]), highlight)
+    exponent = _exponent(samples[8][..., 2], measured, ambient) if len(samples) >= 9 and decode is not None else None
+    return Measured(decode, response, ambient, _color_lookup(samples[4]), highlight, exponent)
+
+
+def _exponent(blue: np.ndarray, measured: np.ndarray, ambient: float) -> float | None:
+    """The highlight's exponent from the gloss draw: what the draw adds over the ambient and the
+    Lambert term (known from the axis lights: max(k n . l, 0) = max(m . l, 0)) is k_s (n . h)^e
+    with h = +z, a line in log-log over the texels where it shows; None with too few of them."""
+    light = np.array(GLOSS[1])
+    spec = blue - ambient - np.maximum(measured @ light, 0.0)
+    nz = measured[..., 2] / np.maximum(np.linalg.norm(measured, axis=-1), 1e-9)
+    ok = (spec > 0.004) & (nz > 0.3) & (nz < 0.995)
+    if ok.sum() < 6 or np.ptp(np.log(nz[ok])) < 0.02:
+        return None
+    slope = np.polyfit(np.log(nz[ok]), np.log(spec[ok]), 1)[0]
+    return float(slope) if slope > 0.5 else None
 
 
 def _color_lookup(sample: np.ndarray) -> str | None:
@@ -289,6 +309,8 @@ AMBIENT_MISSING = N_("Your shader has no ambient term: where the light does not 
                      "dimly lit.")
 AMBIENT_SCALED = N_("Your shader's ambient term is %(ratio)s times the reference's: the unlit side comes out too dark "
                     "or too bright.")
+EXPONENT = N_("Your highlight's shininess (the exponent) is about %(exponent)s where it should be %(reference)s: the "
+              "highlight comes out too wide or too narrow.")
 SPECULAR_MISSING = N_("Your shader adds no highlight at all: under every light and half vector the grader tried, on "
                       "sea and on land, the specular term adds nothing.")
 _NOWHERE = {
@@ -350,6 +372,9 @@ def differences(student: Measured, reference: Measured, maps: Textures, normal: 
     if student.color_lookup and reference.color_lookup and student.color_lookup != reference.color_lookup:
         add("color.texcoord", COLOR_LOOKUP, lookup=student.color_lookup, expression=LOOKUPS[student.color_lookup])
     out += _ambient(student, reference)
+    e, er = student.exponent, reference.exponent
+    if same_reading and e and er and student.highlight == reference.highlight and not 0.7 <= e / er <= 1.4:
+        add("specular.exponent", EXPONENT, exponent=round(e), reference=round(er))
     if same_reading and student.highlight is not None and reference.highlight is not None:
         out += _highlight(student.highlight, reference.highlight, maps)
     return out
