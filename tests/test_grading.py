@@ -314,7 +314,7 @@ def test_flag_wording_is_one_table():
     assert FLAG_TEXT["missing_object"] == "Less than half of the object was drawn."
 
 
-def test_an_atlas_case_shades_every_texel_and_the_reference_scores_100_against_itself():
+def test_an_atlas_case_shades_every_texel_and_the_reference_scores_100_against_itself(pool):
     """A texture-space case (``kind = "atlas"``, docs/TRADEOFF.md) added through overrides: the
     sphere drawn at its texture coordinates covers the whole atlas (the mesh's texture-space
     footprint is [0, 1]^2), at the texture's resolution, front and back hemispheres alike; the
@@ -330,9 +330,9 @@ def test_an_atlas_case_shades_every_texel_and_the_reference_scores_100_against_i
     loaded = assignment.load("ggsample09", {"cases": cases})
     atlas = [c for c in loaded.spec.cases if c.is_atlas]
     assert len(atlas) == 2 and atlas[1].uniforms and not any(c.is_atlas for c in a.spec.cases)
-    with WorkerPool(PoolConfig(workers=1, timeout_s=10.0, overrides=json.dumps({"cases": cases}))) as p:
-        ref = p.grade(shader("reference.frag")).result
-        bad = p.grade(shader("calibration/bad/b10_fixed_light.frag")).result
+    over = json.dumps({"cases": cases})
+    ref = pool.grade(shader("reference.frag"), overrides=over, timeout_s=10.0).result
+    bad = pool.grade(shader("calibration/bad/b10_fixed_light.frag"), overrides=over, timeout_s=10.0).result
     assert ref.status == Status.graded and ref.score == 100 and not ref.flags
     by_name = {c.name: c for c in ref.cases}
     for case in atlas:

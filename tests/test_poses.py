@@ -11,7 +11,6 @@ import pytest
 from grader.engine import assignment as assignment_mod
 from grader.engine.metrics import points
 from grader.lab import poses, spin
-from grader.sandbox import PoolConfig, WorkerPool
 
 from .conftest import shader
 
@@ -75,7 +74,7 @@ def test_the_search_finds_the_subset_whose_mean_is_the_spin_mean():
 
 
 @pytest.mark.egl
-def test_a_case_weight_is_its_share_of_the_grade():
+def test_a_case_weight_is_its_share_of_the_grade(pool):
     """The fixed-light shader graded on two cases, the course's light (where it is right) and the
     moved light (where it is wrong): weighting the first 3 : 1 raises its grade exactly as the
     weighted mean says."""
@@ -85,8 +84,7 @@ def test_a_case_weight_is_its_share_of_the_grade():
     got = {}
     for w in (1.0, 3.0):
         cases = [dict(two[0], weight=w), two[1]]
-        with WorkerPool(PoolConfig(workers=1, overrides=json.dumps({"cases": cases}))) as pool:
-            got[w] = pool.grade(src).result
+        got[w] = pool.grade(src, overrides=json.dumps({"cases": cases})).result
     s = [c.score for c in got[1.0].cases]
     assert [c.weight for c in got[3.0].cases] == [3.0, 1.0] and [c.score for c in got[3.0].cases] == s
     g = A.spec.grading
@@ -95,18 +93,16 @@ def test_a_case_weight_is_its_share_of_the_grade():
 
 
 @pytest.mark.egl
-def test_a_half_size_case_scores_as_the_whole_frame_at_half_size():
+def test_a_half_size_case_scores_as_the_whole_frame_at_half_size(pool):
     """A pose case at ``scale = 0.5`` is the same picture and the same score as that pose on a
     renderer of half the size with the SSIM window and high-pass halved (what the pose study's
     half-size matrix measures)."""
     pose = {"name": "p", "t": 0.0, "angle_offset_deg": 105.0}
     src = shader("calibration/bad/b04_diffuse_only_bump.frag")
     w, h = A.spec.render.size
-    with WorkerPool(PoolConfig(workers=1, overrides=json.dumps({"cases": [dict(pose, scale=0.5)]}))) as pool:
-        scaled = pool.grade(src).result.cases[0]
+    scaled = pool.grade(src, overrides=json.dumps({"cases": [dict(pose, scale=0.5)]})).result.cases[0]
     whole = json.dumps({"cases": [pose], "scoring": spin.scoring_scaled(A, 0.5)})
-    with WorkerPool(PoolConfig(workers=1, size=(w // 2, h // 2), overrides=whole)) as pool:
-        small = pool.grade(src).result.cases[0]
+    small = pool.grade(src, overrides=whole, size=(w // 2, h // 2)).result.cases[0]
     assert 0 < scaled.score < 1 and (scaled.score, scaled.ssim, scaled.footprint_px) == (small.score, small.ssim, small.footprint_px)
 
 

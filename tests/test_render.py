@@ -156,7 +156,7 @@ def test_only_a_missing_builtin_is_an_unknown_texture(monkeypatch):
 
 
 @pytest.mark.egl
-def test_mirrored_repeat_mirrors():
+def test_mirrored_repeat_mirrors(pool):
     """``wrap = "mirrored_repeat"`` is GL_MIRRORED_REPEAT, not repeat: sampling the colour map at
     -s shows what s shows (nearest filtering, so exactly), and 1 - s does not."""
     import json
@@ -169,9 +169,9 @@ def test_mirrored_repeat_mirrors():
     ref = (a.folder / a.spec.shaders.reference).read_text()
     line = "  fc = texture(color, tc)"
     assert line in ref and textures[0]["sampler"] == "color"
-    with WorkerPool(PoolConfig(workers=1, timeout_s=10.0, overrides=json.dumps({"textures": textures}))) as pool:
-        plain, mirrored, shifted = (pool.grade(ref.replace(line, f"  fc = texture(color, {tc})").encode()).result
-                                    for tc in ("tc", "vec2(-tc.x, tc.y)", "vec2(1.0 - tc.x, tc.y)"))
+    over = json.dumps({"textures": textures})
+    plain, mirrored, shifted = (pool.grade(ref.replace(line, f"  fc = texture(color, {tc})").encode(), overrides=over,
+                                           timeout_s=10.0).result for tc in ("tc", "vec2(-tc.x, tc.y)", "vec2(1.0 - tc.x, tc.y)"))
     assert plain.score == 100 and mirrored.render_sha256 == plain.render_sha256
     assert shifted.render_sha256 != plain.render_sha256 and shifted.score < 90
 

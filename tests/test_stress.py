@@ -16,16 +16,16 @@ from .conftest import SHADERS, shader
 pytestmark = pytest.mark.egl
 
 
-def _grade_on(cases: list[dict], data: bytes, size=None):
-    with WorkerPool(PoolConfig(workers=1, size=size, overrides=json.dumps({"cases": cases}), timeout_s=30)) as p:
-        return p.grade(data, range_check=True).result
+def _grade_on(pool, cases: list[dict], data: bytes, size=None):
+    """``data`` graded on ``cases`` only (at ``size``), on the session's pool."""
+    return pool.grade(data, range_check=True, overrides=json.dumps({"cases": cases}), size=size, timeout_s=30).result
 
 
-def test_pole_views_and_back_light_stay_finite():
+def test_pole_views_and_back_light_stay_finite(pool):
     a = assignment.load("ggsample09")
     cases = [c for c in stress.load_cases(a) if c["name"] in ("pole-facing-camera", "light-behind", "extreme-bumps", "step-edge-heights")]
     assert len(cases) == 4
-    r = _grade_on(cases, shader("reference.frag"))
+    r = _grade_on(pool, cases, shader("reference.frag"))
     assert r.status.value == "graded" and r.score == 100
     for c in r.cases:
         assert math.isfinite(c.score) and c.footprint_px > 10000
@@ -54,8 +54,8 @@ def test_reference_nonfinite_pixels_are_excluded_and_reported(tmp_path, monkeypa
     assert itself.score == 100 and "nonfinite" in itself.flags
 
 
-def test_tiny_render_is_finite():
-    r = _grade_on([{"name": "tiny", "t": 0.15}], shader("calibration/bad/b05_flipped_y.frag"), size=(16, 16))
+def test_tiny_render_is_finite(pool):
+    r = _grade_on(pool, [{"name": "tiny", "t": 0.15}], shader("calibration/bad/b05_flipped_y.frag"), size=(16, 16))
     assert r.status.value == "graded" and math.isfinite(r.score) and 0 <= r.score <= 100
 
 

@@ -36,7 +36,7 @@ from grader.engine import assignment as assignment_mod
 from grader.engine import metrics
 from grader.sandbox import PoolConfig, WorkerPool
 
-POSE_KEYS = {"name", "t", "visible", "angle_offset_deg", "weight", "scale"}  # what makes a case a pose; the rest is its condition
+POSE_KEYS = {"name", "title", "title_ja", "t", "visible", "angle_offset_deg", "weight", "scale"}  # a pose and its names; the rest is its condition
 
 
 @dataclass(frozen=True)

@@ -378,13 +378,17 @@ class WorkerPool:
 
     def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
               thumbnail: int = 0, flip: bool = False, range_check: bool = False,
-              task_id: str | None = None, timeout_s: float | None = None) -> Outcome:
+              task_id: str | None = None, timeout_s: float | None = None, overrides: str = "",
+              size: tuple[int, int] | None = None) -> Outcome:
         """Grade one submission's bytes. Always returns a verdict; never raises for bad input.
         ``task_id`` names the grading for pools that deliver tasks more than once (Celery); a
-        local pool runs each call exactly once and needs none. ``timeout_s``: a budget in plain
-        seconds for this call only (lab runs and tests; None: the pool's)."""
+        local pool runs each call exactly once and needs none. For this call only (lab runs and
+        tests, which then need no pool of their own): ``timeout_s``, a budget in plain seconds;
+        ``overrides``, JSON merged into the spec; ``size``, the frame size (None or "": the
+        pool's). A worker keeps a warm grader for each assignment, overrides and size it has seen."""
         return self._submit("grade", data, assignment, images=images, image_format=image_format,
-                            thumbnail=thumbnail, flip=flip, range_check=range_check, timeout_s=timeout_s)
+                            thumbnail=thumbnail, flip=flip, range_check=range_check, timeout_s=timeout_s,
+                            overrides=overrides, size=size)
 
     def render(self, data: bytes, t: float, *, assignment: str | None = None) -> Outcome:
         """Render one frame of a (possibly untrusted) shader at animation phase ``t``."""

@@ -87,6 +87,8 @@ class Task:
     t: float = 0.0  # for "render"
     remeasure: bool = False  # the worker measures its reference cost again first (a timeout's confirmation)
     timeout_s: float | None = None  # a budget in plain seconds for this task only (None: the pool's)
+    overrides: str = ""  # JSON merged into the spec for this task only ("": the pool's)
+    size: tuple[int, int] | None = None  # the frame size for this task only (None: the pool's)
 
 
 @dataclass
@@ -119,9 +121,12 @@ class GradingPool(Protocol):
 
     def grade(self, data: bytes, *, assignment: str | None = None, images: bool = False, image_format: str = "png",
               thumbnail: int = 0, flip: bool = False, range_check: bool = False,
-              task_id: str | None = None, timeout_s: float | None = None) -> Outcome:
+              task_id: str | None = None, timeout_s: float | None = None, overrides: str = "",
+              size: tuple[int, int] | None = None) -> Outcome:
         """Grade one submission's bytes; always a verdict (or an ``abandoned`` outcome), never an
-        exception. ``timeout_s``: a budget in plain seconds for this call (None: the pool's)."""
+        exception. For this call only: ``timeout_s``, a budget in plain seconds; ``overrides``,
+        JSON merged into the spec (sweeps, stress runs); ``size``, the frame size (None or "":
+        the pool's)."""
 
     def grade_many(self, items: Iterable[tuple[object, bytes]], *, assignment: str | None = None,
                    **options) -> Iterator[tuple[object, Outcome]]:

@@ -51,8 +51,9 @@ def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
     threads = _configure(config)
     try:
         graders = _Graders(config, threads)
-        renderer = graders.get(config.assignment).renderer.renderer_string
-        graders.costs[config.assignment] = reference_cost(graders.get(config.assignment))  # before any submission waits on it
+        first = graders.key(config.assignment)
+        renderer = graders.get(first).renderer.renderer_string
+        graders.costs[first] = reference_cost(graders.get(first))  # before any submission waits on it
         conn.send(("ready", renderer))
     except Exception as exc:  # report start-up failure to the parent instead of dying silently
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
@@ -116,28 +117,33 @@ class _Graders:
         self.asset_set = assets.resolve(config.assets)
         self.ctx = None
         self.graders: dict = {}
-        self.costs: dict[str, dict[str, float]] = {}
-        self.served: dict[str, int] = {}
+        self.costs: dict[tuple, dict[str, float]] = {}
+        self.served: dict[tuple, int] = {}
 
-    def get(self, name: str):
+    def key(self, name: str, overrides: str = "", size: tuple[int, int] | None = None) -> tuple:
+        """Which warm grader a task needs: its assignment, with the task's spec overrides and
+        frame size where it gives them, else the pool's."""
+        return (name, overrides or self.config.overrides, tuple(size) if size else self.config.size)
+
+    def get(self, key: tuple):
         from grader.engine import assignment, grading
 
-        if name not in self.graders:
-            over = json.loads(self.config.overrides) if self.config.overrides else None
-            g = grading.Grader(assignment.load(name, over), self.asset_set, size=self.config.size,
-                               samples=self.config.samples, ctx=self.ctx)
+        if key not in self.graders:
+            name, overrides, size = key
+            g = grading.Grader(assignment.load(name, json.loads(overrides) if overrides else None), self.asset_set,
+                               size=size, samples=self.config.samples, ctx=self.ctx)
             self.ctx = g.renderer.ctx
-            self.graders[name] = g
-        return self.graders[name]
+            self.graders[key] = g
+        return self.graders[key]
 
-    def cost(self, name: str, fresh: bool = False) -> dict[str, float]:
-        """The reference cost of ``name`` on this worker (measured now when ``fresh`` or due)."""
-        grader = self.get(name)
-        served = self.served.get(name, 0)
-        if fresh or name not in self.costs or (served and served % REMEASURE_EVERY == 0):
-            self.costs[name] = reference_cost(grader)
-        self.served[name] = served + 1
-        return self.costs[name]
+    def cost(self, key: tuple, fresh: bool = False) -> dict[str, float]:
+        """The reference cost of grader ``key`` on this worker (measured now when ``fresh`` or due)."""
+        grader = self.get(key)
+        served = self.served.get(key, 0)
+        if fresh or key not in self.costs or (served and served % REMEASURE_EVERY == 0):
+            self.costs[key] = reference_cost(grader)
+        self.served[key] = served + 1
+        return self.costs[key]
 
     def close(self) -> None:
         for g in self.graders.values():
@@ -157,8 +163,9 @@ def _serve(conn, config: PoolConfig, graders: _Graders) -> None:
         try:
             # Untrusted work starts here: the pool counts the budget from this message on, so
             # building another assignment's grader (its references) is never charged to a student.
-            conn.send(("begin", graders.cost(task.assignment, fresh=task.remeasure)))
-            conn.send(_handle(task, graders.get(task.assignment)))
+            key = graders.key(task.assignment, task.overrides, task.size)
+            conn.send(("begin", graders.cost(key, fresh=task.remeasure)))
+            conn.send(_handle(task, graders.get(key)))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
         done += 1
