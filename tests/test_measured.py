@@ -9,6 +9,7 @@ import pytest
 
 from grader.engine import assets, assignment, grading, intake, measure
 from grader.engine.assignment import SpecError
+from grader.instructor.lms.gradescope import results_json
 
 pytestmark = pytest.mark.egl
 
@@ -171,3 +172,10 @@ def test_probe_images_are_the_documented_texels():
     assert region is not None and region[0, :, 3].tolist() == [0] * (n // 2) + [255] * (n // 2)
     assert region[0, 0, :3].tolist() == [128, 128, 255]
     assert assets.probe_pixels("normalization_cube", "decode") is None
+
+
+def test_a_measured_finding_reaches_gradescope_in_the_readers_language(pool):
+    r = pool.grade(rewritten("ggsample09", "vec4 iamb = kamb * lamb;", "vec4 iamb = 0.5 * kamb * lamb;")).result
+    extra = results_json(r, "", lang="ja")["extra_data"]["findings"]
+    assert [(f["kind"], f["params"]) for f in extra] == [("measured", {"tag": "ambient:scaled", "ratio": 0.5})]
+    assert r.localized("ja").findings[0].message == "シェーダの環境光の項は参照解の 0.5 倍です。光の当たらない側が暗すぎるか明るすぎます。"
