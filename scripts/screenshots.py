@@ -32,7 +32,7 @@ SHADERS = ROOT / "reference_shaders" / "ggsample09"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking"]
 ROSTER = "student_id,name,email\ns1001,山田 花子,hanako@example.ac.jp\ns1002,Erin English,erin@example.ac.jp\n" \
-         "s1003,佐藤 健,ken@example.ac.jp\n"
+         "s1003,佐藤 健,ken@example.ac.jp\ns1004,鈴木 一郎,ichiro@example.ac.jp\n"
 BROKEN = (SHADERS / "reference.frag").read_text().replace("normalize(h)", "normalize(nm)")  # 'nm' undeclared
 
 
@@ -87,7 +87,8 @@ def demo_term(data: Path, env: dict, clock: Path) -> tuple[dict[str, str], str]:
 
 
 def demo_submissions(url: str, tokens: dict[str, str], clock: Path) -> dict[str, str]:
-    """A good, a broken, a partly wrong and a late submission: the pages' ids for each."""
+    """A good, a broken and a partly wrong submission (s1002's: an override will replace its
+    grade), one 34 s late and one on time under an extension: the pages' ids for each."""
     ids = {}
     for when, student, kind, source in (
             ("2027-01-14T20:00:00+09:00", "s1001", "compile_error", BROKEN.encode()),
@@ -96,8 +97,10 @@ def demo_submissions(url: str, tokens: dict[str, str], clock: Path) -> dict[str,
              (SHADERS / "calibration" / "bad" / "b05_flipped_y.frag").read_bytes())):
         clock.write_text(when)  # one after the other: the latest is the good one
         ids[kind] = submit(url, tokens[student], source)
-    clock.write_text("2027-01-16T12:00:00+09:00")
-    ids["late"] = submit(url, tokens["s1003"], (SHADERS / "reference.frag").read_bytes())
+    clock.write_text("2027-01-15T23:59:34+09:00")  # 34 s after the class's due: 10 points off
+    ids["late"] = submit(url, tokens["s1004"], (SHADERS / "reference.frag").read_bytes())
+    clock.write_text("2027-01-16T12:00:00+09:00")  # late for the class, on time under s1003's extension
+    ids["extension"] = submit(url, tokens["s1003"], (SHADERS / "reference.frag").read_bytes())
     clock.write_text("2027-01-17T09:00:00+09:00")
     return ids
 
@@ -108,7 +111,11 @@ def pages(ids: dict[str, str]) -> list[tuple[str, str, str]]:
             ("result-compile-error", "student", f"/s/{ids['compile_error']}"),
             ("instructor", "teacher", "/instructor?assignment=ggsample09"),
             ("instructor-student", "teacher", "/instructor/students/s1001?assignment=ggsample09"),
-            ("instructor-submission", "teacher", f"/s/{ids['late']}")]
+            ("instructor-submission", "teacher", f"/s/{ids['extension']}"),
+            # issue 34: the grade that counts leads, in the late, extension and override cases, and
+            # the upload form of a student whose due has passed
+            ("result-late", "late", f"/s/{ids['late']}"), ("result-extension", "extension", f"/s/{ids['extension']}"),
+            ("result-override", "override", f"/s/{ids['partial']}"), ("home-late", "late", "/")]
 
 
 def photograph(url: str, tokens: dict[str, str], shots: list[tuple[str, str, str]], out: Path, langs: list[str],
@@ -122,7 +129,7 @@ def photograph(url: str, tokens: dict[str, str], shots: list[tuple[str, str, str
         for lang in langs:
             for width in widths:
                 sessions = {}
-                for who in ("", "student", "teacher"):
+                for who in ("", *tokens):
                     context = browser.new_context(viewport={"width": width, "height": 900}, locale=lang,
                                                   extra_http_headers={"Accept-Language": lang})
                     page = context.new_page()
@@ -170,7 +177,9 @@ def main() -> None:
             ids = demo_submissions(url, tokens, clock)
             grader("override", "set", "--student", "s1002", "--assignment", "ggsample09", "--score", "70",
                    "--reason", "oral exam", data=data, env=env)
-            saved = photograph(url, {"student": tokens["s1001"], "teacher": teacher}, pages(ids), args.out,
+            who = {"student": tokens["s1001"], "teacher": teacher, "late": tokens["s1004"], "extension": tokens["s1003"],
+                   "override": tokens["s1002"]}
+            saved = photograph(url, who, pages(ids), args.out,
                                args.lang or ["ja", "en"], args.width or [1280, 390])
         finally:
             os.killpg(proc.pid, signal.SIGINT)

@@ -26,7 +26,7 @@ from .conftest import SHADERS
 from .service_helpers import free_port
 from .test_accessibility import blocking
 
-pytestmark = [pytest.mark.browser]
+pytestmark = [pytest.mark.browser, pytest.mark.egl]
 
 DUE = datetime(2027, 1, 15, 14, 59, tzinfo=UTC)  # 23:59 JST
 REFERENCE = (SHADERS / "reference.frag").read_bytes()
