@@ -39,6 +39,10 @@ MISTAKES = [
      "specular.exponent", {"exponent": 20, "reference": 40}),
     ("blinn", "shininess-quartered", "const float kshi  = 40.0;", "const float kshi  = 10.0;",
      "specular.exponent", {"exponent": 10, "reference": 40}),
+    ("ggsample09", "wrapped-diffuse", "max(dot(nn, nl), 0.0)", "max((dot(nn, nl) + 0.5) / 1.5, 0.0)",
+     "diffuse.wrap", {"wrap": 0.5}),
+    ("ggsample09", "diffuse-from-h", "max(dot(nn, nl), 0.0)", "max(dot(nn, normalize(h)), 0.0)", "diffuse.vector:h", {}),
+    ("blinn", "diffuse-from-h", "max(dot(nn, nl), 0.0)", "max(dot(nn, normalize(h)), 0.0)", "diffuse.vector:h", {}),
     ("blinn", "no-ambient", "vec4 iamb = kamb * lamb;", "vec4 iamb = vec4(0.0);", "ambient:missing", {}),
     ("blinn", "bu-negated", "vec2 b = texture(gradient, tc).xy * 2.0 - 1.0;",
      "vec2 b = (texture(gradient, tc).xy * 2.0 - 1.0) * vec2(-1.0, 1.0);", "normal.sign:x", {"axes": "x"}),
@@ -58,6 +62,8 @@ MISTAKES = [
      "normal.texcoord", {"lookup": "flip_u", "expression": "(1 - s, t)"}),
     ("dot3", "colour-swapped", "fc = texture(color, tc)", "fc = texture(color, tc.yx)",
      "color.texcoord", {"lookup": "swap", "expression": "(t, s)"}),
+    ("dot3", "wrapped-diffuse", "max(dot(nn, nl), 0.0)", "max((dot(nn, nl) + 0.5) / 1.5, 0.0)",
+     "diffuse.wrap", {"wrap": 0.5}),
     ("dot3", "ambient-doubled", "vec4 iamb = kamb * lamb;", "vec4 iamb = 2.0 * kamb * lamb;", "ambient:scaled", {"ratio": 2.0}),
 ]
 

@@ -131,6 +131,8 @@ class Measured:
     color_lookup: str | None
     highlight: dict[tuple[bool, bool], bool] | None  # (mask map alpha 0, colour alpha 0) -> the highlight shows
     exponent: float | None = None  # the highlight's: spec = k_s (n . h)^e fitted on the tilts
+    lights: np.ndarray | None = None  # (6, N, N): the axis draws' blue, for the diffuse law (:func:`diffuse_law`)
+    normals: np.ndarray | None = None  # (N, N, 3): the measured normals, unit length
 
 
 def _angles(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -207,7 +209,34 @@ def fit(samples: list[np.ndarray], encoded: np.ndarray, gradient: bool) -> Measu
                      for sea, cols in ((True, slice(0, half)), (False, slice(half, N)))
                      for clear, rows in ((True, slice(0, half)), (False, slice(half, N)))}
     exponent = _exponent(samples[8][..., 2], measured, ambient) if len(samples) >= 9 and decode is not None else None
-    return Measured(decode, response, ambient, _color_lookup(samples[4]), highlight, exponent)
+    normals = measured / np.maximum(np.linalg.norm(measured, axis=-1, keepdims=True), 1e-9)
+    return Measured(decode, response, ambient, _color_lookup(samples[4]), highlight, exponent, np.stack(blue), normals)
+
+
+WRAPS = np.round(np.arange(0.0, 1.0001, 0.05), 2)  # the wrapped Lambert terms tried: (n . l + w) / (1 + w)
+
+
+def diffuse_law(lights: np.ndarray, ambient: float, normals: np.ndarray) -> tuple[str, float] | None:
+    """Which diffuse law the axis draws ``lights`` (6, N, N) follow on the reference's
+    ``normals``: ``("l", w)``, a Lambert term of the light vector wrapped by w (0: plain), or
+    ``("h", 0.0)``, a Lambert term of the half vector; each fitted with its own scale by least
+    squares over the draws less the ambient. None when no law fits within a tenth of the signal."""
+    signal = lights - ambient
+    scale = float(np.abs(signal).mean())
+    if scale < SIGNAL:
+        return None
+    halves = [np.array(light) + np.array(view) for _n, light, view in DECODE]
+    laws = [(("l", float(w)), [np.maximum((normals @ np.array(light) + w) / (1 + w), 0.0) for _n, light, _v in DECODE])
+            for w in WRAPS]
+    laws.append((("h", 0.0), [np.maximum(normals @ (h / np.linalg.norm(h)), 0.0) for h in halves]))
+    best, best_err = None, np.inf
+    for law, terms in laws:
+        x = np.stack(terms)
+        k = float((x * signal).sum() / max(float((x * x).sum()), 1e-12))
+        err = float(np.abs(signal - k * x).mean())
+        if err < best_err - 1e-6:
+            best, best_err = law, err
+    return best if best_err < 0.1 * scale else None
 
 
 def _exponent(blue: np.ndarray, measured: np.ndarray, ambient: float) -> float | None:
@@ -311,6 +340,10 @@ AMBIENT_SCALED = N_("Your shader's ambient term is %(ratio)s times the reference
                     "or too bright.")
 EXPONENT = N_("Your highlight's shininess (the exponent) is about %(exponent)s where it should be %(reference)s: the "
               "highlight comes out too wide or too narrow.")
+DIFFUSE_WRAP = N_("Your diffuse term is wrapped: it lights the surface as (n . l + %(wrap)s) / (1 + %(wrap)s) "
+                  "instead of n . l, so light reaches past the terminator and the relief looks flatter.")
+DIFFUSE_HALF = N_("Your diffuse term follows the half vector h, not the light vector l: the shading moves with the "
+                  "viewer instead of with the light.")
 SPECULAR_MISSING = N_("Your shader adds no highlight at all: under every light and half vector the grader tried, on "
                       "sea and on land, the specular term adds nothing.")
 _NOWHERE = {
@@ -372,6 +405,7 @@ def differences(student: Measured, reference: Measured, maps: Textures, normal: 
     if student.color_lookup and reference.color_lookup and student.color_lookup != reference.color_lookup:
         add("color.texcoord", COLOR_LOOKUP, lookup=student.color_lookup, expression=LOOKUPS[student.color_lookup])
     out += _ambient(student, reference)
+    out += _diffuse(student, reference)
     e, er = student.exponent, reference.exponent
     if same_reading and e and er and student.highlight == reference.highlight and not 0.7 <= e / er <= 1.4:
         add("specular.exponent", EXPONENT, exponent=round(e), reference=round(er))
@@ -391,6 +425,25 @@ def _ambient(student: Measured, reference: Measured) -> list[Finding]:
     relative = plain * reference.response / max(student.response, 1e-6)
     if (plain < 0.75 and relative < 0.75) or (plain > 1.33 and relative > 1.33):
         return [finding("measured", AMBIENT_SCALED, {"tag": "ambient:scaled", "ratio": round(plain, 2)})]
+    return []
+
+
+def _diffuse(student: Measured, reference: Measured) -> list[Finding]:
+    """A diffuse law other than the reference's, fitted on the reference's measured normals
+    (so only where the student reads the map as the reference does, or where no decode fits)."""
+    if student.lights is None or reference.normals is None or reference.decode is None:
+        return []
+    s, r = student.decode, reference.decode
+    if s is not None and (s.channels, s.negated, s.remap, s.lookup) != (r.channels, r.negated, r.remap, r.lookup):
+        return []
+    theirs = diffuse_law(reference.lights, reference.ambient, reference.normals) if reference.lights is not None else None
+    mine = diffuse_law(student.lights, student.ambient, reference.normals)
+    if theirs is None or mine is None or mine == theirs:
+        return []
+    if mine[0] == "h" and theirs[0] == "l":
+        return [finding("measured", DIFFUSE_HALF, {"tag": "diffuse.vector:h"})]
+    if mine[0] == theirs[0] == "l" and mine[1] - theirs[1] >= 0.1:
+        return [finding("measured", DIFFUSE_WRAP, {"tag": "diffuse.wrap", "wrap": mine[1]})]
     return []
 
 
