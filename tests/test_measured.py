@@ -43,6 +43,8 @@ MISTAKES = [
      "diffuse.wrap", {"wrap": 0.5}),
     ("ggsample09", "diffuse-from-h", "max(dot(nn, nl), 0.0)", "max(dot(nn, normalize(h)), 0.0)", "diffuse.vector:h", {}),
     ("blinn", "diffuse-from-h", "max(dot(nn, nl), 0.0)", "max(dot(nn, normalize(h)), 0.0)", "diffuse.vector:h", {}),
+    ("ggsample09", "gamma-encoded", "step(texture(normal, tc).w, 0.0) * ispec;",
+     "step(texture(normal, tc).w, 0.0) * ispec; fc = pow(fc, vec4(1.0 / 2.2));", "output.curve", {"gain": 1.0, "gamma": 0.45}),
     ("blinn", "no-ambient", "vec4 iamb = kamb * lamb;", "vec4 iamb = vec4(0.0);", "ambient:missing", {}),
     ("blinn", "bu-negated", "vec2 b = texture(gradient, tc).xy * 2.0 - 1.0;",
      "vec2 b = (texture(gradient, tc).xy * 2.0 - 1.0) * vec2(-1.0, 1.0);", "normal.sign:x", {"axes": "x"}),
@@ -64,6 +66,8 @@ MISTAKES = [
      "color.texcoord", {"lookup": "swap", "expression": "(t, s)"}),
     ("dot3", "wrapped-diffuse", "max(dot(nn, nl), 0.0)", "max((dot(nn, nl) + 0.5) / 1.5, 0.0)",
      "diffuse.wrap", {"wrap": 0.5}),
+    ("dot3", "darkened", "fc = texture(color, tc) * (iamb + idiff);", "fc = 0.7 * texture(color, tc) * (iamb + idiff);",
+     "output.curve", {"gain": 0.7, "gamma": 1.0}),
     ("dot3", "ambient-doubled", "vec4 iamb = kamb * lamb;", "vec4 iamb = 2.0 * kamb * lamb;", "ambient:scaled", {"ratio": 2.0}),
 ]
 

@@ -133,6 +133,7 @@ class Measured:
     exponent: float | None = None  # the highlight's: spec = k_s (n . h)^e fitted on the tilts
     lights: np.ndarray | None = None  # (6, N, N): the axis draws' blue, for the diffuse law (:func:`diffuse_law`)
     normals: np.ndarray | None = None  # (N, N, 3): the measured normals, unit length
+    raw: np.ndarray | None = None  # (draws, N, N, 3): every draw's RGB at the texel centres, for the output curve
 
 
 def _angles(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -210,7 +211,25 @@ def fit(samples: list[np.ndarray], encoded: np.ndarray, gradient: bool) -> Measu
                      for clear, rows in ((True, slice(0, half)), (False, slice(half, N)))}
     exponent = _exponent(samples[8][..., 2], measured, ambient) if len(samples) >= 9 and decode is not None else None
     normals = measured / np.maximum(np.linalg.norm(measured, axis=-1, keepdims=True), 1e-9)
-    return Measured(decode, response, ambient, _color_lookup(samples[4]), highlight, exponent, np.stack(blue), normals)
+    return Measured(decode, response, ambient, _color_lookup(samples[4]), highlight, exponent, np.stack(blue), normals,
+                    np.stack(samples))
+
+
+def output_curve(student: np.ndarray, reference: np.ndarray) -> tuple[float, float] | None:
+    """(gain, gamma) when every draw's value of ``student`` is gain * reference ** gamma (a
+    line in log-log within 3 % over the values both have), else None."""
+    if student.shape != reference.shape:
+        return None
+    ok = (reference > 0.03) & (student > 0.003)
+    if ok.sum() < 0.5 * (reference > 0.03).sum() or ok.sum() < 50:
+        return None
+    x, y = np.log(reference[ok]), np.log(student[ok])
+    if np.ptp(x) < 0.5:
+        return None
+    gamma, offset = np.polyfit(x, y, 1)
+    if float(np.std(y - (gamma * x + offset))) > 0.03:
+        return None
+    return float(np.exp(offset)), float(gamma)
 
 
 WRAPS = np.round(np.arange(0.0, 1.0001, 0.05), 2)  # the wrapped Lambert terms tried: (n . l + w) / (1 + w)
@@ -344,6 +363,8 @@ DIFFUSE_WRAP = N_("Your diffuse term is wrapped: it lights the surface as (n . l
                   "instead of n . l, so light reaches past the terminator and the relief looks flatter.")
 DIFFUSE_HALF = N_("Your diffuse term follows the half vector h, not the light vector l: the shading moves with the "
                   "viewer instead of with the light.")
+OUTPUT_CURVE = N_("Your shader bends its output: every colour it writes is about %(gain)s x (the right colour) ^ "
+                  "%(gamma)s, a gain or a gamma curve on the whole result.")
 SPECULAR_MISSING = N_("Your shader adds no highlight at all: under every light and half vector the grader tried, on "
                       "sea and on land, the specular term adds nothing.")
 _NOWHERE = {
@@ -379,7 +400,12 @@ class Textures:
 
 def differences(student: Measured, reference: Measured, maps: Textures, normal: Texture) -> list[Finding]:
     """The measured findings: what ``student`` does that ``reference`` does not, in the
-    student's words; each with ``params['tag']``. Only what both fits measured is compared."""
+    student's words; each with ``params['tag']``. Only what both fits measured is compared; a
+    render that is the reference's through one curve (gain, gamma) is that alone."""
+    curve = output_curve(student.raw, reference.raw) if student.raw is not None and reference.raw is not None else None
+    if curve is not None and (abs(curve[0] - 1) > 0.1 or abs(curve[1] - 1) > 0.1):  # all else is the reference's, bent
+        return [finding("measured", OUTPUT_CURVE, {"tag": "output.curve", "gain": round(curve[0], 2),
+                                                   "gamma": round(curve[1], 2)})]
     out: list[Finding] = []
 
     def add(tag: str, key: str, **params) -> None:
@@ -406,6 +432,7 @@ def differences(student: Measured, reference: Measured, maps: Textures, normal: 
         add("color.texcoord", COLOR_LOOKUP, lookup=student.color_lookup, expression=LOOKUPS[student.color_lookup])
     out += _ambient(student, reference)
     out += _diffuse(student, reference)
+
     e, er = student.exponent, reference.exponent
     if same_reading and e and er and student.highlight == reference.highlight and not 0.7 <= e / er <= 1.4:
         add("specular.exponent", EXPONENT, exponent=round(e), reference=round(er))
