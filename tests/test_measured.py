@@ -10,6 +10,7 @@ import pytest
 from grader.engine import assets, assignment, grading, intake, measure
 from grader.engine.assignment import SpecError
 from grader.instructor.lms.gradescope import results_json
+from tests.conftest import requires_course
 
 pytestmark = pytest.mark.egl
 
@@ -189,3 +190,13 @@ def test_a_measured_finding_reaches_gradescope_in_the_readers_language(pool):
     extra = results_json(r, "", lang="ja")["extra_data"]["findings"]
     assert [(f["kind"], f["params"]) for f in extra] == [("measured", {"tag": "ambient:scaled", "ratio": 0.5})]
     assert r.localized("ja").findings[0].message == "シェーダの環境光の項は参照解の 0.5 倍です。光の当たらない側が暗すぎるか明るすぎます。"
+
+
+@requires_course
+@pytest.mark.parametrize("case", [m for m in MISTAKES if m[0] == "ggsample09" and m[1] in
+                                  ("mask-colour-alpha", "mask-land", "channels-bgr", "gamma-encoded")], ids=lambda m: m[1])
+def test_the_course_textures_measure_alike(course_pool, case):
+    name, _label, old, new, tag, params = case
+    r = course_pool.grade(rewritten(name, old, new), assignment=name).result
+    assert r.assets == "course"
+    assert [(f.tag, f.params) for f in r.findings if f.kind == "measured"] == [(tag, {"tag": tag, **params})]
