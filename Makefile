@@ -37,10 +37,12 @@ lint: $(BIN)/grader
 	$(BIN)/ruff check grader tests
 	$(BIN)/mypy
 
-# The tests that need no GL, server, browser, Redis, wheel install or Docker (about 20 s on 2 cores).
-FAST := not egl and not server and not browser and not redis and not install and not docker
+# The tests that need no GL, server, browser, Redis, wheel install, Docker or grader process of
+# their own (conftest.py fails a test that starts a pool or a grader process without its marker):
+# about 400 tests in 52 s on the 2-core VM, on two pytest-xdist workers (83 s on one), plus lint.
+FAST := not egl and not server and not browser and not redis and not install and not docker and not cli
 test-fast: $(BIN)/grader lint
-	$(NOBC) $(BIN)/python -m pytest -q -m "$(FAST)"
+	$(NOBC) $(BIN)/python -m pytest -q -n 2 -m "$(FAST)"
 
 bench: $(BIN)/grader
 	$(BIN)/grader bench

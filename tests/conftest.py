@@ -36,6 +36,70 @@ def _isolated_cache(tmp_path_factory):
         yield
 
 
+# What a test may start is what its markers say: the fast gate (the unmarked tests) needs no GL.
+GL_MARKERS = ("egl", "server", "redis", "install", "docker")
+_running: list[pytest.Item] = []
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    _running[:] = [item]
+    yield
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_teardown(item):
+    yield
+    _running.clear()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _pools_only_where_marked():
+    """A grading pool (spawned GL workers) started by a test, or by a fixture it uses, that has
+    none of :data:`GL_MARKERS` fails that test: ``make test-fast`` would start GL without it."""
+    original = WorkerPool.__init__
+
+    def guarded(self, *args, **kwargs):
+        item = _running[0] if _running else None
+        if item is not None and not any(item.get_closest_marker(m) for m in GL_MARKERS):
+            raise RuntimeError(f"{item.nodeid} starts a grading pool (GL) but has none of the markers {', '.join(GL_MARKERS)}")
+        original(self, *args, **kwargs)
+
+    WorkerPool.__init__ = guarded  # type: ignore[method-assign]
+    yield
+    WorkerPool.__init__ = original  # type: ignore[method-assign]
+
+
+CLI_MARKERS = ("cli", *GL_MARKERS)
+
+
+def _is_grader_process(args) -> bool:
+    """Whether a subprocess is the ``grader`` CLI: ``python -m grader.cli ...``, ``grader ...``,
+    or a ``python -c`` that imports the grader."""
+    argv = [str(a) for a in (args if isinstance(args, (list, tuple)) else [args])]
+    return (any(a == "grader.cli" or Path(a).name == "grader" for a in argv)
+            or any(a == "-c" for a in argv) and any("grader" in a for a in argv))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _processes_only_where_marked():
+    """A ``grader`` process started by a test without any of :data:`CLI_MARKERS` fails it: each
+    costs a second of start-up, so the fast gate (the unmarked tests) runs in process."""
+    import subprocess
+
+    original = subprocess.Popen.__init__
+
+    def guarded(self, args, *rest, **kwargs):
+        item = _running[0] if _running else None
+        if item is not None and _is_grader_process(args) and not any(item.get_closest_marker(m) for m in CLI_MARKERS):
+            raise RuntimeError(f"{item.nodeid} starts a grader process but has none of the markers {', '.join(CLI_MARKERS)}")
+        original(self, args, *rest, **kwargs)
+
+    subprocess.Popen.__init__ = guarded  # type: ignore[method-assign]
+    yield
+    subprocess.Popen.__init__ = original  # type: ignore[method-assign]
+
+
 @pytest.fixture(scope="session")
 def pool():
     with WorkerPool(PoolConfig(workers=2, timeout_s=5.0)) as p:

@@ -39,6 +39,7 @@ def write_roster(path, rows: list[tuple[str, str, str]]):
 # --- roster and tokens ----------------------------------------------------------------------------
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_reimport_issues_tokens_only_for_new_students_and_keeps_everyone_elses(tmp_path):
     """Adding one late student to the roster file and importing it again must not lock the rest
     of the class out: only the new student gets (and is printed) a token. A row with an empty
@@ -62,6 +63,7 @@ def test_reimport_issues_tokens_only_for_new_students_and_keeps_everyone_elses(t
         store.close()
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_rotate_replaces_the_token_of_every_row_in_the_file_and_no_other(tmp_path):
     """`--rotate` is the explicit way to reissue: every row in the file gets a new token and its
     old one stops working; a student who is not in the file keeps theirs."""
@@ -80,6 +82,7 @@ def test_rotate_replaces_the_token_of_every_row_in_the_file_and_no_other(tmp_pat
         store.close()
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_token_create_keeps_name_and_email_and_rotates_only_when_asked(tmp_path):
     """`grader token create --student ID` used to blank the student's name and email and
     silently revoke their token. Now it keeps the stored name and email, refuses to replace an
@@ -233,6 +236,7 @@ INSERT INTO users VALUES (2, 'r1', 'Roster Ray', '', 'student', 0);
 """
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_a_data_directory_from_before_keeps_its_launched_accounts_apart_from_the_roster(tmp_path):
     """Issue 24 #1 on an existing data directory: its users table has no origin column; an account
     an LMS launch made there (it has an lti_users row) is known as one after the upgrade, so

@@ -31,6 +31,7 @@ def _course(tmp_path: Path, **values: str) -> Path:
     return data
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_the_celery_app_built_from_the_environment_alone_carries_the_course(tmp_path):
     (tmp_path / "data" / "tex").mkdir(parents=True)
     data = _course(tmp_path, assets="tex", timezone="Europe/Paris", language="ja")  # assets relative to data

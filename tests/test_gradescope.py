@@ -67,6 +67,7 @@ def run_autograder(zip_path, root, files: dict[str, bytes]) -> dict:
     return json.loads((root / "results" / "results.json").read_text(encoding="utf-8"))
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_the_zip_has_gradescopes_two_scripts_at_its_root(autograder):
     with zipfile.ZipFile(autograder) as zf:
         names = zf.namelist()
@@ -122,6 +123,7 @@ def test_run_autograder_reports_compile_errors_once_with_line_numbers(autograder
     assert "GGSample09.frag" in body["output"]  # the name was not the assignment's: said so
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_run_with_nothing_to_grade_says_why(tmp_path):
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "notes.pdf").write_bytes(b"%PDF-1.4")

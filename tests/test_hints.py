@@ -56,6 +56,9 @@ def test_a_vertex_shader_is_named_without_grading():
 
 
 def test_the_legend_shows_the_difference_maps_colours():
-    css = Path(ROOT / "grader" / "service" / "templates" / "base.html").read_text()
+    """The legend's gradient, in the pictures' CSS that the result page and the feedback pages include."""
+    for page in (ROOT / "grader" / "service" / "templates" / "base.html", ROOT / "grader" / "instructor" / "templates" / "feedback.html"):
+        assert '{% include "_pictures.css" %}' in page.read_text(), page
+    css = Path(ROOT / "grader" / "instructor" / "templates" / "_pictures.css").read_text()
     stops = re.search(r"linear-gradient\(to right, ([^)]*)\)", css).group(1).split(", ")
     assert stops == ["#" + bytes(MAGMA[i]).hex() for i in (0, 64, 128, 192, 255)]

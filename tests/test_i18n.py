@@ -4,6 +4,7 @@ Fast: no GL, no server."""
 
 from __future__ import annotations
 
+import functools
 import re
 
 import pytest
@@ -23,7 +24,13 @@ PLACEHOLDER = re.compile(r"%\((\w+)\)[sd]")
 
 
 def _extracted() -> dict[str, str]:
-    """Every string the code and templates mark (Babel's own extraction with babel.cfg)."""
+    """Every string the code and templates mark (Babel's own extraction with babel.cfg), read
+    once per run (each caller gets a copy)."""
+    return dict(_extract())
+
+
+@functools.cache
+def _extract() -> dict[str, str]:
     with (ROOT / "babel.cfg").open() as fh:
         method_map, options_map = parse_mapping_cfg(fh)
     found = {}

@@ -316,6 +316,7 @@ def _small_download(tmp_path):
     return tmp_path / "download.zip"
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_worksheet_without_moodles_columns_is_refused(tmp_path):
     rows = mf.worksheet_rows(CLASS_41[:2])
     col = rows[0].index("Last modified (grade)")
@@ -324,24 +325,28 @@ def test_worksheet_without_moodles_columns_is_refused(tmp_path):
     assert "Last modified (grade)" in proc.stderr and not (tmp_path / "out" / "grades.csv").exists()
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_scale_worksheet_is_refused_with_a_way_out(tmp_path):
     (tmp_path / "ws.csv").write_bytes(mf.worksheet(CLASS_41[:2], scale=["Poor", "Good", "Excellent"]))
     proc = bulk(_small_download(tmp_path), "--out", tmp_path / "out", "--worksheet", tmp_path / "ws.csv", expect=2)
     assert "scale" in proc.stderr and "Point" in proc.stderr
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_worksheet_of_another_class_exits_1(tmp_path):
     (tmp_path / "ws.csv").write_bytes(mf.worksheet([mf.Student(900, "Someone Else")]))
     proc = bulk(_small_download(tmp_path), "--out", tmp_path / "out", "--worksheet", tmp_path / "ws.csv", expect=1)
     assert "no row of ws.csv matches" in proc.stderr
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_a_file_that_is_no_zip_gets_a_message(tmp_path):
     (tmp_path / "grades.xlsx").write_bytes(b"not a zip at all")
     proc = bulk(tmp_path / "grades.xlsx", "--out", tmp_path / "out", expect=2)
     assert "is not a ZIP file or a folder" in proc.stderr
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_help_shows_flags_outputs_and_exit_codes():
     proc = subprocess.run([sys.executable, "-m", "grader.cli", "bulk", "--help"], cwd=ROOT, capture_output=True, text=True,
                           env={**__import__("os").environ, "COLUMNS": "200"})

@@ -619,6 +619,7 @@ def _entered(tool, client, link: str, user: str, *, enter: bool = True):
     return code
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_a_roster_import_never_hands_an_account_a_launch_made_its_token(tool, tmp_path):
     """Issue 24 #1: an LMS user whose LMS id equals a roster student's id launches first; the
     account it makes has that student id. `grader roster import` (and `token create --student`)

@@ -10,6 +10,7 @@ else to ``grader.x``; importing a module is not counted as importing its parent 
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,7 +37,13 @@ def _target(name: str, modules: dict[str, Path]) -> str | None:
 
 
 def import_graph() -> dict[str, dict[str, int]]:
-    """``{module: {imported module: line of the first such import}}`` over grader's modules."""
+    """``{module: {imported module: line of the first such import}}`` over grader's modules
+    (parsed once per run: the tree does not change under the tests; each caller gets a copy)."""
+    return {name: dict(edges) for name, edges in _parsed_graph().items()}
+
+
+@functools.cache
+def _parsed_graph() -> dict[str, dict[str, int]]:
     modules = _modules()
     graph: dict[str, dict[str, int]] = {}
     for name, path in modules.items():

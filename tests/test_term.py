@@ -8,6 +8,8 @@ import subprocess
 import sys
 from datetime import timedelta
 
+import pytest
+
 from grader.course import rules
 from grader.course.clock import FixedClock, parse_time
 from grader.engine.result import Result
@@ -118,6 +120,7 @@ def _grader(*args: str, data) -> subprocess.CompletedProcess:
                           text=True)
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_the_cli_sets_shows_and_refuses(tmp_path):
     data = tmp_path / "data"
     r = _grader("schedule", "set", "ggsample09", "--due", "2027-01-15T23:59", "--close", "2027-01-18T23:59+09:00",

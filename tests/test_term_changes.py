@@ -12,6 +12,8 @@ import subprocess
 import sys
 from datetime import UTC, datetime, timedelta
 
+import pytest
+
 from grader.course import rules
 from grader.course.clock import FixedClock, parse_time
 from grader.service.dispatcher import GradingService
@@ -67,6 +69,7 @@ def _audit_count(store: Store) -> int:
     return len(store.audit())
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_a_time_outside_the_calendar_is_refused_at_every_door_and_old_entries_read(tmp_path):
     """Item 1: year 9999 with an offset, year 1: 422 / exit 2 / the form again, with the range;
     nothing stored or audited. An audit entry an older version wrote is read by every reader."""
@@ -98,6 +101,7 @@ def test_a_time_outside_the_calendar_is_refused_at_every_door_and_old_entries_re
     assert r.returncode == 0 and len(r.stdout.splitlines()) == 2  # the two old entries, read
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_no_order_of_changes_through_any_door_breaks_a_page(tmp_path):
     """Item 2: the three ways issue 36 found are refused at their door, with the sentence; and
     a bad combination already in the store (an older version's) answers no 500 anywhere."""
@@ -214,6 +218,7 @@ def test_a_moved_account_takes_its_extensions_and_overrides(tmp_path):
         api.store.close()
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_an_override_is_a_finite_number_up_to_max_score(tmp_path):
     """Item 6: the CLI refuses -5, 1000, inf and nan (exit 2, nothing stored); the API NaN, ±Infinity."""
     api = _api(tmp_path)
@@ -249,6 +254,7 @@ def test_the_hint_names_only_assignments_open_for_the_student(tmp_path):
         api.store.close()
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_a_skipped_or_ambiguous_local_time_is_refused_in_every_door(tmp_path):
     """Item 8: America/New_York: 2027-03-14 02:30 does not exist, 2027-11-07 01:30 happens twice."""
     api = _api(tmp_path, "America/New_York")
@@ -274,6 +280,7 @@ def test_a_skipped_or_ambiguous_local_time_is_refused_in_every_door(tmp_path):
     assert r.returncode == 2 and r.stderr.endswith(f"error: {skipped}\n")
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_an_unknown_assignment_or_student_is_refused_by_name(tmp_path):
     """Item 9, every door."""
     api = _api(tmp_path)
@@ -297,6 +304,7 @@ def test_an_unknown_assignment_or_student_is_refused_by_name(tmp_path):
         assert (r.returncode, r.stderr) == (2, "error: no student 'nobody'\n"), cmd
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_a_reason_cannot_forge_an_audit_line(tmp_path):
     """Item 10: a newline, a tab or an escape in a reason prints as its escape, on the entry's line."""
     api = _api(tmp_path)
@@ -332,6 +340,7 @@ def test_page_and_api_changes_reach_the_lms_poster_at_once(tmp_path):
     assert Settings(course_poll_s=0.5).course_poll_s == 0.5
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_the_cli_says_what_it_set_and_lists_effective_closes(tmp_path):
     """Item 12, and a partial change keeps what it does not name (--no-close and clear remove)."""
     data = tmp_path / "data"
@@ -382,6 +391,7 @@ def test_the_page_schedule_form_round_trips_exactly(tmp_path):
         api.store.close()
 
 
+@pytest.mark.cli  # runs the grader command line in processes of its own
 def test_audit_values_are_typed_json_per_kind_and_an_older_versions_still_read(tmp_path):
     """An override's and a regrade's audit values are JSON objects (not ``"12 requeued"`` parsed
     back); the strings an older version wrote read into the same shape, in the CLI, the API and
