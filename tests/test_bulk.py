@@ -138,7 +138,9 @@ def test_worksheet_filled_keeping_columns_rows_and_header(graded):
     rows = list(csv.reader(io.StringIO(raw.decode("utf-8-sig"))))
     assert rows[0] == WORKSHEET_HEADER and len(rows) == 6
     by_id = {r[0]: r for r in rows[1:]}
-    assert by_id["Participant 101"][4] == "100.00" and "100/100" in by_id["Participant 101"][9]
+    # the comment says how the grade was reached, not the grade beside it again (issue 33)
+    assert by_id["Participant 101"][4] == "100.00" and "12 of 12 points" in by_id["Participant 101"][9]
+    assert "100/100" not in by_id["Participant 101"][9] and "100 / 100" not in by_id["Participant 101"][9]
     assert by_id["Participant 109"][4] == "0.00" and "timeout" in by_id["Participant 109"][9]
     assert by_id["Participant 199"][4] == "" and by_id["Participant 199"][1] == "Zed Absent"  # unmatched, unchanged
     assert "1 left unchanged (Participant 199)" in stdout

@@ -155,6 +155,6 @@ def test_the_student_page_shows_findings_above_the_pictures():
     html = pages.templates.env.get_template("submission.html").render(
         user=SimpleNamespace(is_instructor=False, name="s"), sub=sub, r=r, done=True, created="now",
         images={"front": {"student": "", "reference": "", "diff": ""}}, score_text="28 / 100", flag_text={},
-        status_text="graded", lang="en")
+        status_text="graded", lang="en", case_titles={"front": "Front"})
     assert 'data-mistake="flipped_y"' in html and "Lit from &lt;below&gt;" in html and "2 hidden" in html
     assert html.index('id="findings"') < html.index('class="card cases"')

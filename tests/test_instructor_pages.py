@@ -119,7 +119,8 @@ def test_schedule_extension_and_override_through_the_forms(site, browser, lang):
     page.fill("#grant-extension input[name=reason]", "sick note")
     page.click("#grant")
     ext = _row(page, sid)
-    assert (ext["extension"], ext["late_s"], ext["penalty"], ext["final"]) == (w["extension"], "0", "", "100")
+    # the class table's row gives the extension with its reason (issue 34)
+    assert (ext["extension"], ext["late_s"], ext["penalty"], ext["final"]) == (w["extension"] + " (sick note)", "0", "", "100")
     assert _audit(page) == [w["what"][1], sid, "—", w["extension"], "sick note"]
     page.click(f"#class tr[data-student='{sid}'] a.student")  # the student's own page
     assert page.inner_text("#student") == f"{sid} — {name}"

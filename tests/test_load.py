@@ -75,8 +75,9 @@ def test_a_correct_slow_shader_keeps_its_grade_on_a_saturated_machine(tmp_path):
 
 
 def test_an_endless_loop_still_times_out_within_the_backstop_on_a_saturated_machine():
-    """Beside busy neighbours a timeout is confirmed once with the pool quiet (README, "Limits
-    for untrusted shaders"): two tries, each within its backstop."""
+    """Beside busy neighbours a timeout is confirmed once with the pool quiet on a fresh worker
+    (README, "Limits for untrusted shaders"): two tries, within the documented bound of two tries
+    of 16 budgets each (the fresh worker starts on the saturated machine in between)."""
     config = PoolConfig(workers=1, timeout_s=2.0)
     with WorkerPool(config) as pool, saturated(BUSY_PROCESSES):
         t = time.perf_counter()
@@ -85,7 +86,7 @@ def test_an_endless_loop_still_times_out_within_the_backstop_on_a_saturated_mach
     assert r.status == Status.timeout, r.message
     assert r.message == "grading used more than 2 CPU seconds (an endless or very long loop?)"
     assert r.flags == ["timeout_confirmed"]
-    assert wall < 2 * config.backstop_s
+    assert wall < 2 * config.giveup_s
 
 
 def test_a_worker_the_machine_never_schedules_gives_no_verdict():
