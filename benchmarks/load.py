@@ -94,6 +94,23 @@ def run(server: Server, tokens: list[str], n_clients: int, n_requests: int, max_
             "cpu_ms": cpu_ms}
 
 
+def _term(data: Path, n: int) -> None:
+    """A term in force through the one door's CLI: opened yesterday, due in a week with 10 % a day
+    late, an extension for every other student and an override for every fourth."""
+    from datetime import UTC, datetime, timedelta
+
+    now = datetime.now(UTC).replace(microsecond=0)
+    iso = lambda d: d.isoformat()  # noqa: E731
+    cli("schedule", "set", "ggsample09", "--opens", iso(now - timedelta(days=1)), "--due", iso(now + timedelta(days=7)),
+        "--close", iso(now + timedelta(days=14)), "--late-penalty", "10", "--per", "day", "--reason", "load test", data=data)
+    for i in range(0, n, 2):
+        cli("extension", "grant", "--student", f"load{i}", "--assignment", "ggsample09", "--due", iso(now + timedelta(days=9)),
+            "--close", iso(now + timedelta(days=14)), "--reason", "load test", data=data)
+    for i in range(0, n, 4):
+        cli("override", "set", "--student", f"load{i}", "--assignment", "ggsample09", "--score", "90", "--reason", "load test",
+            data=data)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 16])
@@ -101,6 +118,9 @@ def main() -> int:
     ap.add_argument("--max-seconds", type=float, default=120.0, help="stop each run after this long")
     ap.add_argument("--workers", type=int, default=0, help="0: the service default (one per core, plus one)")
     ap.add_argument("--unique", action="store_true", help="every upload a program new to the driver")
+    ap.add_argument("--term", action="store_true",
+                    help="the course term active: a schedule with a late policy, an extension for every other student "
+                         "and an override for every fourth (issue 36, item 13)")
     args = ap.parse_args()
     stamp = int(time.time() * 1000) % 10_000_000 * 1000 if args.unique else None
     with tempfile.TemporaryDirectory() as tmp:
@@ -109,6 +129,8 @@ def main() -> int:
         n = max(args.clients)
         roster.write_text("student_id,name,email\n" + "".join(f"load{i},Load {i},\n" for i in range(n)))
         tokens = [line.split("\t")[1] for line in cli("roster", "import", str(roster), data=data).strip().splitlines()]
+        if args.term:
+            _term(data, n)
         env = {"GRADER_RATE_LIMIT": "100000", "GRADER_WORKERS": str(args.workers)}  # 0: the service default
         server = Server(data, **env).start()
         try:

@@ -127,7 +127,9 @@ def test_deep_link_then_a_student_launches_uploads_and_the_score_reaches_the_gra
     assert score["scoreGiven"] == sub.score and f"{score['scoreGiven']:g}" == f"{shown:g}"
     assert score["scoreMaximum"] == 100
     assert (score["activityProgress"], score["gradingProgress"]) == ("Submitted", "FullyGraded")
-    assert score["comment"] == result.message and score["comment"].startswith(f"{sub.score:g} / 100")
+    # the summary line, then each finding (the flipped normal's hint), as the student's page says them
+    assert result.findings and score["comment"] == "\n".join([result.message, *(f.message for f in result.findings)])
+    assert score["comment"].startswith(f"{sub.score:g} / 100")
     stamp = datetime.fromisoformat(score["timestamp"])
     assert stamp.tzinfo is not None and t0 - 1 <= stamp.timestamp() <= time.time() + 1
     print(f"\ndeep link + launch + upload + graded + score at the LMS: {time.time() - t0:.1f} s")

@@ -703,3 +703,27 @@ def test_the_gradebook_comment_is_in_the_course_language(tmp_path):
         assert comment_for(done, "ja")[1].startswith("コンパイルエラー: ")
     finally:
         store.close()
+
+
+def test_the_gradebook_comment_says_what_the_shader_was_measured_to_compute(tmp_path):
+    """Issue 35: a measured finding reaches the LMS's comment too, below the summary, in the
+    course's language (the same sentence the result page shows)."""
+    from grader.engine import findings, measure
+    from grader.engine.result import Result, Status, summary_text
+    from grader.service.lti.scores import comment_for
+
+    shut = findings.finding("measured", measure._NOWHERE["color"], {"tag": "specular.region:nowhere", "value": "1"})
+    store = Store(tmp_path)
+    try:
+        sub = store.create_submission(store.upsert_user("c2"), "ggsample09", b"// masked")
+        assert store.mark_running(sub.id) is not None
+        graded = Result(assignment="ggsample09", status=Status.graded, score=72.5, message=summary_text(72.5, 100, []),
+                        findings=[shut])
+        assert store.finish(sub.id, graded.model_dump_json(), "graded", 72.5, 0.1, attempt=1)
+        done = store.get(sub.id)
+        assert comment_for(done) == (100.0, "72.5 / 100\nThe highlight is masked out everywhere: the mask reads the colour "
+                                            "map's alpha, which is 1 on the whole map.")
+        ja = comment_for(done, "ja")[1].split("\n")
+        assert len(ja) == 2 and ja[1] == shut.message_ja and ja[1] != shut.message
+    finally:
+        store.close()

@@ -84,15 +84,17 @@ def ags_timestamp(submitted_at: float, last: ScorePost | None) -> str:
 
 
 def comment_for(sub: Submission, lang: str | None = None) -> tuple[float, str]:
-    """(scoreMaximum, comment) of a finished submission: the result's summary line, in the
-    course's language ``lang`` (None: English)."""
+    """(scoreMaximum, comment) of a finished submission: the result's summary line, then what
+    its findings say (a known mistake, what the shader was measured to compute), one a line, in
+    the course's language ``lang`` (None: English), as the gradebook shows a student."""
     try:
         r = Result.model_validate_json(sub.result_json or "").localized(lang)
     except ValueError:
         return 100.0, ""
     status = r.status.value
-    text = r.message if status == "graded" else f"{status_words(status, lang)}: {r.message}"
-    return r.max_score, text[:COMMENT_MAX]
+    lines = [r.message if status == "graded" else f"{status_words(status, lang)}: {r.message}"]
+    lines += [f.message for f in r.findings if f.message]
+    return r.max_score, "\n".join(lines)[:COMMENT_MAX]
 
 
 def _surprise(url: str) -> str:
