@@ -271,29 +271,10 @@ class Renderer:
         rows, cols = region or (slice(0, height), slice(0, width))
         viewport = (int(cols.start), int(height - rows.stop), int(cols.stop - cols.start), int(rows.stop - rows.start))
         depth = coverage is None or self.samples > 0
-        rs = self.spec.render
         (self._fbo if depth else self._colour_framebuffer()).use()
         ctx.viewport = (0, 0, *size)
         ctx.scissor = viewport  # nothing outside the region is read: neither clear nor shade it
-        if depth:
-            ctx.clear(*rs.clear_color, depth=1.0)
-        else:
-            ctx.clear(*rs.clear_color)
-        flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
-        # An atlas draw shades both hemispheres (no culling) and tests no depth: its triangles
-        # do not overlap in texture space. The test stays enabled, passing always, only so that
-        # depth is written and read back as coverage.
-        ctx.depth_func = "1" if case.is_atlas else "<"
-        if case.is_atlas:
-            flags = moderngl.DEPTH_TEST if depth else 0
-        elif rs.cull_face != "none":
-            flags |= moderngl.CULL_FACE
-            ctx.cull_face = rs.cull_face
-        if rs.blend == "alpha":
-            flags |= moderngl.BLEND
-            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-        ctx.front_face = "ccw"
-        ctx.enable_only(flags)
+        self._clear_and_set_state(depth, case.is_atlas)
         vao.render(moderngl.TRIANGLES)
         ctx.scissor = None
         if self._resolve is not None:
@@ -330,23 +311,10 @@ class Renderer:
         self._set_inputs(program, members, case, {name: scene.gl_bytes(matrices[sem]) for name, sem in
                                                   self.spec.uniforms.items() if sem in matrices})
         vao = self._square_array(program, members)
-        ctx, rs = self.ctx, self.spec.render
+        ctx = self.ctx
         (self._fbo if depth else self._colour_framebuffer()).use()
         ctx.viewport = ctx.scissor = (0, 0, side, side)
-        if depth:
-            ctx.clear(*rs.clear_color, depth=1.0)
-        else:
-            ctx.clear(*rs.clear_color)
-        flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
-        ctx.depth_func = "<"
-        if rs.cull_face != "none":
-            flags |= moderngl.CULL_FACE
-            ctx.cull_face = rs.cull_face
-        if rs.blend == "alpha":
-            flags |= moderngl.BLEND
-            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-        ctx.front_face = "ccw"
-        ctx.enable_only(flags)
+        self._clear_and_set_state(depth, atlas=False)
         vao.render(moderngl.TRIANGLES)
         ctx.scissor = None
         fb = self._fbo if depth else self._colour_framebuffer()
@@ -389,6 +357,30 @@ class Renderer:
             for cube in (False, True):
                 if (unit, cube) not in wanted:
                     _unbind_texture(unit, cube)
+
+    def _clear_and_set_state(self, depth: bool, atlas: bool) -> None:
+        """Clear the bound target (and its depth, when the draw uses it) and set the spec's render
+        state for one draw: depth test, culling, blending, winding."""
+        ctx, rs = self.ctx, self.spec.render
+        if depth:
+            ctx.clear(*rs.clear_color, depth=1.0)
+        else:
+            ctx.clear(*rs.clear_color)
+        flags = moderngl.DEPTH_TEST if rs.depth_test and depth else 0
+        # An atlas draw shades both hemispheres (no culling) and tests no depth: its triangles
+        # do not overlap in texture space. The test stays enabled, passing always, only so that
+        # depth is written and read back as coverage.
+        ctx.depth_func = "1" if atlas else "<"
+        if atlas:
+            flags = moderngl.DEPTH_TEST if depth else 0
+        elif rs.cull_face != "none":
+            flags |= moderngl.CULL_FACE
+            ctx.cull_face = rs.cull_face
+        if rs.blend == "alpha":
+            flags |= moderngl.BLEND
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.front_face = "ccw"
+        ctx.enable_only(flags)
 
     def _case_matrices(self, case: Case, jitter_rad: float) -> dict[str, bytes]:
         """The case's matrix uniforms as GL bytes, computed once per pose."""
