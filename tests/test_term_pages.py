@@ -199,6 +199,12 @@ def test_the_instructors_pages_say_the_students_source_the_reason_and_the_class_
     page = s.page(browser, "teacher", lang)
     page.goto(f"{s.url}/s/{ids['late']}")
     assert page.inner_text("#source summary").startswith({"en": "The student's source (", "ja": "学生のソース（"}[lang])
+    page.goto(f"{s.url}/s/{ids['over']}")  # the term box speaks of the student, not to the instructor
+    assert page.inner_text("#override") == {"en": "The student's grade for this assignment is 95, set by an instructor: oral exam",
+                                            "ja": "この学生のこの課題の成績は 95 点です（担当教員が設定）: oral exam"}[lang]
+    assert page.inner_text("#counts").startswith({"en": "The grade an instructor set counts, in place of any of the student's",
+                                                  "ja": "担当教員が設定した成績が、この学生の"}[lang])
+    assert "your" not in page.inner_text("#term").lower() and "あなた" not in page.inner_text("#term")
     page.goto(f"{s.url}/instructor?assignment=ggsample09")
     ext = page.locator("#class tr[data-student=ext] td.extension")
     assert ext.locator(".reason").inner_text() == "(sick note)"
