@@ -169,7 +169,11 @@ def test_whose_submission_it_is_and_the_regrade_buttons(site, browser, lang):
     page.click("#regrade")
     assert page.url == f"{server.url}/s/{subs[lang][1]}"
     page.wait_for_selector("#score", timeout=60_000)  # graded again: the page refreshes until it is
-    assert page.inner_text("#score") == "100 / 100"
+    # the headline is the grade that counts here (issue 34): the reference, 12 h 1 min late since the
+    # test before revoked the extension, scores 100 and earns 90 after the day's 10 points
+    assert page.inner_text("#score") == "90 / 100"
+    assert all(word in page.inner_text("#final") for word in {"en": ("score 100", "penalty 10 points"),
+                                                             "ja": ("得点 100", "減点 10 点")}[lang])
     page.click("#owner-history")
     assert page.inner_text("#student").startswith(sid)
     page.goto(server.url + "/instructor?assignment=ggsample09")
