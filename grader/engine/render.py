@@ -128,6 +128,10 @@ class Renderer:
         probe = self.spec.probe  # the measurement's cases set the light as a case uniform
         self._case_uniform_names = sorted({n for c in self.spec.cases for n in c.uniforms} | ({probe.light} if probe else set()))
         self._initial_uniforms: dict[int, dict] = {}
+        # (unit, is cube map) of every texture the spec names; the context's record of bound units
+        # learns them (and moderngl's creation unit) once, here, not on every draw
+        self._wanted_units = {(tex.unit, tex.is_cube) for tex in self.spec.textures}
+        _touched_units(self.ctx).update({unit for unit, _ in self._wanted_units} | {self.ctx.default_texture_unit})
         self._vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> its vertex array
         self._square_vaos: dict[int, moderngl.VertexArray] = {}  # program glo -> the measurement's square (draw_square)
         self._square: dict[str, moderngl.Buffer] = {}
@@ -349,13 +353,9 @@ class Renderer:
             if tex.sampler in members:
                 _uniform(program, tex.sampler).value = tex.unit
             self._texture(tex.sampler, case).use(location=tex.unit)
-        wanted = {(tex.unit, tex.is_cube) for tex in self.spec.textures}
-        touched = _touched_units(self.ctx)
-        touched.update(unit for unit, _ in wanted)
-        touched.add(self.ctx.default_texture_unit)  # moderngl binds a texture there while creating it
-        for unit in sorted(touched):
+        for unit in sorted(_touched_units(self.ctx)):  # every renderer's units on this context, and moderngl's own
             for cube in (False, True):
-                if (unit, cube) not in wanted:
+                if (unit, cube) not in self._wanted_units:
                     _unbind_texture(unit, cube)
 
     def _clear_and_set_state(self, depth: bool, atlas: bool) -> None:

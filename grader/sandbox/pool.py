@@ -194,7 +194,7 @@ class _Worker:
         self.demoted = False
         self._nice: dict[int, int] = {}
         self.cpu_clock = False
-        self.reference: dict[str, float] = {}  # the reference cost the worker measured for the task it last began
+        self.reference: dict[str, float] = {}  # the reference cost the worker last measured (graded tasks)
         if not self.conn.poll(config.startup_timeout_s):
             self.kill()
             raise RuntimeError("grading worker did not start in time")
@@ -277,9 +277,9 @@ class _Worker:
                 return outcome
             msg = self.conn.recv()
             if msg[0] == "begin":
-                self.reference = msg[1]
-                budget = (task.timeout_s if task.timeout_s is not None else
-                          max(self.config.budget_s(msg[1]["cpu" if self.cpu_clock else "wall"]), floor_s))
+                self.reference = msg[1] or self.reference
+                measured = msg[1]["cpu" if self.cpu_clock else "wall"] if msg[1] is not None else None
+                budget = task.timeout_s if task.timeout_s is not None else max(self.config.budget_s(measured), floor_s)
                 outcome = self._watch(budget, absolute=task.timeout_s is not None or self.config.timeout_s is not None)
                 if outcome is not None:
                     return outcome

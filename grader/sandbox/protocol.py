@@ -44,10 +44,11 @@ class PoolConfig:
     lp_threads: int | None = None  # LP_NUM_THREADS for llvmpipe; None: 1 when several workers share the cores
     overrides: str = ""  # JSON merged into the spec (sweeps and stress runs); "" for none
 
-    def budget_s(self, reference_s: float) -> float:
-        """The budget of one try, given the worker's measured reference cost."""
-        if self.timeout_s is not None:
-            return self.timeout_s
+    def budget_s(self, reference_s: float | None) -> float:
+        """The budget of one try, given the worker's measured reference cost (None: not measured,
+        the largest budget)."""
+        if self.timeout_s is not None or reference_s is None:
+            return self.budget_bound_s
         return self.budget_refs * min(reference_s, self.reference_cap_s)
 
     @property

@@ -164,7 +164,8 @@ def _serve(conn, config: PoolConfig, graders: _Graders) -> None:
             # Untrusted work starts here: the pool counts the budget from this message on, so
             # building another assignment's grader (its references) is never charged to a student.
             key = graders.key(task.assignment, task.overrides, task.size)
-            conn.send(("begin", graders.cost(key, fresh=task.remeasure)))
+            # trusted reference renders run on their own floor and need no measured unit (None)
+            conn.send(("begin", graders.cost(key, fresh=task.remeasure) if task.kind != "references" else None))
             conn.send(_handle(task, graders.get(key)))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
