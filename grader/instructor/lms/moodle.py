@@ -312,15 +312,20 @@ def read_submission_times(ws: Worksheet, matches: Matches, zone: str) -> None:
         raise WorksheetError("--due needs the worksheet's Last modified (submission) column (lastmodifiedsubmission); "
                              "download the grading worksheet again from Moodle")
     for i, entry in sorted(matches.rows.items()):
-        text = ws.cell(i, "submitted") or ""
-        try:
-            at = parse_moodle_time(text, zone)
-        except MoodleTimeError as exc:
-            who = ws.cell(i, "identifier") or ""
-            raise WorksheetError(f"worksheet row {i + 2} ({who}): the submission time {text!r} cannot be read "
-                                 f"({exc}); nothing was graded") from None
+        at = _row_time(ws, i, ws.cell(i, "submitted") or "", zone, "the submission time {text}")
         if at is not None and (entry.submitted_at is None or at > entry.submitted_at):
             entry.submitted_at = at
+
+
+def _row_time(ws: Worksheet, i: int, text: str, zone: str, what: str) -> datetime | None:
+    """A time Moodle wrote in row ``i`` (None for its "no time"); one that does not read refuses
+    the run, naming the row and ``what`` it was (``{text}``: the cell's text, quoted)."""
+    try:
+        return parse_moodle_time(text, zone)
+    except MoodleTimeError as exc:
+        who = ws.cell(i, "identifier") or ""
+        raise WorksheetError(f"worksheet row {i + 2} ({who}): {what.format(text=repr(text))} cannot be read "
+                             f"({exc}); nothing was graded") from None
 
 
 def by_email(ws: Worksheet, i: int, known: dict[str, T]) -> T | None:
@@ -339,14 +344,7 @@ def read_extensions(ws: Worksheet, matches: Matches, zone: str, stored: dict[str
     does not read refuses the run, naming the row."""
     for i, entry in sorted(matches.rows.items()):
         text = ws_mod.extension_in_status(ws.cell(i, "status") or "")
-        at = None
-        if text is not None:
-            try:
-                at = parse_moodle_time(text, zone)
-            except MoodleTimeError as exc:
-                who = ws.cell(i, "identifier") or ""
-                raise WorksheetError(f"worksheet row {i + 2} ({who}): the extension {text!r} in its Status cannot be "
-                                     f"read ({exc}); nothing was graded") from None
+        at = _row_time(ws, i, text, zone, "the extension {text} in its Status") if text is not None else None
         if at is None:
             at = by_email(ws, i, stored)
         if at is not None and (entry.extension_due is None or at > entry.extension_due):
