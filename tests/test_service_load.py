@@ -42,16 +42,31 @@ PAYLOADS = {
 BUDGET_REFS = 20.0  # the service's budget here, in references (the default's quarter: the endless loop costs less)
 
 
-def _alone() -> dict[str, tuple[str, float]]:
+def _alone() -> tuple[dict[str, tuple[str, float]], float]:
     """The half-budget shader for this machine, then each payload's verdict graded alone (no
-    rush, no busy neighbours) on a fresh pool with the service's budget."""
+    rush, no busy neighbours) on a fresh pool with the service's budget, and how long grading
+    them all once took (wall seconds, two workers on the whole machine)."""
     PAYLOADS["slow_correct"] = half_budget_shader(BUDGET_REFS)
     with WorkerPool(PoolConfig(workers=2, budget_refs=BUDGET_REFS)) as pool:
-        return {name: (o.result.status.value, o.result.score) for name, o in pool.grade_many(PAYLOADS.items())}
+        t0 = time.monotonic()
+        verdicts = {name: (o.result.status.value, o.result.score) for name, o in pool.grade_many(PAYLOADS.items())}
+        return verdicts, time.monotonic() - t0
+
+
+def _rush_bound(once_s: float) -> float:
+    """How long the rush may take, from what grading every payload once took alone on this
+    machine (so a slower CI machine gets a longer bound, issue 37's CI failure had 240 s): the
+    rush grades each payload ``CLIENTS * 3 / len(PAYLOADS)`` times, a hostile or slow one up to
+    twice (a timeout beside other work is confirmed with the pool quiet, one at a time), on one
+    core that its two workers share with three of the busy neighbours (2/5 of a core, against
+    the two cores alone): at most 6 x 2 x 5 = 60 times ``once_s``; the bound is twice that."""
+    repeats = CLIENTS * 3 / len(PAYLOADS)
+    slowdown = 2 / (2 / (2 + BUSY_PROCESSES / 2))  # two cores alone, against 2/5 of one
+    return max(240.0, 2 * repeats * 2 * slowdown * once_s)
 
 
 def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_path):
-    alone = _alone()  # first, with the machine otherwise quiet: "half the budget" is measured there
+    alone, once_s = _alone()  # first, with the machine otherwise quiet: "half the budget" is measured there
     data = tmp_path / "data"
     data.mkdir()
     roster = tmp_path / "roster.csv"
@@ -76,7 +91,8 @@ def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_pat
         with saturated(BUSY_PROCESSES):
             with ThreadPoolExecutor(CLIENTS) as ex:
                 list(ex.map(student, plan))
-            deadline = time.time() + 240
+            bound = _rush_bound(once_s)
+            deadline = time.time() + bound
             with server.client(tokens["r0"]) as c:
                 while time.time() < deadline and c.get("/readyz").json()["queued"]:
                     time.sleep(0.1)
@@ -92,6 +108,9 @@ def test_16_clients_on_a_saturated_machine_get_their_alone_verdicts_once(tmp_pat
     finally:
         server.stop()
     assert len(accepted) == CLIENTS * 3 and set(rows) == set(accepted)
+    unfinished = sorted(accepted[sid] for sid, row in rows.items() if row[0] != "done")
+    assert not unfinished, (f"not graded within {bound:.0f} s ({once_s:.1f} s for all payloads once, alone): "
+                            f"{unfinished}\n{server.log_tail()}")
     got = {sid: (rows[sid][1], rows[sid][2]) for sid in accepted}
     want = {sid: alone[name] for sid, name in accepted.items()}
     assert got == want
