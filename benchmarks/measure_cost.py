@@ -2,7 +2,7 @@
 by side in one process, alternating, CPU time of the whole process (llvmpipe's threads included).
 
 The submissions per assignment: the reference, every calibration shader, and the mistakes of
-tests/test_measured.py that no calibration set holds. Only those below full marks are measured;
+tests/engine/test_measured.py that no calibration set holds. Only those below full marks are measured;
 the table gives the cost over all of them and over those below full marks.
 
     .venv/bin/python benchmarks/measure_cost.py [--repeats 3]

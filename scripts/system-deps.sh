@@ -7,7 +7,7 @@ set -euo pipefail
 
 runtime=(libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1)  # libgl1: libGL.so.1, which moderngl's EGL backend loads
 # the page test drives Debian's Chromium; Celery tests start their own Redis; the image tests
-# (tests/test_docker.py) build with the Docker engine on a base made by debootstrap; a Japanese
+# (tests/deploy/test_docker.py) build with the Docker engine on a base made by debootstrap; a Japanese
 # font, so that Chromium draws the Japanese pages (scripts/screenshots.py) instead of empty boxes
 tests=(chromium redis-server docker-compose docker.io debootstrap fonts-ipafont-gothic)
 

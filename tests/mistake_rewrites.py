@@ -1,6 +1,6 @@
 """Rewrites of ggsample09's known mistakes that are not the calibration files: different code,
 the same visible mistake. Each is a list of (old, new) replacements on reference.frag.
-tests/test_findings.py checks the finding each gets; ``python -m tests.mistake_rewrites [ASSETS]``
+tests/engine/test_findings.py checks the finding each gets; ``python -m tests.mistake_rewrites [ASSETS]``
 prints the table of docs/FEEDBACK.md (every rewrite and calibration shader, both asset sets), and
 ``python -m tests.mistake_rewrites --margins [ASSETS]`` how far the evidence clears the naming test."""
 

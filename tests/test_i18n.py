@@ -138,7 +138,7 @@ def test_jinja_templates_follow_the_context_language():
 
 
 def test_api_takes_accept_language(tmp_path):
-    from .test_api import Api
+    from tests.service.test_api import Api
 
     api = Api(tmp_path)
     try:
@@ -166,7 +166,7 @@ def test_api_takes_accept_language(tmp_path):
 
 
 def test_language_switch_sets_a_cookie_and_only_goes_back_to_this_site(tmp_path):
-    from .test_api import Api
+    from tests.service.test_api import Api
 
     api = Api(tmp_path)
     try:

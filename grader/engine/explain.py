@@ -8,7 +8,7 @@ the reader's language). The driver's own words are never replaced: an explanatio
 them. Nothing here is about one assignment, only about GLSL and Mesa, so the table is code (the names
 of an assignment's vertex shader and of its slides come from its data: :class:`Stages`); the
 formats are cited from Mesa's source (``src/compiler/glsl/``) and each was confirmed by compiling
-a broken shader (``tests/test_compile_explanations.py`` does so for every assignment).
+a broken shader (``tests/engine/test_compile_explanations.py`` does so for every assignment).
 
 A few messages name the wrong place: Mesa reports a missing ``}`` at the end of the file and a
 missing ``main`` with no line at all. For those, :func:`explain` also moves the diagnostic to the

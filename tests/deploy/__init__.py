@@ -1,0 +1,1 @@
+"""The product as installed: the wheel, the container image, the compose stack."""

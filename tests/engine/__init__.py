@@ -1,0 +1,1 @@
+"""The engine: renders, metrics, scores, findings, references (grader/engine)."""

@@ -1,0 +1,1 @@
+"""The instructor's tools: bulk grading, Moodle and Gradescope round trips (grader/instructor)."""

@@ -1,0 +1,1 @@
+"""The sandbox: worker processes, budgets, the pool and Celery (grader/sandbox)."""

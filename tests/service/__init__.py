@@ -1,0 +1,1 @@
+"""The web service: API, pages, LTI, the dispatcher (grader/service)."""
