@@ -28,8 +28,17 @@ run: runtime-deps $(BIN)/grader
 # the grader again on every run (collection alone: 7.7 s the first time, 2.2 s after, here).
 NOBC := env -u PYTHONDONTWRITEBYTECODE
 
+# The whole suite in two passes. First every test that may share the machine, on two pytest-xdist
+# workers, a file to a worker (a module's server, Docker image or wheel venv is built once); then
+# the tests marked `alone` (they saturate or measure the whole machine), one at a time. Both
+# passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
+# writes each test's wall and CPU seconds: where the suite's time goes.
+PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
-	$(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q --durations=15
+	@$(PYTEST) -n 2 --dist loadfile -m "not alone" --durations=15; shared=$$?; \
+	$(PYTEST) -m alone --durations=5; alone=$$?; \
+	echo "make test: the shared pass exited $$shared, the alone pass $$alone"; \
+	[ $$shared -eq 0 ] && [ $$alone -eq 0 ]
 
 # The gates before any test: ruff over the package and the tests, mypy over the engine
 # ([tool.ruff] and [tool.mypy] in pyproject.toml).

@@ -36,6 +36,36 @@ def _isolated_cache(tmp_path_factory):
         yield
 
 
+def _machine_busy_s() -> float | None:
+    """CPU seconds every core of the machine has spent busy so far (``/proc/stat``'s first line)."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()[1:]
+    except OSError:
+        return None
+    ticks = [int(f) for f in fields]
+    return (sum(ticks[:8]) - ticks[3] - ticks[4]) / os.sysconf("SC_CLK_TCK")  # all but idle and iowait
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """With ``GRADER_TEST_CPU_LOG`` set (and one pytest process: a run on several xdist workers
+    would charge each test its neighbours' work), each test's wall seconds and the machine's
+    busy CPU seconds while it ran, set-up and teardown included, go to that file as
+    tab-separated lines: where the suite's time goes (docs/PERFORMANCE.md "Test-suite time")."""
+    log = os.environ.get("GRADER_TEST_CPU_LOG")
+    if not log or os.environ.get("PYTEST_XDIST_WORKER"):
+        yield
+        return
+    import time
+
+    t0, busy0 = time.monotonic(), _machine_busy_s()
+    yield
+    busy1 = _machine_busy_s()
+    with open(log, "a") as fh:
+        fh.write(f"{item.nodeid}\t{time.monotonic() - t0:.2f}\t{(busy1 or 0) - (busy0 or 0):.2f}\n")
+
+
 # What a test may start is what its markers say: the fast gate (the unmarked tests) needs no GL.
 GL_MARKERS = ("egl", "server", "redis", "install", "docker")
 _running: list[pytest.Item] = []

@@ -24,10 +24,12 @@ def schedule_for(store: CourseStore, student_id: str, assignment: str) -> rules.
     return schedule
 
 
-def closed_reason(store: CourseStore, student_id: str, assignment: str, now: datetime, zone: str) -> Text | None:
+def closed_reason(store: CourseStore, student_id: str, assignment: str, now: datetime, zone: str,
+                  term: Rules | None = None) -> Text | None:
     """Why ``assignment`` takes no upload from this student now (it has not opened, or it has
-    closed, with the time in the course's zone), or None when it does."""
-    schedule = schedule_for(store, student_id, assignment)
+    closed, with the time in the course's zone), or None when it does (``term``: the
+    assignment's rules already read for this request; else read here)."""
+    schedule = term.schedule_for(student_id) if term is not None else schedule_for(store, student_id, assignment)
     if schedule is None:
         return None
     state = rules.state(schedule, now)
@@ -117,9 +119,16 @@ class Rules:
     overrides: dict[str, Override]
 
     @classmethod
-    def read(cls, store: CourseStore, assignment: str) -> Rules:
-        return cls(store.schedule(assignment), {e.student_id: e for e in store.extensions(assignment)},
-                   store.overrides(assignment))
+    def read(cls, store: CourseStore, assignment: str, student_id: str | None = None) -> Rules:
+        """The assignment's term; with ``student_id``, only that student's extension and
+        override (one request about one student: an upload, its answer), the class's schedule
+        all the same."""
+        if student_id is None:
+            return cls(store.schedule(assignment), {e.student_id: e for e in store.extensions(assignment)},
+                       store.overrides(assignment))
+        ext, over = store.extension(student_id, assignment), store.override(student_id, assignment)
+        return cls(store.schedule(assignment), {student_id: ext} if ext is not None else {},
+                   {student_id: over} if over is not None else {})
 
     def schedule_for(self, student_id: str) -> rules.Schedule | None:
         """The class's schedule with the student's extension applied (total: never raises)."""

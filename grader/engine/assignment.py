@@ -7,6 +7,7 @@ to one homework.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import tomllib
@@ -348,10 +349,16 @@ def shaders_roots() -> list[Path]:
     assignments or override installed ones of the same name, then the installed set: the wheel
     ships ``reference_shaders/`` inside the package (see setup.py); a checkout has it beside
     the package."""
-    roots = config.assignment_folders()
+    installed = _installed_root()
+    return config.assignment_folders() + ([installed] if installed is not None else [])
+
+
+@functools.cache
+def _installed_root() -> Path | None:
+    """The installed set's folder: where this file is, which does not move while it runs (found
+    once: the catalogue asks for the roots on every request)."""
     package = Path(__file__).resolve().parent.parent  # grader/
-    installed = next((c for c in (package / "reference_shaders", package.parent / "reference_shaders") if c.is_dir()), None)
-    return roots + ([installed] if installed is not None else [])
+    return next((c for c in (package / "reference_shaders", package.parent / "reference_shaders") if c.is_dir()), None)
 
 
 def shaders_root() -> Path:

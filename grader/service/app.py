@@ -36,7 +36,7 @@ def create_app(settings: Settings | None = None, pool: GradingPool | None = None
     async def lifespan(app: FastAPI):
         store = Store(settings.data_dir, busy_s=settings.db_busy_s)
         store.clock = clock_for(settings.clock_file)  # the course's one clock
-        service = GradingService(settings, store, pool)
+        service = GradingService(settings, store, pool, app.state.catalogue)
         lti = LtiTool(settings, store)  # LTI 1.3: launches from an LMS, scores back to its gradebook
         service.finished_hooks.append(lti.poster.submission_finished)
         app.state.settings, app.state.store, app.state.service, app.state.lti = settings, store, service, lti

@@ -16,7 +16,6 @@ import os
 import stat
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 
 from grader.engine import assignment as assignment_mod
 from grader.engine.assignment import Assignment, SpecError, UnknownAssignment
@@ -57,7 +56,7 @@ class Catalogue:
         return entry
 
 
-def _stat(path: Path) -> _Stat:
+def _stat(path: str) -> _Stat:
     try:
         st = os.stat(path)
     except OSError:
@@ -67,15 +66,20 @@ def _stat(path: Path) -> _Stat:
 
 def _files() -> tuple:
     """What a catalogue was loaded from: each assignment root, and in it each folder's spec and
-    calibration file (their stat: an edit, or a file replaced by an editor's rename, changes it)."""
+    calibration file (their stat: an edit, or a file replaced by an editor's rename, changes it).
+    Taken on every request, so with plain strings and ``os.scandir`` (Path objects made it a
+    millisecond of the web process's CPU per upload)."""
     out = []
     for root in assignment_mod.shaders_roots():
         folders = []
-        if root.is_dir():
-            for folder in sorted(root.iterdir()):
-                spec = _stat(folder / "assignment.toml")
-                if spec is not None:
-                    folders.append((folder.name, spec, _stat(folder / "calibration" / "calibration.toml")))
+        try:
+            entries = sorted((e.name, e.path) for e in os.scandir(root) if e.is_dir())
+        except OSError:  # no such root (or not a folder): no assignments from it
+            entries = []
+        for name, path in entries:
+            spec = _stat(os.path.join(path, "assignment.toml"))
+            if spec is not None:
+                folders.append((name, spec, _stat(os.path.join(path, "calibration", "calibration.toml"))))
         out.append((str(root), tuple(folders)))
     return tuple(out)
 

@@ -30,13 +30,13 @@ import anyio
 
 from grader.course import changes
 from grader.course.term import closed_reason
-from grader.engine import assignment as assignment_mod
 from grader.engine import intake
 from grader.engine.assignment import Assignment
 from grader.engine.result import Result
 from grader.i18n import N_
 from grader.sandbox import GradingPool, open_pool
 from grader.service import hints
+from grader.service.catalogue import CatalogueCache
 from grader.service.store import DiskFull, Store, Submission, User, is_disk_full
 from grader.settings import Settings
 
@@ -56,11 +56,15 @@ DISK_CHECK_S = 1.0  # how long a readiness look at the data directory is reused
 
 
 class GradingService:
-    def __init__(self, settings: Settings, store: Store, pool: GradingPool | None = None):
+    def __init__(self, settings: Settings, store: Store, pool: GradingPool | None = None,
+                 catalogue: CatalogueCache | None = None):
         """``pool``: a warm pool to grade on (the caller owns and closes it: tests share one
-        session pool across in-process apps); None: :func:`open_pool` of ``settings`` at start."""
+        session pool across in-process apps); None: :func:`open_pool` of ``settings`` at start.
+        ``catalogue``: the installed assignments as the app sees them (the app's, so the hint
+        reads the specs the routes read, loaded once; None: one of its own)."""
         self.settings = settings
         self.store = store
+        self.catalogue = catalogue if catalogue is not None else CatalogueCache()
         self._given_pool = pool
         self.pool: GradingPool | None = None  # a WorkerPool, or a CeleryPool when a broker is configured
         self.ready = threading.Event()
@@ -259,16 +263,19 @@ class GradingService:
         and none for an ordinary submission). A hint that fails is no reason to lose the verdict."""
         assert self.pool is not None
         pool = self.pool
+        if r.status.value == "graded" and not hints.plainly_wrong(r):
+            return r  # the ordinary case (a vertex shader never compiles as a fragment shader): nothing read
         try:
             text = intake.decode(data, max_bytes=len(data) + 1, precheck=False).text
             if not hints.is_vertex_shader(text) and not hints.plainly_wrong(r):
-                return r  # the ordinary case: nothing loaded, nothing graded
-            current = assignment_mod.load(sub.assignment)
-            others = self.hint_targets(sub)
+                return r  # nothing loaded, nothing graded
+            catalogue = self.catalogue.current()
+            current = catalogue.load(sub.assignment)
 
             def grade_as(name: str) -> Result:
                 return pool.grade(data, assignment=name, task_id=f"{sub.id}-{attempt}-as-{name}").result
-            return hints.add_hint(r, hints.hint(text, r, current, others, grade_as))
+            # the term is asked only about the assignments the shader fits, tightest first
+            return hints.add_hint(r, hints.hint(text, r, current, catalogue.loaded(), grade_as, self._may_suggest(sub)))
         except Exception:
             log.exception("the wrong-assignment hint for %s failed; the verdict is stored without it", sub.id)
             return r
@@ -276,11 +283,17 @@ class GradingService:
     def hint_targets(self, sub: Submission) -> list[Assignment]:
         """The other assignments the wrong-assignment hint may grade for, name and send the
         student to: those that load and take an upload from this student now (an assignment
-        not yet open, or closed for them, is never suggested)."""
+        not yet open, or closed for them, is never suggested). The specs are the catalogue's,
+        loaded once, not parsed again for every low score (that parsing was a quarter of the
+        web process's CPU in an exam rush of mostly wrong shaders, issue 36)."""
+        may_suggest = self._may_suggest(sub)
+        return [a for a in self.catalogue.current().loaded() if a.name != sub.assignment and may_suggest(a.name)]
+
+    def _may_suggest(self, sub: Submission) -> Callable[[str], bool]:
+        """Whether the hint may name an assignment to ``sub``'s student: it takes an upload from
+        them now."""
         now = self.store.clock.now()
-        names = [n for n in assignment_mod.available() if n != sub.assignment
-                 and closed_reason(self.store, sub.student_id, n, now, self.settings.timezone) is None]
-        return [a for a in (_loads(n) for n in names) if a is not None]
+        return lambda name: closed_reason(self.store, sub.student_id, name, now, self.settings.timezone) is None
 
     def _retry_later(self, sid: str, exc: Exception) -> None:
         """The submission goes back to the queue, with a note for the student, and is tried
@@ -308,14 +321,6 @@ class GradingService:
             self._timers.pop(sid, None)
         if not self._stopping:
             self._enqueue(sid)
-
-
-def _loads(name: str) -> Assignment | None:
-    """An installed assignment, or None when its spec does not load (it can be no one's answer)."""
-    try:
-        return assignment_mod.load(name)
-    except Exception:
-        return None
 
 
 def _resolve(fut: asyncio.Future) -> None:

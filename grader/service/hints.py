@@ -12,6 +12,7 @@ dispatcher's pool."""
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -52,13 +53,33 @@ def is_vertex_shader(text: str) -> bool:
     return _POSITION.search(strip_comments(text)) is not None
 
 
+_OUTPUTS: dict[str, tuple[tuple[int, int, int], dict[str, str]]] = {}  # vertex shader path -> (its stat, its outputs)
+
+
+def _vertex_outputs(a: Assignment) -> dict[str, str] | None:
+    """``a``'s vertex shader's outputs (name -> type), read and parsed again only when the file
+    changes (its stat): a plainly wrong upload is compared with every installed assignment, and
+    reading and parsing each one's vertex shader every time was most of what a hint cost."""
+    path = a.folder / a.spec.shaders.vertex
+    try:
+        st = os.stat(path)
+        key = (st.st_ino, st.st_mtime_ns, st.st_size)
+        cached = _OUTPUTS.get(str(path))
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        outs = {name: typ for name, (typ, _) in intake.stage_io(a.vertex_source(), "out").items()}
+    except OSError:
+        return None
+    _OUTPUTS[str(path)] = (key, outs)
+    return outs
+
+
 def slack(shape: Shape, a: Assignment) -> int | None:
     """How loosely ``shape`` fits ``a``'s course program (its vertex outputs and textures not
     used; 0 is a perfect fit), or None when it does not fit: an input the vertex shader does not
     output (by name and type), or a sampler the assignment binds no texture to."""
-    try:
-        outs = {name: typ for name, (typ, _) in intake.stage_io(a.vertex_source(), "out").items()}
-    except OSError:
+    outs = _vertex_outputs(a)
+    if outs is None:
         return None
     samplers = {t.sampler for t in a.spec.textures}
     if any(outs.get(name) != typ for name, typ in shape.inputs.items()) or not shape.samplers <= samplers:
@@ -77,29 +98,31 @@ def plainly_wrong(r: Result) -> bool:
     return r.status.value == "link_error" or (r.status.value == "graded" and r.score < LOW * r.max_score)
 
 
-def candidate(text: str, current: Assignment, others: list[Assignment]) -> Assignment | None:
+def candidate(text: str, current: Assignment, others: list[Assignment],
+              may_suggest: Callable[[str], bool] | None = None) -> Assignment | None:
     """The other assignment that this shader's interface fits most tightly, when it does not
-    fit ``current``'s; None otherwise (then no extra grading is done)."""
+    fit ``current``'s; None otherwise (then no extra grading is done). ``may_suggest``: whether
+    an assignment may be named to this student (open for them); asked only of the fits, tightest
+    first, so the choice is the tightest fit among those it allows."""
     shape = shape_of(text)
     if not shape.inputs or slack(shape, current) is not None:
         return None
-    fits = [(s, a.name) for a in others if a.name != current.name and (s := slack(shape, a)) is not None]
-    if not fits:
-        return None
-    best = min(fits)[1]
-    return next(a for a in others if a.name == best)
+    fits = sorted((s, a.name) for a in others if a.name != current.name and (s := slack(shape, a)) is not None)
+    best = next((name for _, name in fits if may_suggest is None or may_suggest(name)), None)
+    return next((a for a in others if a.name == best), None)
 
 
 def hint(text: str, r: Result, current: Assignment, others: list[Assignment],
-         grade_as: Callable[[str], Result]) -> Finding | None:
+         grade_as: Callable[[str], Result], may_suggest: Callable[[str], bool] | None = None) -> Finding | None:
     """The hint for a submission of ``current`` with verdict ``r`` (None: no hint). ``grade_as``
     grades it for another assignment by name; it is called at most once, and only for a
-    plainly wrong verdict of a shader that fits another assignment and not this one."""
+    plainly wrong verdict of a shader that fits another assignment and not this one (and that
+    ``may_suggest`` allows, see :func:`candidate`)."""
     if is_vertex_shader(text):
         return finding(VERTEX, {"assignment": current.name, "file": current.spec.assignment.student_file})
     if not plainly_wrong(r):
         return None
-    other = candidate(text, current, others)
+    other = candidate(text, current, others, may_suggest)
     if other is None:
         return None
     there = grade_as(other.name)

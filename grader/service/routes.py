@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from grader.course import settings as course_settings
 from grader.course.clock import DEFAULT_ZONE, from_epoch
-from grader.course.term import standings
+from grader.course.term import Rules, standings
 from grader.engine.result import Result
 from grader.i18n import N_, Text
 from grader.instructor import csvsafe
@@ -68,7 +68,9 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
     """Submit a fragment shader (multipart field `file`, or the raw text as the body)."""
     at = store.clock.now()  # the submission's time: open or closed, late or not, is decided by it alone
     gradable_assignment(catalogue, assignment)
-    check_open(store, settings, user, assignment, at)  # before the rate check: a closed assignment counts nothing
+    # the student's term read once for the request: whether it is open now, and the answer's standing
+    term = Rules.read(store, assignment, user.student_id)
+    check_open(store, settings, user, assignment, at, term)  # before the rate check: a closed assignment counts nothing
     info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
     try:
@@ -78,7 +80,7 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
     done = False
     if wait:
         done = await service.wait_verdict(sub.id, settings.wait_s)  # holds no thread while it waits
-    body = view(store.get(sub.id), user, lang, store)  # type: ignore[arg-type]
+    body = view(store.get(sub.id), user, lang, store, {assignment: term})  # type: ignore[arg-type]
     headers = {"Location": f"/api/v1/submissions/{sub.id}",
                "X-RateLimit-Remaining": str(max(info.remaining - 1, 0) if not user.is_instructor else info.limit)}
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if done else 202, headers=headers)

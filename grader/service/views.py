@@ -129,7 +129,8 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
                          detail=i18n.say(sub.detail, lang) if sub.state != "done" and sub.detail else None, **term)
 
 
-def check_open(store: Store, settings: Settings, user: User, assignment: str, at: datetime | None = None) -> None:
+def check_open(store: Store, settings: Settings, user: User, assignment: str, at: datetime | None = None,
+               term: Rules | None = None) -> None:
     """404 for a student's upload to an assignment the course does not use (``grader course set
     --assignments``); 403, nothing stored and no submission counted, when the assignment takes no upload from
     this student at ``at`` (default now: before it opens, after it closes); instructors may
@@ -139,7 +140,7 @@ def check_open(store: Store, settings: Settings, user: User, assignment: str, at
         return
     if settings.course_assignments and assignment not in settings.course_assignments:  # not one the course uses
         raise Refusal(status.HTTP_404_NOT_FOUND, Text(N_("no assignment %(name)s"), {"name": repr(assignment)}))
-    why = closed_reason(store, user.student_id, assignment, at or store.clock.now(), settings.timezone)
+    why = closed_reason(store, user.student_id, assignment, at or store.clock.now(), settings.timezone, term)
     if why is not None:
         raise Refusal(status.HTTP_403_FORBIDDEN, why)
 

@@ -114,6 +114,7 @@ def test_a_worker_killed_from_outside_costs_no_verdict():
         assert worker not in p._workers and len(p._workers) == 1
 
 
+@pytest.mark.alone  # it saturates the machine: no other test beside it
 def test_hostile_neighbours_do_not_change_good_grades(pool):
     from grader.lab import samples
 

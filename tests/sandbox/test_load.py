@@ -24,7 +24,7 @@ from grader.sandbox import PoolConfig, WorkerPool
 from grader.sandbox.pool import cpu_seconds
 from tests.conftest import ENDLESS, ROOT, variant
 
-pytestmark = pytest.mark.egl
+pytestmark = [pytest.mark.egl, pytest.mark.alone]
 
 def slow_correct(iterations: int) -> bytes:
     """A correct shader with a loop of ``iterations`` per fragment: 1e-6 * x never shows in 8 bits."""

@@ -24,7 +24,7 @@ from tests.conftest import shader, variant
 from tests.sandbox.test_load import ENDLESS, half_budget_shader
 from tests.service_helpers import Server, cli
 
-pytestmark = pytest.mark.server
+pytestmark = [pytest.mark.server, pytest.mark.alone]
 
 SUBMIT = "/api/v1/assignments/ggsample09/submissions"
 CLIENTS = 16
