@@ -32,7 +32,9 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # workers, a file to a worker (a module's server, Docker image or wheel venv is built once); then
 # the tests marked `alone` (they saturate or measure the whole machine), one at a time. Both
 # passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
-# writes each test's wall and CPU seconds: where the suite's time goes.
+# writes each test's wall and CPU seconds: where the suite's time goes. On the 2-core VM: about
+# 25 min (the shared pass 21, the alone pass 3.5), against 35.5 in one process; the shared pass
+# keeps both cores busy, so what is left to cut is CPU work (docs/PERFORMANCE.md "Test-suite time").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
 	@$(PYTEST) -n 2 --dist loadfile -m "not alone" --durations=15; shared=$$?; \
@@ -48,7 +50,7 @@ lint: $(BIN)/grader
 
 # The tests that need no GL, server, browser, Redis, wheel install, Docker or grader process of
 # their own (conftest.py fails a test that starts a pool or a grader process without its marker):
-# about 400 tests in 52 s on the 2-core VM, on two pytest-xdist workers (83 s on one), plus lint.
+# 402 tests in about 55 s on the 2-core VM, on two pytest-xdist workers (83 s on one), plus lint.
 FAST := not egl and not server and not browser and not redis and not install and not docker and not cli
 test-fast: $(BIN)/grader lint
 	$(NOBC) $(BIN)/python -m pytest -q -n 2 -m "$(FAST)"

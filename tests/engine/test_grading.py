@@ -57,7 +57,10 @@ def test_infinite_loop_times_out_and_pool_recovers(pool):
     loop = ENDLESS
     r = pool.grade(loop).result
     assert r.status == Status.timeout
-    assert r.elapsed_s < pool.config.timeout_s + 3
+    # within the documented bound in wall seconds: at most two tries (one confirmation when the
+    # machine was shared), each given up at the backstop; a CPU budget takes longer than its
+    # seconds on a machine other tests share (make test runs two at once)
+    assert r.elapsed_s < 2 * pool.config.timeout_s * pool.config.backstop_factor
     assert pool.grade(shader("reference.frag")).result.score == 100
 
 

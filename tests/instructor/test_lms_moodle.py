@@ -148,7 +148,7 @@ def test_41_feedback_zip_is_what_moodles_importer_reads(moodle41):
     assert "http://" not in alice and "https://" not in alice and not any(h in alice for h in HIDDEN)
     assert "No grade" in dan and "without ggsample09.frag" in dan
     assert ann.startswith("Ann Nan ONeil_102_")  # clean_filename took the quotes out, as in the download
-    assert "Upload multiple feedback files in a zip" in proc.stdout
+    assert "Upload multiple feedback files in a zip" in " ".join(proc.stdout.split())  # as the terminal wrapped it
 
 
 @pytest.mark.egl
