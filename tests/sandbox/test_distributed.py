@@ -77,8 +77,17 @@ def test_200_submissions_two_workers_one_killed(redis_url, tmp_path):
     subs = {key: store.create_submission(user, "ggsample09", data) for key, data, _ in items}
     pool = CeleryPool(redis_url, concurrency=24, timeout_s=3, wait_s=240)
     try:
+        alone = []
         for s in good:  # reference scores, and warm workers
+            t0 = time.monotonic()
             expected_score[s.name] = pool.grade(s.data).result.score
+            alone.append(time.monotonic() - t0)
+        # How long one submission may wait is a fact about this machine, not a constant: after the
+        # kill one worker grades every submission one at a time, so the worst wait is every item in
+        # turn (at the slowest alone time, three times over for a machine shared with other tests)
+        # plus the visibility timeout and kombu's 10 s restore period before a killed worker's
+        # messages come back. A fixed 240 s failed on CI's slower, busier machine.
+        pool.wait_s = max(240.0, 15 + 10 + 3 * len(items) * max(alone[1:] or alone))
         killed = False
         done = 0
         from concurrent.futures import ThreadPoolExecutor, as_completed

@@ -59,8 +59,16 @@ def _signed_in(browser, server, token: str, lang: str):
     page.goto(server.url + "/")
     assert blocking(page) == [], "login page"
     page.fill("input[name=token]", token)
-    page.click("button[type=submit]")
+    _submit(page, "button[type=submit]")
     return page
+
+
+def _submit(page, selector: str) -> None:
+    """Clicks a form's button and waits for the page it leads to to load: Playwright's click waits
+    only until the navigation commits, and a count read then may see a document not yet parsed (so
+    CI's slower, busier machine once read 0 audit rows where there were 3)."""
+    page.click(selector)
+    page.wait_for_load_state("load")
 
 
 @pytest.mark.parametrize("lang", ["en", "ja"])
@@ -84,12 +92,12 @@ def test_instructor_pages_have_no_serious_violation(site, browser, lang):
     # with something in every box: a schedule, an extension, an override and their audit entries
     entries = page.locator("#audit tbody tr").count()
     page.fill("#schedule-form input[name=due]", "2027-01-15T23:59")
-    page.click("#set-schedule")
+    _submit(page, "#set-schedule")
     page.fill("#grant-extension input[name=due]", "2027-01-20T23:59")
-    page.click("#grant")
+    _submit(page, "#grant")
     page.fill("#set-override input[name=score]", "80")
     page.fill("#set-override input[name=reason]", "oral exam")
-    page.click("#override")
+    _submit(page, "#override")
     assert page.locator("#audit tbody tr").count() == entries + 3
     assert blocking(page) == [], "instructor page"
     page.goto(server.url + "/instructor/students/x1?assignment=ggsample09")
