@@ -250,7 +250,7 @@ class _Worker:
         return time.monotonic() - t0
 
     def run(self, task: Task, floor_s: float = 0.0) -> tuple[str, object, object]:
-        """("ok", result, extra) or ("timeout"|"starved"|"crashed"|"error", message, extra).
+        """("ok", result, extra) or ("rejected"|"timeout"|"starved"|"crashed"|"error", message, extra).
 
         The worker first says it begins (``("begin", reference cost)``, after building what the
         task's assignment needs); the budget counts from then, and is the config's
@@ -311,11 +311,18 @@ class _Worker:
         window = backstop / 4  # the last quarter before the backstop: after any demotion was undone
         can_demote = budget is not None and cfg.demote_after_s > 0 and _may_raise_priority()
         t0 = time.monotonic()
-        cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
-        busy0 = machine_busy_seconds()
+        # While the worker sets up, only a starved machine ends the watch (after the backstop, tens
+        # of seconds), so what it used is first read once the first poll found no answer: the
+        # usual warm set-up answers within that poll and costs the web process no /proc read.
+        cpu0: float | None = None
+        if budget is not None:
+            cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
+        busy0 = machine_busy_seconds() if budget is not None else None  # only a timeout asks it
         step = min(0.2, limit, cfg.demote_after_s if can_demote else 0.2)
         trail: deque[tuple[float, float]] = deque()  # (wall, used), reaching back one window
         while not self.conn.poll(step):
+            if cpu0 is None:
+                cpu0 = (cpu_seconds(self.proc.pid) or 0.0) if self.cpu_clock else 0.0
             used, wall = self._used(cpu0, t0), time.monotonic() - t0
             if budget is not None and used >= budget:
                 busy = machine_busy_seconds()
@@ -417,7 +424,7 @@ class WorkerPool:
         if self._closed:  # never start workers again after close(); answer at once instead of waiting
             return Outcome(self._verdict(Status.crashed, "the grading pool is shut down", sha, start, name), abandoned=True)
         try:
-            src = intake.decode(data, self.config.max_bytes, precheck=self.config.precheck)
+            src = intake.decode(data, self.config.max_bytes, precheck=False)  # the worker pre-checks (worker._handle)
         except intake.Rejected as why:
             return Outcome(self._verdict(Status.rejected, why.text, sha, start, name))
         return self._run(Task(kind, src, sha, name, **options), start)
@@ -571,6 +578,8 @@ class WorkerPool:
             if task.kind == "render":
                 return Outcome(result, png=extra)  # type: ignore[arg-type]
             return Outcome(result, images=extra or {})  # type: ignore[arg-type]
+        if kind == "rejected":  # over a limit of the complexity pre-check, which the worker ran
+            return Outcome(self._verdict(Status.rejected, payload, task.sha256, start, task.assignment))  # type: ignore[arg-type]
         if kind == "error":  # a bug in the grader, not the student's fault: say so plainly
             return Outcome(self._verdict(Status.crashed, f"internal grader error: {payload}", task.sha256, start, task.assignment))
         status = Status.timeout if kind == "timeout" else Status.crashed

@@ -166,16 +166,28 @@ def _serve(conn, config: PoolConfig, graders: _Graders) -> None:
             key = graders.key(task.assignment, task.overrides, task.size)
             # trusted reference renders run on their own floor and need no measured unit (None)
             conn.send(("begin", graders.cost(key, fresh=task.remeasure) if task.kind != "references" else None))
-            conn.send(_handle(task, graders.get(key)))
+            conn.send(_handle(task, graders.get(key), precheck=config.precheck))
         except Exception as exc:  # a build error of trusted render input, or a bug: report, keep serving
             conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
         done += 1
 
 
-def _handle(task: Task, grader) -> tuple:
-    """The answer to one task: ``("ok", result or info, pictures)``."""
-    from grader.engine import grading
+def _handle(task: Task, grader, *, precheck: bool = True) -> tuple:
+    """The answer to one task: ``("ok", result or info, pictures)``, or ``("rejected", why,
+    None)`` when the submission is over a limit of :mod:`grader.engine.precheck`.
 
+    The complexity pre-check runs here, in the worker, within the submission's budget, and not
+    where the pool decoded the bytes: it is the one part of intake whose cost grows with what a
+    student wrote (tokens, macro expansion, inlined calls), and in the service the pool lives in
+    the web process, whose every CPU millisecond each upload and page waits for."""
+    from grader.engine import grading
+    from grader.engine.precheck import Rejected, check
+
+    if precheck and task.kind in ("grade", "render"):
+        try:
+            check(task.source.text)
+        except Rejected as why:
+            return ("rejected", why.text, None)
     if task.kind == "render":
         graded = grader.render_student(task.source, task.t, task.sha256)
         return ("ok", graded.result.model_dump(mode="json"), graded.png)
