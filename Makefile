@@ -32,13 +32,16 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # workers, a file to a worker (a module's server, Docker image or wheel venv is built once); then
 # the tests marked `alone` (they saturate or measure the whole machine), one at a time. Both
 # passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
-# writes each test's wall and CPU seconds: where the suite's time goes. On the 2-core VM: about
+# writes each test's wall and CPU seconds: where the suite's time goes. Both passes share one
+# fresh reference cache (GRADER_TEST_CACHE, tests/conftest.py): a reference is rendered once a run. On the 2-core VM: about
 # 25 min (the shared pass 21, the alone pass 3.5), against 35.5 in one process; the shared pass
 # keeps both cores busy, so what is left to cut is CPU work (docs/PERFORMANCE.md "Test-suite time").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
-	@$(PYTEST) -n 2 --dist loadfile -m "not alone" --durations=15; shared=$$?; \
+	@cache=$$(mktemp -d); export GRADER_TEST_CACHE=$$cache; \
+	$(PYTEST) -n 2 --dist loadfile -m "not alone" --durations=15; shared=$$?; \
 	$(PYTEST) -m alone --durations=5; alone=$$?; \
+	rm -rf "$$cache"; \
 	echo "make test: the shared pass exited $$shared, the alone pass $$alone"; \
 	[ $$shared -eq 0 ] && [ $$alone -eq 0 ]
 

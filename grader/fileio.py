@@ -50,3 +50,34 @@ def fsync_dir(path: str | os.PathLike) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+@contextmanager
+def one_at_a_time(path: str | os.PathLike) -> Iterator[bool]:
+    """Hold an exclusive advisory lock (``flock``) on ``path`` for the ``with`` block, waiting
+    while another process holds it; yields whether the lock is held.
+
+    For work whose result is a file every process could make alike (a reference render): the
+    first makes it, the others wait and then read it, instead of each doing the work at once. The
+    lock goes with the process, so one killed while holding it never blocks the others. Where no
+    lock can be taken (no ``fcntl``, a read-only or lock-less file system) the block runs anyway,
+    unlocked (False): a lock saves work, it never decides a result."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield False
+        return
+    try:
+        fh = open(path, "ab")  # noqa: SIM115 -- held for the block, closed below
+    except OSError:
+        yield False
+        return
+    try:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+            held = True
+        except OSError:
+            held = False
+        yield held
+    finally:
+        fh.close()  # closing the descriptor releases the lock

@@ -29,9 +29,21 @@ requires_course = pytest.mark.skipif(course_assets() is None, reason="course ass
 
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_cache(tmp_path_factory):
-    """A fresh reference cache and the built-in textures for the whole run (restored afterwards)."""
+    """A fresh reference cache and the built-in textures for the whole run (restored afterwards).
+
+    Fresh for the run, shared within it: ``$GRADER_TEST_CACHE`` when set (``make test`` gives
+    both of its passes one new folder), else one folder beside the xdist workers' own temporary
+    folders, so a reference one worker rendered is read by the other (the cache's keys are the
+    render's inputs, and its lock lets one process render a key while the others wait)."""
+    given = os.environ.get("GRADER_TEST_CACHE")
+    if given:
+        cache = Path(given)
+    else:
+        base = tmp_path_factory.getbasetemp()
+        cache = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "reference-cache"
+    cache.mkdir(parents=True, exist_ok=True)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("GRADER_CACHE", str(tmp_path_factory.mktemp("cache")))
+        mp.setenv("GRADER_CACHE", str(cache))
         mp.delenv("GRADER_ASSETS", raising=False)
         yield
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 
-from grader.fileio import atomic_open, atomic_write
+from grader.fileio import atomic_open, atomic_write, one_at_a_time
 
 
 def test_atomic_write_replaces_whole(tmp_path):
@@ -27,3 +30,23 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
             raise RuntimeError("disk full")
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["report.html"]
+
+
+def test_one_at_a_time_makes_another_process_wait_and_goes_with_the_holder(tmp_path):
+    lock = tmp_path / "key.lock"
+    probe = ("import fcntl, sys; fh = open(sys.argv[1], 'ab')\n"
+             "try:\n    fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB); print('free')\n"
+             "except BlockingIOError:\n    print('held')\n")
+
+    def other() -> str:
+        return subprocess.run([sys.executable, "-c", probe, str(lock)], capture_output=True, text=True, timeout=60).stdout.strip()
+
+    with one_at_a_time(lock) as held:
+        assert held is True
+        assert other() == "held"
+    assert other() == "free"  # released when the block ends
+
+
+def test_one_at_a_time_runs_the_block_unlocked_where_no_lock_can_be_taken(tmp_path):
+    with one_at_a_time(tmp_path / "no" / "such" / "folder" / "key.lock") as held:
+        assert held is False

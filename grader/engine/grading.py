@@ -26,7 +26,7 @@ from grader.engine.config import cache_dir
 from grader.engine.finder import Finder
 from grader.engine.render import BuildError, Frame, Renderer
 from grader.engine.result import CaseResult, Diagnostic, Result, Status, summary_text
-from grader.fileio import atomic_write
+from grader.fileio import atomic_write, one_at_a_time
 from grader.i18n import N_, Text
 from grader.version import __version__
 
@@ -105,23 +105,53 @@ class Grader:
         return score.case_flip_ppd(case, self.renderer.size[0] / self.spec.render.size[0])
 
     def _reference_arrays(self, use_cache: bool) -> dict[str, np.ndarray]:
-        """The references' renders and the findings' extras, from the cache when it has them."""
+        """The references' renders and the findings' extras, from the cache when it has them.
+
+        Rendering them is the costliest thing a worker does before its first submission, and a
+        pool starts its workers at once: with the cache, the first worker to need a key renders
+        it while the others wait on the key's lock and then read what it wrote (a pool of three
+        renders once, not three times). The arrays are a fact of the cache key's inputs, so which
+        worker rendered them changes nothing."""
         path = cache_dir() / f"{self.assignment.name}-{self.cache_key()}.npz"
-        arrays: dict[str, np.ndarray] = {}
-        if use_cache and path.is_file():
-            try:
-                with np.load(path) as data:
-                    arrays = {k: data[k] for k in data.files}
-            except (OSError, ValueError):
-                arrays = {}
-        if not arrays:
-            arrays = self._render_references()
-            arrays.update(self.finder.render_extras(arrays, self._region))
-            if use_cache:
-                path.parent.mkdir(parents=True, exist_ok=True)
+        self.references_source = "rendered"  # or "cache": where this grader's references came from
+        if not use_cache:
+            return self._rendered()
+        arrays = self._cached(path)
+        if arrays:
+            self.references_source = "cache"
+            return arrays
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass  # a cache that cannot be made: render, and the write below says nothing
+        with one_at_a_time(path.with_name(path.name + ".lock")):
+            arrays = self._cached(path)  # rendered by another worker while this one waited
+            if arrays:
+                self.references_source = "cache"
+            else:
+                arrays = self._rendered()
                 buf = io.BytesIO()
                 np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub takes allow_pickle from **kwds
-                atomic_write(path, buf.getvalue())
+                try:
+                    atomic_write(path, buf.getvalue())
+                except OSError:
+                    pass  # a full or read-only cache: the next worker renders again
+        return arrays
+
+    @staticmethod
+    def _cached(path: Path) -> dict[str, np.ndarray]:
+        """The arrays a cache file holds, or none (no file, or one a crash left unreadable)."""
+        if not path.is_file():
+            return {}
+        try:
+            with np.load(path) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError):
+            return {}
+
+    def _rendered(self) -> dict[str, np.ndarray]:
+        arrays = self._render_references()
+        arrays.update(self.finder.render_extras(arrays, self._region))
         return arrays
 
     def _references(self, use_cache: bool) -> list[Reference]:
