@@ -146,7 +146,7 @@ def main() -> int:
                 failed |= bool(r["errors"])
                 print(f"| {k} | {r['done']} | {r['errors']} | {r['wall_s']:.1f} | {r['throughput']:.1f} | {r['p50']:.0f} | "
                       f"{r['p90']:.0f} | {r['p99']:.0f} | {r['max']:.0f} | "
-                      f"{r['cpu_ms']['web']:.0f} / {r['cpu_ms']['workers']:.0f} / {r['cpu_ms']['clients']:.0f} |")
+                      f"{r['cpu_ms']['web']:.1f} / {r['cpu_ms']['workers']:.0f} / {r['cpu_ms']['clients']:.0f} |")
                 for e in r["first_errors"]:
                     print("   error:", e)
         finally:

@@ -53,7 +53,8 @@ def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
         graders = _Graders(config, threads)
         first = graders.key(config.assignment)
         renderer = graders.get(first).renderer.renderer_string
-        graders.costs[first] = reference_cost(graders.get(first))  # before any submission waits on it
+        if config.timeout_s is None:  # a budget in references: measure the unit before any submission waits on it
+            graders.costs[first] = reference_cost(graders.get(first))
         conn.send(("ready", renderer))
     except Exception as exc:  # report start-up failure to the parent instead of dying silently
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
@@ -136,9 +137,14 @@ class _Graders:
             self.graders[key] = g
         return self.graders[key]
 
-    def cost(self, key: tuple, fresh: bool = False) -> dict[str, float]:
-        """The reference cost of grader ``key`` on this worker (measured now when ``fresh`` or due)."""
+    def cost(self, key: tuple, fresh: bool = False) -> dict[str, float] | None:
+        """The reference cost of grader ``key`` on this worker (measured now when ``fresh`` or due);
+        None where the pool's budget is in plain seconds (``timeout_s``), which no measurement
+        changes: such a pool's workers grade no probes (a lab sweep of 120 cases per grade would
+        pay two of them for every worker)."""
         grader = self.get(key)
+        if self.config.timeout_s is not None:
+            return None
         served = self.served.get(key, 0)
         if fresh or key not in self.costs or (served and served % REMEASURE_EVERY == 0):
             self.costs[key] = reference_cost(grader)

@@ -43,12 +43,30 @@ def test_reference_max_starter_low_bands_hold(any_pool, name):
     assert report.gap >= report.margin
 
 
+@pytest.fixture(scope="module")
+def course_pool():
+    """One pool on the course's textures for every assignment (workers load each on first use):
+    the check is the library's own (``calibrate.run`` and its ``ok``), which the CLI prints."""
+    with WorkerPool(PoolConfig(workers=2, timeout_s=10, assets=str(course_assets()))) as p:
+        yield p
+
+
 @requires_course
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "ggsample09"])
-def test_bands_hold_on_course_assets(name):
-    proc = subprocess.run([sys.executable, "-m", "grader.cli", "calibrate", "--check", "-a", name, "--assets",
+def test_bands_hold_on_course_assets(course_pool, name):
+    report = calibrate.run(assignment.load(name), course_pool)
+    assert all(r.result.status.value == "graded" for r in report.rows), [(r.file, r.result.message) for r in report.rows]
+    assert all(r.inside for r in report.rows), [(r.file, r.result.score, r.low, r.high) for r in report.rows if not r.inside]
+    assert report.ok and report.gap is not None and report.gap >= report.margin, (report.gap, report.margin)
+
+
+@requires_course
+def test_calibrate_check_passes_through_the_cli_on_course_assets():
+    """The same check as the command a course runs (``grader calibrate --check --assets``), once."""
+    proc = subprocess.run([sys.executable, "-m", "grader.cli", "calibrate", "--check", "-a", "phong", "--assets",
                            str(course_assets())], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    assert "phong calibration (course assets)" in proc.stdout.replace("\n", " ")
 
 
 def test_relief_reference_converges_with_steps():
