@@ -1,10 +1,12 @@
 """The database, below the course and the service: one writer under a lock, a WAL reader per
-thread, and the one transaction helper every part of the store writes through (:class:`StoreBase`). Also the two
-ways a write is refused without harm: :class:`StoreBusy` (another process holds the lock) and
-:class:`DiskFull` (:func:`is_disk_full` tells one from any other error).
+thread, and the one transaction helper every part of the store writes through (:class:`Database`).
+Also the two ways a write is refused without harm: :class:`StoreBusy` (another process holds the
+lock) and :class:`DiskFull` (:func:`is_disk_full` tells one from any other error).
 
 The tables belong to the parts that use them (grader/course/store.py, grader/service/accounts.py,
-submissions.py, lti/store.py); :class:`grader.service.store.Store` puts the parts together. Also
+submissions.py, lti/store.py), each a :class:`Part` over one shared :class:`Database`, given what
+else it reads when it is made (the LTI part gets the course's); :class:`grader.service.store.Store`
+composes them. Also
 the store's :class:`Clock` ("now" for every time a rule reads), which :mod:`grader.course.clock`
 names for the course: a floor below it, the database imports nothing of the course.
 """
@@ -73,20 +75,18 @@ def is_disk_full(exc: BaseException | None) -> bool:
     return False
 
 
-class StoreBase:
+class Database:
     """Thread-safe access to one data directory's database: what every part of the store shares.
 
-    ``SCHEMAS`` (the composed store's) are run in order at every open (``CREATE ... IF NOT
-    EXISTS``: a data directory from before gets new tables), then :meth:`_migrate` brings older
-    tables up to date."""
+    ``schemas`` are run in order at every open (``CREATE ... IF NOT EXISTS``: a data directory
+    from before gets new tables); the store that composes the parts then runs their migrations.
+    ``clock`` is "now" for every time a rule reads (a submission's time, the rate window, the
+    audit): the system's, or the app's clock_for(GRADER_CLOCK_FILE); tests set a FixedClock."""
 
-    SCHEMAS: tuple[str, ...] = ()
-    # "now" for every time a rule reads (a submission's time, the rate window, the audit): the
-    # system's, or the app's clock_for(GRADER_CLOCK_FILE); tests set a FixedClock
-    clock: Clock = SystemClock()
-
-    def __init__(self, root: str | os.PathLike | None = None, *, busy_s: float | None = None):
+    def __init__(self, root: str | os.PathLike | None = None, *, busy_s: float | None = None,
+                 schemas: tuple[str, ...] = ()):
         settings = Settings() if root is None or busy_s is None else None
+        self.clock: Clock = SystemClock()
         self.root = Path(root) if root is not None else settings.data_dir  # type: ignore[union-attr]
         self.root.mkdir(parents=True, exist_ok=True)
         # Writes go through one connection under this lock; each thread reads through a connection
@@ -103,13 +103,8 @@ class StoreBase:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.execute("PRAGMA foreign_keys=ON")
-        for script in self.SCHEMAS:
+        for script in schemas:
             self._db.executescript(script)
-        self._migrate()
-
-    def _migrate(self) -> None:
-        """Bring the tables of a data directory from before up to ``SCHEMAS`` (the composed
-        store names the steps, in order)."""
 
     @staticmethod
     def _columns(db: sqlite3.Connection, table: str) -> set[str]:
@@ -176,3 +171,41 @@ class StoreBase:
 
     def _query(self, sql: str, args: tuple = ()) -> list[sqlite3.Row]:
         return self._reader().execute(sql, args).fetchall()
+
+
+class Part:
+    """One owner's tables and methods over a shared :class:`Database` (composition, not a mix-in):
+    the helpers below are the database's, named as every part's methods use them, and whatever
+    else a part reads it is given when it is made."""
+
+    def __init__(self, database: Database):
+        self.database = database
+
+    @property
+    def root(self) -> Path:
+        return self.database.root
+
+    @property
+    def clock(self) -> Clock:
+        return self.database.clock
+
+    @property
+    def _db(self) -> sqlite3.Connection:
+        return self.database._db
+
+    _columns = staticmethod(Database._columns)
+
+    def _writing(self) -> contextlib.AbstractContextManager[None]:
+        return self.database._writing()
+
+    def _transaction(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
+        return self.database._transaction()
+
+    def _tx(self, sql: str, args: tuple = ()) -> sqlite3.Cursor:
+        return self.database._tx(sql, args)
+
+    def _reader(self) -> sqlite3.Connection:
+        return self.database._reader()
+
+    def _query(self, sql: str, args: tuple = ()) -> list[sqlite3.Row]:
+        return self.database._query(sql, args)

@@ -13,6 +13,8 @@ import ast
 import functools
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "grader"
 MAX_FUNCTION_LINES = 80
@@ -200,3 +202,38 @@ def test_imports_only_go_down_the_floors():
     service < cli (docs: /work/shared/ARCHITECTURE.md's contracts)."""
     found = layer_violations(import_graph(), _modules())
     assert not found, "imports against the layer rule:\n" + "\n".join(found)
+
+
+def test_the_store_composes_its_parts():
+    """The store is four parts over one database, composed, not mixed into one class: no part
+    inherits another's tables, the LTI part is given the course's, and each public name is one
+    part's (so the store's flat name for it is never ambiguous)."""
+    import tempfile
+
+    from grader.course.store import CourseStore
+    from grader.db import Database, Part
+    from grader.service.accounts import AccountStore
+    from grader.service.lti.store import LtiStore
+    from grader.service.store import _OWNER, Store
+    from grader.service.submissions import SubmissionStore
+
+    parts = (AccountStore, SubmissionStore, CourseStore, LtiStore)
+    assert Store.__mro__ == (Store, object)
+    assert all(p.__bases__ == (Part,) for p in parts)
+    with tempfile.TemporaryDirectory() as tmp:
+        store = Store(tmp)
+        try:
+            assert isinstance(store.db, Database)
+            assert {type(getattr(store, a)) for a in ("accounts", "submissions", "course", "lti")} == set(parts)
+            assert all(getattr(store, a).database is store.db for a in ("accounts", "submissions", "course", "lti"))
+            assert store.lti.course is store.course
+            # a flat name is the owning part's own bound method; the clock is the database's
+            assert store.grant_extension.__self__ is store.course and store.upsert_user.__self__ is store.accounts
+            assert _OWNER["lti_links"] == "lti" and _OWNER["finish"] == "submissions"
+            clock = type("C", (), {"now": lambda self: None})()
+            store.clock = clock
+            assert store.course.clock is clock and store.db.clock is clock
+            with pytest.raises(AttributeError):
+                store.no_such_method  # noqa: B018
+        finally:
+            store.close()

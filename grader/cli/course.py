@@ -91,7 +91,7 @@ def _term(data) -> tuple[changes.Term, Store]:
             raise KeyError(name)
         return assignment_mod.load(name).spec.assignment.max_score
 
-    return changes.Term(store, zone, max_score), store
+    return changes.Term(store.course, lambda sid: store.user(sid) is not None, zone, max_score), store
 
 
 def _refused(exc: changes.ChangeRefused) -> typer.Exit:
@@ -166,7 +166,7 @@ def extension_grant(student: Annotated[str, typer.Option()], assignment: Annotat
         ext = changes.grant_extension(term, student, assignment, due, close, WHO, reason)
     except changes.ChangeRefused as exc:
         raise _refused(exc) from None
-    _print_extension(ext, Rules.read(store, ext.assignment), term.zone)
+    _print_extension(ext, Rules.read(store.course, ext.assignment), term.zone)
 
 
 def _print_extension(e: Extension, term: Rules, zone: str) -> None:
@@ -186,7 +186,7 @@ def extension_list(assignment: Annotated[str | None, typer.Option()] = None, dat
         print("no extensions" + (f" for {assignment}" if assignment else ""))
     terms: dict[str, Rules] = {}
     for e in found:
-        _print_extension(e, terms.setdefault(e.assignment, Rules.read(store, e.assignment)), zone)
+        _print_extension(e, terms.setdefault(e.assignment, Rules.read(store.course, e.assignment)), zone)
 
 
 @extension_app.command("revoke")

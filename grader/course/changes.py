@@ -31,7 +31,7 @@ from typing import Any
 
 from grader.course import rules
 from grader.course.clock import TimeRefused, kept, parse_time, show
-from grader.course.store import Extension, Override
+from grader.course.store import CourseStore, Extension, Override
 from grader.errors import GraderError
 from grader.i18n import N_, Text
 
@@ -54,12 +54,15 @@ class ChangeRefused(GraderError, ValueError):
 
 @dataclass
 class Term:
-    """What a change is checked against and whom it tells: the data directory's store (course
-    tables and accounts), the course's zone, the installed assignments (``max_score`` of one, or
-    KeyError for a name not installed; any other error: its spec does not load) and the LMS
-    poster's ``notify(assignment)``, where one runs in this process."""
+    """What a change is checked against and whom it tells: the course's part of the store (where
+    the change and its audit entry are written), whether a student id is one of the course's
+    (``is_student``: the accounts, which live above the course), the course's zone, the installed
+    assignments (``max_score`` of one, or KeyError for a name not installed; any other error: its
+    spec does not load) and the LMS poster's ``notify(assignment)``, where one runs in this
+    process."""
 
-    store: Any
+    course: CourseStore
+    is_student: Callable[[str], bool]
     zone: str
     max_score: Callable[[str], float]
     notify: Callable[[str], None] | None = None
@@ -75,7 +78,7 @@ class Term:
 
     def student(self, student_id: str) -> str:
         sid = student_id.strip()
-        if not sid or self.store.user(sid) is None:
+        if not sid or not self.is_student(sid):
             raise ChangeRefused(Text(N_("no student %(id)s"), {"id": repr(student_id)}))
         return sid
 
@@ -164,14 +167,14 @@ def set_schedule(term: Term, assignment: str, who: str, reason: str = "", *, who
 
     def make(old: rules.Schedule | None) -> rules.Schedule:
         new = schedule_from(None if whole else old, values, term.zone)
-        for ext in term.store.extensions(name):
+        for ext in term.course.extensions(name):
             problem = extension_problem(new, ext, term.zone)
             if problem is not None:
                 raise ChangeRefused(Text(N_("%(student)s's extension: %(problem)s; change or revoke it first"),
                                          {"student": ext.student_id, "problem": problem}))
         return new
 
-    new = term.store.change_schedule(name, make, who, reason.strip())
+    new = term.course.change_schedule(name, make, who, reason.strip())
     term.told(name)
     return new
 
@@ -180,7 +183,7 @@ def clear_schedule(term: Term, assignment: str, who: str, reason: str = "") -> N
     """Remove the assignment's schedule: always open, nothing late (extensions stay; each is the
     student's due under no class schedule)."""
     name = term.known(assignment)
-    term.store.change_schedule(name, lambda old: None, who, reason.strip())
+    term.course.change_schedule(name, lambda old: None, who, reason.strip())
     term.told(name)
 
 
@@ -203,14 +206,14 @@ def grant_extension(term: Term, student_id: str, assignment: str, due: TimeIn, c
         if problem is not None:
             raise ChangeRefused(problem)
 
-    term.store.grant_extension(sid, name, at, until, who, reason.strip(), check=check)
+    term.course.grant_extension(sid, name, at, until, who, reason.strip(), check=check)
     term.told(name)
     return Extension(sid, name, at, until)
 
 
 def revoke_extension(term: Term, student_id: str, assignment: str, who: str, reason: str = "") -> None:
     name, sid = term.known(assignment), student_id.strip()
-    if not term.store.revoke_extension(sid, name, who, reason.strip()):
+    if not term.course.revoke_extension(sid, name, who, reason.strip()):
         raise ChangeRefused(Text(N_("%(id)s has no extension for %(name)s"), {"id": sid, "name": name}), missing=True)
     term.told(name)
 
@@ -237,7 +240,7 @@ def set_override(term: Term, student_id: str, assignment: str, score: Any, reaso
         raise ChangeRefused(Text(N_("%(field)s must be a number from %(low)s to %(high)s"),
                                  {"field": Text(FIELD_WORDS["score"]), "low": "0", "high": f"{top:g}"}))
     why = _reason(reason)
-    term.store.set_override(sid, name, points, why, who)
+    term.course.set_override(sid, name, points, why, who)
     term.told(name)
     return Override(sid, name, points, why)
 
@@ -245,14 +248,14 @@ def set_override(term: Term, student_id: str, assignment: str, score: Any, reaso
 def clear_override(term: Term, student_id: str, assignment: str, reason: str, who: str) -> None:
     name, sid = term.known(assignment), student_id.strip()
     why = _reason(reason)
-    if not term.store.set_override(sid, name, None, why, who):
+    if not term.course.set_override(sid, name, None, why, who):
         raise ChangeRefused(Text(N_("%(id)s has no override for %(name)s"), {"id": sid, "name": name}), missing=True)
     term.told(name)
 
 
-def record_regrade(store: Any, assignment: str, who: str, requeued: int,
+def record_regrade(course: CourseStore, assignment: str, who: str, requeued: int,
                    notify: Callable[[str], None] | None = None) -> None:
     """A class regrade in the audit log (who asked, how many were queued)."""
-    store.audit_regrade(assignment, who, requeued)
+    course.audit_regrade(assignment, who, requeued)
     if notify is not None:
         notify(assignment)

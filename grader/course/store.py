@@ -14,7 +14,7 @@ from typing import Any
 
 from grader.course.clock import as_utc, from_epoch
 from grader.course.rules import Schedule
-from grader.db import StoreBase
+from grader.db import Part
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS course_schedules (
@@ -110,9 +110,9 @@ class AuditEntry:
     reason: str
 
 
-class CourseStore(StoreBase):
+class CourseStore(Part):
     """Schedules, extensions, overrides and their audit log; each change and its audit entry
-    are one transaction; their times are the store's clock's (:class:`StoreBase`)."""
+    are one transaction; their times are the database's clock's (:class:`grader.db.Database`)."""
 
     def _audit(self, db, who: str, what: str, assignment: str, student_id: str | None, old: str | None,
                new: str | None, reason: str = "") -> None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from urllib.parse import urlsplit
 
 from grader.course import store as course_store
-from grader.db import StoreBase
+from grader.db import Part
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS users (
@@ -100,7 +100,7 @@ def free_id(db: sqlite3.Connection, candidates: list[str]) -> str:
     return next(c for c in candidates if c not in taken)
 
 
-class AccountStore(StoreBase):
+class AccountStore(Part):
     """Users, tokens and page sessions (the ``users``, ``tokens`` and ``sessions`` tables)."""
 
     def _add_origin(self) -> None:

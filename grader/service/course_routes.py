@@ -116,7 +116,7 @@ def _schedule_out(name: str, s: rules.Schedule | None, zone: str) -> ScheduleOut
 def _extension_out(store, e: Extension, zone: str) -> ExtensionOut:
     """An extension with the close that applies to the student (their own, else the later of
     the class's close and their due)."""
-    mine = schedule_for(store, e.student_id, e.assignment)
+    mine = schedule_for(store.course, e.student_id, e.assignment)
     close = mine.close if mine else e.close
     return ExtensionOut(student_id=e.student_id, assignment=e.assignment, due=_utc(e.due) or "", close=_utc(close),
                         shown={"due": show(e.due, zone), "close": show(close, zone)})
@@ -227,7 +227,7 @@ def _standing_of(store, catalogue, name: str, student_id: str) -> StandingOut:
 def _standings(store, catalogue, name: str) -> list[StandingOut]:
     max_score = catalogue.load(name).spec.assignment.max_score
     out = []
-    for st in standings(store, name, store.for_assignment(name), max_score):
+    for st in standings(store.course, name, store.for_assignment(name), max_score):
         f = st.finals.get(st.counting_id) if st.counting_id else None
         out.append(StandingOut(student_id=st.student_id, submissions=len(st.submissions), counting_id=st.counting_id,
                                final_score=st.final_score, late_seconds=f.late_seconds if f else None,

@@ -159,7 +159,7 @@ class GradingService:
         answered as fast as without it. The audit log records who asked and how many. (Lateness
         is kept: it is computed from each submission's own time, which a regrade never moves.)"""
         sids = self.store.requeue_assignment(assignment)
-        changes.record_regrade(self.store, assignment, who, len(sids))
+        changes.record_regrade(self.store.course, assignment, who, len(sids))
         for sid in sids:
             self._enqueue(sid, BACKGROUND)
         return len(sids)
@@ -293,7 +293,7 @@ class GradingService:
         """Whether the hint may name an assignment to ``sub``'s student: it takes an upload from
         them now."""
         now = self.store.clock.now()
-        return lambda name: closed_reason(self.store, sub.student_id, name, now, self.settings.timezone) is None
+        return lambda name: closed_reason(self.store.course, sub.student_id, name, now, self.settings.timezone) is None
 
     def _retry_later(self, sid: str, exc: Exception) -> None:
         """The submission goes back to the queue, with a note for the student, and is tried

@@ -17,7 +17,7 @@ def service_grades(store: Store, assignment: str, max_score: float) -> list[Serv
     source (for the comment), in student id order."""
     users = {u.student_id: u for u in store.users("student")}
     got: dict[str, ServiceGrade] = {}
-    for st in standings(store, assignment, store.for_assignment(assignment), max_score):
+    for st in standings(store.course, assignment, store.for_assignment(assignment), max_score):
         user = users.get(st.student_id) or store.user(st.student_id)
         s = st.counting
         result = Result.model_validate_json(s.result_json) if s is not None and s.result_json else None

@@ -63,7 +63,7 @@ def _class_page(request: Request, user: User, store: Store, settings: Settings, 
     schedule = store.schedule(current)
     students = store.users("student")
     top = max_score(catalogue, current)
-    class_standings = standings(store, current, subs, top)
+    class_standings = standings(store.course, current, subs, top)
     audit = store.audit(current)
     return templates.TemplateResponse(request, "instructor.html", {
         "user": user, "assignments": _assignments(catalogue), "current": current, "zone": zone, "error": error,
@@ -81,7 +81,7 @@ def _student_page(request: Request, user: User, store: Store, settings: Settings
                   student: User, current: str, error: Text | None = None, status_code: int = 200) -> HTMLResponse:
     zone = settings.timezone
     subs = [s for s in store.for_assignment(current) if s.user_id == student.id]
-    st = standing(store, student.student_id, current, subs, max_score(catalogue, current))
+    st = standing(store.course, student.student_id, current, subs, max_score(catalogue, current))
     counts = {a["name"]: sum(s.user_id == student.id for s in store.for_assignment(a["name"]))
               for a in _assignments(catalogue)}
     return templates.TemplateResponse(request, "instructor_student.html", {

@@ -69,7 +69,7 @@ async def submit(assignment: str, request: Request, user: BearerUser, store: Sto
     at = store.clock.now()  # the submission's time: open or closed, late or not, is decided by it alone
     gradable_assignment(catalogue, assignment)
     # the student's term read once for the request: whether it is open now, and the answer's standing
-    term = Rules.read(store, assignment, user.student_id)
+    term = Rules.read(store.course, assignment, user.student_id)
     check_open(store, settings, user, assignment, at, term)  # before the rate check: a closed assignment counts nothing
     info = check_rate(store, settings, user, assignment, lang)
     data, filename = await upload_bytes(request, settings)
@@ -154,7 +154,7 @@ def grades_csv_text(store: Store, assignment: str, max_score: float, zone: str =
     w = csvsafe.writer(buf)
     w.writerow(GRADES_COLUMNS)
     listed = set()
-    for st in standings(store, assignment, store.for_assignment(assignment), max_score):
+    for st in standings(store.course, assignment, store.for_assignment(assignment), max_score):
         listed.add(st.student_id)
         s = st.counting or st.latest
         if s is None:  # an override without a submission (an oral exam): the grade, and nothing else

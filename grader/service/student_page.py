@@ -64,7 +64,7 @@ def term_info(store: Store, settings: Settings, user: User, sub: Submission, max
     it counts (else which one does), the override, and the headline: the grade that counts for
     this page (the override, the assignment's grade, where there is one; else this submission's
     final score after its penalty), the same number the class table and grades.csv show."""
-    standing = term.standing(store, sub.student_id, sub.assignment, _mine(store, user, sub), max_score)
+    standing = term.standing(store.course, sub.student_id, sub.assignment, _mine(store, user, sub), max_score)
     final = standing.finals.get(sub.id)
     counting = standing.counting
     own = final.final_score if final and final.final_score is not None else None
@@ -115,7 +115,7 @@ def history(store: Store, settings: Settings, catalogue: Catalogue, user: User, 
     for name in sorted({s.assignment for s in subs}):
         spec = spec_of(catalogue, name)
         maxima[name] = spec.spec.assignment.max_score if spec else 100.0
-        standings[name] = term.standing(store, user.student_id, name, [s for s in subs if s.assignment == name],
+        standings[name] = term.standing(store.course, user.student_id, name, [s for s in subs if s.assignment == name],
                                         maxima[name])
     rows = []
     for s in subs:
@@ -144,7 +144,7 @@ def title_of(catalogue: Catalogue, name: str, lang: str | None) -> str:
 
 def deadline(store: Store, settings: Settings, user: User, assignment: str) -> Rule | None:
     """The student's own schedule for ``assignment`` (their extension's, if any), for the upload form."""
-    schedule = term.schedule_for(store, user.student_id, assignment)
+    schedule = term.schedule_for(store.course, user.student_id, assignment)
     if schedule is None:
         return None
     return Rule(show(schedule.due, settings.timezone), show(schedule.opens, settings.timezone),
@@ -171,7 +171,7 @@ def outlook(store: Store, settings: Settings, user: User, assignment: str, max_s
     """An upload's prospects at the store's clock's now, from the same rules the grade uses
     (:func:`grader.course.rules.penalty_points` on a full score); nothing here refuses anything."""
     now = store.clock.now()
-    standing = term.standing(store, user.student_id, assignment, store.for_user(user, assignment, limit=10_000), max_score)
+    standing = term.standing(store.course, user.student_id, assignment, store.for_user(user, assignment, limit=10_000), max_score)
     schedule = standing.schedule or rules.Schedule()
     out = Outlook()
     if schedule.due is not None and rules.state(schedule, now) == "open":

@@ -21,7 +21,7 @@ from datetime import datetime
 from pathlib import Path
 
 from grader.course.clock import from_epoch, show
-from grader.db import StoreBase, is_disk_full
+from grader.db import Database, Part, is_disk_full
 from grader.fileio import atomic_write
 from grader.i18n import N_, Text
 from grader.service.accounts import User
@@ -118,11 +118,11 @@ def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)[:80]
 
 
-class SubmissionStore(StoreBase):
+class SubmissionStore(Part):
     """The ``submissions`` table and the files under ``sources/``, ``pictures/`` and ``images/``."""
 
-    def __init__(self, root: str | os.PathLike | None = None, *, busy_s: float | None = None):
-        super().__init__(root, busy_s=busy_s)
+    def __init__(self, database: Database):
+        super().__init__(database)
         (self.root / "sources").mkdir(exist_ok=True)
         (self.root / "images").mkdir(exist_ok=True)
         # sid -> detail for submissions whose note the disk would not take (a full disk refuses even

@@ -118,9 +118,9 @@ def view(sub: Submission, user: User, lang: str | None = None, store: Store | No
         rules_now = None
         if terms is not None:
             if sub.assignment not in terms:
-                terms[sub.assignment] = Rules.read(store, sub.assignment)
+                terms[sub.assignment] = Rules.read(store.course, sub.assignment)
             rules_now = terms[sub.assignment]
-        final = standing_of(store, sub.id, sub.student_id, sub.assignment, sub.created_at, raw,
+        final = standing_of(store.course, sub.id, sub.student_id, sub.assignment, sub.created_at, raw,
                             full.max_score if full is not None else 0.0, rules_now)
         term = {"late_seconds": final.late_seconds, "penalty_points": final.penalty_points, "final_score": final.final_score}
     return SubmissionOut(id=sub.id, assignment=sub.assignment, state=sub.state, student_id=sub.student_id,
@@ -140,7 +140,7 @@ def check_open(store: Store, settings: Settings, user: User, assignment: str, at
         return
     if settings.course_assignments and assignment not in settings.course_assignments:  # not one the course uses
         raise Refusal(status.HTTP_404_NOT_FOUND, Text(N_("no assignment %(name)s"), {"name": repr(assignment)}))
-    why = closed_reason(store, user.student_id, assignment, at or store.clock.now(), settings.timezone, term)
+    why = closed_reason(store.course, user.student_id, assignment, at or store.clock.now(), settings.timezone, term)
     if why is not None:
         raise Refusal(status.HTTP_403_FORBIDDEN, why)
 
@@ -163,4 +163,5 @@ def term_of(request: Request, store: Store, settings: Settings, catalogue: Catal
             raise KeyError(name)
         return catalogue.load(name).spec.assignment.max_score
 
-    return changes.Term(store, settings.timezone, max_score, lti.poster.queue_assignment if lti is not None else None)
+    return changes.Term(store.course, lambda sid: store.user(sid) is not None, settings.timezone, max_score,
+                        lti.poster.queue_assignment if lti is not None else None)

@@ -263,7 +263,7 @@ class ScorePoster:
         if not subs:
             return self._queue_override(link, user.student_id)
         max_score = next((comment_for(s)[0] for s in subs if s.result_json), 100.0)
-        st = standing(self.store, user.student_id, link.assignment, subs, max_score)
+        st = standing(self.store.course, user.student_id, link.assignment, subs, max_score)
         sub, score = st.counting, st.final_score
         if sub is None or score is None:
             return False

@@ -1,7 +1,8 @@
 """LTI's tables in grader.db: who an LMS's user is here, where their scores go (resource links and
 the score-post queue, retried across restarts), which LMS users may be instructors, and the
-short-lived values of a launch (nonces, launch data, entry codes). Part of
-:class:`grader.service.store.Store`; written through its one transaction helper.
+short-lived values of a launch (nonces, launch data, entry codes). A part of
+:class:`grader.service.store.Store` over its one database, given the course's part: which score
+goes to the LMS is the course's counting rule.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import time
 from dataclasses import dataclass
 
 from grader.course.store import CourseStore
+from grader.db import Database, Part
 from grader.service.accounts import User, free_id, launch_ids
 
 # CREATE ... IF NOT EXISTS: a data directory from before gets them at its next start.
@@ -131,10 +133,14 @@ class ScorePost:
         return cls(**{k: r[k] for k in r.keys()})
 
 
-class LtiStore(CourseStore):
+class LtiStore(Part):
     """LMS users and instructors, resource links, score policies and posts, short-lived values.
-    Built on the course's store: which score goes to the LMS is the course's counting rule
-    (:meth:`lti_policy` reads it, the old policy table migrates into it)."""
+    Given the course's part (``course``): which score goes to the LMS is the course's counting
+    rule (:meth:`lti_policy` reads it, the old policy table migrates into it)."""
+
+    def __init__(self, database: Database, course: CourseStore):
+        super().__init__(database)
+        self.course = course
 
     # --- LMS users ----------------------------------------------------------------------------
 
@@ -211,21 +217,21 @@ class LtiStore(CourseStore):
         """Which of a student's scores goes to the LMS: the course's rule for which submission
         counts (``grader schedule set --counts``; :mod:`grader.course.term`), the one rule the
         page, grades.csv and the instructor table use too."""
-        return self.counts(assignment)
+        return self.course.counts(assignment)
 
     def set_lti_policy(self, assignment: str, policy: str, who: str = "lti score-policy") -> None:
         """``grader lti score-policy``, kept as an alias of ``grader schedule set --counts``."""
         if policy not in ("latest", "best"):
             raise ValueError(f"score policy must be latest or best, not {policy!r}")
-        self.set_counts(assignment, policy, who)
+        self.course.set_counts(assignment, policy, who)
 
     def _adopt_lti_policies(self) -> None:
         """A data directory from before the course term kept the LMS's score policy in its own
         table: each such policy becomes the assignment's counting rule, once (the row is
         removed in the same transaction as the schedule is written)."""
         for row in self._query("SELECT assignment, policy FROM lti_policies"):
-            if self.schedule(row["assignment"]) is None and row["policy"] != "latest":
-                self.set_counts(row["assignment"], row["policy"], "migration: lti score policy")
+            if self.course.schedule(row["assignment"]) is None and row["policy"] != "latest":
+                self.course.set_counts(row["assignment"], row["policy"], "migration: lti score policy")
             self._tx("DELETE FROM lti_policies WHERE assignment = ?", (row["assignment"],))
 
     # --- the score-post queue -----------------------------------------------------------------
