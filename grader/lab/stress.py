@@ -142,9 +142,10 @@ def stability(a: assignment_mod.Assignment, assets: str | None = None, files: li
     variants = {"baseline": base, f"+{jitter_deg:g} deg": with_(angle_offset_deg=jitter_deg),
                 f"-{jitter_deg:g} deg": with_(angle_offset_deg=-jitter_deg), noise: with_(noise_lsb=noise_lsb)}
     scores: dict[str, dict[str, float]] = {}
-    for name, cases in variants.items():
-        with _pool(a, assets, cases) as pool:
-            scores[name] = {f: pool.grade(d).result.score for f, d in subs.items()}
+    with _pool(a, assets, base) as pool:  # one warm worker: each variant is a task option, its grader built once
+        for name, cases in variants.items():
+            over = json.dumps({"cases": cases})
+            scores[name] = {f: pool.grade(d, overrides=over).result.score for f, d in subs.items()}
     moved = {f: 0.0 for f in files}  # the pose-free grade's own change under the noise
     if spin:
         g0 = spin_gold(a, case_matrix(a, subs, spin, assets))
