@@ -267,7 +267,8 @@ class GradingService:
             return r  # the ordinary case (a vertex shader never compiles as a fragment shader): nothing read
         try:
             text = intake.decode(data, max_bytes=len(data) + 1, precheck=False).text
-            if not hints.is_vertex_shader(text) and not hints.plainly_wrong(r):
+            vertex = hints.is_vertex_shader(text)
+            if not vertex and not hints.plainly_wrong(r):
                 return r  # nothing loaded, nothing graded
             catalogue = self.catalogue.current()
             current = catalogue.load(sub.assignment)
@@ -275,7 +276,8 @@ class GradingService:
             def grade_as(name: str) -> Result:
                 return pool.grade(data, assignment=name, task_id=f"{sub.id}-{attempt}-as-{name}").result
             # the term is asked only about the assignments the shader fits, tightest first
-            return hints.add_hint(r, hints.hint(text, r, current, catalogue.loaded(), grade_as, self._may_suggest(sub)))
+            return hints.add_hint(r, hints.hint(text, r, current, catalogue.loaded(), grade_as, self._may_suggest(sub),
+                                                vertex=vertex))
         except Exception:
             log.exception("the wrong-assignment hint for %s failed; the verdict is stored without it", sub.id)
             return r

@@ -113,12 +113,14 @@ def candidate(text: str, current: Assignment, others: list[Assignment],
 
 
 def hint(text: str, r: Result, current: Assignment, others: list[Assignment],
-         grade_as: Callable[[str], Result], may_suggest: Callable[[str], bool] | None = None) -> Finding | None:
+         grade_as: Callable[[str], Result], may_suggest: Callable[[str], bool] | None = None, *,
+         vertex: bool | None = None) -> Finding | None:
     """The hint for a submission of ``current`` with verdict ``r`` (None: no hint). ``grade_as``
     grades it for another assignment by name; it is called at most once, and only for a
     plainly wrong verdict of a shader that fits another assignment and not this one (and that
-    ``may_suggest`` allows, see :func:`candidate`)."""
-    if is_vertex_shader(text):
+    ``may_suggest`` allows, see :func:`candidate`). ``vertex``: whether ``text`` is a vertex
+    shader, where the caller knows already (None: found here)."""
+    if vertex if vertex is not None else is_vertex_shader(text):
         return finding(VERTEX, {"assignment": current.name, "file": current.spec.assignment.student_file})
     if not plainly_wrong(r):
         return None
