@@ -33,9 +33,10 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # the tests marked `alone` (they saturate or measure the whole machine), one at a time. Both
 # passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
 # writes each test's wall and CPU seconds: where the suite's time goes. Both passes share one
-# fresh reference cache (GRADER_TEST_CACHE, tests/conftest.py): a reference is rendered once a run. On the 2-core VM: about
-# 25 min (the shared pass 21, the alone pass 3.5), against 35.5 in one process; the shared pass
-# keeps both cores busy, so what is left to cut is CPU work (docs/PERFORMANCE.md "Test-suite time").
+# fresh reference cache (GRADER_TEST_CACHE, tests/conftest.py): a reference is rendered once a run.
+# On the 2-core VM: about 24 min (the shared pass 20, the alone pass 4), against 35.5 in one
+# process; both cores stay busy, so what is left to cut is CPU work (docs/PERFORMANCE.md
+# "Test-suite time, eleventh session").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
 	@cache=$$(mktemp -d); export GRADER_TEST_CACHE=$$cache; \
@@ -53,7 +54,7 @@ lint: $(BIN)/grader
 
 # The tests that need no GL, server, browser, Redis, wheel install, Docker or grader process of
 # their own (conftest.py fails a test that starts a pool or a grader process without its marker):
-# 402 tests in about 55 s on the 2-core VM, on two pytest-xdist workers (83 s on one), plus lint.
+# 405 tests in about 55 s on the 2-core VM, on two pytest-xdist workers (83 s on one), plus lint.
 FAST := not egl and not server and not browser and not redis and not install and not docker and not cli
 test-fast: $(BIN)/grader lint
 	$(NOBC) $(BIN)/python -m pytest -q -n 2 -m "$(FAST)"
