@@ -39,10 +39,9 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # "Test-suite time, eleventh session").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
-	@cache=$$(mktemp -d); export GRADER_TEST_CACHE=$$cache; \
+	@cache=$$(mktemp -d); trap 'rm -rf "$$cache"' EXIT; export GRADER_TEST_CACHE=$$cache; \
 	$(PYTEST) -n 2 --dist loadfile -m "not alone" --durations=15; shared=$$?; \
 	$(PYTEST) -m alone --durations=5; alone=$$?; \
-	rm -rf "$$cache"; \
 	echo "make test: the shared pass exited $$shared, the alone pass $$alone"; \
 	[ $$shared -eq 0 ] && [ $$alone -eq 0 ]
 

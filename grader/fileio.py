@@ -53,31 +53,54 @@ def fsync_dir(path: str | os.PathLike) -> None:
 
 
 @contextmanager
-def one_at_a_time(path: str | os.PathLike) -> Iterator[bool]:
-    """Hold an exclusive advisory lock (``flock``) on ``path`` for the ``with`` block, waiting
-    while another process holds it; yields whether the lock is held.
+def one_at_a_time(path: str | os.PathLike, wait_s: float = 10.0) -> Iterator[bool]:
+    """Hold an exclusive advisory lock (``flock``) on ``path`` for the ``with`` block, waiting up
+    to ``wait_s`` while another process holds it; yields whether the lock is held.
 
     For work whose result is a file every process could make alike (a reference render): the
     first makes it, the others wait and then read it, instead of each doing the work at once. The
-    lock goes with the process, so one killed while holding it never blocks the others. Where no
-    lock can be taken (no ``fcntl``, a read-only or lock-less file system) the block runs anyway,
-    unlocked (False): a lock saves work, it never decides a result."""
-    try:
-        import fcntl
-    except ImportError:  # not POSIX
+    lock goes with the process, so one killed while holding it never blocks the others; one that
+    holds it and stops (a stopped CLI, a driver that hangs) costs the others ``wait_s``, after
+    which they do the work themselves, as they would with no lock: a waiting worker uses no
+    CPU, and a pool gives up a worker that uses none for long (its backstop). Where no lock can be
+    taken (no ``fcntl``, a read-only or lock-less file system) the block runs unlocked too
+    (False): a lock saves work, it never decides a result."""
+    fh = _lock_file(path)
+    if fh is None:
         yield False
         return
     try:
-        fh = open(path, "ab")  # noqa: SIM115 -- held for the block, closed below
-    except OSError:
-        yield False
-        return
-    try:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
-            held = True
-        except OSError:
-            held = False
-        yield held
+        yield _flock(fh, wait_s)
     finally:
         fh.close()  # closing the descriptor releases the lock
+
+
+def _lock_file(path: str | os.PathLike) -> IO | None:
+    try:
+        import fcntl  # noqa: F401 -- POSIX only
+    except ImportError:
+        return None
+    try:
+        return open(path, "ab")  # noqa: SIM115 -- held for the block, closed by the caller
+    except OSError:
+        return None
+
+
+def _flock(fh: IO, wait_s: float) -> bool:
+    """Take ``fh``'s exclusive lock, polling until ``wait_s`` has passed (False then)."""
+    import fcntl
+    import time
+
+    deadline = time.monotonic() + wait_s
+    delay = 0.01
+    while True:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(delay)
+            delay = min(delay * 2, 0.2)
+        except OSError:  # a file system without locks
+            return False

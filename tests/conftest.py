@@ -34,7 +34,8 @@ def _isolated_cache(tmp_path_factory):
     Fresh for the run, shared within it: ``$GRADER_TEST_CACHE`` when set (``make test`` gives
     both of its passes one new folder), else one folder beside the xdist workers' own temporary
     folders, so a reference one worker rendered is read by the other (the cache's keys are the
-    render's inputs, and its lock lets one process render a key while the others wait)."""
+    render's inputs, and its lock lets one process render a key while the others wait). A
+    ``$GRADER_TEST_CACHE`` a developer keeps is reused, not emptied: its keys keep it correct."""
     given = os.environ.get("GRADER_TEST_CACHE")
     if given:
         cache = Path(given)

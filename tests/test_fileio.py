@@ -50,3 +50,21 @@ def test_one_at_a_time_makes_another_process_wait_and_goes_with_the_holder(tmp_p
 def test_one_at_a_time_runs_the_block_unlocked_where_no_lock_can_be_taken(tmp_path):
     with one_at_a_time(tmp_path / "no" / "such" / "folder" / "key.lock") as held:
         assert held is False
+
+
+def test_one_at_a_time_gives_up_waiting_for_a_holder_that_does_not_let_go(tmp_path):
+    """A holder that stops (a stopped CLI, a hung driver) costs the others ``wait_s``, then they
+    do the work unlocked, as with no lock at all."""
+    lock = tmp_path / "key.lock"
+    hold = ("import fcntl, sys, time; fh = open(sys.argv[1], 'ab'); fcntl.flock(fh.fileno(), fcntl.LOCK_EX)\n"
+            "print('locked', flush=True); time.sleep(30)\n")
+    holder = subprocess.Popen([sys.executable, "-c", hold, str(lock)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
+        with one_at_a_time(lock, wait_s=0.3) as held:
+            assert held is False
+    finally:
+        holder.kill()
+        holder.wait(10)
+    with one_at_a_time(lock, wait_s=0.3) as held:  # the holder gone, its lock went with it
+        assert held is True

@@ -91,7 +91,7 @@ def _term(data) -> tuple[changes.Term, Store]:
             raise KeyError(name)
         return assignment_mod.load(name).spec.assignment.max_score
 
-    return changes.Term(store.course, lambda sid: store.user(sid) is not None, zone, max_score), store
+    return changes.Term(store.course, is_student=lambda sid: store.user(sid) is not None, zone=zone, max_score=max_score), store
 
 
 def _refused(exc: changes.ChangeRefused) -> typer.Exit:

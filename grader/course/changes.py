@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import KW_ONLY, dataclass, fields, replace
 from datetime import datetime
 from typing import Any
 
@@ -62,6 +62,7 @@ class Term:
     process."""
 
     course: CourseStore
+    _: KW_ONLY  # the rest by name: a call in the old order (the store, the zone, ...) fails at once
     is_student: Callable[[str], bool]
     zone: str
     max_score: Callable[[str], float]

@@ -53,8 +53,7 @@ def main(conn, config: PoolConfig, parent_pid: int = 0) -> None:
         graders = _Graders(config, threads)
         first = graders.key(config.assignment)
         renderer = graders.get(first).renderer.renderer_string
-        if config.timeout_s is None:  # a budget in references: measure the unit before any submission waits on it
-            graders.costs[first] = reference_cost(graders.get(first))
+        graders.cost(first, counted=False)  # the unit (or the warm-up) before any submission waits on it
         conn.send(("ready", renderer))
     except Exception as exc:  # report start-up failure to the parent instead of dying silently
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
@@ -120,6 +119,7 @@ class _Graders:
         self.graders: dict = {}
         self.costs: dict[tuple, dict[str, float]] = {}
         self.served: dict[tuple, int] = {}
+        self.warm: set[tuple] = set()  # graders warmed by one untimed grade (budgets in plain seconds)
 
     def key(self, name: str, overrides: str = "", size: tuple[int, int] | None = None) -> tuple:
         """Which warm grader a task needs: its assignment, with the task's spec overrides and
@@ -137,18 +137,26 @@ class _Graders:
             self.graders[key] = g
         return self.graders[key]
 
-    def cost(self, key: tuple, fresh: bool = False) -> dict[str, float] | None:
+    def cost(self, key: tuple, fresh: bool = False, counted: bool = True) -> dict[str, float] | None:
         """The reference cost of grader ``key`` on this worker (measured now when ``fresh`` or due);
+        ``counted``: a submission is about to be graded with it.
+
         None where the pool's budget is in plain seconds (``timeout_s``), which no measurement
-        changes: such a pool's workers grade no probes (a lab sweep of 120 cases per grade would
-        pay two of them for every worker)."""
+        changes: such a grader grades its reference once when it is built, untimed, and no more
+        (a lab sweep of 120 cases per grade paid two probes for every worker). That one grade
+        is the warm-up the probes also were: a first grade pays one-time costs (the driver's first
+        compile and draws) that no submission's fixed budget should."""
         grader = self.get(key)
         if self.config.timeout_s is not None:
+            if key not in self.warm:
+                reference_cost(grader, runs=1)
+                self.warm.add(key)
             return None
         served = self.served.get(key, 0)
         if fresh or key not in self.costs or (served and served % REMEASURE_EVERY == 0):
             self.costs[key] = reference_cost(grader)
-        self.served[key] = served + 1
+        if counted:
+            self.served[key] = served + 1
         return self.costs[key]
 
     def close(self) -> None:

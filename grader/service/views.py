@@ -163,5 +163,5 @@ def term_of(request: Request, store: Store, settings: Settings, catalogue: Catal
             raise KeyError(name)
         return catalogue.load(name).spec.assignment.max_score
 
-    return changes.Term(store.course, lambda sid: store.user(sid) is not None, settings.timezone, max_score,
-                        lti.poster.queue_assignment if lti is not None else None)
+    return changes.Term(store.course, is_student=lambda sid: store.user(sid) is not None, zone=settings.timezone,
+                        max_score=max_score, notify=lti.poster.queue_assignment if lti is not None else None)

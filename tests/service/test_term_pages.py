@@ -44,7 +44,8 @@ class Site:
                        for sid, name, role in (("late", "Lee Late", "student"), ("ext", "Eri Ext", "student"),
                                                ("over", "Oto Over", "student"), ("flip", "Fumi Flip", "student"),
                                                ("teacher", "T", "instructor"))}
-        self.term = changes.Term(self.store.course, lambda sid: self.store.user(sid) is not None, "Asia/Tokyo", lambda a: 100.0)
+        self.term = changes.Term(self.store.course, is_student=lambda sid: self.store.user(sid) is not None, zone="Asia/Tokyo",
+                                 max_score=lambda a: 100.0)
         port = free_port()
         self.url = f"http://127.0.0.1:{port}"
         self.server = uvicorn.Server(uvicorn.Config(create_app(self.settings, pool=pool), host="127.0.0.1",
