@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import httpx
 import pytest
+from playwright.sync_api import expect
 
 from tests.conftest import SHADERS
 from tests.service_helpers import Server, new_token
@@ -90,15 +91,18 @@ def test_instructor_pages_have_no_serious_violation(site, browser, lang):
     page.goto(server.url + "/instructor?assignment=ggsample09")
     assert page.get_attribute("html", "lang") == lang
     # with something in every box: a schedule, an extension, an override and their audit entries
-    entries = page.locator("#audit tbody tr").count()
+    rows = page.locator("#audit tbody tr")
+    entries = rows.count()
     page.fill("#schedule-form input[name=due]", "2027-01-15T23:59")
     _submit(page, "#set-schedule")
+    expect(rows).to_have_count(entries + 1, timeout=30_000)  # each change shown before the next form is filled
     page.fill("#grant-extension input[name=due]", "2027-01-20T23:59")
     _submit(page, "#grant")
+    expect(rows).to_have_count(entries + 2, timeout=30_000)
     page.fill("#set-override input[name=score]", "80")
     page.fill("#set-override input[name=reason]", "oral exam")
     _submit(page, "#override")
-    assert page.locator("#audit tbody tr").count() == entries + 3
+    expect(rows).to_have_count(entries + 3, timeout=30_000)
     assert blocking(page) == [], "instructor page"
     page.goto(server.url + "/instructor/students/x1?assignment=ggsample09")
     assert blocking(page) == [], "a student's page"
