@@ -46,7 +46,8 @@ def calibrate(assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
     """Grade the calibration set and compare every shader with its expected band (the course's textures)."""
     assets = course(data, assets=assets)[0].assets
     spec = load(assignment, assets)
-    with local_pool(assignment, assets, workers=workers) as pool:
+    gradings = len(spec.calibration.shaders)
+    with local_pool(assignment, assets, workers=PoolConfig(workers=workers).workers_for(gradings)) as pool:
         report = calibrate_mod.run(spec, pool)
     table = Table("shader", "status", "score", "band", "min case", "mean SSIM", "", title=f"{spec.name} calibration ({resolve(assets).kind} assets)")
     for row in report.rows:

@@ -90,7 +90,7 @@ def bulk(source: Annotated[Path, typer.Argument(
                                                      ".frag files")],
          out: Annotated[Path, typer.Option("--out", help="output folder")],
          assignment: AssignmentOpt = ASSIGNMENT, assets: AssetsOpt = None,
-         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per core, plus one)")] = _DEFAULT.jobs,
+         jobs: Annotated[int, typer.Option("--jobs", "-j", help="grading workers (0: one per 16 files, at most cores + 1)")] = _DEFAULT.jobs,
          worksheet: Annotated[Path | None, typer.Option("--worksheet",
                                                         help="Moodle offline grading worksheet CSV to fill "
                                                             "(Grade, Feedback comments)")] = _DEFAULT.worksheet,

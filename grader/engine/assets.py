@@ -243,9 +243,11 @@ def _value_noise(width: int, height: int, cells: int, seed: int) -> np.ndarray:
     sy = fy * fy * (3 - 2 * fy)
     x1 = (x0 + 1) % gw
     y1 = np.minimum(y0 + 1, gh)
-    top = grid[y0][:, x0] * (1 - sx) + grid[y0][:, x1] * sx
-    bottom = grid[y1][:, x0] * (1 - sx) + grid[y1][:, x1] * sx
-    return top * (1 - sy)[:, None] + bottom * sy[:, None]
+    # Separable: each grid row interpolated along x once (a few rows by the image's width), then
+    # those rows blended along y. Every texel gets the same float64 operations on the same values
+    # as interpolating the gathered corners per texel, so the image is bit for bit the same.
+    along_x = grid[:, x0] * (1 - sx) + grid[:, x1] * sx
+    return along_x[y0] * (1 - sy)[:, None] + along_x[y1] * sy[:, None]
 
 
 def _fbm(width: int, height: int, base_cells: int, octaves: int, seed: int) -> np.ndarray:

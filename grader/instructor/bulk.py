@@ -42,7 +42,7 @@ from grader.instructor.lms import registry
 from grader.instructor.lms.archive import SourceError
 from grader.instructor.lms.base import ExportContext, Exporter
 from grader.instructor.run import Entry, MixedTextures, Row, Summary, file_key, texture_sets
-from grader.sandbox import open_pool
+from grader.sandbox import PoolConfig, open_pool
 from grader.settings import DEFAULT_TIMEOUT_S, Settings
 
 THUMBNAIL_PX = 160
@@ -219,12 +219,14 @@ def _plan(rows: list[Row], a: assignment_mod.Assignment, out: Path, resume: bool
     return Plan(todo, by_sha, sum(1 for r in rows if r.result is not None))  # type: ignore[misc]
 
 
-def pool_settings(assignment: str, opts: Options) -> Settings:
+def pool_settings(assignment: str, opts: Options, gradings: int = 0) -> Settings:
     """What a run grades on: Celery workers only with ``opts.broker`` (``GRADER_BROKER_URL`` is
-    the service's), at least 16 tasks in flight there (they bring their own assets); else
-    ``opts.jobs`` local workers with the engine's upload limit, whatever ``GRADER_MAX_BYTES``
-    says (a class's files are graded as the command line grades one)."""
-    return Settings(broker_url=opts.broker, default_assignment=assignment, assets=opts.assets, workers=opts.jobs,
+    the service's), at least 16 tasks in flight there (they bring their own assets); else local
+    workers with the engine's upload limit, whatever ``GRADER_MAX_BYTES`` says (a class's files
+    are graded as the command line grades one): ``opts.jobs`` of them, or as many as
+    ``gradings`` pay for (:meth:`PoolConfig.workers_for`)."""
+    return Settings(broker_url=opts.broker, default_assignment=assignment, assets=opts.assets,
+                    workers=PoolConfig(workers=opts.jobs).workers_for(gradings) if gradings else opts.jobs,
                     inflight=max(opts.jobs, 16), timeout_s=opts.timeout_s, max_bytes=DEFAULT_MAX_BYTES)
 
 
@@ -238,7 +240,9 @@ def _grade(plan: Plan, a: assignment_mod.Assignment, out: Path, opts: Options, s
     grade_options: dict[str, Any] = {"thumbnail": THUMBNAIL_PX}
     if pictures:  # each visible case's render, reference and difference, for the feedback pages
         grade_options.update(images=True, image_format="jpeg")
-    pool = open_pool(pool_settings(a.name, opts))
+    settings = pool_settings(a.name, opts, gradings=len(plan.todo) + 1)  # the reference's grading too
+    pool = open_pool(settings)
+    summary.workers = 0 if settings.broker_url else settings.workers
     try:
         ref = pool.grade((a.folder / a.spec.shaders.reference).read_bytes(), **grade_options)
         summary.reference_thumbnail = ref.images.get("_thumbnail", {}).get("reference")

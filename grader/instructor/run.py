@@ -141,6 +141,7 @@ class Summary:
     skipped: list[str]
     format: str = ""
     wall_s: float = 0.0
+    workers: int = 0  # the local grading workers the run started (0: none, or Celery's)
     interrupted: bool = False
     reference_thumbnail: bytes | None = None
     worksheet: WorksheetReport | None = None

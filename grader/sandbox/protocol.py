@@ -14,6 +14,9 @@ from grader.engine import intake
 from grader.engine.result import Result
 from grader.settings import DEFAULT_ASSIGNMENT, DEFAULT_BUDGET_REFS, REFERENCE_COST_CAP_S
 
+#: Gradings that pay for one more worker's start (:meth:`PoolConfig.workers_for`).
+GRADINGS_PER_WORKER = 16
+
 
 @dataclass(frozen=True)
 class PoolConfig:
@@ -72,6 +75,17 @@ class PoolConfig:
         ``demote_after_s`` yields its core (nice 19), and the spare keeps every core grading
         meanwhile (300-student bulk run on 2 cores: 15.2 s with 2 workers, 14.2 s with 3)."""
         return self.workers or (os.cpu_count() or 1) + 1
+
+    def workers_for(self, gradings: int) -> int:
+        """``workers`` when given, else as many as ``gradings`` pay for: one per
+        :data:`GRADINGS_PER_WORKER`, at least one, at most :meth:`worker_count`'s default. A
+        worker's start (imports, textures, EGL context, references) costs about as much CPU as
+        15-20 gradings, so a pool of one per core plus one for a handful of files waits for
+        workers it never uses (`grader bulk` of 3 files: 3.7 s and 6.0 CPU s on three workers,
+        2.0 s and 2.5 CPU s on one; docs/PERFORMANCE.md "Bulk grading")."""
+        if self.workers:
+            return self.workers
+        return max(1, min(self.worker_count(), -(-gradings // GRADINGS_PER_WORKER)))
 
 
 @dataclass

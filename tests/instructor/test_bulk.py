@@ -295,3 +295,21 @@ def test_identifiers_that_share_their_first_100_characters_keep_their_own_files(
         assert (mine["source_sha256"], mine["score"]) == (rows[who]["source_sha256"], float(rows[who]["score"]))
         assert json.loads((out / "gradescope" / key / "results.json").read_text())["score"] == round(mine["score"], 2)
     assert float(rows[alice]["score"]) == 100 and float(rows[bob]["score"]) <= 5
+
+
+def test_a_small_class_starts_only_the_workers_its_gradings_pay_for(tmp_path):
+    """Three files are graded on one worker (a worker's start costs as much as 15-20 gradings),
+    with the grades they get on the pool's default and on two workers by --jobs."""
+    from grader.instructor import bulk
+
+    src = tmp_path / "class"
+    src.mkdir()
+    for i, name in enumerate(("reference.frag", "starter.frag", "calibration/bad/b05_flipped_y.frag")):
+        (src / f"s{i}_ggsample09.frag").write_bytes(shader(name))
+    auto = bulk.run(src, "ggsample09", tmp_path / "auto")
+    two = bulk.run(src, "ggsample09", tmp_path / "two", jobs=2)
+    assert (auto.workers, two.workers) == (1, 2)
+    grades = [{r.key: (r.result.status.value, r.result.score) for r in s.rows} for s in (auto, two)]
+    assert grades[0] == grades[1] and len(grades[0]) == 3
+    assert sorted(status for status, _ in grades[0].values()) == ["graded"] * 3
+    assert sorted(score for _, score in grades[0].values())[-1] == 100.0
