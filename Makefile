@@ -34,9 +34,10 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
 # writes each test's wall and CPU seconds: where the suite's time goes. Both passes share one
 # fresh reference cache (GRADER_TEST_CACHE, tests/conftest.py): a reference is rendered once a run.
-# On the 2-core VM: about 24 min (the shared pass 20, the alone pass 4), against 35.5 in one
+# On the 2-core VM of the twelfth session: about 14 min (the shared pass 11.5, the alone pass
+# 2.5; a fresh machine adds about 1 for the Docker test's debootstrap), against 19.9 in one
 # process; both cores stay busy, so what is left to cut is CPU work (docs/PERFORMANCE.md
-# "Test-suite time, eleventh session").
+# "Test-suite time, twelfth session").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
 	@cache=$$(mktemp -d); trap 'rm -rf "$$cache"' EXIT; export GRADER_TEST_CACHE=$$cache; \
