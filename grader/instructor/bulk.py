@@ -219,14 +219,14 @@ def _plan(rows: list[Row], a: assignment_mod.Assignment, out: Path, resume: bool
     return Plan(todo, by_sha, sum(1 for r in rows if r.result is not None))  # type: ignore[misc]
 
 
-def pool_settings(assignment: str, opts: Options, gradings: int = 0) -> Settings:
+def pool_settings(assignment: str, opts: Options, gradings: int) -> Settings:
     """What a run grades on: Celery workers only with ``opts.broker`` (``GRADER_BROKER_URL`` is
     the service's), at least 16 tasks in flight there (they bring their own assets); else local
     workers with the engine's upload limit, whatever ``GRADER_MAX_BYTES`` says (a class's files
     are graded as the command line grades one): ``opts.jobs`` of them, or as many as
     ``gradings`` pay for (:meth:`PoolConfig.workers_for`)."""
     return Settings(broker_url=opts.broker, default_assignment=assignment, assets=opts.assets,
-                    workers=PoolConfig(workers=opts.jobs).workers_for(gradings) if gradings else opts.jobs,
+                    workers=PoolConfig(workers=opts.jobs).workers_for(gradings),
                     inflight=max(opts.jobs, 16), timeout_s=opts.timeout_s, max_bytes=DEFAULT_MAX_BYTES)
 
 
