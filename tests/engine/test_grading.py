@@ -6,6 +6,7 @@ from grader.engine import assignment
 from grader.engine.result import Status
 from grader.instructor import calibrate
 from grader.sandbox import PoolConfig, WorkerPool
+from grader.sandbox.pool import cpu_seconds
 from tests.conftest import ENDLESS, requires_course, shader, variant
 
 pytestmark = pytest.mark.egl
@@ -99,12 +100,32 @@ def test_a_worker_killed_from_outside_costs_no_verdict():
     with WorkerPool(PoolConfig(workers=1, timeout_s=60)) as p:
         expected = p.grade(slow).result
         assert expected.status == Status.graded, expected.message
-        kill_at = expected.elapsed_s / 2  # half way through the grading, however fast the renderer
         (worker,) = p._workers
-        threading.Timer(kill_at, os.kill, (worker.proc.pid, signal.SIGKILL)).start()
-        t = time.perf_counter()
+        # How far a grading has got is read from the worker's own CPU time, not the wall clock: on
+        # a machine shared with other tests a wall-clock half of one grading can be all of the next
+        # (CI: 5.7 s, then 2.4 s). The kill comes once the worker has spent half the CPU seconds a
+        # warm grading of this shader costs it, so it lands mid-grading however loaded the machine.
+        cpu0 = cpu_seconds(worker.proc.pid)
+        assert p.grade(slow).result.score == expected.score
+        half = ((cpu_seconds(worker.proc.pid) or 0.0) - (cpu0 or 0.0)) / 2
+        assert half > 0.2, half  # the shader keeps the worker busy long enough to be caught at it
+        done, killed = threading.Event(), threading.Event()
+
+        def kill_half_way() -> None:
+            start = cpu_seconds(worker.proc.pid) or 0.0
+            while not done.is_set():
+                if (cpu_seconds(worker.proc.pid) or 0.0) - start >= half:
+                    os.kill(worker.proc.pid, signal.SIGKILL)
+                    killed.set()
+                    return
+                time.sleep(0.005)
+
+        killer = threading.Thread(target=kill_half_way)
+        killer.start()
         r = p.grade(slow).result
-        assert time.perf_counter() - t > kill_at  # it was still grading when the kill came
+        done.set()
+        killer.join()
+        assert killed.is_set()  # it was still grading when the kill came
         assert r.status == Status.graded and r.score == expected.score, r.message
         assert "retried_after_crash" in r.flags
         assert not worker.proc.is_alive() and worker not in p._workers
