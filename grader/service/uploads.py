@@ -11,6 +11,12 @@ from grader.i18n import N_, Text
 from grader.service.refusal import Refusal
 from grader.settings import Settings
 
+# The two codes by number (RFC 9110 sections 15.5.14 "Content Too Large" and 15.5.21
+# "Unprocessable Content"): newer Starlette renamed its constants after RFC 9110 and warns on the
+# old names (CI's registry has it), while the Starlette installed here has only the old ones.
+TOO_LARGE = 413
+UNPROCESSABLE = 422
+
 NOTHING_CHOSEN = N_("nothing to grade: choose your shader file or paste its source, then press Grade it")
 
 
@@ -21,14 +27,14 @@ async def read_capped(request: Request, cap: int, limit: int | None = None) -> b
     it is not a shader (422) instead, which is what the student needs to hear."""
     limit = cap if limit is None else limit
     length = request.headers.get("content-length")
-    over = Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, Text(intake.OVER_LIMIT, {"limit": intake.limit_text(limit)}))
+    over = Refusal(TOO_LARGE, Text(intake.OVER_LIMIT, {"limit": intake.limit_text(limit)}))
     chunks, n = [], 0
     async for chunk in request.stream():
         n += len(chunk)
         if n > cap or (length and length.isdigit() and int(length) > cap):
             what = intake.binary_kind(b"".join(chunks) + chunk)
             if what is not None:
-                raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, intake.not_a_shader(what))
+                raise Refusal(UNPROCESSABLE, intake.not_a_shader(what))
             raise over
         chunks.append(chunk)
     return b"".join(chunks)
@@ -56,13 +62,13 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
             data, name = pasted.encode("utf-8"), "pasted.frag"
         chosen = getattr(upload, "filename", "") or (isinstance(pasted, str) and pasted.strip())
         if page and not data and not chosen and (upload is not None or pasted is not None):
-            raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, Text(NOTHING_CHOSEN))  # not "the file is empty"
+            raise Refusal(UNPROCESSABLE, Text(NOTHING_CHOSEN))  # not "the file is empty"
         if not data and urlencoded and pasted is None:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
+            raise HTTPException(UNPROCESSABLE,
                                 N_("the form has no 'source' field: paste the shader, or upload the file as "
                                    "multipart/form-data"))
         if not data and upload is None and not urlencoded:
-            raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, Text(N_("multipart upload needs a '%(field)s' file field"),
+            raise Refusal(UNPROCESSABLE, Text(N_("multipart upload needs a '%(field)s' file field"),
                                                                      {"field": field}))
     elif page:
         raise Refusal(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
@@ -73,11 +79,11 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
         data, name = await read_capped(request, cap), ""
     what = intake.binary_kind(data)
     if what is not None:  # an image picked instead of the shader: say so, whatever its size
-        raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, intake.not_a_shader(what))
+        raise Refusal(UNPROCESSABLE, intake.not_a_shader(what))
     if len(data) > cap:
-        raise Refusal(status.HTTP_413_REQUEST_ENTITY_TOO_LARGE, intake.too_big(len(data), cap))
+        raise Refusal(TOO_LARGE, intake.too_big(len(data), cap))
     try:
         intake.check_text(data)
     except intake.Rejected as why:
-        raise Refusal(status.HTTP_422_UNPROCESSABLE_ENTITY, why.text) from None
+        raise Refusal(UNPROCESSABLE, why.text) from None
     return data, name
