@@ -13,8 +13,9 @@
 # WHEELHOUSE: a folder of wheels inside the build context (`pip wheel ".[distributed]" -w DIR`),
 # installed with --no-index; empty (the default) installs the source from the package index.
 # The runtime image has no compilers, no test dependencies and no build context: the packages are
-# installed in the `build` stage and only /opt/venv is copied out. Few layers (a vfs-backed
-# engine copies the whole file system for each one).
+# installed in the `deps` and `build` stages and only /opt/venv is copied out, in two layers (the
+# dependencies, then the grader's own files). Few layers (a vfs-backed engine copies the whole
+# file system for each one).
 ARG BASE_IMAGE=python:3.11-slim-bookworm
 
 FROM ${BASE_IMAGE} AS runtime
@@ -39,23 +40,53 @@ USER grader
 EXPOSE 8000
 CMD ["grader", "serve", "--host", "0.0.0.0", "--port", "8000"]
 
-FROM runtime AS build
+# The build is three stages so that a rebuild after a change to the grader's own code reinstalls
+# the grader alone, not its 560 MB of dependencies. `wheels` sorts the context: the dependencies'
+# wheels (a wheelhouse build) and their list, read from pyproject.toml, go to /deps. `deps`
+# installs them into /opt/venv: Docker's cache compares what COPY copies by content, and no build
+# argument is in scope there (an ARG makes every RUN after it a miss once its value changes, and
+# each offline build has a wheelhouse of its own), so this layer is reused until pyproject.toml or
+# a dependency's wheel changes. `build` installs the grader's own wheel over it with --no-deps,
+# `pip check` proves the two agree, and its files are gathered in /grader for the image.
+FROM runtime AS wheels
 USER root
 ARG WHEELHOUSE=
 # the context is what .dockerignore lets through: the package's sources and wheelhouse/
 COPY . /src
+RUN set -eux; mkdir /deps; \
+    if [ -n "$WHEELHOUSE" ]; then cp "/src/$WHEELHOUSE"/*.whl /deps/; rm -f /deps/glsl_grader-*.whl; fi; \
+    python3 -c "import tomllib; p = tomllib.load(open('/src/pyproject.toml', 'rb'))['project']; \
+print('\n'.join(p['dependencies'] + p['optional-dependencies']['distributed']))" > /deps/requirements.txt
+
+FROM runtime AS deps
+USER root
+COPY --from=wheels /deps /deps
 RUN set -eux; python3 -m venv /opt/venv; \
-    if [ -n "$WHEELHOUSE" ]; then \
-      pip install --no-cache-dir --no-index --find-links "/src/$WHEELHOUSE" "glsl-grader[distributed]"; \
+    if ls /deps/*.whl >/dev/null 2>&1; then \
+      pip install --no-cache-dir --no-index --find-links /deps -r /deps/requirements.txt; \
     else \
-      pip install --no-cache-dir "/src[distributed]"; \
+      pip install --no-cache-dir -r /deps/requirements.txt; \
     fi; \
-    grader --help >/dev/null
+    rm -rf /deps
+
+FROM deps AS build
+ARG WHEELHOUSE=
+COPY . /src
+RUN set -eux; \
+    if [ -n "$WHEELHOUSE" ]; then \
+      pip install --no-cache-dir --no-index --no-deps "/src/$WHEELHOUSE"/glsl_grader-*.whl; \
+    else \
+      pip install --no-cache-dir --no-deps /src; \
+    fi; \
+    pip check; grader --help >/dev/null; \
+    cd /opt/venv; mkdir /grader; \
+    cp -a --parents bin/grader lib/python3*/site-packages/grader lib/python3*/site-packages/glsl_grader-*.dist-info /grader/
 
 # The CPU image (also the last stage below, so a plain `docker build .` gives it): the runtime
 # stage (user grader, settings, command) and the virtual environment, nothing of the build.
 FROM runtime AS base
-COPY --from=build /opt/venv /opt/venv
+COPY --from=deps /opt/venv /opt/venv
+COPY --from=build /grader/ /opt/venv/
 
 FROM base AS gpu
 ENV NVIDIA_VISIBLE_DEVICES=all NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility \

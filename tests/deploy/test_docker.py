@@ -35,6 +35,7 @@ DATA_ROOT = Path(os.environ.get("GRADER_DOCKERD_ROOT", "/var/lib/glsl-grader-doc
 RUN_DIR = Path("/run/glsl-grader-docker")
 BASE = "local/bookworm:base"
 IMAGE = "glsl-grader:docker-test"
+DEPS_IMAGE = "glsl-grader:docker-test-deps"  # the dependencies' stage, tagged so that pruning keeps it
 GPU_IMAGE = "glsl-grader:docker-test-gpu"
 MAX_IMAGE_BYTES = 1_100_000_000  # measured 948 MB on the Debian base: Mesa/LLVM 270 MB, the venv 560 MB
 
@@ -192,10 +193,15 @@ def _build(target: str, tag: str, base: str, wheels: Path, env: dict) -> str:
 
 @pytest.fixture(scope="module")
 def image(docker_env, base_image, wheelhouse):
+    # The Dockerfile's `deps` stage (the dependencies installed into /opt/venv) is built and tagged
+    # first: Docker's cache reuses it while pyproject.toml and the dependencies' wheels are the same
+    # (the wheelhouse's are, byte for byte, from one run to the next), so a run after a change to
+    # the grader reinstalls the grader alone; untagged, the pruning below would drop it.
+    _build("deps", DEPS_IMAGE, base_image, wheelhouse, docker_env)
     yield _build("base", IMAGE, base_image, wheelhouse, docker_env)
     if docker_env.get("DOCKER_HOST") == f"unix://{RUN_DIR / 'docker.sock'}":
         # our own engine: drop the untagged build stages (vfs keeps a full copy of each layer); the
-        # next run's build stage cannot reuse them anyway, its wheelhouse is new
+        # next run's `wheels` and `build` stages cannot reuse them anyway, its wheelhouse is new
         start = time.monotonic()
         _run(["docker", "image", "prune", "-f"], docker_env, check=False)
         TIMINGS["prune build stages"] = round(time.monotonic() - start, 1)

@@ -44,7 +44,10 @@ def installed(tmp_path_factory):
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRADER_") and k != "PYTHONPATH"}
     # without PYTHONPATH: a checkout on it (with the glsl_grader.egg-info the wheel build leaves
     # there) is "already installed" to pip, which then installs every dependency but the grader
-    _run(venv / "bin" / "pip", "install", "-q", f"{wheel}[distributed]", cwd=base, env=env)
+    # --no-compile: pip's byte-compiling of every module of every dependency (scipy, OpenCV, ...)
+    # was 13 of the install's 31 CPU seconds, and nothing a test here checks; a module of the
+    # grader's own that does not compile still fails, on import (test_every_subpackage_and_template_ships)
+    _run(venv / "bin" / "pip", "install", "-q", "--no-compile", f"{wheel}[distributed]", cwd=base, env=env)
     elsewhere = base / "elsewhere"
     elsewhere.mkdir()
     env["GRADER_CACHE"] = str(base / "cache")
