@@ -34,10 +34,10 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
 # writes each test's wall and CPU seconds: where the suite's time goes. Both passes share one
 # fresh reference cache (GRADER_TEST_CACHE, tests/conftest.py): a reference is rendered once a run.
-# On the 2-core VM of the twelfth session: about 14 min (the shared pass 11.5, the alone pass
-# 2.5; a fresh machine adds about 1 for the Docker test's debootstrap), against 19.9 in one
-# process; both cores stay busy, so what is left to cut is CPU work (docs/PERFORMANCE.md
-# "Test-suite time, twelfth session").
+# On the 2-core VM of the thirteenth session: about 13.5 min (the shared pass 11, the alone pass
+# 2.5; a fresh machine adds about 2 for the Docker test's debootstrap and the image's dependency
+# layer, which later runs reuse), against 19.9 in one process; both cores stay 95 % busy, so what
+# is left to cut is CPU work (docs/PERFORMANCE.md "Test-suite time, thirteenth session").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
 	@cache=$$(mktemp -d); trap 'rm -rf "$$cache"' EXIT; export GRADER_TEST_CACHE=$$cache; \
