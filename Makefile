@@ -34,6 +34,9 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # passes run; either failing fails `make test`. GRADER_TEST_CPU_LOG=FILE (one pytest process)
 # writes each test's wall and CPU seconds: where the suite's time goes. Both passes share one
 # fresh reference cache (GRADER_TEST_CACHE, tests/conftest.py): a reference is rendered once a run.
+# Modules are handed out heaviest kind first, the fast gate's last (tests/conftest.py, MODULE_ORDER),
+# so the pass ends on small modules; --no-loadscope-reorder keeps xdist from reordering them by
+# their number of tests instead (pytest-xdist 3.8).
 # On the 2-core VM of the thirteenth session: about 13.5 min (the shared pass 11, the alone pass
 # 2.5; a fresh machine adds about 2 for the Docker test's debootstrap and the image's dependency
 # layer, which later runs reuse), against 19.9 in one process; both cores stay 95 % busy, so what
@@ -41,7 +44,7 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
 	@cache=$$(mktemp -d); trap 'rm -rf "$$cache"' EXIT; export GRADER_TEST_CACHE=$$cache; \
-	$(PYTEST) -n 2 --dist loadfile -m "not alone" --durations=15; shared=$$?; \
+	$(PYTEST) -n 2 --dist loadfile --no-loadscope-reorder -m "not alone" --durations=15; shared=$$?; \
 	$(PYTEST) -m alone --durations=5; alone=$$?; \
 	echo "make test: the shared pass exited $$shared, the alone pass $$alone"; \
 	[ $$shared -eq 0 ] && [ $$alone -eq 0 ]

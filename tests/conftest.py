@@ -81,6 +81,27 @@ def pytest_runtest_protocol(item, nextitem):
 
 # What a test may start is what its markers say: the fast gate (the unmarked tests) needs no GL.
 GL_MARKERS = ("egl", "server", "redis", "install", "docker")
+
+# The order modules are handed out in, by the heaviest thing a module's tests start (its markers):
+# the image, a wheel's venv, Redis, a server or Chromium, GL, the CLI, then the fast gate's.
+MODULE_ORDER = ("docker", "install", "redis", "server", "browser", "egl", "cli")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Modules that start heavy things first, the fast gate's modules (no marker) last. With
+    ``--dist loadfile`` pytest-xdist hands a worker that is free the next module in collection
+    order, so a run in this order ends on small modules that even the two workers out, not on a
+    module of a minute or more that leaves the other core idle (the shared pass's two workers
+    ended 25 s apart in collection order, docs/PERFORMANCE.md). The sort is stable and by
+    module: each module's tests keep their order and stay together, and every xdist worker
+    computes the same order from the same collection (it must, or xdist refuses the run)."""
+    rank = {name: i for i, name in enumerate(MODULE_ORDER)}
+    module_rank: dict[str, int] = {}
+    for item in items:
+        module = item.nodeid.split("::", 1)[0]
+        mine = min((rank[m.name] for m in item.iter_markers() if m.name in rank), default=len(rank))
+        module_rank[module] = min(module_rank.get(module, len(rank)), mine)
+    items.sort(key=lambda item: module_rank[item.nodeid.split("::", 1)[0]])
 _running: list[pytest.Item] = []
 
 
