@@ -42,7 +42,7 @@ CMD ["grader", "serve", "--host", "0.0.0.0", "--port", "8000"]
 
 # The build is three stages so that a rebuild after a change to the grader's own code reinstalls
 # the grader alone, not its 560 MB of dependencies. `wheels` sorts the context: the dependencies'
-# wheels (a wheelhouse build) and their list, read from pyproject.toml, go to /deps. `deps`
+# wheels (a wheelhouse build, marked offline) and their list, read from pyproject.toml, go to /deps. `deps`
 # installs them into /opt/venv: Docker's cache compares what COPY copies by content, and no build
 # argument is in scope there (an ARG makes every RUN after it a miss once its value changes, and
 # each offline build has a wheelhouse of its own), so this layer is reused until pyproject.toml or
@@ -54,7 +54,7 @@ ARG WHEELHOUSE=
 # the context is what .dockerignore lets through: the package's sources and wheelhouse/
 COPY . /src
 RUN set -eux; mkdir /deps; \
-    if [ -n "$WHEELHOUSE" ]; then cp "/src/$WHEELHOUSE"/*.whl /deps/; rm -f /deps/glsl_grader-*.whl; fi; \
+    if [ -n "$WHEELHOUSE" ]; then touch /deps/offline; cp "/src/$WHEELHOUSE"/*.whl /deps/; rm -f /deps/glsl_grader-*.whl; fi; \
     python3 -c "import tomllib; p = tomllib.load(open('/src/pyproject.toml', 'rb'))['project']; \
 print('\n'.join(p['dependencies'] + p['optional-dependencies']['distributed']))" > /deps/requirements.txt
 
@@ -62,7 +62,7 @@ FROM runtime AS deps
 USER root
 COPY --from=wheels /deps /deps
 RUN set -eux; python3 -m venv /opt/venv; \
-    if ls /deps/*.whl >/dev/null 2>&1; then \
+    if [ -e /deps/offline ]; then \
       pip install --no-cache-dir --no-index --find-links /deps -r /deps/requirements.txt; \
     else \
       pip install --no-cache-dir -r /deps/requirements.txt; \
@@ -74,11 +74,11 @@ ARG WHEELHOUSE=
 COPY . /src
 RUN set -eux; \
     if [ -n "$WHEELHOUSE" ]; then \
-      pip install --no-cache-dir --no-index --no-deps "/src/$WHEELHOUSE"/glsl_grader-*.whl; \
+      pip install --no-cache-dir --no-index --no-deps --find-links "/src/$WHEELHOUSE" glsl-grader; \
     else \
       pip install --no-cache-dir --no-deps /src; \
     fi; \
-    pip check; grader --help >/dev/null; \
+    pip --no-cache-dir check; grader --help >/dev/null; \
     cd /opt/venv; mkdir /grader; \
     cp -a --parents bin/grader lib/python3*/site-packages/grader lib/python3*/site-packages/glsl_grader-*.dist-info /grader/
 

@@ -89,12 +89,14 @@ MODULE_ORDER = ("docker", "install", "redis", "server", "browser", "egl", "cli")
 
 def pytest_collection_modifyitems(config, items):
     """Modules that start heavy things first, the fast gate's modules (no marker) last. With
-    ``--dist loadfile`` pytest-xdist hands a worker that is free the next module in collection
-    order, so a run in this order ends on small modules that even the two workers out, not on a
-    module of a minute or more that leaves the other core idle (the shared pass's two workers
-    ended 25 s apart in collection order, docs/PERFORMANCE.md). The sort is stable and by
-    module: each module's tests keep their order and stay together, and every xdist worker
-    computes the same order from the same collection (it must, or xdist refuses the run)."""
+    ``--dist loadfile --no-loadscope-reorder`` (the Makefile's shared pass; without the second
+    option xdist reorders modules by their number of tests) pytest-xdist hands a worker that is
+    free the next module in collection order, so a run in this order ends on small modules that
+    even the two workers out, not on a module of a minute or more that leaves the other core idle
+    (the shared pass's two workers ended 25 s apart before, docs/PERFORMANCE.md). The sort is
+    stable and by module: each module's tests keep their order and stay together, and every
+    xdist worker computes the same order from the same collection (it must, or xdist refuses
+    the run)."""
     rank = {name: i for i, name in enumerate(MODULE_ORDER)}
     module_rank: dict[str, int] = {}
     for item in items:
@@ -102,6 +104,8 @@ def pytest_collection_modifyitems(config, items):
         mine = min((rank[m.name] for m in item.iter_markers() if m.name in rank), default=len(rank))
         module_rank[module] = min(module_rank.get(module, len(rank)), mine)
     items.sort(key=lambda item: module_rank[item.nodeid.split("::", 1)[0]])
+
+
 _running: list[pytest.Item] = []
 
 

@@ -69,7 +69,7 @@ async def upload_bytes(request: Request, settings: Settings, field: str = "file"
                                    "multipart/form-data"))
         if not data and upload is None and not urlencoded:
             raise Refusal(UNPROCESSABLE, Text(N_("multipart upload needs a '%(field)s' file field"),
-                                                                     {"field": field}))
+                                              {"field": field}))
     elif page:
         raise Refusal(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
                       Text(N_("the page takes a form (multipart/form-data or application/x-www-form-urlencoded), "

@@ -101,30 +101,36 @@ def test_a_worker_killed_from_outside_costs_no_verdict():
         expected = p.grade(slow).result
         assert expected.status == Status.graded, expected.message
         (worker,) = p._workers
-        # How far a grading has got is read from the worker's own CPU time, not the wall clock: on
-        # a machine shared with other tests a wall-clock half of one grading can be all of the next
-        # (CI: 5.7 s, then 2.4 s). The kill comes once the worker has spent half the CPU seconds a
-        # warm grading of this shader costs it, so it lands mid-grading however loaded the machine.
-        cpu0 = cpu_seconds(worker.proc.pid)
+        # How far a grading has got is read from the worker's own CPU time where the shader runs
+        # on the CPU (llvmpipe), not from the wall clock: on a machine shared with other tests a
+        # wall-clock half of one grading can be all of the next (CI: 5.7 s, then 2.4 s). The kill
+        # comes once the worker has spent half the CPU seconds a warm grading of this shader costs
+        # it, so it lands mid-grading however loaded the machine. On a GPU the shading is not the
+        # worker's CPU time, and the machine is not the one the suite saturates: half the warm
+        # grading's wall time there.
+        clock = (lambda: cpu_seconds(worker.proc.pid) or 0.0) if worker.cpu_clock else time.perf_counter
+        t0 = clock()
         assert p.grade(slow).result.score == expected.score
-        half = ((cpu_seconds(worker.proc.pid) or 0.0) - (cpu0 or 0.0)) / 2
+        half = (clock() - t0) / 2
         assert half > 0.2, half  # the shader keeps the worker busy long enough to be caught at it
         done, killed = threading.Event(), threading.Event()
 
         def kill_half_way() -> None:
-            start = cpu_seconds(worker.proc.pid) or 0.0
+            start = clock()
             while not done.is_set():
-                if (cpu_seconds(worker.proc.pid) or 0.0) - start >= half:
+                if clock() - start >= half:
                     os.kill(worker.proc.pid, signal.SIGKILL)
                     killed.set()
                     return
                 time.sleep(0.005)
 
-        killer = threading.Thread(target=kill_half_way)
+        killer = threading.Thread(target=kill_half_way, daemon=True)  # never keeps pytest from exiting
         killer.start()
-        r = p.grade(slow).result
-        done.set()
-        killer.join()
+        try:
+            r = p.grade(slow).result
+        finally:
+            done.set()
+            killer.join(5)
         assert killed.is_set()  # it was still grading when the kill came
         assert r.status == Status.graded and r.score == expected.score, r.message
         assert "retried_after_crash" in r.flags
