@@ -37,7 +37,7 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # Modules are handed out heaviest kind first, the fast gate's last (tests/conftest.py, MODULE_ORDER),
 # so the pass ends on small modules; --no-loadscope-reorder keeps xdist from reordering them by
 # their number of tests instead (pytest-xdist 3.8).
-# On the 2-core VM of the thirteenth session: about 13 min (the shared pass 10.5, the alone pass
+# On the 2-core VM of the thirteenth session: 12.3-13 min (the shared pass 10-10.5, the alone pass
 # 2.3; a fresh machine adds about 2 for the Docker test's debootstrap and the image's dependency
 # layer, which later runs reuse), against 19.9 in one process; both cores stay 95-97 % busy, so what
 # is left to cut is CPU work (docs/PERFORMANCE.md "Test-suite time, thirteenth session").
