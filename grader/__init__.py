@@ -19,13 +19,23 @@ layer may import.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
-from pathlib import Path
-from typing import TYPE_CHECKING
+import os
 
-from grader.engine.result import Result, Status
-from grader.settings import DEFAULT_ASSIGNMENT
-from grader.version import __version__
+# Before anything imports numpy (every grader process, its grading workers included, imports
+# this package first): one BLAS thread unless the environment says otherwise. OpenBLAS starts a
+# thread per core when it loads, each spinning for a while, 0.1-0.15 CPU s of every process's
+# start on two cores (a grading worker's start is about 1 s), and the grader does no linear
+# algebra large enough to gain from them. One thread also keeps a BLAS reduction's order the
+# same on every machine, whatever its number of cores.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from collections.abc import Iterable, Iterator  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
+
+from grader.engine.result import Result, Status  # noqa: E402
+from grader.settings import DEFAULT_ASSIGNMENT  # noqa: E402
+from grader.version import __version__  # noqa: E402
 
 if TYPE_CHECKING:
     from grader.sandbox import GradingPool

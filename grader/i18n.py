@@ -34,8 +34,8 @@ API
     What the service speaks to one request: the ``lang`` cookie (the page's switch) when it
     names a supported language, else :func:`negotiate` on the header; a request with no
     ``Accept-Language`` at all (curl, scripts, the CLI's contract) gets English.
-``JinjaTranslations``
-    For ``env.install_gettext_translations(JinjaTranslations(), newstyle=True)``: its
+``jinja_translations()``
+    For ``env.install_gettext_translations(jinja_translations(), newstyle=True)``: its
     ``gettext`` reads the language from the template context's ``lang`` variable, so one
     Jinja2 environment serves every language.
 
@@ -51,12 +51,10 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import Union
+from typing import TYPE_CHECKING, Union
 
-from babel.messages.mofile import write_mo
-from babel.messages.pofile import read_po
-from babel.support import NullTranslations, Translations
-from jinja2 import pass_context
+if TYPE_CHECKING:
+    from babel.support import NullTranslations
 
 LOCALE_DIR = Path(__file__).parent / "locale"
 DOMAIN = "messages"
@@ -117,7 +115,14 @@ def negotiate(accept_language: str | None, supported: Iterable[str] = LANGUAGES,
 
 @cache
 def translations(lang: str | None) -> NullTranslations:
-    """The catalogue for ``lang`` (read from its ``.po`` once); identity for English/unknown."""
+    """The catalogue for ``lang`` (read from its ``.po`` once); identity for English/unknown.
+
+    Babel is imported here, when a text is first translated, and not with this module: every
+    grading worker and command imports this module for :class:`Text`, and most never translate."""
+    from babel.messages.mofile import write_mo
+    from babel.messages.pofile import read_po
+    from babel.support import NullTranslations, Translations
+
     code = normalize(lang)
     if code is None or code == SOURCE_LANGUAGE:
         return NullTranslations()
@@ -251,18 +256,24 @@ def request_language(accept_language: str | None, cookie: str | None = None) -> 
     return negotiate(accept_language)
 
 
-class JinjaTranslations:
-    """gettext/ngettext for Jinja2's i18n extension that follow the context's ``lang``."""
+def jinja_translations():
+    """gettext/ngettext for Jinja2's i18n extension that follow the context's ``lang``, for
+    ``env.install_gettext_translations(jinja_translations(), newstyle=True)``. Jinja2 is imported
+    by the template modules that call this, not by every process that imports this module."""
+    from jinja2 import pass_context
 
-    @pass_context
-    def gettext(self, context, message: str) -> str:
-        return translator(context.get("lang"))(message)
+    class JinjaTranslations:
+        @pass_context
+        def gettext(self, context, message: str) -> str:
+            return translator(context.get("lang"))(message)
 
-    @pass_context
-    def ngettext(self, context, singular: str, plural: str, n: int) -> str:
-        return translator(context.get("lang")).ngettext(singular, plural, n)
+        @pass_context
+        def ngettext(self, context, singular: str, plural: str, n: int) -> str:
+            return translator(context.get("lang")).ngettext(singular, plural, n)
+
+    return JinjaTranslations()
 
 
 __all__ = ["N_", "LANGUAGES", "DEFAULT", "LOCALE_DIR", "negotiate", "normalize",
            "translations", "translator", "gettext", "ngettext", "Text", "text", "say", "line_prefix",
-           "request_language", "JinjaTranslations"]
+           "request_language", "jinja_translations"]

@@ -131,7 +131,26 @@ def normalization_cube(face_size: int) -> np.ndarray:
 
 def texture_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride | None = None) -> np.ndarray:
     """The RGBA8 pixels the grader uploads for ``tex``, with a case's override applied
-    (``nz``: a normal map's strength; ``alpha``: a constant alpha channel)."""
+    (``nz``: a normal map's strength; ``alpha``: a constant alpha channel); read-only.
+
+    Kept per process, by the texture's and the override's spec: a worker asks for the same
+    pixels when it builds a grader (the measurement's masks, an atlas's size) and again when its
+    first draws upload them, and a normal map built from the height map was a fifth of a
+    worker's start-up, computed four times. The pixels are a function of the asset set and
+    those two specs alone (the image files are read once per process too: :func:`_decode`)."""
+    return _texture_pixels(asset_set, tex.model_dump_json(), override.model_dump_json() if override else None)
+
+
+@lru_cache(maxsize=16)
+def _texture_pixels(asset_set: AssetSet, tex_json: str, override_json: str | None) -> np.ndarray:
+    pixels = _build_pixels(asset_set, Texture.model_validate_json(tex_json),
+                           TextureOverride.model_validate_json(override_json) if override_json else None)
+    pixels = pixels.view()  # a colour map is the decoded image itself: its own cache keeps its flags
+    pixels.setflags(write=False)  # shared by every caller in this process
+    return pixels
+
+
+def _build_pixels(asset_set: AssetSet, tex: Texture, override: TextureOverride | None) -> np.ndarray:
     if override and override.probe:
         probed = probe_pixels(tex.kind, override.probe)
         if probed is not None:

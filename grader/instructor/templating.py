@@ -4,7 +4,7 @@ Why Jinja2 and not strings: every HTML the grader writes comes from a template w
 autoescaping, so a student's name or the driver's words can never become markup, and the same
 template serves every language through the i18n extension (``{{ _("...") }}``, ``{% trans %}``),
 which Babel extracts with the service's templates (babel.cfg). The language is the template
-context's ``lang`` (:class:`grader.i18n.JinjaTranslations`), as on the service's pages.
+context's ``lang`` (:func:`grader.i18n.jinja_translations`), as on the service's pages.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def environment() -> Environment:
     env = Environment(loader=FileSystemLoader(str(TEMPLATES)), autoescape=select_autoescape(["html"]),
                       extensions=["jinja2.ext.i18n"], trim_blocks=True, lstrip_blocks=True)
     env.policies["ext.i18n.trimmed"] = True  # as Babel extracts {% trans %} blocks
-    env.install_gettext_translations(i18n.JinjaTranslations(), newstyle=True)  # type: ignore[attr-defined]
+    env.install_gettext_translations(i18n.jinja_translations(), newstyle=True)  # type: ignore[attr-defined]
     env.filters["data_uri"] = data_uri
     env.filters["msg"] = _message
     return env

@@ -71,9 +71,8 @@ def _configure(config: PoolConfig) -> int | None:
     if threads is not None and "LP_NUM_THREADS" not in os.environ:
         os.environ["LP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-    if threads == 1:  # one worker per core: BLAS must not spin threads of its own (set before numpy loads)
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
+    if threads == 1:  # one worker per core: OpenMP must not spin threads of its own (OpenBLAS: grader/__init__.py)
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
     _limit_memory(config.memory_mb)
     return threads
 

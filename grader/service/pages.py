@@ -44,7 +44,7 @@ router = APIRouter(include_in_schema=False)
 
 def _language(request: Request) -> dict:
     """Every page's ``lang`` (what ``_()`` and ``{% trans %}`` translate into, see
-    :class:`grader.i18n.JinjaTranslations`) and the path the language switch returns to."""
+    :func:`grader.i18n.jinja_translations`) and the path the language switch returns to."""
     here = request.url.path + (f"?{request.url.query}" if request.url.query else "")
     return {"lang": page_language(request), "here": here}
 
@@ -55,7 +55,7 @@ templates = Jinja2Templates(directory=[str(Path(__file__).parent / "templates"),
                             context_processors=[_language])
 templates.env.add_extension("jinja2.ext.i18n")
 templates.env.policies["ext.i18n.trimmed"] = True  # {% trans %} blocks' white space collapsed, as Babel extracts them
-templates.env.install_gettext_translations(i18n.JinjaTranslations(), newstyle=True)
+templates.env.install_gettext_translations(i18n.jinja_translations(), newstyle=True)
 
 
 @pass_context
