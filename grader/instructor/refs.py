@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import platform
 from dataclasses import dataclass
 from importlib import metadata
@@ -48,13 +49,29 @@ class Check:
     reason: str = ""
 
 
+_LEVELS = np.arange(256, dtype=np.int64)
+
+
+def _channel_moments(channel: np.ndarray) -> tuple[float, float]:
+    """Mean and (population) standard deviation of one 8-bit channel, from its histogram in
+    integers: the sums are exact, so the mean is the one numpy's float64 mean gives (every
+    partial sum of 8-bit values is an integer below 2**53) and the variance is the exact one,
+    correctly rounded; numpy's two-pass ``std`` of the float64 pixels, which this replaced, agrees
+    to about 1e-12 and took two thirds of a reference check's time (a million pixels a frame, read
+    with a stride of three)."""
+    hist = np.bincount(channel, minlength=256).astype(np.int64)
+    n = int(hist.sum())
+    s, ss = int(hist @ _LEVELS), int(hist @ (_LEVELS * _LEVELS))
+    return s / n, math.sqrt((n * ss - s * s) / (n * n))
+
+
 def stats(rgb8: np.ndarray, coverage: np.ndarray) -> dict:
     """Numbers that describe a frame without holding its pixels."""
-    rgb = rgb8.reshape(-1, 3).astype(np.float64)
+    moments = [_channel_moments(np.ascontiguousarray(rgb8[..., c]).ravel()) for c in range(3)]
     luma = score.luminance(rgb8.astype(np.float32))[coverage] if coverage.any() else np.zeros(1, np.float32)
     return {"sha256": hashlib.sha256(rgb8.tobytes()).hexdigest(),
-            "mean": [round(float(v), 4) for v in rgb.mean(axis=0)],
-            "std": [round(float(v), 4) for v in rgb.std(axis=0)],
+            "mean": [round(m, 4) for m, _ in moments],
+            "std": [round(sd, 4) for _, sd in moments],
             "luma_percentiles": [round(float(v), 3) for v in np.percentile(luma, [5, 50, 95])],
             "coverage_px": int(coverage.sum())}
 
@@ -179,7 +196,7 @@ def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarr
     if golden.shape != new.shape:
         c.ok, c.reason = False, f"size changed: golden {golden.shape[1]}x{golden.shape[0]}, now {new.shape[1]}x{new.shape[0]}"
         return
-    diff = np.abs(new.astype(int) - golden.astype(int)).max(axis=-1)
+    diff = np.abs(new.astype(np.int16) - golden.astype(np.int16)).max(axis=-1)  # 8-bit values: exact in int16
     foot = cov | (diff > 0)
     c.max_abs = int(diff.max())
     c.share_over_1 = float((diff[foot] > 1).mean()) if foot.any() else 0.0
