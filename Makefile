@@ -37,10 +37,11 @@ NOBC := env -u PYTHONDONTWRITEBYTECODE
 # Modules are handed out heaviest kind first, the fast gate's last (tests/conftest.py, MODULE_ORDER),
 # so the pass ends on small modules; --no-loadscope-reorder keeps xdist from reordering them by
 # their number of tests instead (pytest-xdist 3.8).
-# On the 2-core VM of the thirteenth session: 12.3-13 min (the shared pass 10-10.5, the alone pass
-# 2.3; a fresh machine adds about 2 for the Docker test's debootstrap and the image's dependency
-# layer, which later runs reuse), against 19.9 in one process; both cores stay 95-97 % busy, so what
-# is left to cut is CPU work (docs/PERFORMANCE.md "Test-suite time, thirteenth session").
+# On the 2-core VM of the thirteenth and fourteenth sessions: 12.3-14.8 min as the VM's speed
+# varies (the shared pass 10-12, the alone pass 2.3-2.8; a fresh machine adds about 2 for the
+# Docker test's debootstrap and the image's dependency layer, which later runs reuse), against 19.9
+# in one process; both cores stay 95-99 % busy, so what is left to cut is CPU work, half of it fixed
+# cost per process (docs/PERFORMANCE.md "Test-suite time, fourteenth session").
 PYTEST := $(NOBC) GRADER_TEST_ASSETS=$(ASSETS) $(BIN)/python -m pytest -q
 test: system-deps $(BIN)/grader lint
 	@cache=$$(mktemp -d); trap 'rm -rf "$$cache"' EXIT; export GRADER_TEST_CACHE=$$cache; \
