@@ -31,9 +31,20 @@ def test_the_kept_pixels_are_what_a_fresh_build_gives_and_nobody_can_change_them
         assert not first.flags.writeable
         with pytest.raises(ValueError):
             first[0, 0, 0] = 0
-    # the decoded image a colour map is kept as stays as it was (its own cache, its own flags)
-    color = a.texture("color")
-    assert assets.load_image(asset_set, color).flags.writeable == assets._build_pixels(asset_set, color, None).flags.writeable
+
+
+@pytest.mark.parametrize("asset_set", _sets(), ids=lambda s: s.kind)
+def test_a_colour_map_is_a_read_only_view_of_the_decoded_image_which_keeps_its_flags(asset_set):
+    """A colour map's pixels are the decoded image itself (its own cache): the kept pixels are a
+    read-only view of it, and making them read-only leaves the image's own flags as they were."""
+    for cache in (assets._texture_pixels, assets._decode, assets._terrain):  # fresh objects, flags as built
+        cache.cache_clear()
+    color = assignment.load("ggsample09").texture("color")
+    image = assets.load_image(asset_set, color)
+    writeable = image.flags.writeable  # builtin: a computed array; course: numpy's view of a Pillow image
+    pixels = assets.texture_pixels(asset_set, color)
+    assert pixels.base is image and not pixels.flags.writeable
+    assert assets.load_image(asset_set, color) is image and image.flags.writeable == writeable
 
 
 def test_an_override_is_its_own_entry_and_the_same_override_the_same_pixels():
@@ -62,4 +73,5 @@ def test_a_grader_process_starts_one_blas_thread_unless_told_otherwise():
     code = "import grader, numpy, os; print(len(os.listdir('/proc/self/task')))"
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     assert _threads(code, env) == 1
-    assert _threads(code, {**env, "OPENBLAS_NUM_THREADS": "2"}) == 2
+    # OpenBLAS starts no more threads than the CPUs this process may run on
+    assert _threads(code, {**env, "OPENBLAS_NUM_THREADS": "2"}) == min(2, len(os.sched_getaffinity(0)))
