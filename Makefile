@@ -58,7 +58,7 @@ lint: $(BIN)/grader
 
 # The tests that need no GL, server, browser, Redis, wheel install, Docker or grader process of
 # their own (conftest.py fails a test that starts a pool or a grader process without its marker):
-# 407 tests in about 33 s on the 2-core VM (the twelfth session's), on two pytest-xdist workers, plus lint.
+# 426 tests in 30-35 s on the 2-core VM (the fourteenth session's), on two pytest-xdist workers, plus lint.
 FAST := not egl and not server and not browser and not redis and not install and not docker and not cli
 test-fast: $(BIN)/grader lint
 	$(NOBC) $(BIN)/python -m pytest -q -n 2 -m "$(FAST)"
