@@ -140,8 +140,13 @@ def update(a: Assignment, arrays: dict, info: dict, asset_kind: str) -> list[str
     return changes
 
 
+def _lsb_difference(a8: np.ndarray, b8: np.ndarray) -> np.ndarray:
+    """Per pixel, the largest channel difference of two 8-bit frames in LSB (exact in int16)."""
+    return np.abs(a8.astype(np.int16) - b8.astype(np.int16)).max(axis=-1)
+
+
 def _heat(a8: np.ndarray, b8: np.ndarray) -> np.ndarray:
-    d = np.abs(a8.astype(int) - b8.astype(int)).max(axis=-1)
+    d = _lsb_difference(a8, b8)
     v = np.clip(d * 32, 0, 255).astype(np.uint8)  # 8 LSB is full scale
     return np.stack([v, v // 3, 255 - v], axis=-1).astype(np.uint8)
 
@@ -196,7 +201,7 @@ def _compare_pixels(c: Check, new: np.ndarray, cov: np.ndarray, golden: np.ndarr
     if golden.shape != new.shape:
         c.ok, c.reason = False, f"size changed: golden {golden.shape[1]}x{golden.shape[0]}, now {new.shape[1]}x{new.shape[0]}"
         return
-    diff = np.abs(new.astype(np.int16) - golden.astype(np.int16)).max(axis=-1)  # 8-bit values: exact in int16
+    diff = _lsb_difference(new, golden)
     foot = cov | (diff > 0)
     c.max_abs = int(diff.max())
     c.share_over_1 = float((diff[foot] > 1).mean()) if foot.any() else 0.0
